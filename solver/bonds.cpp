@@ -19,9 +19,6 @@ void BondStore::add(SphereIndex ia, SphereIndex ib, double r, const BondParams& 
   twistMoment.push_back(0);
   bendMoment.push_back(Vec3::Zero());
   broken.push_back(0);
-  forceOnA.push_back(Vec3::Zero());
-  torqueOnA.push_back(Vec3::Zero());
-  torqueOnB.push_back(Vec3::Zero());
 }
 
 }  // namespace pelletdem::solver

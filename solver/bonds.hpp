@@ -26,8 +26,6 @@ struct BondStore {
   std::vector<double> twistMoment;                        // N m, about the axis
   std::vector<Vec3> bendMoment;                           // N m, across the axis
   std::vector<std::uint8_t> broken;
-  // per-step outputs: force on a, torques on a and b about their centres
-  std::vector<Vec3> forceOnA, torqueOnA, torqueOnB;
 
   [[nodiscard]] std::size_t size() const { return a.size(); }
   void add(SphereIndex ia, SphereIndex ib, double r, const BondParams& p);

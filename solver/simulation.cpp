@@ -326,6 +326,24 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       sphereBonds_[fill[bonds_.a[b]]++] = static_cast<std::uint32_t>(b);
       sphereBonds_[fill[bonds_.b[b]]++] = static_cast<std::uint32_t>(b);
     }
+    // bond groups: runs of consecutive bonds of one pellet. A pellet's bonds join only its own
+    // spheres, so each group owns its spheres' bond accumulators and the groups can be summed in
+    // parallel without atomics, always in the same order (results independent of threads).
+    bondGroupStart_.clear();
+    std::vector<std::uint8_t> seen(nextPellet_ + 1, 0);
+    for (std::size_t b = 0; b < bonds_.size(); ++b) {
+      const std::uint32_t p = spheres_.pellet[bonds_.a[b]];
+      if (spheres_.pellet[bonds_.b[b]] != p)
+        throw std::logic_error("bond joins spheres of two pellets");
+      if (b == 0 || spheres_.pellet[bonds_.a[b - 1]] != p) {
+        if (p < seen.size() && seen[p]) throw std::logic_error("bonds of a pellet are not contiguous");
+        if (p < seen.size()) seen[p] = 1;
+        bondGroupStart_.push_back(static_cast<std::uint32_t>(b));
+      }
+    }
+    bondGroupStart_.push_back(static_cast<std::uint32_t>(bonds_.size()));
+    bondSphereForce_.assign(n, Vec3::Zero());
+    bondSphereTorque_.assign(n, Vec3::Zero());
     bondIncidenceDirty_ = false;
   }
 
@@ -716,55 +734,87 @@ void Simulation::wallForces() {
 
 void Simulation::bondForces() {
   const double dt = historyDt_;  // incremental bond loads; 0 in the set-up evaluation
-  const auto nb = static_cast<std::ptrdiff_t>(bonds_.size());
-#pragma omp for schedule(static)
-  for (std::ptrdiff_t k = 0; k < nb; ++k) {
-    if (bonds_.broken[k]) continue;
-    const SphereIndex a = bonds_.a[k], b = bonds_.b[k];
-    const Vec3 xa = spheres_.position[a], xb = spheres_.position[b];
-    Vec3 axis = xb - xa;
-    const double len = axis.norm();
-    axis = len > 0 ? Vec3(axis / len) : Vec3::UnitZ();
-    const Vec3 c = 0.5 * (xa + xb);
-    const Vec3& wa = bodies_.angularVelocity[spheres_.body[a]];
-    const Vec3& wb = bodies_.angularVelocity[spheres_.body[b]];
-    const Vec3 vrel = (spheres_.velocity[b] + wb.cross(c - xb)) - (spheres_.velocity[a] + wa.cross(c - xa));
-    const double vn = vrel.dot(axis);
-    const Vec3 vt = vrel - vn * axis;
-    const Vec3 wrel = wb - wa;
-    const double wn = wrel.dot(axis);
-    const Vec3 wt = wrel - wn * axis;
-    const double A = bonds_.area[k], J = bonds_.polarMoment[k];
-    // keep the shear force and bending moment in the plane normal to the current axis
-    auto rotateIntoPlane = [&](Vec3& v) {
-      const double l0 = v.norm();
-      v -= v.dot(axis) * axis;
-      const double l1 = v.norm();
-      if (l0 > 0 && l1 > 0) v *= l0 / l1;
-    };
-    rotateIntoPlane(bonds_.shearForce[k]);
-    rotateIntoPlane(bonds_.bendMoment[k]);
-    // increments (PHYSICS.md section 5); normalForce < 0 is tension
-    bonds_.normalForce[k] += -bonds_.kn[k] * A * vn * dt;
-    bonds_.shearForce[k] += -bonds_.kt[k] * A * vt * dt;
-    bonds_.twistMoment[k] += -bonds_.kt[k] * J * wn * dt;
-    bonds_.bendMoment[k] += -bonds_.kn[k] * (J / 2) * wt * dt;
-    const double rb = bonds_.radius[k];
-    const double sigma = -bonds_.normalForce[k] / A + 2 * bonds_.bendMoment[k].norm() * rb / J;
-    const double tau = bonds_.shearForce[k].norm() / A + std::abs(bonds_.twistMoment[k]) * rb / J;
-    if (sigma > bonds_.sigmaC[k] || tau > bonds_.tauC[k]) {
-      bonds_.broken[k] = 1;
-      bonds_.forceOnA[k].setZero();
-      bonds_.torqueOnA[k].setZero();
-      bonds_.torqueOnB[k].setZero();
-      continue;
+  const auto ngroups = static_cast<std::ptrdiff_t>(bondGroupStart_.size()) - 1;
+#pragma omp for schedule(static) nowait
+  for (std::ptrdiff_t g = 0; g < ngroups; ++g) {
+    const std::uint32_t k0 = bondGroupStart_[g], k1 = bondGroupStart_[g + 1];
+    // the group's spheres are touched by no other group: clear, then sum in bond order
+    for (std::uint32_t k = k0; k < k1; ++k) {
+      bondSphereForce_[bonds_.a[k]].setZero();
+      bondSphereTorque_[bonds_.a[k]].setZero();
+      bondSphereForce_[bonds_.b[k]].setZero();
+      bondSphereTorque_[bonds_.b[k]].setZero();
     }
-    // force on b: along +axis for compression (normalForce > 0 pushes b away from a)
-    const Vec3 fb = bonds_.normalForce[k] * axis + bonds_.shearForce[k];
-    const Vec3 mb = bonds_.twistMoment[k] * axis + bonds_.bendMoment[k];
-    bonds_.forceOnA[k] = -fb;
-    bonds_.torqueOnB[k] = mb + (c - xb).cross(fb);
-    bonds_.torqueOnA[k] = -mb + (c - xa).cross(-fb);
+    for (std::uint32_t k = k0; k < k1; ++k) {
+      if (bonds_.broken[k]) continue;
+      const SphereIndex a = bonds_.a[k], b = bonds_.b[k];
+      const Vec3 xa = spheres_.position[a], xb = spheres_.position[b];
+      Vec3 axis = xb - xa;
+      const double len = axis.norm();
+      axis = len > 0 ? Vec3(axis / len) : Vec3::UnitZ();
+      const Vec3 c = 0.5 * (xa + xb);
+      const Vec3& wa = bodies_.angularVelocity[spheres_.body[a]];
+      const Vec3& wb = bodies_.angularVelocity[spheres_.body[b]];
+      const Vec3 vrel = (spheres_.velocity[b] + wb.cross(c - xb)) - (spheres_.velocity[a] + wa.cross(c - xa));
+      const double vn = vrel.dot(axis);
+      const Vec3 vt = vrel - vn * axis;
+      const Vec3 wrel = wb - wa;
+      const double wn = wrel.dot(axis);
+      const Vec3 wt = wrel - wn * axis;
+      const double A = bonds_.area[k], J = bonds_.polarMoment[k];
+      // keep the shear force and bending moment in the plane normal to the current axis, with
+      // their magnitudes (one division for both rescalings: the loop is bound by sqrt/div latency)
+      Vec3 shear = bonds_.shearForce[k], bend = bonds_.bendMoment[k];
+      {
+        const double s0 = shear.squaredNorm(), b0 = bend.squaredNorm();
+        const double ds = shear.dot(axis), db = bend.dot(axis);
+        shear -= ds * axis;
+        bend -= db * axis;
+        // rescale by 1/sqrt(1 - x), x = (v.axis)^2 / |v|^2: the axis turns by ~omega dt per step,
+        // so x is tiny and a series (error < x^3) replaces the square roots
+        auto factor = [](double x) {
+          return x < 1e-4 ? 1 + x * (0.5 + 0.375 * x) : (x < 1 ? 1 / std::sqrt(1 - x) : 1.0);
+        };
+        if (s0 > 0 && b0 > 0) {
+          const double inv = 1 / (s0 * b0);
+          shear *= factor(ds * ds * b0 * inv);
+          bend *= factor(db * db * s0 * inv);
+        } else if (s0 > 0) {
+          shear *= factor(ds * ds / s0);
+        } else if (b0 > 0) {
+          bend *= factor(db * db / b0);
+        }
+      }
+      // increments (PHYSICS.md section 5); normalForce < 0 is tension
+      const double normal = bonds_.normalForce[k] - bonds_.kn[k] * A * vn * dt;
+      const double twist = bonds_.twistMoment[k] - bonds_.kt[k] * J * wn * dt;
+      shear -= bonds_.kt[k] * A * dt * vt;
+      bend -= bonds_.kn[k] * (J / 2) * dt * wt;
+      bonds_.normalForce[k] = normal;
+      bonds_.shearForce[k] = shear;
+      bonds_.twistMoment[k] = twist;
+      bonds_.bendMoment[k] = bend;
+      // breakage (PHYSICS.md section 5): the L1 norm bounds the Euclidean one from above, so the
+      // square roots are taken only when a bond is near its strength
+      const double rbOverJ = bonds_.radius[k] / J, invA = 1 / A;
+      const double sigmaBound = -normal * invA + 2 * bend.lpNorm<1>() * rbOverJ;
+      const double tauBound = shear.lpNorm<1>() * invA + std::abs(twist) * rbOverJ;
+      if (sigmaBound > bonds_.sigmaC[k] || tauBound > bonds_.tauC[k]) {
+        const double sigma = -normal * invA + 2 * bend.norm() * rbOverJ;
+        const double tau = shear.norm() * invA + std::abs(twist) * rbOverJ;
+        if (sigma > bonds_.sigmaC[k] || tau > bonds_.tauC[k]) {
+          bonds_.broken[k] = 1;  // counted after the pass; the pair collides from the next rebuild
+          continue;
+        }
+      }
+      // force on b: along +axis for compression (normalForce > 0 pushes b away from a)
+      const Vec3 fb = normal * axis + shear;
+      const Vec3 mb = twist * axis + bend;
+      bondSphereForce_[b] += fb;
+      bondSphereTorque_[b] += mb + (c - xb).cross(fb);
+      bondSphereForce_[a] -= fb;
+      bondSphereTorque_[a] += -mb + (c - xa).cross(-fb);
+    }
   }
 }
 
@@ -806,17 +856,9 @@ void Simulation::gatherSpheres() {
                                        (slots[a].point - spheres_.position[i]).norm(),
                                        p.rollingFriction, minInertia(b), config_.timeStep);
     }
-    if (haveBonds && !sphereBondStart_.empty()) {
-      for (std::uint32_t q = sphereBondStart_[i]; q < sphereBondStart_[i + 1]; ++q) {
-        const std::uint32_t k = sphereBonds_[q];
-        if (bonds_.a[k] == static_cast<SphereIndex>(i)) {
-          f += bonds_.forceOnA[k];
-          t += bonds_.torqueOnA[k];
-        } else {
-          f -= bonds_.forceOnA[k];
-          t += bonds_.torqueOnB[k];
-        }
-      }
+    if (haveBonds && sphereBondStart_[i + 1] > sphereBondStart_[i]) {
+      f += bondSphereForce_[i];
+      t += bondSphereTorque_[i];
     }
     spheres_.force[i] = f;
     spheres_.torque[i] = t;

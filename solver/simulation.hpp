@@ -264,6 +264,10 @@ class Simulation {
 
   // bonds incident to each sphere (CSR over bond indices)
   std::vector<std::uint32_t> sphereBondStart_, sphereBonds_;
+  // bond groups (CSR over bond indices, one run of bonds per pellet) and the per-sphere sums of
+  // the bond forces and torques (about the sphere centre) that each group writes
+  std::vector<std::uint32_t> bondGroupStart_;
+  std::vector<Vec3> bondSphereForce_, bondSphereTorque_;
   bool bondIncidenceDirty_ = true;
   std::atomic<bool> escapeFlag_{false};  // set by the force pass when a body left or went non-finite
 };

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <numbers>
 
 #include "solver/simulation.hpp"
@@ -126,4 +127,105 @@ TEST(Bonds, BreaksInTensionAtSigmaCTimesArea) {
   std::printf("[bond] -3 v_c (compression): broken %zu, peak %.6g N\n", compressed.first, peak);
   EXPECT_EQ(compressed.first, 0u);
   EXPECT_GT(peak, 2.9 * limit);
+}
+
+// Shear: the pair is sheared across its axis at a small constant relative speed v. The shear
+// force grows as k_t A times the transverse displacement (dFt = -k_t A vt dt, PHYSICS.md
+// section 5); the force on the moved sphere, read from the solver's force pass, must follow it.
+// Tolerance 1e-3 relative: the axis turns by delta / L (< 1e-3 rad here), which moves a
+// little of the displacement into the normal direction.
+TEST(Bonds, ShearStiffnessIsKtTimesArea) {
+  BondParams b;
+  // soft enough that the half kicks between the imposed velocities (a force spins the spheres
+  // and so moves the bond centre) stay below 1e-4 of the imposed motion
+  b.shearStiffness = 1e6;  // N/m^3
+  b.criticalNormalStress = 1e12;
+  b.criticalShearStress = 1e12;
+  BondedPair pair(b);
+  const double ktA = b.shearStiffness * pair.area;
+  const double v = 1e-3;  // m/s, relative, along +y
+  const std::size_t right = pair.sim.spheres().position[0].x() > 0 ? 0 : 1;
+  for (int k = 1; k <= 500; ++k) {
+    pair.sim.setBodyVelocity(pair.sim.spheres().body[right], Vec3(0, v / 2, 0), Vec3::Zero());
+    pair.sim.setBodyVelocity(pair.sim.spheres().body[1 - right], Vec3(0, -v / 2, 0), Vec3::Zero());
+    pair.sim.step();
+  }
+  const Vec3 d = pair.sim.spheres().position[right] - pair.sim.spheres().position[1 - right];
+  const double dy = d.y();
+  const double fy = pair.sim.spheres().force[right].y();
+  std::printf("[bond] shear displacement %.4g m: F_y %.6g N, -k_t A dy %.6g N\n", dy, fy, -ktA * dy);
+  EXPECT_GT(dy, 4e-7);
+  EXPECT_NEAR(fy, -ktA * dy, 1e-3 * ktA * dy);
+}
+
+// Bending: the two spheres spin in opposite senses about an axis across the bond, so the bond
+// centre does not move (no shear) and the bending moment grows as k_n (J/2) times the relative
+// rotation angle (dMt = -k_n J/2 wt dt). The torque on each sphere equals that moment.
+// Tolerance 1e-4 relative (the moment is the sum of the increments the integrator applies; the
+// half kicks disturb the imposed spin by less than that).
+TEST(Bonds, BendingStiffnessIsKnTimesHalfPolarMoment) {
+  BondParams b;
+  b.normalStiffness = 1e6;  // soft: the imposed spin is not disturbed by the half kicks
+  b.criticalNormalStress = 1e12;
+  b.criticalShearStress = 1e12;
+  BondedPair pair(b);
+  const double R = std::min(b.radius, 0.006);
+  const double J = std::numbers::pi * std::pow(R, 4) / 2;
+  const double w = 1e-2;  // rad/s, relative, about y
+  const std::size_t right = pair.sim.spheres().position[0].x() > 0 ? 0 : 1;
+  double theta = 0;
+  for (int k = 1; k <= 300; ++k) {
+    pair.sim.setBodyVelocity(pair.sim.spheres().body[right], Vec3::Zero(), Vec3(0, w / 2, 0));
+    pair.sim.setBodyVelocity(pair.sim.spheres().body[1 - right], Vec3::Zero(), Vec3(0, -w / 2, 0));
+    pair.sim.step();
+    theta += w * pair.sim.config().timeStep;
+  }
+  const double my = pair.sim.spheres().torque[right].y();
+  const double expected = -b.normalStiffness * (J / 2) * theta;
+  std::printf("[bond] bending %.4g rad: M_y %.6g N m, -k_n J/2 theta %.6g N m\n", theta, my, expected);
+  EXPECT_NEAR(my, expected, 1e-4 * std::abs(expected));
+  EXPECT_NEAR(pair.sim.spheres().torque[1 - right].y(), -expected, 1e-4 * std::abs(expected));
+  EXPECT_NEAR(pair.sim.spheres().force[right].norm(), 0, 1e-9 * std::abs(expected) / 0.006);
+}
+
+// Bonded pellets dropped in a heap on a floor: 1 and 2 threads give bit-identical states (the
+// bond forces are summed per pellet in bond order, whatever the thread count).
+TEST(Bonds, BondedPelletsIdenticalForOneAndTwoThreads) {
+  auto make = [](int threads) {
+    SimulationConfig c;
+    c.timeStep = 2e-6;
+    c.threads = threads;
+    c.domainMin = Vec3(-0.1, -0.1, -0.05);
+    c.domainMax = Vec3(0.1, 0.1, 0.2);
+    auto sim = std::make_unique<Simulation>(c);
+    const MaterialId p = sim->materials().add({"pellet", 1389, 1e8, 0.1});
+    sim->materials().setInteraction(p, p, {0.3, 0.4, 0.04});
+    TriangleMesh f;
+    f.addQuad(Vec3(-0.1, -0.1, 0), Vec3(0.1, -0.1, 0), Vec3(0.1, 0.1, 0), Vec3(-0.1, 0.1, 0));
+    sim->addWall("floor", f, p);
+    const TemplateId t = sim->addClumpTemplate(ClumpTemplate::fromSpheres(
+        "pellet", {{Vec3(-0.005, 0, 0), 0.006}, {Vec3(0, 0, 0), 0.006}, {Vec3(0.005, 0, 0), 0.006}},
+        1389));
+    for (int i = 0; i < 40; ++i) {
+      const Vec3 x(0.025 * (i % 4) - 0.04, 0.02 * ((i / 4) % 3) - 0.02, 0.015 + 0.014 * (i / 12));
+      const Quat q(Eigen::AngleAxisd(0.7 * i, Vec3(std::sin(i), std::cos(i), 0.5).normalized()));
+      sim->addBondedPellet(t, x, q, p, BondParams{}, Vec3(0.3 * std::sin(3.0 * i), 0.2, -0.5),
+                           Vec3(5 * std::cos(i), 0, 7));
+    }
+    return sim;
+  };
+  auto one = make(1), two = make(2);
+  for (int k = 0; k < 3000; ++k) {
+    one->step();
+    two->step();
+  }
+  ASSERT_GT(one->bonds().size(), 0u);
+  int differ = 0;
+  for (std::size_t i = 0; i < one->spheres().size(); ++i)
+    if (one->spheres().position[i] != two->spheres().position[i] ||
+        one->spheres().velocity[i] != two->spheres().velocity[i])
+      ++differ;
+  EXPECT_EQ(differ, 0);
+  for (std::size_t k = 0; k < one->bonds().size(); ++k)
+    ASSERT_EQ(one->bonds().normalForce[k], two->bonds().normalForce[k]) << "bond " << k;
 }
