@@ -4,10 +4,11 @@
 
 namespace pelletdem::solver {
 
-void BondStore::add(SphereIndex ia, SphereIndex ib, double r, const BondParams& p) {
+void BondStore::add(SphereIndex ia, SphereIndex ib, double r, double rest, const BondParams& p) {
   a.push_back(ia);
   b.push_back(ib);
   radius.push_back(r);
+  restLength.push_back(rest);
   area.push_back(std::numbers::pi * r * r);
   polarMoment.push_back(std::numbers::pi * r * r * r * r / 2.0);
   kn.push_back(p.normalStiffness);

@@ -20,6 +20,7 @@ struct BondParams {
 struct BondStore {
   std::vector<SphereIndex> a, b;
   std::vector<double> area, polarMoment, radius;          // A = pi R^2, J = pi R^4 / 2
+  std::vector<double> restLength;                         // m, centre distance when the bond formed
   std::vector<double> kn, kt, sigmaC, tauC;               // per bond (copied from params)
   std::vector<double> normalForce;                        // N, along the axis a->b
   std::vector<Vec3> shearForce;                           // N, in the plane normal to the axis
@@ -28,7 +29,7 @@ struct BondStore {
   std::vector<std::uint8_t> broken;
 
   [[nodiscard]] std::size_t size() const { return a.size(); }
-  void add(SphereIndex ia, SphereIndex ib, double r, const BondParams& p);
+  void add(SphereIndex ia, SphereIndex ib, double r, double restLength, const BondParams& p);
 };
 
 }  // namespace pelletdem::solver

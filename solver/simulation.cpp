@@ -150,7 +150,7 @@ std::uint32_t Simulation::addBondedPellet(TemplateId t, const Vec3& position,
       if ((si.centre - sj.centre).norm() <= (si.radius + sj.radius) * (1 + 1e-9)) {
         const double rb = std::min({bond.radius, si.radius, sj.radius});
         bonds_.add(first + static_cast<SphereIndex>(i), first + static_cast<SphereIndex>(j), rb,
-                   bond);
+                   (si.centre - sj.centre).norm(), bond);
       }
     }
   bondIncidenceDirty_ = true;
@@ -755,12 +755,19 @@ void Simulation::bondForces() {
       const Vec3 c = 0.5 * (xa + xb);
       const Vec3& wa = bodies_.angularVelocity[spheres_.body[a]];
       const Vec3& wb = bodies_.angularVelocity[spheres_.body[b]];
-      const Vec3 vrel = (spheres_.velocity[b] + wb.cross(c - xb)) - (spheres_.velocity[a] + wa.cross(c - xa));
-      const double vn = vrel.dot(axis);
-      const Vec3 vt = vrel - vn * axis;
+      const Vec3& va = spheres_.velocity[a];
+      const Vec3& vb = spheres_.velocity[b];
+      // The increments use the half-step velocities, so they are split along the bond as it was
+      // at mid-step (the positions minus half a drift): second-order accurate, where the end-of-
+      // step axis leaks ~ omega^2 len dt / 2 of a turning pair's motion into the wrong component.
+      const Vec3 xaMid = xa - (0.5 * dt) * va, xbMid = xb - (0.5 * dt) * vb;
+      const Vec3 cMid = 0.5 * (xaMid + xbMid);
+      const Vec3 axisMid = (xbMid - xaMid).normalized();
+      const Vec3 vrel = (vb + wb.cross(cMid - xbMid)) - (va + wa.cross(cMid - xaMid));
+      const Vec3 vt = vrel - vrel.dot(axisMid) * axisMid;
       const Vec3 wrel = wb - wa;
-      const double wn = wrel.dot(axis);
-      const Vec3 wt = wrel - wn * axis;
+      const double wn = wrel.dot(axisMid);
+      const Vec3 wt = wrel - wn * axisMid;
       const double A = bonds_.area[k], J = bonds_.polarMoment[k];
       // keep the shear force and bending moment in the plane normal to the current axis, with
       // their magnitudes (one division for both rescalings: the loop is bound by sqrt/div latency)
@@ -785,8 +792,12 @@ void Simulation::bondForces() {
           bend *= factor(db * db / b0);
         }
       }
-      // increments (PHYSICS.md section 5); normalForce < 0 is tension
-      const double normal = bonds_.normalForce[k] - bonds_.kn[k] * A * vn * dt;
+      // PHYSICS.md section 5; normalForce < 0 is tension. The normal force is the exact integral
+      // of dFn = -k_n A vn dt, i.e. -k_n A times the extension: the incremental sum drifts when
+      // the pair turns (the half-step velocity has a spurious axial part ~ omega^2 len dt / 2,
+      // which made a spinning pellet build kilonewtons of tension and blow up). Shear, twist
+      // and bending stay incremental (path-dependent, rotated with the axis).
+      const double normal = -bonds_.kn[k] * A * (len - bonds_.restLength[k]);
       const double twist = bonds_.twistMoment[k] - bonds_.kt[k] * J * wn * dt;
       shear -= bonds_.kt[k] * A * dt * vt;
       bend -= bonds_.kn[k] * (J / 2) * dt * wt;
@@ -1067,7 +1078,7 @@ void Simulation::removeBodies(std::vector<BodyIndex> gone) {
     const auto a = sphereOldToNew[bonds_.a[k]], b = sphereOldToNew[bonds_.b[k]];
     if (a == kInvalidIndex || b == kInvalidIndex) continue;
     BondParams p{bonds_.radius[k], bonds_.kn[k], bonds_.kt[k], bonds_.sigmaC[k], bonds_.tauC[k]};
-    nbonds.add(a, b, bonds_.radius[k], p);
+    nbonds.add(a, b, bonds_.radius[k], bonds_.restLength[k], p);
     const std::size_t q = nbonds.size() - 1;
     nbonds.normalForce[q] = bonds_.normalForce[k];
     nbonds.shearForce[q] = bonds_.shearForce[k];

@@ -229,3 +229,49 @@ TEST(Bonds, BondedPelletsIdenticalForOneAndTwoThreads) {
   for (std::size_t k = 0; k < one->bonds().size(); ++k)
     ASSERT_EQ(one->bonds().normalForce[k], two->bonds().normalForce[k]) << "bond " << k;
 }
+
+// A free bonded pair spinning end over end (2000 rad/s, stiff bond, no gravity or contacts)
+// keeps its energy: kinetic + the bond's elastic energy (Fn^2 / 2 k_n A + |Ft|^2 / 2 k_t A +
+// twist^2 / 2 k_t J + |bend|^2 / k_n J) stays within 1e-5 of its start over 40000 steps (measured
+// 6e-7), and the tension stays below 2.2 times the steady centripetal load m w^2 L / 2 (the pair
+// starts unstretched and breathes about that load). Splitting the half-step velocity along the
+// end-of-step axis, with an incremental normal force, gains 11 % of energy here (3e-3 with the
+// normal force exact but the shear split along the end-of-step axis): the bonded-pellet blow-ups
+// of the 30 s can runs.
+TEST(Bonds, SpinningPairKeepsItsEnergy) {
+  BondParams b;
+  b.normalStiffness = 5e8;  // N/m^3: k_n A = 5.65e4 N/m
+  b.shearStiffness = 5e8;
+  b.criticalNormalStress = 1e12;
+  b.criticalShearStress = 1e12;
+  BondedPair pair(b);
+  Simulation& sim = pair.sim;
+  const double w = 2000;  // rad/s about z
+  for (std::size_t i = 0; i < 2; ++i) {
+    const Vec3 x = sim.spheres().position[i];
+    sim.setBodyVelocity(sim.spheres().body[i], Vec3(0, 0, w).cross(x), Vec3(0, 0, w));
+  }
+  const double R = std::min(b.radius, 0.006);
+  const double A = std::numbers::pi * R * R, J = std::numbers::pi * std::pow(R, 4) / 2;
+  auto energy = [&] {
+    const BondStore& s = sim.bonds();
+    return sim.kineticEnergy() + s.normalForce[0] * s.normalForce[0] / (2 * b.normalStiffness * A) +
+           s.shearForce[0].squaredNorm() / (2 * b.shearStiffness * A) +
+           s.twistMoment[0] * s.twistMoment[0] / (2 * b.shearStiffness * J) +
+           s.bendMoment[0].squaredNorm() / (b.normalStiffness * J);
+  };
+  const double e0 = energy();
+  const double m = sim.bodies().mass[0];
+  const double steady = m * w * w * pair.restLength / 2;
+  double maxTension = 0, maxDrift = 0;
+  for (int k = 0; k < 40000; ++k) {
+    sim.step();
+    maxTension = std::max(maxTension, -sim.bonds().normalForce[0]);
+    maxDrift = std::max(maxDrift, std::abs(energy() - e0) / e0);
+  }
+  std::printf("[bond] spinning pair: energy drift %.3g, max tension %.4g N (steady %.4g N)\n",
+              maxDrift, maxTension, steady);
+  EXPECT_LT(maxDrift, 1e-5);
+  EXPECT_LT(maxTension, 2.2 * steady);
+  EXPECT_GT(maxTension, 1.5 * steady);
+}
