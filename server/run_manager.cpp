@@ -110,6 +110,7 @@ class RunManager::Observer : public sc::RunObserver {
     {
       std::lock_guard lock(rec_->m);
       rec_->phase = phase;
+      rec_->simulatedTime = 0;  // each phase counts its own simulated time
       ++rec_->version;
     }
     spdlog::info("run {}: phase {}", rec_->run.runId, phase);
