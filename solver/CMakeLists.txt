@@ -23,3 +23,6 @@ add_library(pelletdem_solver
 target_include_directories(pelletdem_solver PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(pelletdem_solver PUBLIC Eigen3::Eigen spdlog::spdlog OpenMP::OpenMP_CXX)
 target_compile_definitions(pelletdem_solver PUBLIC PELLETDEM_VERSION="${PROJECT_VERSION}")
+# sqrt without the errno branch (the solver never reads errno): the bond and contact loops are
+# bound by sqrt/div latency
+target_compile_options(pelletdem_solver PRIVATE -fno-math-errno)

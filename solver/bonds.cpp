@@ -15,6 +15,15 @@ void BondStore::add(SphereIndex ia, SphereIndex ib, double r, double rest, const
   kt.push_back(p.shearStiffness);
   sigmaC.push_back(p.criticalNormalStress);
   tauC.push_back(p.criticalShearStress);
+  const double A = area.back(), J = polarMoment.back();
+  knA.push_back(p.normalStiffness * A);
+  ktA.push_back(p.shearStiffness * A);
+  ktJ.push_back(p.shearStiffness * J);
+  knHalfJ.push_back(p.normalStiffness * J / 2);
+  normalLimit.push_back(p.criticalNormalStress * A);
+  shearLimit.push_back(p.criticalShearStress * A);
+  bendArm.push_back(2 * r * A / J);
+  twistArm.push_back(r * A / J);
   normalForce.push_back(0);
   shearForce.push_back(Vec3::Zero());
   twistMoment.push_back(0);

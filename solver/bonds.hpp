@@ -22,6 +22,10 @@ struct BondStore {
   std::vector<double> area, polarMoment, radius;          // A = pi R^2, J = pi R^4 / 2
   std::vector<double> restLength;                         // m, centre distance when the bond formed
   std::vector<double> kn, kt, sigmaC, tauC;               // per bond (copied from params)
+  // derived per bond at add(), so that the force loop multiplies only: stiffnesses k_n A, k_t A
+  // (N/m), k_t J, k_n J/2 (N m/rad); strength as loads: sigma_c A, tau_c A (N) and the arms
+  // that turn a moment into the equivalent load, 2 R A / J and R A / J (1/m)
+  std::vector<double> knA, ktA, ktJ, knHalfJ, normalLimit, shearLimit, bendArm, twistArm;
   std::vector<double> normalForce;                        // N, along the axis a->b
   std::vector<Vec3> shearForce;                           // N, in the plane normal to the axis
   std::vector<double> twistMoment;                        // N m, about the axis

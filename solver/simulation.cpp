@@ -749,10 +749,6 @@ void Simulation::bondForces() {
       if (bonds_.broken[k]) continue;
       const SphereIndex a = bonds_.a[k], b = bonds_.b[k];
       const Vec3 xa = spheres_.position[a], xb = spheres_.position[b];
-      Vec3 axis = xb - xa;
-      const double len = axis.norm();
-      axis = len > 0 ? Vec3(axis / len) : Vec3::UnitZ();
-      const Vec3 c = 0.5 * (xa + xb);
       const Vec3& wa = bodies_.angularVelocity[spheres_.body[a]];
       const Vec3& wb = bodies_.angularVelocity[spheres_.body[b]];
       const Vec3& va = spheres_.velocity[a];
@@ -761,16 +757,21 @@ void Simulation::bondForces() {
       // at mid-step (the positions minus half a drift): second-order accurate, where the end-of-
       // step axis leaks ~ omega^2 len dt / 2 of a turning pair's motion into the wrong component.
       const Vec3 xaMid = xa - (0.5 * dt) * va, xbMid = xb - (0.5 * dt) * vb;
+      const Vec3 d = xb - xa, dMid = xbMid - xaMid;
+      // both axes with one division (the loop is bound by sqrt/div latency)
+      const double len = std::sqrt(d.squaredNorm()), lenMid = std::sqrt(dMid.squaredNorm());
+      if (!(len > 0 && lenMid > 0)) continue;  // coincident centres: no axis, no load
+      const double invBoth = 1 / (len * lenMid);
+      const Vec3 axis = (invBoth * lenMid) * d, axisMid = (invBoth * len) * dMid;
+      const Vec3 c = 0.5 * (xa + xb);
       const Vec3 cMid = 0.5 * (xaMid + xbMid);
-      const Vec3 axisMid = (xbMid - xaMid).normalized();
       const Vec3 vrel = (vb + wb.cross(cMid - xbMid)) - (va + wa.cross(cMid - xaMid));
       const Vec3 vt = vrel - vrel.dot(axisMid) * axisMid;
       const Vec3 wrel = wb - wa;
       const double wn = wrel.dot(axisMid);
       const Vec3 wt = wrel - wn * axisMid;
-      const double A = bonds_.area[k], J = bonds_.polarMoment[k];
       // keep the shear force and bending moment in the plane normal to the current axis, with
-      // their magnitudes (one division for both rescalings: the loop is bound by sqrt/div latency)
+      // their magnitudes (one division for both rescalings)
       Vec3 shear = bonds_.shearForce[k], bend = bonds_.bendMoment[k];
       {
         const double s0 = shear.squaredNorm(), b0 = bend.squaredNorm();
@@ -797,23 +798,23 @@ void Simulation::bondForces() {
       // the pair turns (the half-step velocity has a spurious axial part ~ omega^2 len dt / 2,
       // which made a spinning pellet build kilonewtons of tension and blow up). Shear, twist
       // and bending stay incremental (path-dependent, rotated with the axis).
-      const double normal = -bonds_.kn[k] * A * (len - bonds_.restLength[k]);
-      const double twist = bonds_.twistMoment[k] - bonds_.kt[k] * J * wn * dt;
-      shear -= bonds_.kt[k] * A * dt * vt;
-      bend -= bonds_.kn[k] * (J / 2) * dt * wt;
+      const double normal = -bonds_.knA[k] * (len - bonds_.restLength[k]);
+      const double twist = bonds_.twistMoment[k] - bonds_.ktJ[k] * dt * wn;
+      shear -= (bonds_.ktA[k] * dt) * vt;
+      bend -= (bonds_.knHalfJ[k] * dt) * wt;
       bonds_.normalForce[k] = normal;
       bonds_.shearForce[k] = shear;
       bonds_.twistMoment[k] = twist;
       bonds_.bendMoment[k] = bend;
-      // breakage (PHYSICS.md section 5): the L1 norm bounds the Euclidean one from above, so the
-      // square roots are taken only when a bond is near its strength
-      const double rbOverJ = bonds_.radius[k] / J, invA = 1 / A;
-      const double sigmaBound = -normal * invA + 2 * bend.lpNorm<1>() * rbOverJ;
-      const double tauBound = shear.lpNorm<1>() * invA + std::abs(twist) * rbOverJ;
-      if (sigmaBound > bonds_.sigmaC[k] || tauBound > bonds_.tauC[k]) {
-        const double sigma = -normal * invA + 2 * bend.norm() * rbOverJ;
-        const double tau = shear.norm() * invA + std::abs(twist) * rbOverJ;
-        if (sigma > bonds_.sigmaC[k] || tau > bonds_.tauC[k]) {
+      // breakage (PHYSICS.md section 5), in loads: sigma A = -Fn + |Mt| 2 R A / J against
+      // sigma_c A, tau A = |Ft| + |Mn| R A / J against tau_c A. The L1 norm bounds the Euclidean
+      // one from above, so the square roots are taken only when a bond is near its strength.
+      const double sigmaBound = -normal + bend.lpNorm<1>() * bonds_.bendArm[k];
+      const double tauBound = shear.lpNorm<1>() + std::abs(twist) * bonds_.twistArm[k];
+      if (sigmaBound > bonds_.normalLimit[k] || tauBound > bonds_.shearLimit[k]) {
+        const double sigmaA = -normal + bend.norm() * bonds_.bendArm[k];
+        const double tauA = shear.norm() + std::abs(twist) * bonds_.twistArm[k];
+        if (sigmaA > bonds_.normalLimit[k] || tauA > bonds_.shearLimit[k]) {
           bonds_.broken[k] = 1;  // counted after the pass; the pair collides from the next rebuild
           continue;
         }
