@@ -224,6 +224,7 @@ std::string runText(const v1::Run& r) {
   row("finished", r.finished_at());
   row("wall", clockText(r.wall_seconds()));
   row("samples", std::to_string(r.samples()));
+  if (r.threads() > 0) row("threads", std::to_string(r.threads()));
   if (r.has_latest_sample())
     row("latest", fmt::format("t {:.3f} s  Fn {:.4g} N  Ft {:.4g} N  contacts {}", r.latest_sample().time(),
                               r.latest_sample().mean_normal_force(),
@@ -275,7 +276,9 @@ void runCompare(const CompareOptions& o) {
       throw CommandError(o.file + " must describe a tumbling-can scenario for compare");
   }
   std::vector<std::string> labels;  // one per run, for progress and failures
-  for (const auto& model : kCompareModels) {
+  // Longest first (the 35-sphere models, then the chutes, then the 3-sphere and sphere models):
+  // the workers finish together, and the last runs borrow the idle workers' threads.
+  auto submitCan = [&](const std::string& model) {
     v1::Scenario s = base;
     s.mutable_tumbling_can();
     s.set_pellet_model(model);
@@ -283,8 +286,9 @@ void runCompare(const CompareOptions& o) {
     note = applyFidelity(s, o.fidelity);
     ids.push_back(remote.submit(s).run_id());
     labels.push_back(model);
-  }
-  line.message("compare: " + note);
+  };
+  const std::vector<std::string> heavyCans = {"advanced_bonded", "advanced"};
+  for (const auto& model : heavyCans) submitCan(model);
   if (!o.noChutes) {
     std::string chuteNote;
     for (const auto& type : kCompareChutes) {
@@ -298,6 +302,9 @@ void runCompare(const CompareOptions& o) {
     }
     line.message("compare: " + chuteNote);
   }
+  for (const auto& model : kCompareModels)
+    if (std::find(heavyCans.begin(), heavyCans.end(), model) == heavyCans.end()) submitCan(model);
+  line.message("compare: " + note);
   line.message("compare: submitted " + std::to_string(ids.size()) + " runs (" +
                std::to_string(kCompareModels.size()) + " tumbling-can" +
                (o.noChutes ? "" : ", " + std::to_string(kCompareChutes.size()) + " chutes") + ")");

@@ -163,6 +163,7 @@ JsonValue runJson(const v1::Run& r, bool withScenario) {
       {"finished_at", r.finished_at().empty() ? jsonNull() : jsonString(r.finished_at())},
       {"error", r.error().empty() ? jsonNull() : jsonString(r.error())},
       {"samples", jsonNumber(r.samples())},
+      {"threads", jsonNumber(r.threads())},
       {"cancel_requested", jsonBool(r.cancel_requested())},
       {"warnings", jsonList(std::move(warnings))},
       {"summary", r.has_summary() ? summaryJson(r.summary()) : jsonNull()},

@@ -47,6 +47,10 @@ int main(int argc, char** argv) {
   app.add_option("--threads-per-run", opts.threadsPerRun, "OpenMP threads of each run")
       ->check(CLI::Range(1, 256))
       ->capture_default_str();
+  bool fixedThreads = false;
+  app.add_flag("--fixed-threads", fixedThreads,
+               "never lend an idle worker's threads to a running run (by default a run that did "
+               "not ask for a thread count gets them, up to workers x threads-per-run in all)");
   app.add_option("--max-queue", opts.maxQueue, "runs waiting for a worker (more: RESOURCE_EXHAUSTED)")
       ->check(CLI::Range(std::size_t{1}, std::size_t{1000000}))
       ->capture_default_str();
@@ -57,6 +61,7 @@ int main(int argc, char** argv) {
   app.add_option("--log-level", logLevel, "trace, debug, info, warn, error")->capture_default_str();
   app.set_version_flag("--version", PELLETDEM_VERSION);
   CLI11_PARSE(app, argc, argv);
+  opts.lendIdleThreads = !fixedThreads;
 
   // Signals go to sigwait in main only: block them before any thread starts.
   sigset_t signals;

@@ -87,6 +87,9 @@ struct RunManager::Record {
   RunState state = RunState::Queued;
   RunRequest request;
   std::atomic<bool> cancel{false};
+  std::atomic<int> threads{1};  // the run's live thread count (RunManager::rebalanceThreads)
+  int baseThreads = 1;          // its own share: the scenario's or --threads-per-run
+  bool lendable = false;        // may borrow idle workers' threads (no thread count asked)
   bool interrupt = false;  // the stop comes from a shutdown, not a cancel
   bool abandoned = false;  // stored INTERRUPTED by a shutdown that could not wait for it
   bool cancelRequested = false;
@@ -292,6 +295,7 @@ RunSnapshot RunManager::snapshotLocked(const Record& rec, bool withTimeseries) {
   s.state = rec.state;
   s.phase = rec.phase;
   s.simulatedTime = rec.simulatedTime;
+  s.threads = rec.state == RunState::Running ? rec.threads.load() : 0;
   s.duration = rec.request.duration;
   s.startedAt = rec.startedAt;
   s.cancelRequested = rec.cancelRequested;
@@ -389,6 +393,7 @@ bool RunManager::nextEvent(const std::string& runId, WatchCursor& c, WatchEvent&
     s.stored.progress = rec->run.progress;
     s.phase = rec->phase;
     s.simulatedTime = rec->simulatedTime;
+    s.threads = rec->state == RunState::Running ? rec->threads.load() : 0;
     s.duration = rec->request.duration;
     s.sampleCount = rec->samples.size();
     if (!rec->samples.empty()) s.latestSample = rec->samples.back();
@@ -486,6 +491,27 @@ void RunManager::workerLoop() {
   }
 }
 
+void RunManager::rebalanceThreads() {
+  // The machine's share is workers x threadsPerRun threads; whatever the running runs do not
+  // use is spread over those that did not ask for a thread count, earliest first. A run reads
+  // its count at every step; its results do not depend on it.
+  const int total = options_.workers * options_.threadsPerRun;
+  int used = 0;
+  std::vector<Record*> lendable;
+  for (const auto& r : running_) {
+    used += r->baseThreads;
+    if (r->lendable && options_.lendIdleThreads) lendable.push_back(r.get());
+  }
+  const int spare = std::max(0, total - used);
+  for (const auto& r : running_) r->threads.store(r->baseThreads);
+  const int n = static_cast<int>(lendable.size());
+  for (int i = 0; i < n; ++i) {
+    const int t = lendable[i]->baseThreads + spare / n + (i < spare % n ? 1 : 0);
+    if (t != lendable[i]->threads.load()) spdlog::debug("run {}: {} threads", lendable[i]->run.runId, t);
+    lendable[i]->threads.store(t);
+  }
+}
+
 void RunManager::execute(const std::shared_ptr<Record>& rec) {
   sc::ScenarioSpec spec;
   const std::string id = rec->run.runId;
@@ -504,6 +530,15 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
   if (wanted > options_.threadsPerRun)
     spdlog::warn("run {}: asks for {} threads; capped at --threads-per-run {}", id, wanted,
                  options_.threadsPerRun);
+  rec->baseThreads = spec.threads;
+  rec->lendable = !rec->request.threadsGiven;
+  {
+    std::lock_guard lock(mutex_);
+    running_.push_back(rec);
+    rebalanceThreads();
+  }
+  spec.threads = rec->threads.load();
+  spec.threadBudget = &rec->threads;
   spdlog::info("run {}: started ({} thread{})", id, spec.threads, spec.threads == 1 ? "" : "s");
   persist(rec);
   notify(rec);
@@ -519,6 +554,11 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     error = std::string("simulation failed: ") + e.what();
   } catch (const std::exception& e) {
     error = e.what();
+  }
+  {
+    std::lock_guard lock(mutex_);
+    running_.erase(std::remove(running_.begin(), running_.end(), rec), running_.end());
+    rebalanceThreads();
   }
   {
     std::lock_guard lock(rec->m);

@@ -68,6 +68,7 @@ struct RunSnapshot {
   RunState state = RunState::Queued;
   std::string phase;
   double simulatedTime = 0;  ///< s in the current phase
+  int threads = 0;           ///< live thread count while RUNNING (idle workers' threads lent)
   double duration = 0;       ///< s of the measured phase
   double etaSeconds = -1;    ///< wall-clock seconds left; < 0 unknown
   std::string startedAt;
@@ -116,6 +117,9 @@ class RunManager {
     int threadsPerRun = 1;          ///< OpenMP threads of each run (the scenario may ask fewer)
     std::size_t maxQueue = 64;      ///< queued runs (not counting the running ones)
     double persistInterval = 2.0;   ///< s of wall-clock time between writes of a running run
+    /// Lend the threads of idle workers (workers x threadsPerRun in all) to the running runs
+    /// that did not ask for a thread count; results do not depend on the thread count.
+    bool lendIdleThreads = true;
   };
 
   /// Rebuilds the run list from the store: runs that were QUEUED or RUNNING when the last server
@@ -160,6 +164,7 @@ class RunManager {
   class Observer;
 
   void workerLoop();
+  void rebalanceThreads();  // mutex_ held
   void execute(const std::shared_ptr<Record>& rec);
   void persist(const std::shared_ptr<Record>& rec);
   void notify(const std::shared_ptr<Record>& rec);
@@ -168,6 +173,7 @@ class RunManager {
 
   ResultsStore& store_;
   Options options_;
+  std::vector<std::shared_ptr<Record>> running_;  // under mutex_, in start order
   mutable std::mutex mutex_;  // runs_, queue_, stopping_
   std::condition_variable queueCv_;
   std::condition_variable exitCv_;

@@ -183,6 +183,7 @@ void toProto(const RunSnapshot& s, v1::Run* out) {
   out->set_progress(r.progress);
   out->set_phase(s.phase);
   out->set_simulated_time(s.simulatedTime);
+  out->set_threads(static_cast<std::uint32_t>(s.threads));
   out->set_duration(out->has_scenario() ? api::measuredDuration(out->scenario()) : s.duration);
   out->set_eta_seconds(s.etaSeconds);
   out->set_wall_seconds(r.wallSeconds);

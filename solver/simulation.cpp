@@ -342,6 +342,21 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       }
     }
     bondGroupStart_.push_back(static_cast<std::uint32_t>(bonds_.size()));
+    // each group's spheres as one index range (a pellet's spheres are contiguous), to clear the
+    // group's sums with one sweep instead of four stores per bond
+    const std::size_t ng = bondGroupStart_.size() - 1;
+    bondGroupSpheres_.assign(ng, {0, 0});
+    for (std::size_t g = 0; g < ng; ++g) {
+      SphereIndex lo = bonds_.a[bondGroupStart_[g]], hi = lo;
+      for (std::uint32_t k = bondGroupStart_[g]; k < bondGroupStart_[g + 1]; ++k) {
+        lo = std::min({lo, bonds_.a[k], bonds_.b[k]});
+        hi = std::max({hi, bonds_.a[k], bonds_.b[k]});
+      }
+      const std::uint32_t p = spheres_.pellet[lo];
+      for (SphereIndex i = lo; i <= hi; ++i)
+        if (spheres_.pellet[i] != p) throw std::logic_error("spheres of a bonded pellet are not contiguous");
+      bondGroupSpheres_[g] = {lo, hi + 1};
+    }
     bondSphereForce_.assign(n, Vec3::Zero());
     bondSphereTorque_.assign(n, Vec3::Zero());
     bondIncidenceDirty_ = false;
@@ -739,11 +754,9 @@ void Simulation::bondForces() {
   for (std::ptrdiff_t g = 0; g < ngroups; ++g) {
     const std::uint32_t k0 = bondGroupStart_[g], k1 = bondGroupStart_[g + 1];
     // the group's spheres are touched by no other group: clear, then sum in bond order
-    for (std::uint32_t k = k0; k < k1; ++k) {
-      bondSphereForce_[bonds_.a[k]].setZero();
-      bondSphereTorque_[bonds_.a[k]].setZero();
-      bondSphereForce_[bonds_.b[k]].setZero();
-      bondSphereTorque_[bonds_.b[k]].setZero();
+    for (SphereIndex i = bondGroupSpheres_[g].first; i < bondGroupSpheres_[g].second; ++i) {
+      bondSphereForce_[i].setZero();
+      bondSphereTorque_[i].setZero();
     }
     for (std::uint32_t k = k0; k < k1; ++k) {
       if (bonds_.broken[k]) continue;
@@ -1102,6 +1115,10 @@ void Simulation::removeBodies(std::vector<BodyIndex> gone) {
 }
 
 void Simulation::step() {
+  if (config_.threadBudget) {
+    const int t = config_.threadBudget->load(std::memory_order_relaxed);
+    if (t >= 1 && t != config_.threads) config_.threads = t;
+  }
   prepare();
   const double dt = config_.timeStep;
   const double maxDisp = std::sqrt(firstHalfStep(dt));

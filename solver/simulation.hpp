@@ -30,6 +30,9 @@ struct SimulationConfig {
   Vec3 domainMax = Vec3::Constant(1.0);    ///< m
   double skin = 0;                         ///< Verlet skin, m; 0 = 0.25 x the largest diameter
   int threads = 1;                         ///< OpenMP threads of the force pass
+  /// When set, each step takes its thread count from here (>= 1; a service lends idle cores to
+  /// a running run). Results do not depend on the thread count, so it may change mid-run.
+  const std::atomic<int>* threadBudget = nullptr;
   enum class EscapePolicy { Fail, Remove } escape = EscapePolicy::Fail;
 };
 
@@ -267,6 +270,7 @@ class Simulation {
   // bond groups (CSR over bond indices, one run of bonds per pellet) and the per-sphere sums of
   // the bond forces and torques (about the sphere centre) that each group writes
   std::vector<std::uint32_t> bondGroupStart_;
+  std::vector<std::pair<SphereIndex, SphereIndex>> bondGroupSpheres_;  // [first, last + 1)
   std::vector<Vec3> bondSphereForce_, bondSphereTorque_;
   bool bondIncidenceDirty_ = true;
   std::atomic<bool> escapeFlag_{false};  // set by the force pass when a body left or went non-finite

@@ -114,6 +114,7 @@ SimulationConfig configFor(const ScenarioSpec& spec, const Vec3& lo, const Vec3&
   SimulationConfig cfg;
   cfg.timeStep = spec.timeStep;
   cfg.threads = spec.threads;
+  cfg.threadBudget = spec.threadBudget;
   cfg.domainMin = lo;
   cfg.domainMax = hi;
   cfg.escape = SimulationConfig::EscapePolicy::Remove;  // spilled pellets leave the domain

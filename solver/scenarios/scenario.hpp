@@ -1,4 +1,5 @@
 #pragma once
+#include <atomic>
 /// Scenario specification in solver terms. The proto schema (proto/pelletdem/v1/scenario.proto)
 /// maps one-to-one onto these structs (server/api does the mapping and the validation).
 #include <cstdint>
@@ -113,6 +114,9 @@ struct ScenarioSpec {
   double steadyStart = -1;          ///< s from the start of rotation; < 0: one rotation
   std::uint64_t seed = 1;
   int threads = 1;
+  /// Run-time only (not in the schema): a live thread count that overrides `threads` from the
+  /// next step on (see SimulationConfig::threadBudget).
+  const std::atomic<int>* threadBudget = nullptr;
   std::optional<Region> regionOfInterest;
 };
 

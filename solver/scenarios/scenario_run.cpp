@@ -35,6 +35,7 @@ ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
   SimulationConfig cfg;
   cfg.timeStep = spec.timeStep;
   cfg.threads = spec.threads;
+  cfg.threadBudget = spec.threadBudget;
   const double reach = 0.5 * std::sqrt(can.width * can.width + can.height * can.height) + 0.02;
   cfg.domainMin = Vec3(-reach, -can.depth / 2 - 0.02, -reach);
   cfg.domainMax = Vec3(reach, can.depth / 2 + 0.02, reach);

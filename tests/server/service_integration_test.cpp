@@ -171,6 +171,34 @@ TEST_F(Service, CancelStopsARunningRunAndKeepsItsSeries) {
   EXPECT_EQ(lines(again.err), 1) << again.err;
 }
 
+// With 2 workers x 1 thread, a run alone borrows the idle worker's thread; when a second run
+// starts it gives it back; with --fixed-threads it never borrows.
+TEST_F(Service, IdleWorkersLendTheirThreads) {
+  {
+    Daemon d(store_, {"--workers", "2", "--threads-per-run", "1"});
+    const std::string a = submit(d, "long.json");
+    std::string j = waitRunningWithSamples(d, a);
+    j = waitStatus(d, a, [](const std::string& s) { return jsonNumber(s, "threads") == 2; }, 10s);
+    EXPECT_EQ(jsonNumber(j, "threads"), 2) << j;
+    const std::string b = submit(d, "long.json");
+    waitRunningWithSamples(d, b);
+    j = waitStatus(d, a, [](const std::string& s) { return jsonNumber(s, "threads") == 1; }, 10s);
+    EXPECT_EQ(jsonNumber(j, "threads"), 1) << j;
+    EXPECT_EQ(jsonNumber(cli(d.address(), {"status", b, "--json"}).out, "threads"), 1);
+    // the second run ends: the first gets both threads again
+    EXPECT_EQ(cli(d.address(), {"cancel", b}).rc, 0);
+    j = waitStatus(d, a, [](const std::string& s) { return jsonNumber(s, "threads") == 2; }, 10s);
+    EXPECT_EQ(jsonNumber(j, "threads"), 2) << j;
+    EXPECT_EQ(cli(d.address(), {"cancel", a}).rc, 0);
+    EXPECT_EQ(jsonNumber(cli(d.address(), {"status", a, "--json"}).out, "threads"), 0);
+  }
+  Daemon fixed(store_, {"--workers", "2", "--threads-per-run", "1", "--fixed-threads"});
+  const std::string c = submit(fixed, "long.json");
+  const std::string j = waitRunningWithSamples(fixed, c);
+  EXPECT_EQ(jsonNumber(j, "threads"), 1) << j;
+  EXPECT_EQ(cli(fixed.address(), {"cancel", c}).rc, 0);
+}
+
 TEST_F(Service, CancellingAFinishedRunIsAFailedPrecondition) {
   Daemon d(store_);
   const std::string id = submit(d, "short.json");
