@@ -115,10 +115,12 @@ TriangleMesh helixSweep(const Vec3& axis, double r0, double r1, double dz0, doub
 }
 
 // Tralix layout (our choice; the paper gives only the 11.2 m drop): trough centre line radius
-// 0.8 m, floor from r = 0.55 to 1.05 m, walls 0.35 m high, 4 turns; axis at (1.0, 0.8) so that
-// the trough starts and ends tangent to +x at (1.0, 0).
+// 0.8 m, floor from r = 0.55 to 1.05 m, walls 0.35 m high, 2 turns; axis at (1.0, 0.8) so that
+// the trough starts and ends tangent to +x at (1.0, 0). Two turns make the floor 38 deg steep at
+// the outer wall, where the stream runs (4 turns gave 21 deg there, below the pellets' friction
+// angle of 22 deg: the trough filled up and nothing came out in 3.5 s).
 constexpr double kHelixRc = 0.8, kHelixInner = 0.55, kHelixOuter = 1.05, kHelixWall = 0.35;
-constexpr double kHelixTurns = 4.0, kHelixX = 1.0;
+constexpr double kHelixTurns = 2.0, kHelixX = 1.0;
 }  // namespace
 
 ChuteType chuteTypeFromName(const std::string& n) {
