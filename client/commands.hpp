@@ -22,6 +22,8 @@ void addRunLocalCommand(CLI::App& app);
 void addRemoteCommands(CLI::App& app);
 /// calibrate (cmd_calibrate.cpp): the friction sweep over ledge-test / lifting-can runs.
 void addCalibrateCommand(CLI::App& app);
+/// plot: the paper's Figures 7 and 8 from the stored runs, via gnuplot (cmd_plot.cpp).
+void addPlotCommand(CLI::App& app);
 /// bench CASE [--threads N] [--steps N] [--json] (cmd_bench.cpp): solver throughput.
 void addBenchCommand(CLI::App& app);
 

@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   pelletdem::client::addRunLocalCommand(app);
   pelletdem::client::addRemoteCommands(app);
   pelletdem::client::addCalibrateCommand(app);
+  pelletdem::client::addPlotCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

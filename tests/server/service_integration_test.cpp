@@ -199,6 +199,31 @@ TEST_F(Service, IdleWorkersLendTheirThreads) {
   EXPECT_EQ(cli(fixed.address(), {"cancel", c}).rc, 0);
 }
 
+// `plot` draws Figure 7 from the stored can runs through gnuplot, as PNG and SVG, with its data
+// and script beside it; without chute runs it says that Figure 8 is not drawn.
+TEST_F(Service, PlotWritesFigureSevenAsPngAndSvg) {
+  Daemon d(store_, {"--workers", "2"});
+  const std::string id = submit(d, "short.json");
+  ASSERT_EQ(cli(d.address(), {"watch", id}).rc, 0);
+  const fs::path out = root_ / "figures";
+  const Result p = cli(d.address(), {"plot", "--out", out.string()});
+  ASSERT_EQ(p.rc, 0) << p.err << p.out;
+  EXPECT_NE(p.out.find("no chute runs: figure 8 not drawn"), std::string::npos) << p.out;
+  const std::string png = readAll(out / "figure7.png");
+  ASSERT_GT(png.size(), 1000u);
+  EXPECT_EQ(png.substr(1, 3), "PNG");
+  EXPECT_NE(readAll(out / "figure7.svg").find("<svg"), std::string::npos);
+  const std::string dat = readAll(out / "figure7.dat");
+  EXPECT_NE(dat.find(id), std::string::npos) << dat;  // the plotted row is the run's
+  EXPECT_TRUE(fs::exists(out / "plots.gp"));
+  EXPECT_FALSE(fs::exists(out / "figure8.png"));
+  // a missing gnuplot is one clear line
+  const Result bad = cli(d.address(), {"plot", "--out", out.string(), "--gnuplot", "/nonexistent/gnuplot"});
+  EXPECT_NE(bad.rc, 0);
+  EXPECT_NE(bad.err.find("install gnuplot-nox"), std::string::npos) << bad.err;
+  EXPECT_EQ(lines(bad.err), 1) << bad.err;
+}
+
 TEST_F(Service, CancellingAFinishedRunIsAFailedPrecondition) {
   Daemon d(store_);
   const std::string id = submit(d, "short.json");

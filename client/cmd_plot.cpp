@@ -1,0 +1,201 @@
+// `pelletdem plot`: the paper's Figure 7 (mean compressive force with its 95 % CI per pellet
+// model in the tumbling can) and Figure 8 (mean compressive force against time per transfer
+// chute) from the stored runs, drawn by gnuplot (Debian's gnuplot-nox) as PNG and SVG. The rows
+// are those of the comparison table (latest SUCCEEDED run of each row, or the runs named); the
+// data files and the gnuplot script are kept beside the figures so a user can restyle them.
+#include "client/commands.hpp"
+
+#ifndef PELLETDEM_WITH_SERVER
+namespace pelletdem::client {
+void addPlotCommand(CLI::App& /*app*/) {}
+}  // namespace pelletdem::client
+#else
+
+#include <spdlog/fmt/fmt.h>
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+
+#include "client/remote_common.hpp"
+
+namespace pelletdem::client {
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace remote;
+
+struct PlotOptions {
+  std::vector<std::string> runIds;
+  std::string out = ".";
+  std::string store = defaultStore();
+  std::string gnuplot = "gnuplot";
+};
+
+// the paper's order of the models (Figure 7) and of the chutes (Figure 8)
+const std::vector<std::string> kModelOrder = {"simple", "simple_bonded", "advanced", "advanced_bonded",
+                                              "distribution", "distribution_bonded", "sphere_equivalent"};
+const std::vector<std::string> kChuteOrder = {"rockbox", "sloped", "hood", "hood_spoon", "tralix", "custom"};
+
+std::size_t rank(const std::vector<std::string>& order, const std::string& s) {
+  return static_cast<std::size_t>(std::find(order.begin(), order.end(), s) - order.begin());
+}
+
+std::string gnuplotString(std::string s) {  // a double-quoted gnuplot string
+  std::string out;
+  for (char c : s) {
+    if (c == '"' || c == '\\') out += '\\';
+    out += c;
+  }
+  return "\"" + out + "\"";
+}
+
+std::vector<v1::ForceSample> timeSeries(Remote& remote, const std::string& id) {
+  std::vector<v1::ForceSample> all;
+  for (;;) {
+    v1::GetTimeSeriesRequest req;
+    req.set_run_id(id);
+    req.set_start_index(static_cast<std::uint32_t>(all.size()));
+    v1::GetTimeSeriesResponse resp;
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+    const grpc::Status st = remote.stub().GetTimeSeries(&ctx, req, &resp);
+    if (!st.ok()) remote.fail(st);
+    all.insert(all.end(), resp.samples().begin(), resp.samples().end());
+    if (resp.samples().empty() || all.size() >= resp.total()) return all;
+  }
+}
+
+void runPlot(const PlotOptions& o) {
+  std::unique_ptr<EmbeddedServer> embedded;
+  std::string address = globals().server;
+  if (globals().serverOption->count() == 0) {
+    embedded = std::make_unique<EmbeddedServer>(findDaemon(), o.store, 1);
+    address = embedded->address();
+  }
+  Remote remote(address);
+  const v1::GetComparisonTableResponse table = remote.table(o.runIds);
+  std::vector<v1::ComparisonRow> cans, chutes;
+  const v1::ComparisonRow* reference = nullptr;
+  for (const auto& r : table.rows()) {
+    if (r.state() != v1::RUN_STATE_SUCCEEDED) continue;
+    if (r.scenario() == "tumbling_can") cans.push_back(r);
+    if (r.scenario() == "chute") chutes.push_back(r);
+  }
+  for (const auto& r : table.rows())
+    if (r.run_id() == table.reference_run_id()) reference = &r;
+  if (cans.empty() && chutes.empty())
+    throw CommandError("no SUCCEEDED tumbling-can or chute runs to plot (run `pelletdem compare` first)");
+  std::stable_sort(cans.begin(), cans.end(), [](const auto& a, const auto& b) {
+    return rank(kModelOrder, a.pellet_model()) < rank(kModelOrder, b.pellet_model());
+  });
+  std::stable_sort(chutes.begin(), chutes.end(), [](const auto& a, const auto& b) {
+    return rank(kChuteOrder, a.chute_type()) < rank(kChuteOrder, b.chute_type());
+  });
+
+  const fs::path dir(o.out);
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw CommandError("--out " + o.out + ": " + ec.message());
+  std::vector<std::string> written;
+  std::string script = "# written by pelletdem plot; run: gnuplot plots.gp\nset encoding utf8\n";
+  // two terminals, the same plots
+  const std::vector<std::pair<std::string, std::string>> terms = {
+      {"png", "set terminal pngcairo size 1000,640 enhanced font 'Sans,11'"},
+      {"svg", "set terminal svg size 1000,640 enhanced font 'Sans,11'"}};
+
+  if (!cans.empty()) {
+    std::ofstream dat(dir / "figure7.dat");
+    dat << "# index label mean_normal_force_N ci95_low_N ci95_high_N run_id\n";
+    for (std::size_t i = 0; i < cans.size(); ++i) {
+      const auto& r = cans[i];
+      const bool duplicate = std::count_if(cans.begin(), cans.end(), [&](const auto& c) {
+                               return c.pellet_model() == r.pellet_model();
+                             }) > 1;
+      std::string label = r.pellet_model();
+      if (duplicate) label += " (" + r.parameters() + ")";
+      std::replace(label.begin(), label.end(), '_', ' ');
+      dat << fmt::format("{} {} {:.9g} {:.9g} {:.9g} {}\n", i, gnuplotString(label), r.mean_normal_force(),
+                         r.normal_ci95_low(), r.normal_ci95_high(), r.run_id());
+    }
+    for (const auto& [ext, term] : terms) {
+      script += term + "\nset output " + gnuplotString((dir / ("figure7." + ext)).string()) + "\n";
+      script +=
+          "set title 'Tumbling can: mean compressive force per pellet (95 % CI)'\n"
+          "set ylabel 'mean compressive force [N]'\nset yrange [0:*]\nset xrange [-0.6:" +
+          std::to_string(cans.size()) + "-0.4]\n"
+          "set style fill solid 0.5 border -1\nset boxwidth 0.6\nset grid ytics\nunset key\n"
+          "set xtics rotate by -25\n"
+          "plot " + gnuplotString((dir / "figure7.dat").string()) +
+          " using 1:3:xtic(2) with boxes lc rgb '#4477aa', '' using 1:3:4:5 with yerrorbars lc rgb 'black' pt 0 lw 1.5\n"
+          "unset xtics\nset xtics\nunset output\nreset\n";
+      written.push_back((dir / ("figure7." + ext)).string());
+    }
+  }
+  if (!chutes.empty()) {
+    std::string plot;
+    for (std::size_t i = 0; i < chutes.size(); ++i) {
+      const auto& r = chutes[i];
+      const fs::path file = dir / ("figure8_" + r.chute_type() + "_" + std::to_string(i) + ".dat");
+      std::ofstream dat(file);
+      dat << "# time_s mean_normal_force_N mean_tangential_force_N particles  run " << r.run_id() << "\n";
+      for (const auto& s : timeSeries(remote, r.run_id()))
+        dat << fmt::format("{:.6g} {:.9g} {:.9g} {}\n", s.time(), s.mean_normal_force(),
+                           s.mean_tangential_force(), s.particles());
+      std::string title = r.chute_type();
+      std::replace(title.begin(), title.end(), '_', ' ');
+      plot += (plot.empty() ? "" : ", ") + gnuplotString(file.string()) + " using 1:2 with lines lw 1.5 title " +
+              gnuplotString(title);
+    }
+    if (reference)
+      plot += fmt::format(", {:.9g} with lines dt 2 lc rgb 'black' title {}", reference->mean_normal_force(),
+                          gnuplotString("tumbling can (" + reference->pellet_model() + ")"));
+    for (const auto& [ext, term] : terms) {
+      script += term + "\nset output " + gnuplotString((dir / ("figure8." + ext)).string()) + "\n";
+      script +=
+          "set title 'Transfer chutes: mean compressive force per pellet in the chute region'\n"
+          "set xlabel 'time [s]'\nset ylabel 'mean compressive force [N]'\nset yrange [0:*]\n"
+          "set grid\nset key top left\nplot " + plot + "\nunset output\nreset\n";
+      written.push_back((dir / ("figure8." + ext)).string());
+    }
+  }
+  const fs::path scriptPath = dir / "plots.gp";
+  std::ofstream(scriptPath) << script;
+  const std::string cmd = o.gnuplot + " " + scriptPath.string() + " 2>&1";
+  const int rc = std::system(cmd.c_str());
+  if (rc == -1 || !WIFEXITED(rc) || WEXITSTATUS(rc) != 0) {
+    if (WIFEXITED(rc) && WEXITSTATUS(rc) == 127)
+      throw CommandError("--gnuplot " + o.gnuplot + " not found: install gnuplot-nox (deploy/install-deps.sh)");
+    throw CommandError("gnuplot failed on " + scriptPath.string());
+  }
+  for (const auto& w : written)
+    if (!fs::exists(w)) throw CommandError("gnuplot did not write " + w);
+  if (cans.empty()) std::printf("no tumbling-can runs: figure 7 not drawn\n");
+  if (chutes.empty()) std::printf("no chute runs: figure 8 not drawn\n");
+  for (const auto& w : written) std::printf("%s\n", w.c_str());
+}
+
+}  // namespace
+
+void addPlotCommand(CLI::App& app) {
+  auto o = std::make_shared<PlotOptions>();
+  auto* c = app.add_subcommand("plot",
+                               "the paper's Figure 7 (can: mean compressive force with 95 % CI per pellet "
+                               "model) and Figure 8 (chutes: mean compressive force vs time) as PNG and "
+                               "SVG, via gnuplot (embedded server on --store unless --server)");
+  c->fallthrough();
+  c->add_option("run_ids", o->runIds, "runs to plot (none: the latest SUCCEEDED run of each table row)");
+  c->add_option("--out", o->out, "folder for figure7/figure8 .png/.svg, their data and plots.gp")->capture_default_str();
+  c->add_option("--store", o->store, "store of the embedded server")->capture_default_str();
+  c->add_option("--gnuplot", o->gnuplot, "gnuplot executable")->capture_default_str();
+  c->callback([o] { runPlot(*o); });
+}
+
+}  // namespace pelletdem::client
+
+#endif
