@@ -750,68 +750,78 @@ void Simulation::wallForces() {
 void Simulation::bondForces() {
   const double dt = historyDt_;  // incremental bond loads; 0 in the set-up evaluation
   const auto ngroups = static_cast<std::ptrdiff_t>(bondGroupStart_.size()) - 1;
+  if (bondGeometry_.size() != bonds_.size()) bondGeometry_.resize(bonds_.size());
 #pragma omp for schedule(static) nowait
   for (std::ptrdiff_t g = 0; g < ngroups; ++g) {
     const std::uint32_t k0 = bondGroupStart_[g], k1 = bondGroupStart_[g + 1];
+    // Pass 1 (the square roots and divisions): the bond axes and the rescale factors. A short
+    // loop, so the CPU overlaps the latencies of several bonds; the group's scratch stays in L1.
+    for (std::uint32_t k = k0; k < k1; ++k) {
+      BondGeometry& geo = bondGeometry_[k];
+      geo.len = 0;
+      if (bonds_.broken[k]) continue;
+      const SphereIndex a = bonds_.a[k], b = bonds_.b[k];
+      const Vec3& xa = spheres_.position[a];
+      const Vec3& xb = spheres_.position[b];
+      // The increments use the half-step velocities, so they are split along the bond as it was
+      // at mid-step (the positions minus half a drift): second-order accurate, where the end-of-
+      // step axis leaks ~ omega^2 len dt / 2 of a turning pair's motion into the wrong component.
+      const Vec3 d = xb - xa;
+      const Vec3 dMid = d - (0.5 * dt) * (spheres_.velocity[b] - spheres_.velocity[a]);
+      const double len = std::sqrt(d.squaredNorm()), lenMid = std::sqrt(dMid.squaredNorm());
+      if (!(len > 0 && lenMid > 0)) continue;  // coincident centres: no axis, no load
+      const double invBoth = 1 / (len * lenMid);  // both axes with one division
+      geo.axis = (invBoth * lenMid) * d;
+      geo.axisMid = (invBoth * len) * dMid;
+      geo.len = len;
+      // the shear force and bending moment are turned into the plane normal to the new axis
+      // with their magnitudes kept: rescale by 1/sqrt(1 - x), x = (v.axis)^2 / |v|^2; the axis
+      // turns by ~omega dt per step, so x is tiny and a series (error < x^3) replaces the roots
+      const Vec3& shear = bonds_.shearForce[k];
+      const Vec3& bend = bonds_.bendMoment[k];
+      const double s0 = shear.squaredNorm(), b0 = bend.squaredNorm();
+      geo.shearAlong = shear.dot(geo.axis);
+      geo.bendAlong = bend.dot(geo.axis);
+      auto factor = [](double x) {
+        return x < 1e-4 ? 1 + x * (0.5 + 0.375 * x) : (x < 1 ? 1 / std::sqrt(1 - x) : 1.0);
+      };
+      const double inv = 1 / ((s0 > 0 ? s0 : 1) * (b0 > 0 ? b0 : 1));
+      geo.shearScale = s0 > 0 ? factor(geo.shearAlong * geo.shearAlong * (b0 > 0 ? b0 : 1) * inv) : 1;
+      geo.bendScale = b0 > 0 ? factor(geo.bendAlong * geo.bendAlong * (s0 > 0 ? s0 : 1) * inv) : 1;
+    }
     // the group's spheres are touched by no other group: clear, then sum in bond order
     for (SphereIndex i = bondGroupSpheres_[g].first; i < bondGroupSpheres_[g].second; ++i) {
       bondSphereForce_[i].setZero();
       bondSphereTorque_[i].setZero();
     }
+    // Pass 2: loads, breakage and the sums (multiplications and additions only)
     for (std::uint32_t k = k0; k < k1; ++k) {
-      if (bonds_.broken[k]) continue;
+      const BondGeometry& geo = bondGeometry_[k];
+      if (!(geo.len > 0)) continue;  // broken, or no axis
       const SphereIndex a = bonds_.a[k], b = bonds_.b[k];
-      const Vec3 xa = spheres_.position[a], xb = spheres_.position[b];
+      const Vec3& xa = spheres_.position[a];
+      const Vec3& xb = spheres_.position[b];
       const Vec3& wa = bodies_.angularVelocity[spheres_.body[a]];
       const Vec3& wb = bodies_.angularVelocity[spheres_.body[b]];
       const Vec3& va = spheres_.velocity[a];
       const Vec3& vb = spheres_.velocity[b];
-      // The increments use the half-step velocities, so they are split along the bond as it was
-      // at mid-step (the positions minus half a drift): second-order accurate, where the end-of-
-      // step axis leaks ~ omega^2 len dt / 2 of a turning pair's motion into the wrong component.
-      const Vec3 xaMid = xa - (0.5 * dt) * va, xbMid = xb - (0.5 * dt) * vb;
-      const Vec3 d = xb - xa, dMid = xbMid - xaMid;
-      // both axes with one division (the loop is bound by sqrt/div latency)
-      const double len = std::sqrt(d.squaredNorm()), lenMid = std::sqrt(dMid.squaredNorm());
-      if (!(len > 0 && lenMid > 0)) continue;  // coincident centres: no axis, no load
-      const double invBoth = 1 / (len * lenMid);
-      const Vec3 axis = (invBoth * lenMid) * d, axisMid = (invBoth * len) * dMid;
-      const Vec3 c = 0.5 * (xa + xb);
-      const Vec3 cMid = 0.5 * (xaMid + xbMid);
-      const Vec3 vrel = (vb + wb.cross(cMid - xbMid)) - (va + wa.cross(cMid - xaMid));
+      const Vec3& axis = geo.axis;
+      const Vec3& axisMid = geo.axisMid;
+      // arms from the mid-step centre: c - x = -(x_b - x_a)/2 for b, +/2 for a
+      const Vec3 halfMid = 0.5 * ((xb - (0.5 * dt) * vb) - (xa - (0.5 * dt) * va));
+      const Vec3 vrel = (vb - wb.cross(halfMid)) - (va + wa.cross(halfMid));
       const Vec3 vt = vrel - vrel.dot(axisMid) * axisMid;
       const Vec3 wrel = wb - wa;
       const double wn = wrel.dot(axisMid);
       const Vec3 wt = wrel - wn * axisMid;
-      // keep the shear force and bending moment in the plane normal to the current axis, with
-      // their magnitudes (one division for both rescalings)
-      Vec3 shear = bonds_.shearForce[k], bend = bonds_.bendMoment[k];
-      {
-        const double s0 = shear.squaredNorm(), b0 = bend.squaredNorm();
-        const double ds = shear.dot(axis), db = bend.dot(axis);
-        shear -= ds * axis;
-        bend -= db * axis;
-        // rescale by 1/sqrt(1 - x), x = (v.axis)^2 / |v|^2: the axis turns by ~omega dt per step,
-        // so x is tiny and a series (error < x^3) replaces the square roots
-        auto factor = [](double x) {
-          return x < 1e-4 ? 1 + x * (0.5 + 0.375 * x) : (x < 1 ? 1 / std::sqrt(1 - x) : 1.0);
-        };
-        if (s0 > 0 && b0 > 0) {
-          const double inv = 1 / (s0 * b0);
-          shear *= factor(ds * ds * b0 * inv);
-          bend *= factor(db * db * s0 * inv);
-        } else if (s0 > 0) {
-          shear *= factor(ds * ds / s0);
-        } else if (b0 > 0) {
-          bend *= factor(db * db / b0);
-        }
-      }
+      Vec3 shear = (bonds_.shearForce[k] - geo.shearAlong * axis) * geo.shearScale;
+      Vec3 bend = (bonds_.bendMoment[k] - geo.bendAlong * axis) * geo.bendScale;
       // PHYSICS.md section 5; normalForce < 0 is tension. The normal force is the exact integral
       // of dFn = -k_n A vn dt, i.e. -k_n A times the extension: the incremental sum drifts when
       // the pair turns (the half-step velocity has a spurious axial part ~ omega^2 len dt / 2,
       // which made a spinning pellet build kilonewtons of tension and blow up). Shear, twist
       // and bending stay incremental (path-dependent, rotated with the axis).
-      const double normal = -bonds_.knA[k] * (len - bonds_.restLength[k]);
+      const double normal = -bonds_.knA[k] * (geo.len - bonds_.restLength[k]);
       const double twist = bonds_.twistMoment[k] - bonds_.ktJ[k] * dt * wn;
       shear -= (bonds_.ktA[k] * dt) * vt;
       bend -= (bonds_.knHalfJ[k] * dt) * wt;
@@ -832,13 +842,15 @@ void Simulation::bondForces() {
           continue;
         }
       }
-      // force on b: along +axis for compression (normalForce > 0 pushes b away from a)
+      // force on b: along +axis for compression (normalForce > 0 pushes b away from a); the
+      // torques about the sphere centres, with the end-of-step centre c = (x_a + x_b)/2
       const Vec3 fb = normal * axis + shear;
       const Vec3 mb = twist * axis + bend;
+      const Vec3 half = 0.5 * (xb - xa);  // c - x_a = half, c - x_b = -half
       bondSphereForce_[b] += fb;
-      bondSphereTorque_[b] += mb + (c - xb).cross(fb);
+      bondSphereTorque_[b] += mb - half.cross(fb);
       bondSphereForce_[a] -= fb;
-      bondSphereTorque_[a] += -mb + (c - xa).cross(-fb);
+      bondSphereTorque_[a] += -mb - half.cross(fb);
     }
   }
 }
