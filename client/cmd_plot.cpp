@@ -37,10 +37,7 @@ struct PlotOptions {
   std::string gnuplot = "gnuplot";
 };
 
-// the paper's order of the models (Figure 7) and of the chutes (Figure 8)
-const std::vector<std::string> kModelOrder = {"simple", "simple_bonded", "advanced", "advanced_bonded",
-                                              "distribution", "distribution_bonded", "sphere_equivalent"};
-const std::vector<std::string> kChuteOrder = {"rockbox", "sloped", "hood", "hood_spoon", "tralix", "custom"};
+// rows in the paper's order (kCompareModels, kCompareChutes); others (e.g. custom chutes) last
 
 std::size_t rank(const std::vector<std::string>& order, const std::string& s) {
   return static_cast<std::size_t>(std::find(order.begin(), order.end(), s) - order.begin());
@@ -83,19 +80,18 @@ void runPlot(const PlotOptions& o) {
   std::vector<v1::ComparisonRow> cans, chutes;
   const v1::ComparisonRow* reference = nullptr;
   for (const auto& r : table.rows()) {
+    if (r.run_id() == table.reference_run_id()) reference = &r;
     if (r.state() != v1::RUN_STATE_SUCCEEDED) continue;
     if (r.scenario() == "tumbling_can") cans.push_back(r);
     if (r.scenario() == "chute") chutes.push_back(r);
   }
-  for (const auto& r : table.rows())
-    if (r.run_id() == table.reference_run_id()) reference = &r;
   if (cans.empty() && chutes.empty())
     throw CommandError("no SUCCEEDED tumbling-can or chute runs to plot (run `pelletdem compare` first)");
   std::stable_sort(cans.begin(), cans.end(), [](const auto& a, const auto& b) {
-    return rank(kModelOrder, a.pellet_model()) < rank(kModelOrder, b.pellet_model());
+    return rank(kCompareModels, a.pellet_model()) < rank(kCompareModels, b.pellet_model());
   });
   std::stable_sort(chutes.begin(), chutes.end(), [](const auto& a, const auto& b) {
-    return rank(kChuteOrder, a.chute_type()) < rank(kChuteOrder, b.chute_type());
+    return rank(kCompareChutes, a.chute_type()) < rank(kCompareChutes, b.chute_type());
   });
 
   const fs::path dir(o.out);

@@ -43,12 +43,6 @@ namespace fs = std::filesystem;
 namespace api = ::pelletdem::server::api;
 using namespace remote;  // Remote, EmbeddedServer, globals() ... (remote_common.hpp)
 
-/// The seven tumbling-can pellet models of `compare` (PHYSICS.md section 4).
-const std::vector<std::string> kCompareModels = {"simple",       "simple_bonded",       "advanced",
-                                                 "advanced_bonded", "distribution",
-                                                 "distribution_bonded", "sphere_equivalent"};
-/// The five transfer chutes of `compare` (paper 2.4), run with the simple pellet model as in the paper.
-const std::vector<std::string> kCompareChutes = {"rockbox", "sloped", "hood", "hood_spoon", "tralix"};
 
 
 // ---- scenarios from flags ----

@@ -98,6 +98,15 @@ class Remote {
 };
 
 bool terminal(v1::RunState s);
+
+/// The seven tumbling-can pellet models of `compare` in the paper's order (PHYSICS.md section 4;
+/// Figure 7 of `plot`).
+inline const std::vector<std::string> kCompareModels = {
+    "simple", "simple_bonded", "advanced", "advanced_bonded", "distribution", "distribution_bonded",
+    "sphere_equivalent"};
+/// The five transfer chutes of `compare` (paper 2.4), run with the simple pellet model; the
+/// order of Figure 8's lines.
+inline const std::vector<std::string> kCompareChutes = {"rockbox", "sloped", "hood", "hood_spoon", "tralix"};
 /// The whole file; a CommandError naming the path if it cannot be read.
 std::string readFile(const std::string& path);
 

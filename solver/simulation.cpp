@@ -359,6 +359,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     }
     bondSphereForce_.assign(n, Vec3::Zero());
     bondSphereTorque_.assign(n, Vec3::Zero());
+    bondGeometry_.resize(bonds_.size());  // here, not in the force pass: that runs on every thread
     bondIncidenceDirty_ = false;
   }
 
@@ -750,7 +751,6 @@ void Simulation::wallForces() {
 void Simulation::bondForces() {
   const double dt = historyDt_;  // incremental bond loads; 0 in the set-up evaluation
   const auto ngroups = static_cast<std::ptrdiff_t>(bondGroupStart_.size()) - 1;
-  if (bondGeometry_.size() != bonds_.size()) bondGeometry_.resize(bonds_.size());
 #pragma omp for schedule(static) nowait
   for (std::ptrdiff_t g = 0; g < ngroups; ++g) {
     const std::uint32_t k0 = bondGroupStart_[g], k1 = bondGroupStart_[g + 1];
@@ -774,6 +774,7 @@ void Simulation::bondForces() {
       geo.axis = (invBoth * lenMid) * d;
       geo.axisMid = (invBoth * len) * dMid;
       geo.len = len;
+      geo.lenMid = lenMid;
       // the shear force and bending moment are turned into the plane normal to the new axis
       // with their magnitudes kept: rescale by 1/sqrt(1 - x), x = (v.axis)^2 / |v|^2; the axis
       // turns by ~omega dt per step, so x is tiny and a series (error < x^3) replaces the roots
@@ -799,8 +800,6 @@ void Simulation::bondForces() {
       const BondGeometry& geo = bondGeometry_[k];
       if (!(geo.len > 0)) continue;  // broken, or no axis
       const SphereIndex a = bonds_.a[k], b = bonds_.b[k];
-      const Vec3& xa = spheres_.position[a];
-      const Vec3& xb = spheres_.position[b];
       const Vec3& wa = bodies_.angularVelocity[spheres_.body[a]];
       const Vec3& wb = bodies_.angularVelocity[spheres_.body[b]];
       const Vec3& va = spheres_.velocity[a];
@@ -808,7 +807,7 @@ void Simulation::bondForces() {
       const Vec3& axis = geo.axis;
       const Vec3& axisMid = geo.axisMid;
       // arms from the mid-step centre: c - x = -(x_b - x_a)/2 for b, +/2 for a
-      const Vec3 halfMid = 0.5 * ((xb - (0.5 * dt) * vb) - (xa - (0.5 * dt) * va));
+      const Vec3 halfMid = (0.5 * geo.lenMid) * axisMid;
       const Vec3 vrel = (vb - wb.cross(halfMid)) - (va + wa.cross(halfMid));
       const Vec3 vt = vrel - vrel.dot(axisMid) * axisMid;
       const Vec3 wrel = wb - wa;
@@ -846,7 +845,7 @@ void Simulation::bondForces() {
       // torques about the sphere centres, with the end-of-step centre c = (x_a + x_b)/2
       const Vec3 fb = normal * axis + shear;
       const Vec3 mb = twist * axis + bend;
-      const Vec3 half = 0.5 * (xb - xa);  // c - x_a = half, c - x_b = -half
+      const Vec3 half = (0.5 * geo.len) * axis;  // c - x_a = half, c - x_b = -half
       bondSphereForce_[b] += fb;
       bondSphereTorque_[b] += mb - half.cross(fb);
       bondSphereForce_[a] -= fb;

@@ -275,7 +275,7 @@ class Simulation {
   // per-bond scratch of the force pass (axes and rescale factors of this step); len 0: skip
   struct BondGeometry {
     Vec3 axis, axisMid;
-    double len, shearAlong, bendAlong, shearScale, bendScale;
+    double len, lenMid, shearAlong, bendAlong, shearScale, bendScale;
   };
   std::vector<BondGeometry> bondGeometry_;
   bool bondIncidenceDirty_ = true;
