@@ -359,7 +359,6 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     }
     bondSphereForce_.assign(n, Vec3::Zero());
     bondSphereTorque_.assign(n, Vec3::Zero());
-    bondGeometry_.resize(bonds_.size());  // here, not in the force pass: that runs on every thread
     bondIncidenceDirty_ = false;
   }
 
@@ -753,11 +752,20 @@ void Simulation::bondForces() {
   const auto ngroups = static_cast<std::ptrdiff_t>(bondGroupStart_.size()) - 1;
 #pragma omp for schedule(static) nowait
   for (std::ptrdiff_t g = 0; g < ngroups; ++g) {
-    const std::uint32_t k0 = bondGroupStart_[g], k1 = bondGroupStart_[g + 1];
+    // the group's spheres are touched by no other group: clear, then sum in bond order
+    for (SphereIndex i = bondGroupSpheres_[g].first; i < bondGroupSpheres_[g].second; ++i) {
+      bondSphereForce_[i].setZero();
+      bondSphereTorque_[i].setZero();
+    }
+    // chunks of the group's bonds, in order (the sums are the same as in one sweep): the
+    // chunk's scratch lives on this thread's stack and stays in L1
+    for (std::uint32_t c0 = bondGroupStart_[g], gEnd = bondGroupStart_[g + 1]; c0 < gEnd; c0 += kBondChunk) {
+    const std::uint32_t c1 = std::min<std::uint32_t>(c0 + kBondChunk, gEnd);
+    BondGeometry chunk[kBondChunk];
     // Pass 1 (the square roots and divisions): the bond axes and the rescale factors. A short
-    // loop, so the CPU overlaps the latencies of several bonds; the group's scratch stays in L1.
-    for (std::uint32_t k = k0; k < k1; ++k) {
-      BondGeometry& geo = bondGeometry_[k];
+    // loop, so the CPU overlaps the latencies of several bonds.
+    for (std::uint32_t k = c0; k < c1; ++k) {
+      BondGeometry& geo = chunk[k - c0];
       geo.len = 0;
       if (bonds_.broken[k]) continue;
       const SphereIndex a = bonds_.a[k], b = bonds_.b[k];
@@ -790,14 +798,9 @@ void Simulation::bondForces() {
       geo.shearScale = s0 > 0 ? factor(geo.shearAlong * geo.shearAlong * (b0 > 0 ? b0 : 1) * inv) : 1;
       geo.bendScale = b0 > 0 ? factor(geo.bendAlong * geo.bendAlong * (s0 > 0 ? s0 : 1) * inv) : 1;
     }
-    // the group's spheres are touched by no other group: clear, then sum in bond order
-    for (SphereIndex i = bondGroupSpheres_[g].first; i < bondGroupSpheres_[g].second; ++i) {
-      bondSphereForce_[i].setZero();
-      bondSphereTorque_[i].setZero();
-    }
     // Pass 2: loads, breakage and the sums (multiplications and additions only)
-    for (std::uint32_t k = k0; k < k1; ++k) {
-      const BondGeometry& geo = bondGeometry_[k];
+    for (std::uint32_t k = c0; k < c1; ++k) {
+      const BondGeometry& geo = chunk[k - c0];
       if (!(geo.len > 0)) continue;  // broken, or no axis
       const SphereIndex a = bonds_.a[k], b = bonds_.b[k];
       const Vec3& wa = bodies_.angularVelocity[spheres_.body[a]];
@@ -820,10 +823,11 @@ void Simulation::bondForces() {
       // the pair turns (the half-step velocity has a spurious axial part ~ omega^2 len dt / 2,
       // which made a spinning pellet build kilonewtons of tension and blow up). Shear, twist
       // and bending stay incremental (path-dependent, rotated with the axis).
-      const double normal = -bonds_.knA[k] * (geo.len - bonds_.restLength[k]);
-      const double twist = bonds_.twistMoment[k] - bonds_.ktJ[k] * dt * wn;
-      shear -= (bonds_.ktA[k] * dt) * vt;
-      bend -= (bonds_.knHalfJ[k] * dt) * wt;
+      const BondType& bt = bonds_.types[bonds_.type[k]];
+      const double normal = -bt.knA * (geo.len - bonds_.restLength[k]);
+      const double twist = bonds_.twistMoment[k] - bt.ktJ * dt * wn;
+      shear -= (bt.ktA * dt) * vt;
+      bend -= (bt.knHalfJ * dt) * wt;
       bonds_.normalForce[k] = normal;
       bonds_.shearForce[k] = shear;
       bonds_.twistMoment[k] = twist;
@@ -831,12 +835,12 @@ void Simulation::bondForces() {
       // breakage (PHYSICS.md section 5), in loads: sigma A = -Fn + |Mt| 2 R A / J against
       // sigma_c A, tau A = |Ft| + |Mn| R A / J against tau_c A. The L1 norm bounds the Euclidean
       // one from above, so the square roots are taken only when a bond is near its strength.
-      const double sigmaBound = -normal + bend.lpNorm<1>() * bonds_.bendArm[k];
-      const double tauBound = shear.lpNorm<1>() + std::abs(twist) * bonds_.twistArm[k];
-      if (sigmaBound > bonds_.normalLimit[k] || tauBound > bonds_.shearLimit[k]) {
-        const double sigmaA = -normal + bend.norm() * bonds_.bendArm[k];
-        const double tauA = shear.norm() + std::abs(twist) * bonds_.twistArm[k];
-        if (sigmaA > bonds_.normalLimit[k] || tauA > bonds_.shearLimit[k]) {
+      const double sigmaBound = -normal + bend.lpNorm<1>() * bt.bendArm;
+      const double tauBound = shear.lpNorm<1>() + std::abs(twist) * bt.twistArm;
+      if (sigmaBound > bt.normalLimit || tauBound > bt.shearLimit) {
+        const double sigmaA = -normal + bend.norm() * bt.bendArm;
+        const double tauA = shear.norm() + std::abs(twist) * bt.twistArm;
+        if (sigmaA > bt.normalLimit || tauA > bt.shearLimit) {
           bonds_.broken[k] = 1;  // counted after the pass; the pair collides from the next rebuild
           continue;
         }
@@ -851,6 +855,7 @@ void Simulation::bondForces() {
       bondSphereForce_[a] -= fb;
       bondSphereTorque_[a] += -mb - half.cross(fb);
     }
+    }  // chunk
   }
 }
 
@@ -1102,8 +1107,8 @@ void Simulation::removeBodies(std::vector<BodyIndex> gone) {
   for (std::size_t k = 0; k < bonds_.size(); ++k) {
     const auto a = sphereOldToNew[bonds_.a[k]], b = sphereOldToNew[bonds_.b[k]];
     if (a == kInvalidIndex || b == kInvalidIndex) continue;
-    BondParams p{bonds_.radius[k], bonds_.kn[k], bonds_.kt[k], bonds_.sigmaC[k], bonds_.tauC[k]};
-    nbonds.add(a, b, bonds_.radius[k], bonds_.restLength[k], p);
+    const BondType& t = bonds_.typeOf(k);
+    nbonds.add(a, b, t.radius, bonds_.restLength[k], t.params);
     const std::size_t q = nbonds.size() - 1;
     nbonds.normalForce[q] = bonds_.normalForce[k];
     nbonds.shearForce[q] = bonds_.shearForce[k];

@@ -272,12 +272,13 @@ class Simulation {
   std::vector<std::uint32_t> bondGroupStart_;
   std::vector<std::pair<SphereIndex, SphereIndex>> bondGroupSpheres_;  // [first, last + 1)
   std::vector<Vec3> bondSphereForce_, bondSphereTorque_;
-  // per-bond scratch of the force pass (axes and rescale factors of this step); len 0: skip
+  // per-bond scratch of the force pass (axes and rescale factors of this step), on the stack
+  // for a chunk of a group's bonds at a time; len 0: skip
   struct BondGeometry {
     Vec3 axis, axisMid;
     double len, lenMid, shearAlong, bendAlong, shearScale, bendScale;
   };
-  std::vector<BondGeometry> bondGeometry_;
+  static constexpr std::uint32_t kBondChunk = 64;
   bool bondIncidenceDirty_ = true;
   std::atomic<bool> escapeFlag_{false};  // set by the force pass when a body left or went non-finite
 };
