@@ -309,6 +309,7 @@ void runCompare(const CompareOptions& o) {
     std::size_t done = 0;
     double progress = 0;
     std::string running;
+    double longestRunEta = 0;  // the server's ETA of the slowest running run (s)
     for (std::size_t i = 0; i < ids.size(); ++i) {
       auto& r = runs[ids[i]];
       if (!terminal(r.state())) {
@@ -324,6 +325,7 @@ void runCompare(const CompareOptions& o) {
         progress += 1;
       } else {
         progress += r.progress();
+        if (r.state() == v1::RUN_STATE_RUNNING) longestRunEta = std::max(longestRunEta, r.eta_seconds());
         if (r.state() == v1::RUN_STATE_RUNNING)
           running += fmt::format("{}{} {:.0f}%", running.empty() ? "" : ", ", labels[i],
                                  100 * r.progress());
@@ -332,7 +334,9 @@ void runCompare(const CompareOptions& o) {
     progress /= static_cast<double>(ids.size());
     if (done == ids.size()) break;
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const double eta = progress > 0.01 ? elapsed * (1 - progress) / progress : -1;
+    // runs differ 100-fold in cost, so the mean progress alone misjudges the end: never less
+    // than the slowest running run's own ETA
+    const double eta = progress > 0.01 ? std::max(elapsed * (1 - progress) / progress, longestRunEta) : -1;
     line.update(progress, fmt::format("compare {} {:3.0f}%  {}/{} done  ETA {}  {}", progressBar(progress),
                                       100 * progress, done, ids.size(), clockText(eta),
                                       running.empty() ? "" : "(" + running + ")"));
