@@ -8,7 +8,7 @@
 namespace pelletdem::solver {
 
 namespace {
-Quat expMap(const Vec3& rotationVector) {
+inline __attribute__((always_inline)) Quat expMap(const Vec3& rotationVector) {
   const double t2 = rotationVector.squaredNorm();
   if (t2 < 1e-4) {
     // series of cos(t/2) and sin(t/2)/t: exact to ~1e-14 below 0.01 rad (a step turns far less)
@@ -1021,11 +1021,19 @@ void Simulation::driftBody(BodyIndex b, double dt) {
   }
   // Rigid rotation at constant angular momentum: midpoint rule on the orientation so that the
   // angular velocity seen by the rotation is the one of the half-turned body.
-  const Vec3 invI = inertia.cwiseInverse();
+  // (one division each for the inverse inertia and the normalisation: the divisions' latency
+  // was a third of this function's time)
+  const double invProduct = 1 / (inertia.x() * inertia.y() * inertia.z());
+  const Vec3 invI(inertia.y() * inertia.z() * invProduct, inertia.x() * inertia.z() * invProduct,
+                  inertia.x() * inertia.y() * invProduct);
   auto omegaAt = [&](const Mat3& r) { return Vec3(r * (invI.asDiagonal() * (r.transpose() * L))); };
+  auto unit = [](Quat q) {
+    q.coeffs() *= 1 / std::sqrt(q.coeffs().squaredNorm());
+    return q;
+  };
   const Quat q0 = bodies_.orientation[b];
-  const Quat qHalf = (expMap(0.5 * dt * omegaAt(q0.toRotationMatrix())) * q0).normalized();
-  const Quat q1 = (expMap(dt * omegaAt(qHalf.toRotationMatrix())) * q0).normalized();
+  const Quat qHalf = unit(expMap(0.5 * dt * omegaAt(q0.toRotationMatrix())) * q0);
+  const Quat q1 = unit(expMap(dt * omegaAt(qHalf.toRotationMatrix())) * q0);
   bodies_.orientation[b] = q1;
   const Mat3 r1 = q1.toRotationMatrix();
   bodies_.angularVelocity[b] = omegaAt(r1);
