@@ -168,36 +168,49 @@ void runCalibrate(const CalibrateOptions& o) {
   }
   Remote remote(address);
 
-  // submit: a ledge test and a lifting can per point
+  // a ledge test and a lifting can per point; submitted as the server's queue takes them (the
+  // default grid's 84 runs exceed its default 64 queued runs)
   std::vector<SubRun> subs;
+  std::vector<v1::Scenario> scenarios;
   std::string ledgeNote, liftNote;
-  try {
-    for (std::size_t i = 0; i < points.size(); ++i)
-      for (const bool ledge : {true, false}) {
-        v1::Scenario s = ledge ? ledgeBase : liftBase;
-        s.set_name(fmt::format("calibrate-{}-mus{:.4g}-mur{:.4g}-{}", ledge ? "ledge" : "lifting-can",
-                               points[i].muS, points[i].muR, o.fidelity));
-        s.set_fidelity(o.fidelity);
-        (ledge ? ledgeNote : liftNote) = api::fidelityNote(s);
-        api::applyInteractionOverrides(s, points[i].muS, points[i].muR, std::nullopt);
-        SubRun sub;
-        sub.point = i;
-        sub.ledge = ledge;
-        sub.id = remote.submit(s).run_id();
-        subs.push_back(std::move(sub));
+  for (std::size_t i = 0; i < points.size(); ++i)
+    for (const bool ledge : {true, false}) {
+      v1::Scenario s = ledge ? ledgeBase : liftBase;
+      s.set_name(fmt::format("calibrate-{}-mus{:.4g}-mur{:.4g}-{}", ledge ? "ledge" : "lifting-can",
+                             points[i].muS, points[i].muR, o.fidelity));
+      s.set_fidelity(o.fidelity);
+      (ledge ? ledgeNote : liftNote) = api::fidelityNote(s);
+      api::applyInteractionOverrides(s, points[i].muS, points[i].muR, std::nullopt);
+      SubRun sub;
+      sub.point = i;
+      sub.ledge = ledge;
+      subs.push_back(std::move(sub));
+      scenarios.push_back(std::move(s));
+    }
+  std::size_t submitted = 0;
+  auto submitMore = [&] {
+    try {
+      for (; submitted < subs.size(); ++submitted) {
+        auto run = remote.trySubmit(scenarios[submitted]);
+        if (!run) break;  // queue full: the rest later
+        subs[submitted].id = run->run_id();
+        subs[submitted].run = *run;
       }
-  } catch (const CommandError&) {
-    for (const auto& sub : subs) try {
-        remote.cancel(sub.id);
-      } catch (const CommandError&) {
-      }
-    throw;
-  }
+    } catch (const CommandError&) {
+      for (std::size_t k = 0; k < submitted; ++k) try {
+          remote.cancel(subs[k].id);
+        } catch (const CommandError&) {
+        }
+      throw;
+    }
+  };
+  submitMore();
+  if (submitted == 0) throw CommandError("the server's queue is full: no calibration run could be submitted");
   if (!ledgeNote.empty()) line.message("calibrate: ledge test " + ledgeNote);
   if (!liftNote.empty()) line.message("calibrate: lifting can " + liftNote);
-  line.message(fmt::format("calibrate: {} point{} ({} mu_s x {} mu_r), submitted {} runs", nPoints,
-                           nPoints == 1 ? "" : "s",
-                           muS.size(), muR.size(), subs.size()));
+  line.message(fmt::format("calibrate: {} point{} ({} mu_s x {} mu_r), {} runs ({} submitted, the rest as the queue "
+                           "frees)",
+                           nPoints, nPoints == 1 ? "" : "s", muS.size(), muR.size(), subs.size(), submitted));
 
   // watch until every sub-run has ended
   const auto t0 = std::chrono::steady_clock::now();
@@ -205,7 +218,9 @@ void runCalibrate(const CalibrateOptions& o) {
   std::vector<std::string> failures;
   while (done < subs.size()) {
     double progress = 0;
+    if (submitted < subs.size()) submitMore();
     for (auto& sub : subs) {
+      if (sub.id.empty()) continue;  // not yet submitted
       if (!sub.done) {
         sub.run = remote.get(sub.id);
         if (terminal(sub.run.state())) {

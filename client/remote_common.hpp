@@ -8,6 +8,7 @@
 #include <chrono>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -53,6 +54,17 @@ class Remote {
     *req.mutable_scenario() = s;
     v1::SubmitRunResponse resp;
     check(stub_->SubmitRun(context().get(), req, &resp));
+    return resp.run();
+  }
+  /// As submit, but an empty result when the server's queue is full (RESOURCE_EXHAUSTED), so
+  /// that a caller with more runs than the queue holds can submit the rest later.
+  std::optional<v1::Run> trySubmit(const v1::Scenario& s) {
+    v1::SubmitRunRequest req;
+    *req.mutable_scenario() = s;
+    v1::SubmitRunResponse resp;
+    const grpc::Status st = stub_->SubmitRun(context().get(), req, &resp);
+    if (st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED) return std::nullopt;
+    check(st);
     return resp.run();
   }
   v1::Run get(const std::string& id) {
