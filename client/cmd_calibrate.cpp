@@ -338,6 +338,8 @@ void runCalibrate(const CalibrateOptions& o) {
         const auto& p = points[*best];
         std::printf("best: mu_s = %.3g, mu_r = %.3g (rank sum %d; ledge %.1f deg, lifting can %.1f deg)\n",
                     p.muS, p.muR, *p.rankSum, p.ledgeAngleDeg, p.liftingCanAngleDeg);
+        std::printf("use it: pelletdem submit ... --friction-from %s (or \"frictionFrom\": \"%s\" in a scenario)\n",
+                    runIds[*best][0].c_str(), runIds[*best][0].c_str());
       } else {
         std::printf("best: none - no point lies inside both intervals (%s)\n", intervals.c_str());
       }

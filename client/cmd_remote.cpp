@@ -88,7 +88,7 @@ std::string applyFidelity(v1::Scenario& s, const std::string& fidelity) {
 }
 
 struct SubmitOptions {
-  std::string kind, pellet, chuteType, file, fidelity;
+  std::string kind, pellet, chuteType, file, fidelity, frictionFrom;
   double muS = 0, muR = 0, restitution = 0, duration = 0;
   std::uint64_t seed = 0;
   CLI::Option *muSOpt = nullptr, *muROpt = nullptr, *eOpt = nullptr, *durationOpt = nullptr,
@@ -132,6 +132,7 @@ v1::Scenario buildScenario(const SubmitOptions& o, std::string* note) {
       s.set_duration(o.duration);
   }
   if (o.seedOpt->count()) s.set_seed(o.seed);
+  if (!o.frictionFrom.empty()) s.set_friction_from(o.frictionFrom);
   *note = applyFidelity(s, o.fidelity);
   auto opt = [](CLI::Option* op, double v) { return op->count() ? std::optional<double>(v) : std::nullopt; };
   api::applyInteractionOverrides(s, opt(o.muSOpt, o.muS), opt(o.muROpt, o.muR),
@@ -402,6 +403,11 @@ void addRemoteCommands(CLI::App& app) {
     c->add_option("--chute-type", o->chuteType, "rockbox, sloped, hood, hood_spoon or tralix");
     o->muSOpt = c->add_option("--mu-s", o->muS, "static friction of every pellet interaction");
     o->muROpt = c->add_option("--mu-r", o->muR, "rolling friction of every pellet interaction");
+    c->add_option("--friction-from", o->frictionFrom,
+                  "RUN: mu_s and mu_r of every pellet interaction from that SUCCEEDED run (e.g. calibrate's best "
+                  "point)")
+        ->excludes(o->muSOpt)
+        ->excludes(o->muROpt);
     o->eOpt = c->add_option("--restitution", o->restitution,
                             "coefficient of restitution of every pellet interaction");
     o->durationOpt = c->add_option("--duration", o->duration, "s of the measured phase");

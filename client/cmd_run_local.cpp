@@ -139,7 +139,12 @@ void runLocal(const RunLocalOptions& o) {
   text << in.rdbuf();
   api::PreparedScenario p;
   try {
-    p = api::prepareScenario(api::parseScenarioJson(text.str()));
+    const v1::Scenario s = api::parseScenarioJson(text.str());
+    if (s.has_friction_from())
+      throw api::ValidationError("scenario.friction_from",
+                                 "names a run of a server's store: submit the scenario (pelletdem submit), or set "
+                                 "the frictions in scenario.interactions for a local run");
+    p = api::prepareScenario(s);
   } catch (const api::ValidationError& e) {
     throw CommandError(o.file + ": " + e.what());
   }

@@ -222,6 +222,18 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::SubmitRun(grpc::CallbackServerC
       case v1::SubmitRunRequest::SOURCE_NOT_SET:
         throw api::ValidationError("scenario", "is required (scenario or scenario_json)");
     }
+    api::resolveFrictionReference(scenario, [&](const std::string& id) {
+      RunSnapshot ref;
+      try {
+        ref = manager_.get(id);
+      } catch (const RunNotFoundError&) {
+        throw api::ValidationError("scenario.friction_from", "names no run of this server: " + id);
+      }
+      if (ref.state != RunState::Succeeded)
+        throw api::ValidationError("scenario.friction_from", "run " + id + " is " + std::string(runStateName(ref.state)) +
+                                                                 ", not SUCCEEDED");
+      return ref.stored.scenarioJson;
+    });
     api::PreparedScenario p = api::prepareScenario(scenario);
     RunRequest r;
     r.threadsGiven = p.complete.has_threads() && p.complete.threads() > 0;

@@ -287,6 +287,7 @@ v1::Scenario completeFrom(const sc::ScenarioSpec& s, const v1::Scenario& in) {
   c.set_seed(s.seed);
   if (in.has_threads()) c.set_threads(in.threads());
   if (in.has_fidelity()) c.set_fidelity(in.fidelity());
+  if (in.has_friction_from()) c.set_friction_from(in.friction_from());
   if (s.regionOfInterest) {
     auto* r = c.mutable_region_of_interest();
     r->mutable_min()->set_x(s.regionOfInterest->min.x());
@@ -437,6 +438,9 @@ PreparedScenario prepareScenario(const v1::Scenario& in) {
     sc::applyFidelity(s, sc::fidelityFromName(in.fidelity()));
   }
 
+  if (in.has_friction_from() && !ResultsStore::validRunId(in.friction_from()))
+    fail(P + "friction_from", "must be a run id (1-64 characters of [A-Za-z0-9_-]), got '" +
+                                  in.friction_from().substr(0, 80) + "'");
   if (in.has_name()) {
     if (in.name().size() > 128) fail(P + "name", "must be at most 128 characters");
     s.name = in.name();
@@ -609,6 +613,39 @@ void applyInteractionOverrides(v1::Scenario& scenario, std::optional<double> sta
     i->set_material_b(d.materialB);
     apply(i);
   }
+}
+
+void resolveFrictionReference(v1::Scenario& scenario,
+                              const std::function<std::string(const std::string& runId)>& scenarioJsonOf) {
+  if (!scenario.has_friction_from()) return;
+  const std::string field = "scenario.friction_from";
+  const std::string& id = scenario.friction_from();
+  if (!ResultsStore::validRunId(id))
+    throw ValidationError(field, "must be a run id (1-64 characters of [A-Za-z0-9_-])");
+  sc::ScenarioKind kind = sc::ScenarioKind::TumblingCan;
+  if (scenario.setup_case() != v1::Scenario::SETUP_NOT_SET) kind = scenarioKind(scenario);
+  const std::string pellet =
+      scenario.has_pellet_material() ? scenario.pellet_material() : sc::defaultScenario(kind).pelletMaterial;
+  for (int k = 0; k < scenario.interactions_size(); ++k) {
+    const auto& i = scenario.interactions(k);
+    if ((i.material_a() == pellet || i.material_b() == pellet) &&
+        (i.has_static_friction() || i.has_rolling_friction()))
+      throw ValidationError("scenario.interactions[" + std::to_string(k) + "]",
+                            "sets a pellet friction and scenario.friction_from takes them from run " + id +
+                                ": give one or the other");
+  }
+  // the referenced run's complete scenario: its pellet-pellet pair carries the calibrated pair
+  const v1::Scenario ref = parseScenarioJson(scenarioJsonOf(id));
+  const std::string refPellet = ref.has_pellet_material() ? ref.pellet_material() : pellet;
+  std::optional<double> muS, muR;
+  for (const auto& i : ref.interactions())
+    if (i.material_a() == refPellet && i.material_b() == refPellet) {
+      if (i.has_static_friction()) muS = i.static_friction();
+      if (i.has_rolling_friction()) muR = i.rolling_friction();
+    }
+  if (!muS || !muR)
+    throw ValidationError(field, "run " + id + " has no pellet-pellet static and rolling friction in its scenario");
+  applyInteractionOverrides(scenario, muS, muR, std::nullopt);
 }
 
 std::string fidelityNote(const v1::Scenario& s) {

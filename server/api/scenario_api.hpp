@@ -4,6 +4,7 @@
 /// field (errors name the field path, e.g. `scenario.tumbling_can.rpm must be > 0, got -5`),
 /// completed with the defaults of solver::scenarios::defaultScenario and converted to the
 /// solver's ScenarioSpec. Also the proto forms of the solver's results and the comparison table.
+#include <functional>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -66,6 +67,13 @@ void validateScenario(const v1::Scenario& scenario);
 void applyInteractionOverrides(v1::Scenario& scenario, std::optional<double> staticFriction,
                                std::optional<double> rollingFriction,
                                std::optional<double> restitution);
+
+/// Resolves `scenario.friction_from` (a no-op without it): `scenarioJsonOf(id)` returns the
+/// stored scenario JSON of that run if it exists and SUCCEEDED (throws ValidationError otherwise,
+/// naming "scenario.friction_from"); its pellet-pellet mu_s and mu_r are applied as
+/// applyInteractionOverrides does. Refused when the scenario sets a pellet friction itself.
+void resolveFrictionReference(v1::Scenario& scenario,
+                              const std::function<std::string(const std::string& runId)>& scenarioJsonOf);
 
 /// What `scenario.fidelity` scales down for the scenario's kind, as one line
 /// (solver::scenarios::fidelityDescription), naming the preset fields the scenario sets itself.

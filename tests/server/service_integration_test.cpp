@@ -287,6 +287,46 @@ TEST_F(Service, BadRequestsAreInvalidArgument) {
   EXPECT_EQ(list.out.find("run_id"), std::string::npos) << list.out;
 }
 
+TEST_F(Service, FrictionFromTakesTheFrictionOfAFinishedRun) {
+  // the calibration's chosen pair used by reference: a run with mu_s 0.31, mu_r 0.023, then a
+  // run that names it
+  Daemon d(store_);
+  const Result first = cli(d.address(), {"submit", "--file", file("short.json"), "--mu-s", "0.31", "--mu-r",
+                                         "0.023", "--json"});
+  ASSERT_EQ(first.rc, 0) << first.err;
+  const std::string ref = jsonField(first.out, "run_id");
+  // not finished yet: refused, naming the field
+  const Result early = cli(d.address(), {"submit", "--file", file("short.json"), "--friction-from", ref});
+  EXPECT_NE(early.err.find("INVALID_ARGUMENT: scenario.friction_from run " + ref + " is"), std::string::npos)
+      << early.err;
+  waitStatus(d, ref, [](const std::string& j) { return jsonField(j, "state") == "SUCCEEDED"; });
+  const Result second = cli(d.address(), {"submit", "--file", file("short.json"), "--friction-from", ref, "--json"});
+  ASSERT_EQ(second.rc, 0) << second.err;
+  const std::string id = jsonField(second.out, "run_id");
+  const std::string json = waitStatus(d, id, [](const std::string& j) { return jsonField(j, "state") == "SUCCEEDED"; });
+  // every pellet interaction carries the referenced pair; the reference is kept
+  EXPECT_EQ(jsonField(json, "frictionFrom").empty() && jsonField(json, "friction_from").empty(), false) << json;
+  const std::regex pelletPair(
+      R"re("materialA"\s*:\s*"pellet"[^}]*"staticFriction"\s*:\s*0\.31[^}]*"rollingFriction"\s*:\s*0\.023)re");
+  const std::regex pelletPairSnake(
+      R"re("material_a"\s*:\s*"pellet"[^}]*"static_friction"\s*:\s*0\.31[^}]*"rolling_friction"\s*:\s*0\.023)re");
+  EXPECT_TRUE(std::regex_search(json, pelletPair) || std::regex_search(json, pelletPairSnake)) << json;
+  // unknown run, bad id, and both a reference and a friction: one line naming the field
+  const Result unknown = cli(d.address(), {"submit", "--file", file("short.json"), "--friction-from", "r-nope"});
+  EXPECT_NE(unknown.err.find("INVALID_ARGUMENT: scenario.friction_from names no run of this server: r-nope"),
+            std::string::npos)
+      << unknown.err;
+  EXPECT_EQ(lines(unknown.err), 1);
+  const Result bad = cli(d.address(), {"submit", "--file", file("short.json"), "--friction-from", "../x"});
+  EXPECT_NE(bad.err.find("scenario.friction_from must be a run id"), std::string::npos) << bad.err;
+  std::ofstream(root_ / "both.json") << R"({"tumblingCan": {}, "frictionFrom": ")" << ref
+                                     << R"(", "interactions": [{"materialA": "pellet", "materialB": "pellet",
+    "staticFriction": 0.5}]})";
+  const Result both = cli(d.address(), {"submit", "--file", file("both.json")});
+  EXPECT_NE(both.err.find("INVALID_ARGUMENT: scenario.interactions[0] sets a pellet friction"), std::string::npos)
+      << both.err;
+}
+
 TEST_F(Service, RestartFindsEveryRun) {
   std::string done, cancelled, interrupted, killed;
   {

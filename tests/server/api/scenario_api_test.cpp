@@ -48,6 +48,8 @@ const BadCase kBad[] = {
     {"UnknownTopLevelField", R"({"foo": 1, "tumblingCan": {}})", "scenario.foo", "is not a field"},
     {"WrongType", R"({"tumblingCan": {"rpm": "fast"}})", "scenario.tumbling_can.rpm", "has an invalid value"},
     {"NegativeSeed", R"({"seed": -1, "tumblingCan": {}})", "scenario.seed", "has an invalid value"},
+    {"FrictionFromNotARunId", R"({"frictionFrom": "../etc", "tumblingCan": {}})", "scenario.friction_from",
+     "must be a run id"},
     {"TwoKinds", R"({"tumblingCan": {}, "chute": {"type": "rockbox"}})", "scenario", "already set"},
     {"BillionPelletSample", R"({"sampleMass": 2.74e6, "tumblingCan": {}})", "scenario.sample_mass",
      "must be <= 10, got 2740000"},
