@@ -8,6 +8,8 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
+#include <algorithm>
 
 #include "client/commands.hpp"
 #include "solver/bench_cases.hpp"
@@ -23,6 +25,7 @@ struct BenchArgs {
   std::uint64_t prepSteps = 0;  // 0: the case's preparation
   bool prepGiven = false;
   bool json = false;
+  std::uint32_t spheres = 0;  // scaling cases
 };
 
 std::string number(double v, const char* fmt) {
@@ -31,8 +34,55 @@ std::string number(double v, const char* fmt) {
   return buf;
 }
 
+/// Peak resident set of this process (VmHWM), bytes; 0 if unknown.
+double peakResidentBytes() {
+  std::FILE* f = std::fopen("/proc/self/status", "r");
+  if (!f) return 0;
+  char line[256];
+  double kb = 0;
+  while (std::fgets(line, sizeof line, f))
+    if (std::sscanf(line, "VmHWM: %lf kB", &kb) == 1) break;
+  std::fclose(f);
+  return kb * 1024;
+}
+
+void runScalingCommand(const BenchArgs& a) {
+  namespace b = solver::bench;
+  const b::ScalingCase c = a.caseName == "scale-dense" ? b::ScalingCase::Dense : b::ScalingCase::Flowing;
+  if (a.spheres == 0) throw CommandError("--spheres N is required for " + a.caseName);
+  // the default steps keep each size near a few seconds: ~2e7 sphere-steps timed, and at least
+  // 20 (dense) or 200 steps (flowing: enough for neighbour rebuilds to count)
+  const std::uint64_t minSteps = c == b::ScalingCase::Dense ? 20 : 200;
+  const std::uint64_t steps = a.steps > 0 ? a.steps : std::max<std::uint64_t>(minSteps, 20'000'000ull / a.spheres);
+  const std::uint64_t prep = a.prepGiven ? a.prepSteps : std::max<std::uint64_t>(5, steps / 4);
+  const double before = peakResidentBytes();
+  const b::ScalingResult r = b::runScaling(c, a.spheres, a.threads, prep, steps);
+  const double peak = peakResidentBytes();
+  const double bytesPerSphere = (peak - before) / r.spheres;
+  if (a.json) {
+    std::printf(
+        "{\"case\": \"%s\", \"spheres\": %u, \"steps\": %llu, \"threads\": %d, \"seconds\": %s, "
+        "\"seconds_per_step\": %s, \"ns_per_sphere_step\": %s, \"sphere_steps_per_s\": %s, "
+        "\"contacts_per_sphere\": %s, \"neighbor_rebuilds\": %llu, \"peak_rss_bytes\": %s, "
+        "\"bytes_per_sphere\": %s}\n",
+        r.caseName.c_str(), r.spheres, static_cast<unsigned long long>(r.steps), r.threads,
+        number(r.seconds, "%.6f").c_str(), number(r.secondsPerStep, "%.6g").c_str(),
+        number(r.nanosecondsPerSphereStep, "%.4g").c_str(),
+        number(r.spheres * static_cast<double>(r.steps) / r.seconds, "%.6g").c_str(),
+        number(r.contactsPerSphere, "%.3f").c_str(), static_cast<unsigned long long>(r.neighborRebuilds),
+        number(peak, "%.0f").c_str(), number(bytesPerSphere, "%.0f").c_str());
+  } else {
+    std::printf("%s: %u spheres, %llu steps, %d thread%s: %.4g s/step, %.4g ns per sphere-step, %.2f contacts "
+                "per sphere, %llu rebuilds; peak RSS %.1f MiB (%.0f bytes per sphere above the start)\n",
+                r.caseName.c_str(), r.spheres, static_cast<unsigned long long>(r.steps), r.threads,
+                r.threads == 1 ? "" : "s", r.secondsPerStep, r.nanosecondsPerSphereStep, r.contactsPerSphere,
+                static_cast<unsigned long long>(r.neighborRebuilds), peak / 1048576.0, bytesPerSphere);
+  }
+}
+
 void runBenchCommand(const BenchArgs& a) {
   namespace b = solver::bench;
+  if (a.caseName == "scale-dense" || a.caseName == "scale-flow") return runScalingCommand(a);
   const b::BenchCase c = b::parseBenchCase(a.caseName);
   b::BenchOptions o;
   o.threads = a.threads;
@@ -73,9 +123,16 @@ void addBenchCommand(CLI::App& app) {
   auto args = std::make_shared<BenchArgs>();
   CLI::App* cmd = app.add_subcommand(
       "bench", "solver throughput on the LIGGGHTS comparison cases (sphere-steps per second)");
-  cmd->add_option("CASE", args->caseName, "drum-179, drum-6000 or stream")
+  std::vector<std::string> cases = solver::bench::benchCaseNames();
+  cases.push_back("scale-dense");
+  cases.push_back("scale-flow");
+  cmd->add_option("CASE", args->caseName,
+                  "drum-179, drum-6000 or stream (the LIGGGHTS cases), or scale-dense / scale-flow with --spheres N "
+                  "(cost per step and memory per sphere against N)")
       ->required()
-      ->check(CLI::IsMember(solver::bench::benchCaseNames()));
+      ->check(CLI::IsMember(cases));
+  cmd->add_option("--spheres", args->spheres, "scale-dense / scale-flow: spheres (100 - 20000000)")
+      ->check(CLI::Range(100u, 20'000'000u));
   cmd->add_option("--threads", args->threads, "OpenMP threads of the run (default 1)")
       ->check(CLI::Range(1, 1024));
   cmd->add_option("--steps", args->steps,

@@ -261,4 +261,60 @@ BenchResult runBench(BenchCase c, const BenchOptions& options,
   return res;
 }
 
+const char* scalingCaseName(ScalingCase c) { return c == ScalingCase::Dense ? "scale-dense" : "scale-flow"; }
+
+ScalingResult runScaling(ScalingCase c, std::uint32_t spheres, int threads, std::uint64_t prepSteps,
+                         std::uint64_t steps) {
+  if (spheres < 100 || spheres > 20'000'000)
+    throw SetupError("scaling: spheres must be in [100, 20000000], got " + std::to_string(spheres));
+  const BenchCaseSpec drum = benchCaseSpec(BenchCase::Drum6000);
+  const double d = drum.diameter, r = d / 2;
+  const double scale = std::cbrt(spheres / 6000.0);
+  const Vec3 half = scale * Vec3(0.15, 0.0625, 0.15);
+  const bool dense = c == ScalingCase::Dense;
+  SimulationConfig cfg;
+  cfg.timeStep = kBenchTimeStep;
+  cfg.gravity = dense ? Vec3(0, 0, -9.81) : Vec3::Zero();
+  cfg.domainMin = -half - Vec3::Constant(0.01);
+  cfg.domainMax = half + Vec3::Constant(0.01);
+  cfg.skin = drum.skin;
+  cfg.threads = threads;
+  cfg.escape = SimulationConfig::EscapePolicy::Fail;
+  Simulation sim(cfg);
+  const auto [sphere, steel] = addBenchMaterials(sim);
+  sim.addWall("box", closedBox(half.x(), half.y(), half.z()), steel);
+  // lattice sites, filled from the floor up, x fastest
+  const double a = dense ? 0.9995 * d : 1.5 * d;  // dense: 3 um overlaps, every sphere touches 6
+  const auto nx = static_cast<std::uint32_t>((2 * half.x() - d) / a) + 1;
+  const auto ny = static_cast<std::uint32_t>((2 * half.y() - d) / a) + 1;
+  const auto nz = static_cast<std::uint32_t>((2 * half.z() - d) / a) + 1;
+  if (static_cast<std::uint64_t>(nx) * ny * nz < spheres)
+    throw SetupError("scaling: the lattice holds only " + std::to_string(std::uint64_t(nx) * ny * nz) + " spheres");
+  std::mt19937_64 rng(kDrumSeed);
+  std::uniform_real_distribution<double> uv(-1.0, 1.0);
+  for (std::uint32_t k = 0; k < spheres; ++k) {
+    const std::uint32_t ix = k % nx, iy = (k / nx) % ny, iz = k / (nx * ny);
+    const Vec3 x = -half + Vec3::Constant(r + 1e-6) + a * Vec3(ix, iy, iz);
+    sim.addSphere(x, r, sphere, dense ? Vec3::Zero() : Vec3(uv(rng), uv(rng), uv(rng)));
+  }
+  using Clock = std::chrono::steady_clock;
+  for (std::uint64_t s = 0; s < prepSteps; ++s) sim.step();
+  const std::uint64_t rebuilds0 = sim.neighborRebuilds();
+  const auto t0 = Clock::now();
+  for (std::uint64_t s = 0; s < steps; ++s) sim.step();
+  ScalingResult res;
+  res.caseName = scalingCaseName(c);
+  res.spheres = spheres;
+  res.steps = steps;
+  res.threads = threads;
+  res.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  res.secondsPerStep = steps > 0 ? res.seconds / static_cast<double>(steps) : 0;
+  res.nanosecondsPerSphereStep = 1e9 * res.secondsPerStep / spheres;
+  std::size_t contacts = 0;
+  sim.forEachPairContact([&](SphereIndex, SphereIndex, double, double) { ++contacts; });
+  res.contactsPerSphere = static_cast<double>(contacts) / spheres;
+  res.neighborRebuilds = sim.neighborRebuilds() - rebuilds0;
+  return res;
+}
+
 }  // namespace pelletdem::solver::bench

@@ -89,4 +89,34 @@ struct BenchResult {
 BenchResult runBench(BenchCase c, const BenchOptions& options,
                      const std::function<void(const char*, double)>& progress = {});
 
+// ---- scaling (issue 7: cost per step against the sphere count) ----
+
+/// Two worlds of N spheres (6 mm, the drum-6000 materials and time step), built on a lattice so
+/// that any N up to millions is set up in O(N): the box is the drum-6000 box (0.3 x 0.125 x
+/// 0.3 m) scaled by (N / 6000)^(1/3) in every direction.
+///  - dense: a simple cubic lattice of spacing 0.9995 d (3 um overlaps) filling the box from
+///    the floor up, under gravity: every sphere touches its 6 lattice neighbours (a random dense
+///    packing has about 6 too: 3 pair contacts per sphere), rare rebuilds;
+///  - flowing: spacing 1.5 d over the whole box, random velocities of up to 1 m/s in each
+///    direction and no gravity (a granular gas: few contacts, frequent neighbour rebuilds).
+enum class ScalingCase { Dense, Flowing };
+const char* scalingCaseName(ScalingCase c);  ///< "scale-dense", "scale-flow"
+
+struct ScalingResult {
+  std::string caseName;
+  std::uint32_t spheres = 0;
+  std::uint64_t steps = 0;  ///< timed
+  int threads = 1;
+  double seconds = 0;
+  double secondsPerStep = 0;
+  double nanosecondsPerSphereStep = 0;
+  double contactsPerSphere = 0;  ///< active sphere-sphere contacts at the end / spheres
+  std::uint64_t neighborRebuilds = 0;
+};
+
+/// Builds the N-sphere world, runs `prepSteps` untimed steps, then times `steps` steps.
+/// Throws SetupError for N < 100 or N > 20,000,000.
+ScalingResult runScaling(ScalingCase c, std::uint32_t spheres, int threads, std::uint64_t prepSteps,
+                         std::uint64_t steps);
+
 }  // namespace pelletdem::solver::bench

@@ -507,25 +507,27 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     std::uint32_t w = wallCandStart_[i];
     wallVisit(static_cast<std::size_t>(i), [&](WallId wid, std::uint32_t t) { wallCand_[w++] = {wid, t}; });
   }
-  // wall slots follow the spheres
-  if (newToOld) {
-    std::vector<WallContact> slots(n * kMaxWallContacts);
+  // wall slots follow the spheres, in the new layout (the contacts of this step are in
+  // wallSlots_; the previous step's are not needed: the force pass swaps before it writes)
+  {
+    std::vector<std::uint32_t> start(n + 1, 0);
+    for (std::size_t i = 0; i < n; ++i)
+      start[i + 1] = start[i] + std::min<std::uint32_t>(kMaxWallContacts, wallCandStart_[i + 1] - wallCandStart_[i]);
+    std::vector<WallContact> slots(start[n]);
     std::vector<std::uint8_t> count(n, 0);
     for (std::size_t i = 0; i < n; ++i) {
-      const std::uint32_t o = (*newToOld)[i];
-      if (o == kInvalidIndex || o >= wallCount_.size()) continue;
-      count[i] = wallCount_[o];
-      std::copy_n(wallSlots_.begin() + static_cast<std::ptrdiff_t>(o) * kMaxWallContacts,
-                  kMaxWallContacts, slots.begin() + static_cast<std::ptrdiff_t>(i) * kMaxWallContacts);
+      const std::uint32_t o = newToOld ? (*newToOld)[i] : static_cast<std::uint32_t>(i);
+      if (o == kInvalidIndex || o >= wallCount_.size() || o + 1 >= wallSlotStart_.size()) continue;
+      const auto keep = std::min<std::uint32_t>(wallCount_[o], start[i + 1] - start[i]);
+      count[i] = static_cast<std::uint8_t>(keep);
+      std::copy_n(wallSlots_.begin() + wallSlotStart_[o], keep, slots.begin() + start[i]);
     }
+    wallSlotStart_ = std::move(start);
     wallSlots_ = std::move(slots);
     wallCount_ = std::move(count);
-  } else {
-    wallSlots_.resize(n * kMaxWallContacts);
-    wallCount_.resize(n, 0);
+    wallSlotsPrev_.assign(wallSlots_.size(), WallContact{});
+    wallCountPrev_.assign(n, 0);
   }
-  wallSlotsPrev_.resize(n * kMaxWallContacts);
-  wallCountPrev_.resize(n, 0);
 
   positionAtRebuild_ = spheres_.position;
   for (auto& w : walls_) w.verticesAtRebuild = w.worldVertices;
@@ -658,13 +660,14 @@ void Simulation::wallForces() {
     // coplanar triangles, or near it, gets one contact), and duplicates of one edge/vertex merge.
     int accepted[kMaxWallContacts];
     int na = 0;
+    const auto cap = static_cast<int>(wallSlotStart_[i + 1] - wallSlotStart_[i]);  // <= kMaxWallContacts
     auto sharesVertex = [&](const Candidate& face, std::uint32_t v) {
       const auto& t = walls_[face.wall].mesh.triangles[face.tri];
       return t[0] == v || t[1] == v || t[2] == v;
     };
     for (int pass = 0; pass < 3; ++pass) {
       const auto feature = static_cast<TriangleFeature>(pass);
-      for (int c = 0; c < nc && na < kMaxWallContacts; ++c) {
+      for (int c = 0; c < nc && na < cap; ++c) {
         const Candidate& cd = cand[c];
         if (cd.cp.feature != feature) continue;
         bool drop = false;
@@ -688,8 +691,8 @@ void Simulation::wallForces() {
     const BodyIndex bi = spheres_.body[i];
     const Vec3& wi = bodies_.angularVelocity[bi];
     const double mass = bodies_.mass[bi];
-    WallContact* slots = &wallSlots_[static_cast<std::size_t>(i) * kMaxWallContacts];
-    const WallContact* prev = &wallSlotsPrev_[static_cast<std::size_t>(i) * kMaxWallContacts];
+    WallContact* slots = wallSlots_.data() + wallSlotStart_[i];
+    const WallContact* prev = wallSlotsPrev_.data() + wallSlotStart_[i];
     const int nPrev = wallCountPrev_[i];
     for (int a = 0; a < na; ++a) {
       const Candidate& cd = cand[accepted[a]];
@@ -884,7 +887,7 @@ void Simulation::gatherSpheres() {
       f -= pairForce_[k];
       t += pairTorqueJ_[k];
     }
-    const WallContact* slots = &wallSlots_[static_cast<std::size_t>(i) * kMaxWallContacts];
+    const WallContact* slots = wallSlots_.data() + wallSlotStart_[i];
     for (int a = 0; a < wallCount_[i]; ++a) {
       f += slots[a].force;
       t += (slots[a].point - spheres_.position[i]).cross(slots[a].force);
@@ -1186,7 +1189,7 @@ Vec3 Simulation::forceOnWall(WallId w) const {
   Vec3 f = Vec3::Zero();
   for (std::size_t i = 0; i < spheres_.size() && i < wallCount_.size(); ++i)
     for (int a = 0; a < wallCount_[i]; ++a) {
-      const WallContact& s = wallSlots_[i * kMaxWallContacts + a];
+      const WallContact& s = wallSlots_[wallSlotStart_[i] + a];
       if (s.wall == w) f -= s.force;
     }
   return f;
@@ -1221,7 +1224,7 @@ double Simulation::elasticEnergy() const {
     }
   for (std::size_t i = 0; i < wallCount_.size(); ++i)
     for (int a = 0; a < wallCount_[i]; ++a) {
-      const WallContact& s = wallSlots_[i * kMaxWallContacts + a];
+      const WallContact& s = wallSlots_[wallSlotStart_[i] + a];
       // the contact point sits at r - d/2 from the centre
       const double d = 2 * (spheres_.radius[i] - (spheres_.position[i] - s.point).norm());
       if (d <= 0) continue;

@@ -179,7 +179,7 @@ class Simulation {
     return i < wallCount_.size() ? wallCount_[i] : 0;  // spheres added since the last force pass have none
   }
   [[nodiscard]] const WallContact& wallContact(SphereIndex i, int k) const {
-    return wallSlots_[static_cast<std::size_t>(i) * kMaxWallContacts + k];
+    return wallSlots_[wallSlotStart_[i] + static_cast<std::uint32_t>(k)];
   }
   /// Total force that the spheres exert on wall w now, N.
   [[nodiscard]] Vec3 forceOnWall(WallId w) const;
@@ -262,6 +262,10 @@ class Simulation {
   // wall contacts
   std::vector<std::uint32_t> wallCandStart_;
   std::vector<std::pair<WallId, std::uint32_t>> wallCand_;
+  // wall contacts (this step's and the last step's), CSR by sphere: a sphere has slots only for
+  // as many contacts as it has candidate triangles (at most kMaxWallContacts), laid out at each
+  // rebuild, so that spheres away from the walls cost no slot (was 6 x 2 x 120 bytes each)
+  std::vector<std::uint32_t> wallSlotStart_{0};
   std::vector<WallContact> wallSlots_, wallSlotsPrev_;
   std::vector<std::uint8_t> wallCount_, wallCountPrev_;
 

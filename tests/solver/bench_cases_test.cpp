@@ -127,3 +127,16 @@ TEST(BenchCases, RunBenchTimesTheSegment) {
   EXPECT_GT(r.seconds, 0);
   EXPECT_NEAR(r.sphereStepsPerSecond, 179 * 300 / r.seconds, 1e-6 * r.sphereStepsPerSecond);
 }
+
+TEST(Scaling, DenseLatticeTouchesAndGasFlies) {
+  // the scaling worlds (issue 7): the dense bed is in contact (each sphere touches its lattice
+  // neighbours: ~3 pair contacts per sphere), the gas almost never; both keep every sphere
+  const ScalingResult dense = runScaling(ScalingCase::Dense, 2000, 1, 5, 20);
+  EXPECT_EQ(dense.spheres, 2000u);
+  EXPECT_GT(dense.contactsPerSphere, 1.0);
+  EXPECT_LT(dense.contactsPerSphere, 3.5);
+  const ScalingResult gas = runScaling(ScalingCase::Flowing, 2000, 1, 5, 20);
+  EXPECT_LT(gas.contactsPerSphere, 0.2);
+  EXPECT_GT(gas.secondsPerStep, 0);
+  EXPECT_THROW(runScaling(ScalingCase::Dense, 10, 1, 0, 1), pelletdem::solver::SetupError);
+}
