@@ -219,7 +219,9 @@ ScenarioResult runLiftingCan(const ScenarioSpec& spec, RunObserver* out, const s
   if (!(C.fillHeight > 0.02 && C.fillHeight <= C.height))
     throw SetupError("scenario.lifting_can.fill_height must be in (0.02, height] m");
   if (!(C.liftSpeed > 0 && C.liftSpeed <= 10)) throw SetupError("scenario.lifting_can.lift_speed must be in (0, 10] m/s");
-  if (!(C.liftHeight > 0)) throw SetupError("scenario.lifting_can.lift_height must be > 0 m");
+  if (!(C.liftHeight >= C.fillHeight + 0.01))  // else pellets stay in the can
+    throw SetupError("scenario.lifting_can.lift_height must be >= fill_height + 0.01 m (" +
+                     std::to_string(C.fillHeight + 0.01) + " m), got " + std::to_string(C.liftHeight) + " m");
   if (!(C.baseSize > C.diameter)) throw SetupError("scenario.lifting_can.base_size must exceed the diameter");
   if (C.directions < 1 || C.directions > 36) throw SetupError("scenario.lifting_can.directions must be in [1, 36]");
   const double R = C.diameter / 2;

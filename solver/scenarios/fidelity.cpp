@@ -43,6 +43,9 @@ void applyFidelity(ScenarioSpec& s, Fidelity f) {
       break;
     case ScenarioKind::LiftingCan:
       s.liftingCan.restTime = quick ? 0.5 : 1.0;
+      // quick: the can's rim stops 25 mm above the 0.145 m fill, which is all the pellets need
+      // to leave it (the lift is two thirds of the run's cost)
+      s.liftingCan.liftHeight = quick ? 0.17 : 0.25;
       break;
     case ScenarioKind::BulkDensity:
       break;
@@ -59,7 +62,9 @@ std::string fidelityDescription(ScenarioKind kind, Fidelity f) {
              "the rate per metre of width: a sparser stream), 0.6 m feed and 2.5 m receiving belt, 2.5 s "
              "(Tralix 3.5 s), one replicate";
     case ScenarioKind::LedgeTest: return "quick: 2.0 s of flow after the door opens (paper preset 2.5 s)";
-    case ScenarioKind::LiftingCan: return "quick: 0.5 s of rest after the lift (paper preset 1.0 s)";
+    case ScenarioKind::LiftingCan:
+      return "quick: the can lifted 0.17 m (25 mm above the fill) instead of 0.25 m, 0.5 s of rest after the lift "
+             "(paper preset 1.0 s)";
     case ScenarioKind::BulkDensity: return "";
   }
   return "";
