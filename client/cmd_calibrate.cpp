@@ -166,7 +166,7 @@ void runCalibrate(const CalibrateOptions& o) {
     line.message(fmt::format("calibrate: embedded pelletdemd on {} ({} workers), store {}", address,
                              workers, o.store));
   }
-  Remote remote(address);
+  Remote remote(address, embedded != nullptr);
 
   // a ledge test and a lifting can per point; submitted as the server's queue takes them (the
   // default grid's 84 runs exceed its default 64 queued runs)

@@ -60,6 +60,7 @@ std::vector<v1::ForceSample> timeSeries(Remote& remote, const std::string& id) {
     req.set_start_index(static_cast<std::uint32_t>(all.size()));
     v1::GetTimeSeriesResponse resp;
     grpc::ClientContext ctx;
+    remote.authorize(ctx);
     ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
     const grpc::Status st = remote.stub().GetTimeSeries(&ctx, req, &resp);
     if (!st.ok()) remote.fail(st);
@@ -75,7 +76,7 @@ void runPlot(const PlotOptions& o) {
     embedded = std::make_unique<EmbeddedServer>(findDaemon(), o.store, 1);
     address = embedded->address();
   }
-  Remote remote(address);
+  Remote remote(address, embedded != nullptr);
   const v1::GetComparisonTableResponse table = remote.table(o.runIds);
   std::vector<v1::ComparisonRow> cans, chutes;
   const v1::ComparisonRow* reference = nullptr;

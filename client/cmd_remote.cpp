@@ -159,6 +159,7 @@ std::string progressText(const v1::WatchRunResponse& ev, double duration) {
 /// Streams a run to its end with a live progress line; returns the final run.
 v1::Run watchRun(Remote& remote, const std::string& id, bool showProgress = true) {
   grpc::ClientContext ctx;
+  remote.authorize(ctx);
   v1::WatchRunRequest req;
   req.set_run_id(id);
   auto reader = remote.stub().WatchRun(&ctx, req);
@@ -257,7 +258,7 @@ void runCompare(const CompareOptions& o) {
     line.message(fmt::format("compare: embedded pelletdemd on {} ({} workers), store {}", address,
                              workers, o.store));
   }
-  Remote remote(address);
+  Remote remote(address, embedded != nullptr);
   std::vector<std::string> ids;
   std::string note;
   v1::Scenario base;
@@ -392,6 +393,10 @@ void addRemoteCommands(CLI::App& app) {
                                   "pelletdemd address HOST:PORT (default $PELLETDEM_SERVER or "
                                   "127.0.0.1:50051)")
                        ->envname("PELLETDEM_SERVER");
+  app.add_option("--tls-ca", g.tlsCa, "PEM root certificates: connect to --server with TLS")
+      ->envname("PELLETDEM_TLS_CA");
+  app.add_option("--token-file", g.tokenFile, "file whose first line is the server's bearer token")
+      ->envname("PELLETDEM_TOKEN_FILE");
 
   // submit
   {

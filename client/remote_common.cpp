@@ -26,6 +26,36 @@ Globals& globals() {
   return g;
 }
 
+namespace {
+std::string readWhole(const std::string& path, const char* option) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw CommandError(std::string(option) + " " + path + ": cannot read (" + std::strerror(errno) + ")");
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+}  // namespace
+
+Remote::Remote(std::string address, bool embedded) : address_(std::move(address)) {
+  const Globals& g = globals();
+  std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
+  if (!embedded) {
+    if (!g.tlsCa.empty()) {
+      grpc::SslCredentialsOptions ssl;
+      ssl.pem_root_certs = readWhole(g.tlsCa, "--tls-ca");
+      creds = grpc::SslCredentials(ssl);
+    }
+    if (!g.tokenFile.empty()) {
+      std::istringstream lines(readWhole(g.tokenFile, "--token-file"));
+      std::getline(lines, token_);
+      while (!token_.empty() && (token_.back() == '\r' || token_.back() == ' ' || token_.back() == '\t'))
+        token_.pop_back();
+      if (token_.empty()) throw CommandError("--token-file " + g.tokenFile + ": the first line (the token) is empty");
+    }
+  }
+  stub_ = v1::SimulationService::NewStub(grpc::CreateChannel(address_, creds));
+}
+
 std::string defaultStore() {
   if (const char* s = std::getenv("PELLETDEM_STORE"); s && *s) return s;
   if (const char* h = std::getenv("HOME"); h && *h)

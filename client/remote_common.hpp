@@ -22,6 +22,8 @@ namespace v1 = ::pelletdem::v1;
 struct Globals {
   std::string server = "127.0.0.1:50051";
   CLI::Option* serverOption = nullptr;
+  std::string tlsCa;      ///< PEM roots: connect with TLS (--tls-ca, $PELLETDEM_TLS_CA)
+  std::string tokenFile;  ///< bearer token file (--token-file, $PELLETDEM_TOKEN_FILE)
 };
 /// The process-wide --server (registered by addRemoteCommands).
 Globals& globals();
@@ -34,10 +36,14 @@ std::string oneLine(std::string s);
 /// The client side of the API: each call has a deadline and throws a one-line CommandError.
 class Remote {
  public:
-  explicit Remote(std::string address)
-      : address_(std::move(address)),
-        stub_(v1::SimulationService::NewStub(
-            grpc::CreateChannel(address_, grpc::InsecureChannelCredentials()))) {}
+  /// `embedded`: a loopback server this process started (plaintext, no token); otherwise the
+  /// process-wide --tls-ca and --token-file apply.
+  explicit Remote(std::string address, bool embedded = false);
+
+  /// Adds the bearer token (if any) to a context the caller made itself.
+  void authorize(grpc::ClientContext& ctx) const {
+    if (!token_.empty()) ctx.AddMetadata("authorization", "Bearer " + token_);
+  }
 
   [[nodiscard]] const std::string& address() const { return address_; }
   v1::SimulationService::Stub& stub() { return *stub_; }
@@ -95,8 +101,9 @@ class Remote {
   }
 
  private:
-  static std::unique_ptr<grpc::ClientContext> context(double seconds = 20) {
+  std::unique_ptr<grpc::ClientContext> context(double seconds = 20) const {
     auto ctx = std::make_unique<grpc::ClientContext>();
+    authorize(*ctx);
     ctx->set_deadline(std::chrono::system_clock::now() +
                       std::chrono::milliseconds(static_cast<long>(seconds * 1000)));
     return ctx;
@@ -105,7 +112,7 @@ class Remote {
     if (!st.ok()) fail(st);
   }
 
-  std::string address_;
+  std::string address_, token_;
   std::unique_ptr<v1::SimulationService::Stub> stub_;
 };
 

@@ -8,6 +8,7 @@ PKGS=(
   libeigen3-dev libhdf5-dev hdf5-tools libspdlog-dev libfmt-dev libgtest-dev libgmock-dev
   libcli11-dev libbenchmark-dev
   gnuplot-nox  # pelletdem plot (Figures 7 and 8)
+  openssl  # the TLS test makes its own certificate
   liggghts  # bench/compare-liggghts.sh: the LIGGGHTS-PUBLIC baseline (pulls Open MPI)
   python3 python3-grpcio python3-protobuf python3-h5py python3-numpy
 )

@@ -1,6 +1,6 @@
 // pelletdemd: the pelletdem simulation service (ARCHITECTURE.md, "CLI contract").
 //   pelletdemd [--listen 127.0.0.1:50051] [--store DIR] [--workers N] [--threads-per-run T]
-//              [--max-queue N]
+//              [--max-queue N] [--tls-cert PEM --tls-key PEM] [--token-file FILE] [--insecure]
 // With port 0 the chosen port is printed on stdout as `listening on HOST:PORT`. SIGTERM and
 // SIGINT shut down gracefully: running runs are stored INTERRUPTED with their partial series.
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
@@ -15,6 +15,9 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
 
 #include "server/run_manager.hpp"
 #include "server/simulation_service.hpp"
@@ -26,6 +29,21 @@ std::string defaultStore() {
   if (const char* h = std::getenv("HOME"); h && *h)
     return (std::filesystem::path(h) / ".local/share/pelletdem/store").string();
   return "pelletdem-store";
+}
+
+std::string readFileOrThrow(const std::string& path, const char* what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(std::string(what) + " " + path + " cannot be read");
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+/// Loopback hosts: 127.0.0.0/8, ::1, localhost (with or without brackets).
+bool isLoopback(const std::string& listen) {
+  std::string host = listen.substr(0, listen.rfind(':'));
+  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') host = host.substr(1, host.size() - 2);
+  return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
 }
 
 }  // namespace
@@ -58,6 +76,14 @@ int main(int argc, char** argv) {
                  "seconds between writes of a running run's file")
       ->check(CLI::Range(0.1, 3600.0))
       ->capture_default_str();
+  std::string tlsCert, tlsKey, tokenFile;
+  bool insecure = false;
+  app.add_option("--tls-cert", tlsCert, "PEM certificate chain: serve TLS (with --tls-key)");
+  app.add_option("--tls-key", tlsKey, "PEM private key of --tls-cert");
+  app.add_option("--token-file", tokenFile,
+                 "file whose first line is the bearer token every SimulationService call must carry "
+                 "(authorization: Bearer TOKEN; health and reflection stay open for probes)");
+  app.add_flag("--insecure", insecure, "allow listening beyond loopback without TLS (plaintext on the network)");
   app.add_option("--log-level", logLevel, "trace, debug, info, warn, error")->capture_default_str();
   app.set_version_flag("--version", PELLETDEM_VERSION);
   CLI11_PARSE(app, argc, argv);
@@ -76,16 +102,47 @@ int main(int argc, char** argv) {
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
   spdlog::set_level(spdlog::level::from_str(logLevel));
 
+  if (tlsCert.empty() != tlsKey.empty()) {
+    std::fprintf(stderr, "pelletdemd: error: --tls-cert and --tls-key go together\n");
+    return 1;
+  }
+  if (tlsCert.empty() && !insecure && !isLoopback(listen)) {
+    std::fprintf(stderr,
+                 "pelletdemd: error: --listen %s is beyond loopback: give --tls-cert and --tls-key, or --insecure "
+                 "for plaintext\n",
+                 listen.c_str());
+    return 1;
+  }
+  std::string token;
+  std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
+  try {
+    if (!tokenFile.empty()) {
+      std::istringstream lines(readFileOrThrow(tokenFile, "--token-file"));
+      std::getline(lines, token);
+      while (!token.empty() && (token.back() == '\r' || token.back() == ' ' || token.back() == '\t')) token.pop_back();
+      if (token.size() < 16)
+        throw std::runtime_error("--token-file " + tokenFile + ": the token (first line) must have at least 16 characters");
+    }
+    if (!tlsCert.empty()) {
+      grpc::SslServerCredentialsOptions ssl;
+      ssl.pem_key_cert_pairs.push_back({readFileOrThrow(tlsKey, "--tls-key"), readFileOrThrow(tlsCert, "--tls-cert")});
+      credentials = grpc::SslServerCredentials(ssl);
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "pelletdemd: error: %s\n", e.what());
+    return 1;
+  }
+
   try {
     pelletdem::server::ResultsStore store(storeDir);
     pelletdem::server::RunManager manager(store, opts);
-    pelletdem::server::SimulationServiceImpl service(manager);
+    pelletdem::server::SimulationServiceImpl service(manager, token);
 
     grpc::EnableDefaultHealthCheckService(true);
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
     grpc::ServerBuilder builder;
     int port = 0;
-    builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &port);
+    builder.AddListeningPort(listen, credentials, &port);
     builder.RegisterService(&service);
     std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
     if (!server || port == 0) {
@@ -98,8 +155,9 @@ int main(int argc, char** argv) {
     const std::string host = listen.substr(0, listen.rfind(':'));
     std::printf("listening on %s:%d\n", host.c_str(), port);
     std::fflush(stdout);
-    spdlog::info("listening on {}:{} (store {}, {} workers x {} threads, queue {})", host, port,
-                 store.root().string(), opts.workers, opts.threadsPerRun, opts.maxQueue);
+    spdlog::info("listening on {}:{} (store {}, {} workers x {} threads, queue {}, {}, {})", host, port,
+                 store.root().string(), opts.workers, opts.threadsPerRun, opts.maxQueue,
+                 tlsCert.empty() ? "plaintext" : "TLS", token.empty() ? "no token" : "bearer token");
 
     int sig = 0;
     sigwait(&signals, &sig);

@@ -36,6 +36,9 @@ grpc::Status guarded(const char* method, F&& f) {
     return {grpc::StatusCode::FAILED_PRECONDITION, e.what()};
   } catch (const ShuttingDownError& e) {
     return {grpc::StatusCode::UNAVAILABLE, e.what()};
+  } catch (const UnauthenticatedError& e) {
+    spdlog::warn("{}: refused: {}", method, e.what());
+    return {grpc::StatusCode::UNAUTHENTICATED, e.what()};
   } catch (const std::exception& e) {
     spdlog::error("{}: {}", method, e.what());
     return {grpc::StatusCode::INTERNAL, e.what()};
@@ -88,8 +91,10 @@ void fillEvent(const WatchEvent& ev, v1::WatchRunResponse* out) {
 /// (by the run's worker) or a write completes. One write in flight at a time.
 class WatchReactor final : public grpc::ServerWriteReactor<v1::WatchRunResponse> {
  public:
-  WatchReactor(RunManager& manager, std::string runId) : manager_(manager), runId_(std::move(runId)) {
+  WatchReactor(RunManager& manager, std::string runId, std::string authError)
+      : manager_(manager), runId_(std::move(runId)) {
     const grpc::Status st = guarded("WatchRun", [&] {
+      if (!authError.empty()) throw UnauthenticatedError(authError);
       checkRunId(runId_);
       sub_ = manager_.subscribe(runId_, [this] { pump(); });
     });
@@ -209,10 +214,25 @@ void toProto(const RunSnapshot& s, v1::Run* out) {
   out->set_solver_version(r.solverVersion);
 }
 
+void SimulationServiceImpl::authorize(const grpc::CallbackServerContext* ctx) const {
+  if (token_.empty()) return;
+  const auto& md = ctx->client_metadata();
+  const auto it = md.find("authorization");
+  if (it == md.end()) throw UnauthenticatedError("this server needs a bearer token (authorization metadata)");
+  const std::string_view given(it->second.data(), it->second.size());
+  const std::string want = "Bearer " + token_;
+  // constant time in the token's content: no early exit at the first differing byte
+  unsigned char diff = given.size() == want.size() ? 0 : 1;
+  for (std::size_t k = 0; k < want.size(); ++k)
+    diff |= static_cast<unsigned char>(want[k] ^ (k < given.size() ? given[k] : 0));
+  if (diff != 0) throw UnauthenticatedError("the bearer token is not valid");
+}
+
 grpc::ServerUnaryReactor* SimulationServiceImpl::SubmitRun(grpc::CallbackServerContext* ctx,
                                                            const v1::SubmitRunRequest* req,
                                                            v1::SubmitRunResponse* resp) {
   return finish(ctx, guarded("SubmitRun", [&] {
+    authorize(ctx);
     v1::Scenario scenario;
     switch (req->source_case()) {
       case v1::SubmitRunRequest::kScenario: scenario = req->scenario(); break;
@@ -251,6 +271,7 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::GetRun(grpc::CallbackServerCont
                                                         const v1::GetRunRequest* req,
                                                         v1::GetRunResponse* resp) {
   return finish(ctx, guarded("GetRun", [&] {
+    authorize(ctx);
     checkRunId(req->run_id());
     toProto(manager_.get(req->run_id()), resp->mutable_run());
   }));
@@ -260,6 +281,7 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::ListRuns(grpc::CallbackServerCo
                                                           const v1::ListRunsRequest* req,
                                                           v1::ListRunsResponse* resp) {
   return finish(ctx, guarded("ListRuns", [&] {
+    authorize(ctx);
     for (const auto& s : manager_.list()) {
       const v1::RunState st = toProto(s.state);
       if (req->states_size() > 0 &&
@@ -271,14 +293,21 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::ListRuns(grpc::CallbackServerCo
 }
 
 grpc::ServerWriteReactor<v1::WatchRunResponse>* SimulationServiceImpl::WatchRun(
-    grpc::CallbackServerContext* /*ctx*/, const v1::WatchRunRequest* req) {
-  return new WatchReactor(manager_, req->run_id());
+    grpc::CallbackServerContext* ctx, const v1::WatchRunRequest* req) {
+  std::string authError;
+  try {
+    authorize(ctx);
+  } catch (const UnauthenticatedError& e) {
+    authError = e.what();
+  }
+  return new WatchReactor(manager_, req->run_id(), std::move(authError));
 }
 
 grpc::ServerUnaryReactor* SimulationServiceImpl::CancelRun(grpc::CallbackServerContext* ctx,
                                                            const v1::CancelRunRequest* req,
                                                            v1::CancelRunResponse* resp) {
   return finish(ctx, guarded("CancelRun", [&] {
+    authorize(ctx);
     checkRunId(req->run_id());
     toProto(manager_.cancel(req->run_id()), resp->mutable_run());
   }));
@@ -288,6 +317,7 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::GetTimeSeries(grpc::CallbackSer
                                                                const v1::GetTimeSeriesRequest* req,
                                                                v1::GetTimeSeriesResponse* resp) {
   return finish(ctx, guarded("GetTimeSeries", [&] {
+    authorize(ctx);
     checkRunId(req->run_id());
     std::size_t total = 0;
     RunState state = RunState::Queued;
@@ -303,6 +333,7 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::GetComparisonTable(
     grpc::CallbackServerContext* ctx, const v1::GetComparisonTableRequest* req,
     v1::GetComparisonTableResponse* resp) {
   return finish(ctx, guarded("GetComparisonTable", [&] {
+    authorize(ctx);
     std::vector<StoredRun> runs;
     if (req->run_ids_size() == 0) {
       for (auto& s : manager_.list()) runs.push_back(std::move(s.stored));

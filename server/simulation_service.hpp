@@ -1,4 +1,6 @@
 #pragma once
+#include <stdexcept>
+#include <string>
 /// The gRPC service (callback API): thin handlers that validate and convert through server/api
 /// and call the RunManager. Errors map to status codes with the field or run in the message.
 #include "pelletdem/v1/service.grpc.pb.h"
@@ -6,9 +8,18 @@
 
 namespace pelletdem::server {
 
+/// A request without the server's bearer token (UNAUTHENTICATED).
+class UnauthenticatedError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
 class SimulationServiceImpl final : public pelletdem::v1::SimulationService::CallbackService {
  public:
-  explicit SimulationServiceImpl(RunManager& manager) : manager_(manager) {}
+  /// `token`: the bearer token every call of the service must carry as `authorization:
+  /// Bearer TOKEN` metadata; empty: no authentication (health and reflection never need one).
+  explicit SimulationServiceImpl(RunManager& manager, std::string token = {})
+      : manager_(manager), token_(std::move(token)) {}
 
   grpc::ServerUnaryReactor* SubmitRun(grpc::CallbackServerContext* ctx,
                                       const v1::SubmitRunRequest* req,
@@ -31,7 +42,11 @@ class SimulationServiceImpl final : public pelletdem::v1::SimulationService::Cal
                                                v1::GetComparisonTableResponse* resp) override;
 
  private:
+  /// Throws UnauthenticatedError unless the call carries the token (or none is configured).
+  void authorize(const grpc::CallbackServerContext* ctx) const;
+
   RunManager& manager_;
+  std::string token_;
 };
 
 /// The proto form of a run snapshot (the scenario parsed back from its stored JSON).

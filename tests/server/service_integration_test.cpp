@@ -306,11 +306,19 @@ TEST_F(Service, FrictionFromTakesTheFrictionOfAFinishedRun) {
   const std::string json = waitStatus(d, id, [](const std::string& j) { return jsonField(j, "state") == "SUCCEEDED"; });
   // every pellet interaction carries the referenced pair; the reference is kept
   EXPECT_EQ(jsonField(json, "frictionFrom").empty() && jsonField(json, "friction_from").empty(), false) << json;
-  const std::regex pelletPair(
-      R"re("materialA"\s*:\s*"pellet"[^}]*"staticFriction"\s*:\s*0\.31[^}]*"rollingFriction"\s*:\s*0\.023)re");
-  const std::regex pelletPairSnake(
-      R"re("material_a"\s*:\s*"pellet"[^}]*"static_friction"\s*:\s*0\.31[^}]*"rolling_friction"\s*:\s*0\.023)re");
-  EXPECT_TRUE(std::regex_search(json, pelletPair) || std::regex_search(json, pelletPairSnake)) << json;
+  // (the status JSON's keys come in no fixed order: look at each interaction object alone)
+  int pelletPairs = 0;
+  const std::regex object(R"(\{[^{}]*\})");
+  for (auto it = std::sregex_iterator(json.begin(), json.end(), object); it != std::sregex_iterator(); ++it) {
+    const std::string o = it->str();
+    if (o.find("\"static_friction\"") == std::string::npos && o.find("\"staticFriction\"") == std::string::npos)
+      continue;
+    if (o.find("\"pellet\"") == std::string::npos) continue;
+    ++pelletPairs;
+    EXPECT_TRUE(std::regex_search(o, std::regex(R"(static_?[Ff]riction"\s*:\s*0\.31\b)"))) << o;
+    EXPECT_TRUE(std::regex_search(o, std::regex(R"(rolling_?[Ff]riction"\s*:\s*0\.023\b)"))) << o;
+  }
+  EXPECT_GE(pelletPairs, 2) << json;  // pellet-pellet and pellet-steel
   // unknown run, bad id, and both a reference and a friction: one line naming the field
   const Result unknown = cli(d.address(), {"submit", "--file", file("short.json"), "--friction-from", "r-nope"});
   EXPECT_NE(unknown.err.find("INVALID_ARGUMENT: scenario.friction_from names no run of this server: r-nope"),
@@ -325,6 +333,53 @@ TEST_F(Service, FrictionFromTakesTheFrictionOfAFinishedRun) {
   const Result both = cli(d.address(), {"submit", "--file", file("both.json")});
   EXPECT_NE(both.err.find("INVALID_ARGUMENT: scenario.interactions[0] sets a pellet friction"), std::string::npos)
       << both.err;
+}
+
+TEST_F(Service, TlsAndBearerToken) {
+  // a self-signed certificate for 127.0.0.1 made here with Debian's openssl, and a token file
+  const fs::path cert = root_ / "cert.pem", key = root_ / "key.pem";
+  const std::string gen = "openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=pelletdem-test "
+                          "-addext subjectAltName=IP:127.0.0.1 -keyout '" + key.string() + "' -out '" +
+                          cert.string() + "' >/dev/null 2>&1";
+  ASSERT_EQ(std::system(gen.c_str()), 0) << gen;
+  std::ofstream(root_ / "token") << "s3cret-token-0123456789abcdef\n";
+  std::ofstream(root_ / "wrong") << "not-the-token-0123456789abcdef\n";
+  Daemon d(store_, {"--tls-cert", cert.string(), "--tls-key", key.string(), "--token-file", file("token")});
+  const std::string ca = cert.string();
+  // TLS without a token, with a wrong one: UNAUTHENTICATED, one line
+  const Result none = cli(d.address(), {"--tls-ca", ca, "status"});
+  EXPECT_NE(none.rc, 0);
+  EXPECT_NE(none.err.find("UNAUTHENTICATED"), std::string::npos) << none.err;
+  EXPECT_EQ(lines(none.err), 1) << none.err;
+  const Result wrong = cli(d.address(), {"--tls-ca", ca, "--token-file", file("wrong"), "status"});
+  EXPECT_NE(wrong.err.find("UNAUTHENTICATED: the bearer token is not valid"), std::string::npos) << wrong.err;
+  const Result watchWrong = cli(d.address(), {"--tls-ca", ca, "--token-file", file("wrong"), "watch", "r-x"});
+  EXPECT_NE(watchWrong.err.find("UNAUTHENTICATED"), std::string::npos) << watchWrong.err;
+  // the right token over TLS: a run submitted, watched to its end and listed
+  const Result sub = cli(d.address(), {"--tls-ca", ca, "--token-file", file("token"), "submit", "--file",
+                                       file("short.json"), "--watch", "--json"});
+  EXPECT_EQ(sub.rc, 0) << sub.err;
+  EXPECT_EQ(jsonField(sub.out, "state"), "SUCCEEDED") << sub.out;
+  const Result list = cli(d.address(), {"--tls-ca", ca, "--token-file", file("token"), "status", "--json"});
+  EXPECT_EQ(list.rc, 0) << list.err;
+  EXPECT_NE(list.out.find(jsonField(sub.out, "run_id")), std::string::npos) << list.out;
+  // plaintext to the TLS port: not reachable
+  const Result plain = cli(d.address(), {"--token-file", file("token"), "status"});
+  EXPECT_NE(plain.rc, 0);
+  EXPECT_NE(plain.err.find("cannot reach pelletdemd"), std::string::npos) << plain.err;
+}
+
+TEST(Daemon, RefusesNonLoopbackWithoutTls) {
+  const fs::path dir = tempDir("nontls");
+  const fs::path store = dir / "store";
+  const pid_t pid = spawn({PELLETDEMD_BIN, "--listen", "0.0.0.0:0", "--store", store.string()}, dir / "out",
+                          dir / "err");
+  EXPECT_EQ(waitFor(pid, 20s), 1);
+  EXPECT_NE(readAll(dir / "err").find("--listen 0.0.0.0:0 is beyond loopback: give --tls-cert and --tls-key, "
+                                      "or --insecure"),
+            std::string::npos)
+      << readAll(dir / "err");
+  fs::remove_all(dir);
 }
 
 TEST_F(Service, RestartFindsEveryRun) {
