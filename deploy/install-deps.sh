@@ -9,6 +9,7 @@ PKGS=(
   libcli11-dev libbenchmark-dev
   gnuplot-nox  # pelletdem plot (Figures 7 and 8)
   openssl  # the TLS test makes its own certificate
+  clang  # tests/fuzz: libFuzzer over the scenario JSON
   liggghts  # bench/compare-liggghts.sh: the LIGGGHTS-PUBLIC baseline (pulls Open MPI)
   python3 python3-grpcio python3-protobuf python3-h5py python3-numpy
 )

@@ -20,3 +20,15 @@ if(Python3_Interpreter_FOUND AND TARGET pelletdem)
                    $<TARGET_FILE:pelletdem>)
   set_tests_properties(cli_probe PROPERTIES TIMEOUT 300)
 endif()
+
+# Hostile input: libFuzzer (clang, ASan + UBSan) over the scenario JSON parsing and validation,
+# for a bounded time (tests/fuzz/run-fuzz.sh builds the target against this build's libraries).
+find_program(PELLETDEM_CLANGXX NAMES clang++ clang++-14)
+if(PELLETDEM_CLANGXX AND PELLETDEM_WITH_SERVER)
+  add_test(NAME scenario_fuzz
+           COMMAND ${CMAKE_COMMAND} -E env FUZZ_CXX=${PELLETDEM_CLANGXX}
+                   bash ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run-fuzz.sh ${CMAKE_BINARY_DIR} 30)
+  set_tests_properties(scenario_fuzz PROPERTIES TIMEOUT 300 PROCESSORS 1)
+else()
+  message(WARNING "clang++ missing: scenario_fuzz skipped")
+endif()
