@@ -32,3 +32,12 @@ if(PELLETDEM_CLANGXX AND PELLETDEM_WITH_SERVER)
 else()
   message(WARNING "clang++ missing: scenario_fuzz skipped")
 endif()
+
+# The manual names every scenario field and every CLI / pelletdemd command and option.
+if(Python3_Interpreter_FOUND AND TARGET pelletdem AND TARGET pelletdemd)
+  add_test(NAME docs_manual
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/docs/test_manual.py
+                   ${PROJECT_SOURCE_DIR}/docs/manual.md ${PROJECT_SOURCE_DIR}/proto/pelletdem/v1/scenario.proto
+                   $<TARGET_FILE:pelletdem> $<TARGET_FILE:pelletdemd>)
+  set_tests_properties(docs_manual PROPERTIES TIMEOUT 120)
+endif()
