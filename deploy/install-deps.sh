@@ -11,7 +11,7 @@ PKGS=(
   openssl  # the TLS test makes its own certificate
   clang  # tests/fuzz: libFuzzer over the scenario JSON
   liggghts  # bench/compare-liggghts.sh: the LIGGGHTS-PUBLIC baseline (pulls Open MPI)
-  python3 python3-grpcio python3-protobuf python3-h5py python3-numpy
+  python3 python3-grpcio python3-protobuf python3-h5py python3-numpy python3-matplotlib
 )
 SUDO=""
 if [ "$(id -u)" != 0 ]; then SUDO=sudo; fi

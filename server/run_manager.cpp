@@ -451,25 +451,39 @@ void RunManager::notify(const std::shared_ptr<Record>& rec) {
   for (const auto& s : subs) s->notify();
 }
 
+namespace {
+/// What the store gets of a record (caller holds rec.m).
+template <class Rec>
+StoredRun storedCopy(const Rec& rec, bool running, std::chrono::steady_clock::time_point now) {
+  StoredRun copy = rec.run;
+  copy.timeseries = rec.samples;
+  if (running) copy.wallSeconds = std::chrono::duration<double>(now - rec.started).count();
+  if (!rec.startedAt.empty()) copy.attributes["started_at"] = rec.startedAt;
+  if (!rec.phase.empty()) copy.attributes["phase"] = rec.phase;
+  if (!rec.warnings.empty()) copy.attributes["warnings"] = joinLines(rec.warnings);
+  return copy;
+}
+}  // namespace
+
 void RunManager::persist(const std::shared_ptr<Record>& rec) {
   StoredRun copy;
   {
     std::lock_guard lock(rec->m);
     if (rec->abandoned && rec->state == RunState::Running) return;
-    copy = rec->run;
-    copy.timeseries = rec->samples;
-    if (rec->state == RunState::Running)
-      copy.wallSeconds = std::chrono::duration<double>(Clock::now() - rec->started).count();
-    if (!rec->startedAt.empty()) copy.attributes["started_at"] = rec->startedAt;
-    if (!rec->phase.empty()) copy.attributes["phase"] = rec->phase;
-    if (!rec->warnings.empty()) copy.attributes["warnings"] = joinLines(rec->warnings);
+    copy = storedCopy(*rec, rec->state == RunState::Running, Clock::now());
     rec->lastPersist = Clock::now();
   }
+  writeStored(copy);
+}
+
+bool RunManager::writeStored(const StoredRun& copy) {
   try {
     std::lock_guard lock(storeMutex_);
     store_.write(copy);
+    return true;
   } catch (const std::exception& e) {
     spdlog::error("run {}: cannot store: {}", copy.runId, e.what());
+    return false;
   }
 }
 
@@ -560,32 +574,52 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     running_.erase(std::remove(running_.begin(), running_.end(), rec), running_.end());
     rebalanceThreads();
   }
+  // The end state is stored first and published after: a client that sees SUCCEEDED (GetRun,
+  // WatchRun) finds the finished file, and a kill in between leaves the run INTERRUPTED on
+  // restart, never a SUCCEEDED run without its results.
+  std::shared_ptr<Record> fin = std::make_shared<Record>();
   {
     std::lock_guard lock(rec->m);
-    rec->run.wallSeconds = std::chrono::duration<double>(Clock::now() - rec->started).count();
-    rec->run.finishedAt = isoNow();
-    if (!error.empty()) {
-      rec->state = RunState::Failed;
-      rec->run.error = error;
-    } else if (result->cancelled) {
-      rec->state = rec->interrupt ? RunState::Interrupted : RunState::Cancelled;
-      if (rec->interrupt) rec->run.error = "interrupted by a server shutdown";
-    } else {
-      rec->state = RunState::Succeeded;
-      rec->run.progress = 1.0;
-      rec->run.summary = result->summary;
-    }
-    if (result) {
-      if (result->samples.size() >= rec->samples.size()) rec->samples = result->samples;
-      rec->warnings = result->warnings;
-      rec->run.attributes["pellets"] = std::to_string(result->pellets);
-      rec->run.attributes["spheres"] = std::to_string(result->spheres);
-      rec->run.attributes["steps"] = std::to_string(result->steps);
-    }
-    rec->run.state = runStateName(rec->state);
+    fin->run = rec->run;
+    fin->samples = rec->samples;
+    fin->warnings = rec->warnings;
+    fin->startedAt = rec->startedAt;
+    fin->phase = rec->phase;
+    fin->started = rec->started;
+    fin->interrupt = rec->interrupt;
+  }
+  RunState state;
+  fin->run.wallSeconds = std::chrono::duration<double>(Clock::now() - fin->started).count();
+  fin->run.finishedAt = isoNow();
+  if (!error.empty()) {
+    state = RunState::Failed;
+    fin->run.error = error;
+  } else if (result->cancelled) {
+    state = fin->interrupt ? RunState::Interrupted : RunState::Cancelled;
+    if (fin->interrupt) fin->run.error = "interrupted by a server shutdown";
+  } else {
+    state = RunState::Succeeded;
+    fin->run.progress = 1.0;
+    fin->run.summary = result->summary;
+  }
+  if (result) {
+    if (result->samples.size() >= fin->samples.size()) fin->samples = result->samples;
+    fin->warnings = result->warnings;
+    fin->run.attributes["pellets"] = std::to_string(result->pellets);
+    fin->run.attributes["spheres"] = std::to_string(result->spheres);
+    fin->run.attributes["steps"] = std::to_string(result->steps);
+  }
+  fin->run.state = runStateName(state);
+  writeStored(storedCopy(*fin, false, Clock::now()));
+  {
+    std::lock_guard lock(rec->m);
+    rec->run = std::move(fin->run);
+    rec->samples = std::move(fin->samples);
+    rec->warnings = std::move(fin->warnings);
+    rec->state = state;
+    rec->lastPersist = Clock::now();
     ++rec->version;
   }
-  persist(rec);
   notify(rec);
   if (!error.empty())
     spdlog::error("run {}: FAILED after {:.1f} s: {}", id, rec->run.wallSeconds, error);

@@ -167,6 +167,8 @@ class RunManager {
   void rebalanceThreads();  // mutex_ held
   void execute(const std::shared_ptr<Record>& rec);
   void persist(const std::shared_ptr<Record>& rec);
+  /// Writes a stored copy (under the store's lock); false (logged) if the store refused it.
+  bool writeStored(const StoredRun& copy);
   void notify(const std::shared_ptr<Record>& rec);
   std::shared_ptr<Record> find(const std::string& runId) const;
   static RunSnapshot snapshotLocked(const Record& rec, bool withTimeseries);

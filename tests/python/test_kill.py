@@ -3,7 +3,8 @@
 runs compute and their files are written (every 0.1 s); after each restart every run that had
 finished must still be listed once with its state, open with an independent HDF5 reader (h5py)
 and read back the same series; runs that were queued or running must show INTERRUPTED (never
-RUNNING forever); no temporary file may be left in the store.
+RUNNING forever); a run a client saw finished just before a kill must still be finished after
+it; no temporary file may be left in the store.
 
 Run by ctest (tests/server/CMakeLists.txt), with the same arguments as test_service.py:
   test_kill.py --pelletdemd BIN --protoc protoc --grpc-python-plugin grpc_python_plugin
@@ -90,7 +91,7 @@ def main():
             ts = stub.GetTimeSeries(service_pb2.GetTimeSeriesRequest(run_id=rid), timeout=20)
             if ts.total != n:
                 problems.append("%s: %d samples in the file, %d from the server" % (rid, n, ts.total))
-            if rid in finished and finished[rid][1] != n:
+            if rid in finished and finished[rid][1] is not None and finished[rid][1] != n:
                 problems.append("%s: %d samples before, %d now" % (rid, finished[rid][1], n))
             finished[rid] = (state, n)
         leftovers = [f for f in os.listdir(os.path.join(store, "runs")) if not f.endswith(".h5")] \
@@ -113,6 +114,11 @@ def main():
             stub.SubmitRun(service_pb2.SubmitRunRequest(scenario_json=SHORT), timeout=20)
             submitted += 1
         time.sleep(rng.uniform(0.05, 1.5))
+        # what a client sees as finished just before the kill must survive it
+        for r in stub.ListRuns(service_pb2.ListRunsRequest(), timeout=20).runs:
+            state = service_pb2.RunState.Name(r.state).replace("RUN_STATE_", "")
+            if state in terminal and r.run_id not in finished:
+                finished[r.run_id] = (state, None)
         channel.close()
         server.kill()  # SIGKILL: no chance to clean up
         server.wait()

@@ -53,6 +53,14 @@ if(TARGET pelletdemd)
                        --grpc-python-plugin ${PELLETDEM_GRPC_PYTHON_PLUGIN}
                        --proto-dir ${PROJECT_SOURCE_DIR}/proto --kills 20)
       set_tests_properties(python_kill_test PROPERTIES TIMEOUT 300)
+      # the Python example (examples/python) against a real server
+      add_test(NAME python_example_test
+               COMMAND ${PELLETDEM_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/tests/python/test_example.py
+                       --pelletdemd $<TARGET_FILE:pelletdemd>
+                       --protoc ${PELLETDEM_PROTOC}
+                       --grpc-python-plugin ${PELLETDEM_GRPC_PYTHON_PLUGIN}
+                       --proto-dir ${PROJECT_SOURCE_DIR}/proto)
+      set_tests_properties(python_example_test PROPERTIES TIMEOUT 300)
     else()
       message(WARNING "python3-grpcio missing: python_service_test skipped")
     endif()
