@@ -1,6 +1,6 @@
 # pelletdem (CLI). Local commands link the solver; remote ones the gRPC stubs.
 add_executable(pelletdem main.cpp cmd_local.cpp cmd_run_local.cpp cmd_remote.cpp cmd_calibrate.cpp cmd_bench.cpp
-                         cmd_chute.cpp cmd_plot.cpp)
+                         cmd_chute.cpp cmd_plot.cpp cmd_export.cpp)
 target_include_directories(pelletdem PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(pelletdem PRIVATE pelletdem_solver CLI11::CLI11)
 # With the server built (PELLETDEM_WITH_SERVER): remote commands over gRPC and run --local

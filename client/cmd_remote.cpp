@@ -89,10 +89,10 @@ std::string applyFidelity(v1::Scenario& s, const std::string& fidelity) {
 
 struct SubmitOptions {
   std::string kind, pellet, chuteType, file, fidelity, frictionFrom;
-  double muS = 0, muR = 0, restitution = 0, duration = 0;
+  double muS = 0, muR = 0, restitution = 0, duration = 0, snapshotInterval = 0;
   std::uint64_t seed = 0;
   CLI::Option *muSOpt = nullptr, *muROpt = nullptr, *eOpt = nullptr, *durationOpt = nullptr,
-              *seedOpt = nullptr;
+              *seedOpt = nullptr, *snapshotOpt = nullptr;
   bool watch = false, json = false;
 };
 
@@ -133,6 +133,7 @@ v1::Scenario buildScenario(const SubmitOptions& o, std::string* note) {
   }
   if (o.seedOpt->count()) s.set_seed(o.seed);
   if (!o.frictionFrom.empty()) s.set_friction_from(o.frictionFrom);
+  if (o.snapshotOpt->count()) s.set_snapshot_interval(o.snapshotInterval);
   *note = applyFidelity(s, o.fidelity);
   auto opt = [](CLI::Option* op, double v) { return op->count() ? std::optional<double>(v) : std::nullopt; };
   api::applyInteractionOverrides(s, opt(o.muSOpt, o.muS), opt(o.muROpt, o.muR),
@@ -417,6 +418,8 @@ void addRemoteCommands(CLI::App& app) {
                             "coefficient of restitution of every pellet interaction");
     o->durationOpt = c->add_option("--duration", o->duration, "s of the measured phase");
     o->seedOpt = c->add_option("--seed", o->seed, "random seed of the fill");
+    o->snapshotOpt = c->add_option("--snapshot-interval", o->snapshotInterval,
+                                   "s between particle snapshots (HDF5 + XDMF sidecar for ParaView; pelletdem export)");
     c->add_option("--fidelity", o->fidelity, "quick (scaled down, says what) or paper")
         ->check(CLI::IsMember({"quick", "paper"}));
     c->add_option("--file", o->file, "scenario JSON (the proto's canonical JSON mapping)");

@@ -116,6 +116,15 @@ void writeResult(const server::StoredRun& run, const fs::path& out) {
       server::ResultsStore store(tmp);
       store.write(run);
       fs::rename(store.pathOf(run.runId), out);
+      if (!run.snapshots.empty()) {
+        // the sidecar names the HDF5 file: OUT.xdmf beside OUT, naming OUT's file name
+        fs::path xdmf = out;
+        xdmf.replace_extension(".xdmf");
+        const fs::path xtmp = dir / (".pelletdem-run-" + run.runId + ".xdmf");
+        std::ofstream(xtmp, std::ios::binary) << server::xdmfText(out.filename().string(), run.snapshots,
+                                                                  run.pelletModel);
+        fs::rename(xtmp, xdmf);
+      }
     }
     fs::remove_all(tmp);
   } catch (const std::exception& e) {
@@ -190,6 +199,7 @@ void runLocal(const RunLocalOptions& o) {
   std::vector<std::string> warnings;
   if (result) {
     run.timeseries = result->samples;
+    run.snapshots = std::move(result->snapshots);
     run.attributes["pellets"] = std::to_string(result->pellets);
     run.attributes["spheres"] = std::to_string(result->spheres);
     run.attributes["steps"] = std::to_string(result->steps);

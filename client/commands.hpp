@@ -26,5 +26,7 @@ void addCalibrateCommand(CLI::App& app);
 void addPlotCommand(CLI::App& app);
 /// bench CASE [--threads N] [--steps N] [--json] (cmd_bench.cpp): solver throughput.
 void addBenchCommand(CLI::App& app);
+/// export RUN --vtk DIR (cmd_export.cpp): particle snapshots as VTK files.
+void addExportCommand(CLI::App& app);
 
 }  // namespace pelletdem::client

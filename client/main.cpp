@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   pelletdem::client::addRemoteCommands(app);
   pelletdem::client::addCalibrateCommand(app);
   pelletdem::client::addPlotCommand(app);
+  pelletdem::client::addExportCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

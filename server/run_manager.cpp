@@ -608,12 +608,16 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     fin->run.attributes["pellets"] = std::to_string(result->pellets);
     fin->run.attributes["spheres"] = std::to_string(result->spheres);
     fin->run.attributes["steps"] = std::to_string(result->steps);
+    fin->run.snapshots = std::move(result->snapshots);
   }
   fin->run.state = runStateName(state);
   writeStored(storedCopy(*fin, false, Clock::now()));
   {
     std::lock_guard lock(rec->m);
     rec->run = std::move(fin->run);
+    // the snapshots live in the file (readSnapshots): the server's memory keeps only the series
+    rec->run.snapshots.clear();
+    rec->run.snapshots.shrink_to_fit();
     rec->samples = std::move(fin->samples);
     rec->warnings = std::move(fin->warnings);
     rec->state = state;

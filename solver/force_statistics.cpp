@@ -56,6 +56,41 @@ MeanWithCi batchMeans(const std::vector<double>& series, int maxBatches) {
   return r;
 }
 
+namespace {
+/// Per pellet id, the sums of the normal and the tangential force magnitudes of its contacts
+/// (pellet-pellet and pellet-wall; contacts inside one pellet are no load on it). `onContact`
+/// sees each counted contact's normal force and the pellets it touches (pj: the wall's, -1).
+template <class OnContact>
+void pelletForceSums(const Simulation& sim, std::vector<double>& fn, std::vector<double>& ft, OnContact&& onContact) {
+  const SphereStore& sp = sim.spheres();
+  fn.assign(sim.pelletCount(), 0.0);
+  ft.assign(sim.pelletCount(), 0.0);
+  sim.forEachPairContact([&](SphereIndex i, SphereIndex j, double n, double t) {
+    const std::uint32_t pi = sp.pellet[i], pj = sp.pellet[j];
+    if (pi == pj) return;  // inside one pellet (after a bond broke): not a load on the pellet
+    fn[pi] += n;
+    ft[pi] += t;
+    fn[pj] += n;
+    ft[pj] += t;
+    onContact(n, pi, static_cast<std::int64_t>(pj));
+  });
+  for (std::size_t i = 0; i < sp.size(); ++i)
+    for (int k = 0; k < sim.wallContactCount(static_cast<SphereIndex>(i)); ++k) {
+      const WallContact& c = sim.wallContact(static_cast<SphereIndex>(i), k);
+      const std::uint32_t p = sp.pellet[i];
+      fn[p] += c.normalForce;
+      ft[p] += c.tangentialForce;
+      onContact(c.normalForce, p, std::int64_t{-1});
+    }
+}
+}  // namespace
+
+std::vector<double> pelletCompressiveForces(const Simulation& sim) {
+  std::vector<double> fn, ft;
+  pelletForceSums(sim, fn, ft, [](double, std::uint32_t, std::int64_t) {});
+  return fn;
+}
+
 ForceSample measureForces(const Simulation& sim, const Region& region) {
   const SphereStore& sp = sim.spheres();
   const BodyStore& bd = sim.bodies();
@@ -75,26 +110,12 @@ ForceSample measureForces(const Simulation& sim, const Region& region) {
       inRegion[p] = 1;
       ++s.particles;
     }
-  std::vector<double> fn(np, 0.0), ft(np, 0.0);
+  std::vector<double> fn, ft;
   std::vector<double> contactFn;
   contactFn.reserve(sp.size() * 2);
-  sim.forEachPairContact([&](SphereIndex i, SphereIndex j, double n, double t) {
-    const std::uint32_t pi = sp.pellet[i], pj = sp.pellet[j];
-    if (pi == pj) return;  // inside one pellet (after a bond broke): not a load on the pellet
-    fn[pi] += n;
-    ft[pi] += t;
-    fn[pj] += n;
-    ft[pj] += t;
-    if (inRegion[pi] || inRegion[pj]) contactFn.push_back(n);
+  pelletForceSums(sim, fn, ft, [&](double n, std::uint32_t pi, std::int64_t pj) {
+    if (inRegion[pi] || (pj >= 0 && inRegion[static_cast<std::size_t>(pj)])) contactFn.push_back(n);
   });
-  for (std::size_t i = 0; i < sp.size(); ++i)
-    for (int k = 0; k < sim.wallContactCount(static_cast<SphereIndex>(i)); ++k) {
-      const WallContact& c = sim.wallContact(static_cast<SphereIndex>(i), k);
-      const std::uint32_t p = sp.pellet[i];
-      fn[p] += c.normalForce;
-      ft[p] += c.tangentialForce;
-      if (inRegion[p]) contactFn.push_back(c.normalForce);
-    }
   double sumFn = 0, sumFt = 0;
   for (std::uint32_t p = 0; p < np; ++p)
     if (inRegion[p]) {

@@ -60,6 +60,8 @@ ForceSummary summarizeSamples(const std::vector<ForceSample>& samples, double wi
 
 /// Computes a ForceSample of a simulation now.
 ForceSample measureForces(const Simulation& sim, const Region& region);
+/// The compressive force of every pellet id (N): the sum of the normal forces of its contacts.
+std::vector<double> pelletCompressiveForces(const Simulation& sim);
 
 /// Observer that records the time series.
 class ForceStatistics : public StepObserver {

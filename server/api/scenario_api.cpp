@@ -282,6 +282,7 @@ v1::Scenario completeFrom(const sc::ScenarioSpec& s, const v1::Scenario& in) {
   c.set_time_step(s.timeStep);
   c.set_duration(s.duration);
   c.set_output_interval(s.outputInterval);
+  if (s.snapshotInterval > 0) c.set_snapshot_interval(s.snapshotInterval);
   c.set_settle_time(s.settleTime);
   if (s.steadyStart >= 0) c.set_steady_start(s.steadyStart);
   c.set_seed(s.seed);
@@ -538,6 +539,18 @@ PreparedScenario prepareScenario(const v1::Scenario& in) {
   if (!(s.outputInterval <= s.duration))
     fail(P + "output_interval",
          fmt::format("must be <= duration ({}), got {}", num(s.duration), num(s.outputInterval)));
+  if (in.has_snapshot_interval() && in.snapshot_interval() != 0) {
+    const std::string f = P + "snapshot_interval";
+    check(f, in.snapshot_interval(), above(0), atMost(kMaxDuration));
+    if (!(in.snapshot_interval() >= s.outputInterval))
+      fail(f, fmt::format("must be 0 or >= output_interval ({}), got {}", num(s.outputInterval),
+                          num(in.snapshot_interval())));
+    const double measured = kind == sc::ScenarioKind::Chute ? s.chute.duration : s.duration;
+    if (measured / in.snapshot_interval() > 2000)
+      fail(f, fmt::format("gives {} snapshots over the measured {} s; at most 2000 are allowed",
+                          num(std::floor(measured / in.snapshot_interval())), num(measured)));
+    s.snapshotInterval = in.snapshot_interval();
+  }
   if (s.duration / s.outputInterval > kMaxSamples)
     fail(P + "output_interval",
          fmt::format("gives {} samples over the duration; at most {} are allowed",

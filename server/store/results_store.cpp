@@ -9,6 +9,8 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <fstream>
+#include <sstream>
 #include <mutex>
 #include <set>
 #include <system_error>
@@ -407,6 +409,78 @@ void validateForWrite(const StoredRun& run) {
     }
 }
 
+// ---- snapshots ----
+
+template <class T>
+hid_t nativeType();
+template <>
+hid_t nativeType<double>() { return H5T_NATIVE_DOUBLE; }
+template <>
+hid_t nativeType<std::uint32_t>() { return H5T_NATIVE_UINT32; }
+template <class T>
+hid_t fileType();
+template <>
+hid_t fileType<double>() { return H5T_IEEE_F64LE; }
+template <>
+hid_t fileType<std::uint32_t>() { return H5T_STD_U32LE; }
+
+/// A rows x cols dataset (cols 1: 1-D) of `data` (row-major), with a `units` attribute.
+template <class T>
+void writeMatrix(hid_t group, const std::string& name, const T* data, std::size_t rows, std::size_t cols,
+                 const char* units) {
+  const std::string what = "cannot write dataset '" + name + "'";
+  const hsize_t dims[2] = {rows, cols};
+  Handle space = check(H5Screate_simple(cols == 1 ? 1 : 2, dims, nullptr), H5Sclose, what);
+  Handle ds = check(H5Dcreate2(group, name.c_str(), fileType<T>(), space.get(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+                    H5Dclose, what);
+  if (rows > 0) check(H5Dwrite(ds.get(), nativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data), what);
+  writeStringAttr(ds.get(), "units", units);
+}
+
+template <class T>
+std::vector<T> readMatrix(hid_t group, const std::string& name, std::size_t cols) {
+  const std::string what = "cannot read dataset '" + name + "'";
+  Handle ds = check(H5Dopen2(group, name.c_str(), H5P_DEFAULT), H5Dclose, what);
+  Handle space = check(H5Dget_space(ds.get()), H5Sclose, what);
+  const hssize_t n = H5Sget_simple_extent_npoints(space.get());
+  if (n < 0 || static_cast<std::size_t>(n) % cols != 0) fail(what + ": wrong shape");
+  std::vector<T> v(static_cast<std::size_t>(n));
+  if (n > 0) check(H5Dread(ds.get(), nativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), what);
+  return v;
+}
+
+std::string snapshotName(std::size_t k) {
+  std::string s = std::to_string(k);
+  return s.size() < 5 ? std::string(5 - s.size(), '0') + s : s;
+}
+
+void writeSnapshots(hid_t root, const std::vector<solver::scenarios::ParticleSnapshot>& snaps) {
+  Handle g = check(H5Gcreate2(root, "snapshots", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+                   "cannot create /snapshots");
+  writeIntAttr(g.get(), "count", static_cast<std::int64_t>(snaps.size()));
+  for (std::size_t k = 0; k < snaps.size(); ++k) {
+    const auto& s = snaps[k];
+    Handle sg = check(H5Gcreate2(g.get(), snapshotName(k).c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+                      "cannot create a snapshot group");
+    writeDoubleAttr(sg.get(), "time", s.time);
+    const std::size_t n = s.position.size();
+    writeMatrix(sg.get(), "position", n ? s.position[0].data() : nullptr, n, 3, "m");
+    writeMatrix(sg.get(), "velocity", n ? s.velocity[0].data() : nullptr, n, 3, "m/s");
+    writeMatrix(sg.get(), "angular_velocity", n ? s.angularVelocity[0].data() : nullptr, n, 3, "rad/s");
+    writeMatrix(sg.get(), "orientation", n ? s.orientation[0].data() : nullptr, n, 4, "1 (w, x, y, z)");
+    writeMatrix(sg.get(), "radius", s.radius.data(), n, 1, "m");
+    writeMatrix(sg.get(), "compressive_force", s.compressiveForce.data(), n, 1, "N");
+    writeMatrix(sg.get(), "pellet_id", s.pellet.data(), n, 1, "1");
+    std::vector<std::uint32_t> vertex(n);
+    for (std::size_t i = 0; i < n; ++i) vertex[i] = static_cast<std::uint32_t>(i);
+    writeMatrix(sg.get(), "vertex_index", vertex.data(), n, 1, "1 (XDMF Polyvertex topology)");
+    const std::size_t nv = s.wallVertices.size(), nt = s.wallTriangles.size();
+    writeMatrix(sg.get(), "wall_vertices", nv ? s.wallVertices[0].data() : nullptr, nv, 3, "m");
+    writeMatrix(sg.get(), "wall_triangles", nt ? s.wallTriangles[0].data() : nullptr, nt, 3, "1");
+    writeMatrix(sg.get(), "wall_of_triangle", s.wallOfTriangle.data(), nt, 1, "1");
+  }
+}
+
 void writeFile(const fs::path& path, const StoredRun& run) {
   const std::string file = path.string();
   Handle fapl = check(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "H5Pcreate");
@@ -434,6 +508,7 @@ void writeFile(const fs::path& path, const StoredRun& run) {
     for (const auto& c : columns()) writeColumn(ts.get(), c, run.timeseries);
   }
   if (run.summary) writeSummary(root, *run.summary);
+  if (!run.snapshots.empty()) writeSnapshots(root, run.snapshots);
   check(H5Fflush(root, H5F_SCOPE_GLOBAL), "cannot flush '" + file + "'");
   if (!f.close()) fail("cannot close '" + file + "'");
 }
@@ -491,9 +566,11 @@ void fsyncPath(const fs::path& path, bool directory) {
 }
 
 bool isTemporaryName(const std::string& name) {
-  static const std::string suffix = ".h5.tmp";
-  return name.size() > suffix.size() + 1 && name.front() == '.' &&
-         name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0;
+  for (const std::string suffix : {".h5.tmp", ".xdmf.tmp"})
+    if (name.size() > suffix.size() + 1 && name.front() == '.' &&
+        name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0)
+      return true;
+  return false;
 }
 
 fs::path runsDir(const fs::path& root) { return root / "runs"; }
@@ -581,8 +658,137 @@ void ResultsStore::write(const StoredRun& run) const {
     fs::remove(tmp, ignored);
     throw StoreError("run '" + run.runId + "': " + e.what());
   }
+  if (!run.snapshots.empty()) {
+    // the XDMF sidecar for ParaView, atomically too (it only describes the file's datasets)
+    const fs::path xdmf = xdmfPathOf(run.runId);
+    const fs::path xtmp = runsDir(root_) / ("." + run.runId + ".xdmf.tmp");
+    {
+      std::ofstream out(xtmp, std::ios::binary | std::ios::trunc);
+      out << xdmfText(finalPath.filename().string(), run.snapshots, run.pelletModel);
+      out.flush();
+      if (!out) {
+        std::error_code ignored;
+        fs::remove(xtmp, ignored);
+        throw StoreError("run '" + run.runId + "': cannot write '" + xtmp.string() + "'");
+      }
+    }
+    fsyncPath(xtmp, false);
+    if (::rename(xtmp.c_str(), xdmf.c_str()) != 0)
+      throw StoreError("run '" + run.runId + "': cannot rename '" + xtmp.string() + "': " + errnoText(errno));
+  }
   // the rename is durable once the folder's entry is on disk
   fsyncPath(runsDir(root_), true);
+}
+
+std::filesystem::path ResultsStore::xdmfPathOf(const std::string& runId) const {
+  requireValid(runId);
+  return runsDir(root_) / (runId + ".xdmf");
+}
+
+std::vector<solver::scenarios::ParticleSnapshot> ResultsStore::readSnapshots(const std::string& runId) const {
+  const fs::path path = pathOf(runId);
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) throw RunNotFound(runId);
+  try {
+    return readSnapshotsFile(path);
+  } catch (const StoreError& e) {
+    throw StoreError("run '" + runId + "': " + e.what());
+  }
+}
+
+std::vector<solver::scenarios::ParticleSnapshot> readSnapshotsFile(const std::filesystem::path& path) {
+  const std::string file = path.string();
+  std::lock_guard lock(writeMutex());
+  Handle f = check(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose,
+                   "cannot open '" + file + "' (not an HDF5 file or unreadable)");
+  std::vector<solver::scenarios::ParticleSnapshot> out;
+  if (!hasLink(f.get(), "snapshots")) return out;
+  Handle g = check(H5Gopen2(f.get(), "snapshots", H5P_DEFAULT), H5Gclose, "cannot open /snapshots");
+  for (std::size_t k = 0; hasLink(g.get(), snapshotName(k)); ++k) {
+    Handle sg = check(H5Gopen2(g.get(), snapshotName(k).c_str(), H5P_DEFAULT), H5Gclose, "cannot open a snapshot");
+    solver::scenarios::ParticleSnapshot s;
+    s.time = readDoubleAttr(sg.get(), "time");
+    auto vec3 = [&](const char* name) {
+      const auto flat = readMatrix<double>(sg.get(), name, 3);
+      std::vector<solver::Vec3> v(flat.size() / 3);
+      for (std::size_t i = 0; i < v.size(); ++i) v[i] = solver::Vec3(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2]);
+      return v;
+    };
+    s.position = vec3("position");
+    s.velocity = vec3("velocity");
+    s.angularVelocity = vec3("angular_velocity");
+    const auto q = readMatrix<double>(sg.get(), "orientation", 4);
+    for (std::size_t i = 0; i + 3 < q.size(); i += 4) s.orientation.emplace_back(q[i], q[i + 1], q[i + 2], q[i + 3]);
+    s.radius = readMatrix<double>(sg.get(), "radius", 1);
+    s.compressiveForce = readMatrix<double>(sg.get(), "compressive_force", 1);
+    s.pellet = readMatrix<std::uint32_t>(sg.get(), "pellet_id", 1);
+    s.wallVertices = vec3("wall_vertices");
+    const auto t = readMatrix<std::uint32_t>(sg.get(), "wall_triangles", 3);
+    for (std::size_t i = 0; i + 2 < t.size(); i += 3) s.wallTriangles.push_back({t[i], t[i + 1], t[i + 2]});
+    s.wallOfTriangle = readMatrix<std::uint32_t>(sg.get(), "wall_of_triangle", 1);
+    const std::size_t n = s.position.size();
+    if (s.velocity.size() != n || s.radius.size() != n || s.pellet.size() != n || s.compressiveForce.size() != n ||
+        s.orientation.size() != n)
+      fail("snapshot " + snapshotName(k) + " has datasets of different lengths");
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+std::string xdmfText(const std::string& h5Name, const std::vector<solver::scenarios::ParticleSnapshot>& snaps,
+                     const std::string& pelletModel) {
+  std::ostringstream x;
+  auto item = [&](const std::string& k, const char* ds, std::size_t rows, std::size_t cols, bool uint) {
+    x << "        <DataItem Dimensions=\"" << rows;
+    if (cols > 1) x << " " << cols;
+    x << "\" NumberType=\"" << (uint ? "UInt" : "Float") << "\" Precision=\"" << (uint ? 4 : 8)
+      << "\" Format=\"HDF\">" << h5Name << ":/snapshots/" << k << "/" << ds << "</DataItem>\n";
+  };
+  auto attribute = [&](const std::string& k, const char* name, const char* type, const char* center, std::size_t rows,
+                       std::size_t cols, bool uint) {
+    x << "      <Attribute Name=\"" << name << "\" AttributeType=\"" << type << "\" Center=\"" << center << "\">\n";
+    item(k, name, rows, cols, uint);
+    x << "      </Attribute>\n";
+  };
+  x << "<?xml version=\"1.0\" ?>\n<!-- pelletdem particle snapshots (pellet model " << pelletModel
+    << "); open in ParaView (Xdmf3 reader) -->\n<Xdmf Version=\"3.0\">\n  <Domain>\n";
+  // the walls first, the particles last (readers that take one collection take the last)
+  x << "    <Grid Name=\"walls\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+  for (std::size_t k = 0; k < snaps.size(); ++k) {
+    const auto& s = snaps[k];
+    const std::string name = snapshotName(k);
+    x << "    <Grid Name=\"walls_" << name << "\" GridType=\"Uniform\">\n      <Time Value=\"" << s.time << "\"/>\n"
+      << "      <Topology TopologyType=\"Triangle\" NumberOfElements=\"" << s.wallTriangles.size() << "\">\n";
+    item(name, "wall_triangles", s.wallTriangles.size(), 3, true);
+    x << "      </Topology>\n      <Geometry GeometryType=\"XYZ\">\n";
+    item(name, "wall_vertices", s.wallVertices.size(), 3, false);
+    x << "      </Geometry>\n";
+    attribute(name, "wall_of_triangle", "Scalar", "Cell", s.wallTriangles.size(), 1, true);
+    x << "    </Grid>\n";
+  }
+  x << "    </Grid>\n";
+  x << "    <Grid Name=\"particles\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+  for (std::size_t k = 0; k < snaps.size(); ++k) {
+    const auto& s = snaps[k];
+    const std::string name = snapshotName(k);
+    const std::size_t n = s.position.size();
+    x << "    <Grid Name=\"particles_" << name << "\" GridType=\"Uniform\">\n      <Time Value=\"" << s.time
+      << "\"/>\n      <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << n
+      << "\" NodesPerElement=\"1\">\n";
+    item(name, "vertex_index", n, 1, true);
+    x << "      </Topology>\n      <Geometry GeometryType=\"XYZ\">\n";
+    item(name, "position", n, 3, false);
+    x << "      </Geometry>\n";
+    attribute(name, "radius", "Scalar", "Node", n, 1, false);
+    attribute(name, "compressive_force", "Scalar", "Node", n, 1, false);
+    attribute(name, "pellet_id", "Scalar", "Node", n, 1, true);
+    attribute(name, "velocity", "Vector", "Node", n, 3, false);
+    attribute(name, "angular_velocity", "Vector", "Node", n, 3, false);
+    attribute(name, "orientation", "Matrix", "Node", n, 4, false);
+    x << "    </Grid>\n";
+  }
+  x << "    </Grid>\n  </Domain>\n</Xdmf>\n";
+  return x.str();
 }
 
 StoredRun ResultsStore::read(const std::string& runId) const {

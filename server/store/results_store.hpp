@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "solver/force_statistics.hpp"
+#include "solver/scenarios/scenario_run.hpp"
 
 namespace pelletdem::server {
 
@@ -51,6 +52,9 @@ struct StoredRun {
   std::vector<solver::ForceSample> timeseries;
   std::optional<solver::ForceSummary> summary;
   std::map<std::string, std::string> attributes;  ///< further root attributes (string)
+  /// Particle snapshots (scenario.snapshot_interval): written to /snapshots with the XDMF
+  /// sidecar STORE/runs/<run_id>.xdmf; not read back by read()/readAll() (readSnapshots).
+  std::vector<solver::scenarios::ParticleSnapshot> snapshots;
 };
 
 class ResultsStore {
@@ -67,6 +71,10 @@ class ResultsStore {
   /// Reads every run file; unreadable files are skipped and reported in `skipped`.
   [[nodiscard]] std::vector<StoredRun> readAll(std::vector<std::string>* skipped = nullptr) const;
   [[nodiscard]] bool exists(const std::string& runId) const;
+  /// The particle snapshots of a run's file (empty if it has none); throws as read().
+  [[nodiscard]] std::vector<solver::scenarios::ParticleSnapshot> readSnapshots(const std::string& runId) const;
+  /// STORE/runs/<run_id>.xdmf (exists only for runs with snapshots).
+  [[nodiscard]] std::filesystem::path xdmfPathOf(const std::string& runId) const;
   /// STORE/runs/<run_id>.h5; throws InvalidRunId.
   [[nodiscard]] std::filesystem::path pathOf(const std::string& runId) const;
   /// STORE/runs/.<run_id>.h5.tmp, where `write` puts the file before renaming it; throws
@@ -81,5 +89,13 @@ class ResultsStore {
  private:
   std::filesystem::path root_;
 };
+
+/// Snapshots of an HDF5 run file at `path` (any file of the store's layout).
+std::vector<solver::scenarios::ParticleSnapshot> readSnapshotsFile(const std::filesystem::path& path);
+/// The XDMF 3 text describing the snapshots of `h5Name` (the HDF5 file's name, relative to the
+/// XDMF file): a temporal collection of the walls, then one of the particles (Polyvertex with
+/// radius, velocity, angular_velocity, orientation, compressive_force, pellet_id).
+std::string xdmfText(const std::string& h5Name, const std::vector<solver::scenarios::ParticleSnapshot>& snapshots,
+                     const std::string& pelletModel);
 
 }  // namespace pelletdem::server

@@ -201,7 +201,7 @@ ScenarioResult runLedgeTest(const ScenarioSpec& spec, RunObserver* out, const st
   hinge.startTime = sim.time();
   sim.setWallMotion(door, hinge);
   const double t0 = sim.time();
-  SeriesObserver obs(r, out, Region{}, t0, t0 + L.flowTime, 0.5, 1.0);
+  SeriesObserver obs(r, out, Region{}, t0, t0 + L.flowTime, 0.5, 1.0, spec.snapshotInterval);
   const RunResult rr = sim.run(t0 + L.flowTime, spec.outputInterval * 5, &obs, cancel);
   r.cancelled = rr.cancelled;
   finish(r, sim);
@@ -258,7 +258,7 @@ ScenarioResult runLiftingCan(const ScenarioSpec& spec, RunObserver* out, const s
   sim.setWallMotion(can, lift);
   const double t0 = sim.time();
   const double tEnd = lift.stopTime + C.restTime;
-  SeriesObserver obs(r, out, Region{}, t0, tEnd, 0.45, 1.0);
+  SeriesObserver obs(r, out, Region{}, t0, tEnd, 0.45, 1.0, spec.snapshotInterval);
   const RunResult rr = sim.run(tEnd, spec.outputInterval * 5, &obs, cancel);
   r.cancelled = rr.cancelled;
   finish(r, sim);
@@ -295,7 +295,7 @@ ScenarioResult runBulkDensity(const ScenarioSpec& spec, RunObserver* out, const 
   ScenarioResult r = startResult(sim, pour);
   if (out) out->onPhase("pour");
   const double t0 = sim.time();
-  SeriesObserver obs(r, out, Region{}, t0, t0 + 2.0, 0.0, 0.9);
+  SeriesObserver obs(r, out, Region{}, t0, t0 + 2.0, 0.0, 0.9, spec.snapshotInterval);
   bool settled = false;
   while (!settled && sim.time() < t0 + 2.0 - 0.5 * spec.timeStep) {  // run() stops within dt/2
     const RunResult rr = sim.run(std::min(sim.time() + 0.05, t0 + 2.0), spec.outputInterval * 5, &obs, cancel);

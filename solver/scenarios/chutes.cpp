@@ -352,7 +352,7 @@ ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObs
 
   ScenarioResult r;
   r.warnings = sim.checkTimeStep(std::sqrt(2 * 9.81 * c.dropHeight) + c.beltSpeed).warnings;
-  SeriesObserver obs(r, out, chuteRegion(c), 0.0, c.duration, p0, p1);
+  SeriesObserver obs(r, out, chuteRegion(c), 0.0, c.duration, p0, p1, spec.snapshotInterval);
   // the whole domain too, sampled alongside
   struct Both : StepObserver {
     SeriesObserver& chute;

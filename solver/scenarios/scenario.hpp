@@ -110,6 +110,7 @@ struct ScenarioSpec {
   double timeStep = 1.73e-5;        ///< s
   double duration = 30.0;           ///< s of rotation (after the fill has settled)
   double outputInterval = 0.01;     ///< s
+  double snapshotInterval = 0;      ///< s between particle snapshots of the measured phase; 0: none
   double settleTime = 0.8;          ///< s max of settling before the clock starts
   double steadyStart = -1;          ///< s from the start of rotation; < 0: one rotation
   std::uint64_t seed = 1;

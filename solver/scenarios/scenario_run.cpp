@@ -90,7 +90,7 @@ ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
 
   if (out) out->onPhase("rotate");
   SeriesObserver obs(result, out, spec.regionOfInterest.value_or(Region{}), t0, t0 + spec.duration,
-                     settleShare);
+                     settleShare, 1.0, spec.snapshotInterval);
   const RunResult r = sim.run(t0 + spec.duration, spec.outputInterval, &obs, cancel);
   result.cancelled = r.cancelled;
   result.steps = sim.stepCount();

@@ -1,4 +1,5 @@
 #pragma once
+#include <array>
 /// Runs a ScenarioSpec: builds the world, fills it, runs it and reports samples and a summary
 /// through RunObserver. No I/O; cancellation through an atomic flag.
 #include <atomic>
@@ -22,7 +23,27 @@ class RunObserver {
   virtual void onProgress(double /*progress*/, double /*simulatedTime s*/) {}
 };
 
+/// The particles and walls at one moment of the measured phase (issue 9: ParaView / VTK).
+/// Per sphere; the body values are those of the sphere's body (a rigid pellet's spheres share
+/// them), the compressive force that of the sphere's pellet (the sum of the normal forces of
+/// its contacts, as ForceSample's mean counts it). Walls: every wall's triangles as moved.
+struct ParticleSnapshot {
+  double time = 0;  ///< s from the measured phase's start
+  std::vector<Vec3> position, velocity, angularVelocity;  ///< m, m/s, rad/s
+  std::vector<Eigen::Vector4d> orientation;             ///< unit quaternion (w, x, y, z) of the body
+  std::vector<double> radius;                           ///< m
+  std::vector<std::uint32_t> pellet;                    ///< pellet id
+  std::vector<double> compressiveForce;                 ///< N, of the pellet
+  std::vector<Vec3> wallVertices;                       ///< m
+  std::vector<std::array<std::uint32_t, 3>> wallTriangles;  ///< into wallVertices
+  std::vector<std::uint32_t> wallOfTriangle;            ///< wall index of each triangle
+};
+
+/// Takes a snapshot of `sim` now (time counted from t0).
+ParticleSnapshot takeSnapshot(const Simulation& sim, double t0);
+
 struct ScenarioResult {
+  std::vector<ParticleSnapshot> snapshots;  ///< of the measured phase (scenario.snapshot_interval)
   bool cancelled = false;
   std::vector<ForceSample> samples;
   ForceSummary summary;

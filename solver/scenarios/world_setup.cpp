@@ -29,10 +29,47 @@ MaterialId materialByName(const Simulation& sim, const std::string& name, const 
   throw SetupError(field + " names an unknown material '" + name + "'");
 }
 
+ParticleSnapshot takeSnapshot(const Simulation& sim, double t0) {
+  const SphereStore& sp = sim.spheres();
+  const BodyStore& bd = sim.bodies();
+  const std::vector<double> force = pelletCompressiveForces(sim);
+  ParticleSnapshot snap;
+  snap.time = sim.time() - t0;
+  const std::size_t n = sp.size();
+  snap.position = sp.position;
+  snap.velocity = sp.velocity;
+  snap.radius = sp.radius;
+  snap.pellet = sp.pellet;
+  snap.angularVelocity.resize(n);
+  snap.orientation.resize(n);
+  snap.compressiveForce.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const BodyIndex b = sp.body[i];
+    snap.angularVelocity[i] = bd.angularVelocity[b];
+    const Quat& q = bd.orientation[b];
+    snap.orientation[i] = Eigen::Vector4d(q.w(), q.x(), q.y(), q.z());
+    snap.compressiveForce[i] = sp.pellet[i] < force.size() ? force[sp.pellet[i]] : 0.0;
+  }
+  for (std::size_t w = 0; w < sim.walls().size(); ++w) {
+    const Wall& wall = sim.walls()[w];
+    const auto base = static_cast<std::uint32_t>(snap.wallVertices.size());
+    snap.wallVertices.insert(snap.wallVertices.end(), wall.worldVertices.begin(), wall.worldVertices.end());
+    for (const auto& t : wall.mesh.triangles) {
+      snap.wallTriangles.push_back({base + t[0], base + t[1], base + t[2]});
+      snap.wallOfTriangle.push_back(static_cast<std::uint32_t>(w));
+    }
+  }
+  return snap;
+}
+
 void SeriesObserver::onSample(const Simulation& sim) {
   ForceSample s = measureForces(sim, region_);
   s.time -= t0_;
   result_.samples.push_back(s);
+  if (snapshotInterval_ > 0 && s.time >= nextSnapshot_ - 1e-9) {
+    result_.snapshots.push_back(takeSnapshot(sim, t0_));
+    nextSnapshot_ = s.time + snapshotInterval_;
+  }
   if (out_) {
     const double f = std::clamp((sim.time() - t0_) / (tEnd_ - t0_), 0.0, 1.0);
     out_->onSample(s, p0_ + (p1_ - p0_) * f);

@@ -20,9 +20,12 @@ MaterialId materialByName(const Simulation& sim, const std::string& name, const 
 /// start) and forwards them with the run's progress.
 class SeriesObserver : public StepObserver {
  public:
+  /// `snapshotInterval` > 0: a ParticleSnapshot into result.snapshots at the first sample and
+  /// then at the first sample at least that long after the previous one (s).
   SeriesObserver(ScenarioResult& result, RunObserver* out, Region region, double t0, double tEnd,
-                 double progress0, double progress1 = 1.0)
-      : result_(result), out_(out), region_(region), t0_(t0), tEnd_(tEnd), p0_(progress0), p1_(progress1) {}
+                 double progress0, double progress1 = 1.0, double snapshotInterval = 0)
+      : result_(result), out_(out), region_(region), t0_(t0), tEnd_(tEnd), p0_(progress0), p1_(progress1),
+        snapshotInterval_(snapshotInterval) {}
   void onSample(const Simulation& sim) override;
 
  private:
@@ -30,6 +33,7 @@ class SeriesObserver : public StepObserver {
   RunObserver* out_;
   Region region_;
   double t0_, tEnd_, p0_, p1_;
+  double snapshotInterval_ = 0, nextSnapshot_ = 0;
 };
 
 /// Lets a fill fall and settle: at least `minTime`, until the kinetic energy per pellet is

@@ -94,7 +94,7 @@ def main():
             if rid in finished and finished[rid][1] is not None and finished[rid][1] != n:
                 problems.append("%s: %d samples before, %d now" % (rid, finished[rid][1], n))
             finished[rid] = (state, n)
-        leftovers = [f for f in os.listdir(os.path.join(store, "runs")) if not f.endswith(".h5")] \
+        leftovers = [f for f in os.listdir(os.path.join(store, "runs")) if not f.endswith((".h5", ".xdmf"))] \
             if os.path.isdir(os.path.join(store, "runs")) else []
         if leftovers:
             problems.append("round %d: files left in the store: %s" % (round_no, leftovers))

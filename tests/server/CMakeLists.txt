@@ -61,6 +61,17 @@ if(TARGET pelletdemd)
                        --grpc-python-plugin ${PELLETDEM_GRPC_PYTHON_PLUGIN}
                        --proto-dir ${PROJECT_SOURCE_DIR}/proto)
       set_tests_properties(python_example_test PROPERTIES TIMEOUT 300)
+      # particle snapshots: the XDMF sidecar read by meshio, the VTK export by VTK itself
+      execute_process(COMMAND ${PELLETDEM_SYSTEM_PYTHON} -c "import meshio, vtk, h5py"
+                      RESULT_VARIABLE PELLETDEM_PY_VIS OUTPUT_QUIET ERROR_QUIET)
+      if(PELLETDEM_PY_VIS EQUAL 0 AND TARGET pelletdem)
+        add_test(NAME python_snapshots_test
+                 COMMAND ${PELLETDEM_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/tests/python/test_snapshots.py
+                         --pelletdem $<TARGET_FILE:pelletdem> --pelletdemd $<TARGET_FILE:pelletdemd>)
+        set_tests_properties(python_snapshots_test PROPERTIES TIMEOUT 300)
+      else()
+        message(WARNING "python3-meshio or python3-vtk9 missing: python_snapshots_test skipped")
+      endif()
     else()
       message(WARNING "python3-grpcio missing: python_service_test skipped")
     endif()
