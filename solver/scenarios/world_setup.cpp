@@ -66,7 +66,8 @@ void SeriesObserver::onSample(const Simulation& sim) {
   ForceSample s = measureForces(sim, region_);
   s.time -= t0_;
   result_.samples.push_back(s);
-  if (snapshotInterval_ > 0 && s.time >= nextSnapshot_ - 1e-9) {
+  // samples fall on whole steps, so their spacing jitters by up to a step: a little slack
+  if (snapshotInterval_ > 0 && s.time >= nextSnapshot_ - std::min(0.25 * snapshotInterval_, 1e-3)) {
     result_.snapshots.push_back(takeSnapshot(sim, t0_));
     nextSnapshot_ = s.time + snapshotInterval_;
   }
