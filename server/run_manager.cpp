@@ -611,7 +611,18 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     fin->run.snapshots = std::move(result->snapshots);
   }
   fin->run.state = runStateName(state);
-  writeStored(storedCopy(*fin, false, Clock::now()));
+  if (!writeStored(storedCopy(*fin, false, Clock::now()))) {
+    // a full disk or an unwritable store: the run is FAILED with the reason, in memory and (if
+    // the store takes the smaller record without its series and snapshots) on disk
+    state = RunState::Failed;
+    fin->run.state = runStateName(state);
+    fin->run.error = "the result could not be stored (disk full or store not writable; see the server log)";
+    fin->run.summary.reset();
+    fin->run.snapshots.clear();
+    StoredRun small = storedCopy(*fin, false, Clock::now());
+    small.timeseries.clear();
+    writeStored(small);
+  }
   {
     std::lock_guard lock(rec->m);
     rec->run = std::move(fin->run);

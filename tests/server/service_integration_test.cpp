@@ -369,6 +369,27 @@ TEST_F(Service, TlsAndBearerToken) {
   EXPECT_NE(plain.err.find("cannot reach pelletdemd"), std::string::npos) << plain.err;
 }
 
+TEST_F(Service, UnwritableStoreFailsTheRunAndKeepsServing) {
+  // the store's folder replaced by a file while a run computes (a full disk or a lost mount
+  // look the same to the server: every write fails; root ignores permissions, so not chmod)
+  Daemon d(store_);
+  std::ofstream(root_ / "mid.json") << R"({"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05,
+    "duration": 1.0, "sampleMass": 0.1})";
+  const std::string id = submit(d, "mid.json");
+  waitStatus(d, id, [](const std::string& j) { return jsonField(j, "state") == "RUNNING"; });
+  fs::rename(store_ / "runs", store_ / "runs.away");
+  std::ofstream(store_ / "runs") << "not a folder";
+  const std::string json =
+      waitStatus(d, id, [](const std::string& j) { return jsonField(j, "state") == "FAILED"; }, 120s);
+  EXPECT_NE(json.find("the result could not be stored"), std::string::npos) << json;
+  // still serving, and the earlier files are intact once the folder is back
+  const Result list = cli(d.address(), {"status", "--json"});
+  EXPECT_EQ(list.rc, 0) << list.err;
+  fs::remove(store_ / "runs");
+  fs::rename(store_ / "runs.away", store_ / "runs");
+  EXPECT_TRUE(fs::exists(store_ / "runs" / (id + ".h5")));  // the file of its start
+}
+
 TEST(Daemon, RefusesNonLoopbackWithoutTls) {
   const fs::path dir = tempDir("nontls");
   const fs::path store = dir / "store";
