@@ -97,8 +97,11 @@ void runExport(const ExportOptions& o) {
     } else {
       if (!server::ResultsStore::validRunId(o.run))
         throw CommandError("RUN must be a run id ([A-Za-z0-9_-], 1-64 characters) or a .h5 file, got '" + o.run + "'");
-      server::ResultsStore store(o.store);
-      snaps = store.readSnapshots(o.run);
+      // the file itself, read-only: a ResultsStore object would clean the folder's temporary
+      // files, which a live server may be writing
+      const fs::path file = fs::path(o.store) / "runs" / (o.run + ".h5");
+      if (!fs::is_regular_file(file)) throw server::RunNotFound(o.run);
+      snaps = server::readSnapshotsFile(file);
     }
   } catch (const server::RunNotFound&) {
     throw CommandError("run " + o.run + " is not in the store " + o.store);

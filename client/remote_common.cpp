@@ -51,6 +51,12 @@ Remote::Remote(std::string address, bool embedded) : address_(std::move(address)
       while (!token_.empty() && (token_.back() == '\r' || token_.back() == ' ' || token_.back() == '\t'))
         token_.pop_back();
       if (token_.empty()) throw CommandError("--token-file " + g.tokenFile + ": the first line (the token) is empty");
+      // a bearer token in clear text can be read off the wire: only to a loopback server
+      const std::string host = address_.substr(0, address_.rfind(':'));
+      const bool loopback = host == "localhost" || host == "[::1]" || host == "::1" || host.rfind("127.", 0) == 0;
+      if (g.tlsCa.empty() && !loopback)
+        throw CommandError("--token-file without --tls-ca to " + address_ +
+                           ": the token would cross the network in clear text (give --tls-ca)");
     }
   }
   stub_ = v1::SimulationService::NewStub(grpc::CreateChannel(address_, creds));

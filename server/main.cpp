@@ -6,6 +6,8 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <pthread.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
@@ -39,11 +41,16 @@ std::string readFileOrThrow(const std::string& path, const char* what) {
   return s.str();
 }
 
-/// Loopback hosts: 127.0.0.0/8, ::1, localhost (with or without brackets).
+/// Loopback hosts: an IPv4 address in 127.0.0.0/8, ::1, or the name localhost (a host is parsed
+/// as an address, so that a name such as 127.example.com is not taken for one).
 bool isLoopback(const std::string& listen) {
   std::string host = listen.substr(0, listen.rfind(':'));
   if (host.size() >= 2 && host.front() == '[' && host.back() == ']') host = host.substr(1, host.size() - 2);
-  return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
+  if (host == "localhost") return true;
+  in_addr v4{};
+  if (inet_pton(AF_INET, host.c_str(), &v4) == 1) return (ntohl(v4.s_addr) >> 24) == 127;
+  in6_addr v6{};
+  return inet_pton(AF_INET6, host.c_str(), &v6) == 1 && IN6_IS_ADDR_LOOPBACK(&v6);
 }
 
 }  // namespace
@@ -113,6 +120,9 @@ int main(int argc, char** argv) {
                  listen.c_str());
     return 1;
   }
+  if (!isLoopback(listen) && tokenFile.empty())
+    std::fprintf(stderr, "pelletdemd: warning: --listen %s is beyond loopback without --token-file: any client that "
+                         "reaches it can submit and cancel runs\n", listen.c_str());
   std::string token;
   std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
   try {

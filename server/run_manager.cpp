@@ -7,6 +7,7 @@
 #include <ctime>
 #include <random>
 #include <sstream>
+#include <thread>
 
 #include "solver/scenarios/scenario_run.hpp"
 
@@ -92,6 +93,7 @@ struct RunManager::Record {
   bool lendable = false;        // may borrow idle workers' threads (no thread count asked)
   bool interrupt = false;  // the stop comes from a shutdown, not a cancel
   bool abandoned = false;  // stored INTERRUPTED by a shutdown that could not wait for it
+  bool finishing = false;  // its worker is writing its end state (a shutdown must not overwrite it)
   bool cancelRequested = false;
   std::string phase;
   double simulatedTime = 0;
@@ -242,6 +244,7 @@ RunSnapshot RunManager::submit(RunRequest request) {
     rec->run.runId = id;
     rec->run.state = runStateName(RunState::Queued);
     rec->run.scenarioJson = request.scenarioJson;
+    for (const auto& [k, v] : request.attributes) rec->run.attributes[k] = v;
     rec->run.scenarioKind = request.scenarioKind;
     rec->run.pelletModel = request.pelletModel;
     rec->run.chuteType = request.chuteType;
@@ -587,6 +590,7 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     fin->phase = rec->phase;
     fin->started = rec->started;
     fin->interrupt = rec->interrupt;
+    rec->finishing = true;
   }
   RunState state;
   fin->run.wallSeconds = std::chrono::duration<double>(Clock::now() - fin->started).count();
@@ -611,7 +615,14 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     fin->run.snapshots = std::move(result->snapshots);
   }
   fin->run.state = runStateName(state);
-  if (!writeStored(storedCopy(*fin, false, Clock::now()))) {
+  // the snapshots move into the written copy (they can be large): the record keeps none
+  std::vector<sc::ParticleSnapshot> snapshots = std::move(fin->run.snapshots);
+  fin->run.snapshots.clear();
+  StoredRun out = storedCopy(*fin, false, Clock::now());
+  out.snapshots = std::move(snapshots);
+  const bool stored = writeStored(out);
+  out = StoredRun{};
+  if (!stored) {
     // a full disk or an unwritable store: the run is FAILED with the reason, in memory and (if
     // the store takes the smaller record without its series and snapshots) on disk
     state = RunState::Failed;
@@ -625,10 +636,8 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
   }
   {
     std::lock_guard lock(rec->m);
-    rec->run = std::move(fin->run);
-    // the snapshots live in the file (readSnapshots): the server's memory keeps only the series
-    rec->run.snapshots.clear();
-    rec->run.snapshots.shrink_to_fit();
+    rec->run = std::move(fin->run);  // without the snapshots: they live in the file only
+    rec->finishing = false;
     rec->samples = std::move(fin->samples);
     rec->warnings = std::move(fin->warnings);
     rec->state = state;
@@ -680,6 +689,20 @@ bool RunManager::shutdown(std::chrono::duration<double> grace) {
     workers_.clear();
     return true;
   }
+  // Runs whose worker is writing the end state get up to a minute more (a large file with
+  // snapshots); the caller exits the process when this returns.
+  for (int k = 0; k < 1200; ++k) {
+    bool writing = false;
+    {
+      std::lock_guard lock(mutex_);
+      for (const auto& [id, rec] : runs_) {
+        std::lock_guard rlock(rec->m);
+        writing = writing || rec->finishing;
+      }
+    }
+    if (!writing) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
   // A run that does not react to its cancel flag: store it INTERRUPTED now and leave its
   // thread behind (the caller exits the process).
   std::vector<std::shared_ptr<Record>> stuck;
@@ -687,7 +710,8 @@ bool RunManager::shutdown(std::chrono::duration<double> grace) {
     std::lock_guard lock(mutex_);
     for (const auto& [id, rec] : runs_) {
       std::lock_guard rlock(rec->m);
-      if (rec->state == RunState::Running) stuck.push_back(rec);
+      // a run whose worker is writing its end state is not stuck: its own write wins
+      if (rec->state == RunState::Running && !rec->finishing) stuck.push_back(rec);
     }
   }
   for (const auto& rec : stuck) {

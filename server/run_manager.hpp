@@ -60,6 +60,7 @@ struct RunRequest {
   double duration = 0;        ///< s of the measured phase (rotation, flow ...), for progress
   std::string scenarioJson;   ///< complete scenario, canonical JSON
   std::string scenarioKind, pelletModel, chuteType;
+  std::map<std::string, std::string> attributes;  ///< stored with the run (e.g. friction_from)
 };
 
 /// A consistent copy of one run at one instant.

@@ -254,8 +254,10 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::SubmitRun(grpc::CallbackServerC
                                                                  ", not SUCCEEDED");
       return ref.stored.scenarioJson;
     });
+    const std::string frictionFrom = scenario.has_friction_from() ? scenario.friction_from() : "";
     api::PreparedScenario p = api::prepareScenario(scenario);
     RunRequest r;
+    if (!frictionFrom.empty()) r.attributes["friction_from"] = frictionFrom;  // provenance, in the file
     r.threadsGiven = p.complete.has_threads() && p.complete.threads() > 0;
     r.duration = api::measuredDuration(p.complete);
     r.spec = std::move(p.spec);

@@ -1,6 +1,6 @@
 # pelletdemd on Kubernetes: one replica (the run manager and its HDF5 store are per process),
 # the store on a PersistentVolumeClaim, TLS key pair and token from Secrets, gRPC health probes
-# (Kubernetes >= 1.24 probes grpc.health.v1 natively; health needs no token).
+# (grpc.health.v1 over TLS through grpc_health_probe; health needs no token).
 #   kubectl create secret tls pelletdem-tls --cert=tls.crt --key=tls.key
 #   kubectl create secret generic pelletdem-token --from-file=token=./token
 #   kubectl apply -f deploy/kubernetes/pelletdem.yaml
@@ -44,11 +44,16 @@ spec:
           resources:
             requests: {cpu: "2", memory: 2Gi}
             limits: {memory: 8Gi}
+          # the kubelet's native gRPC probe speaks plaintext only, and this port serves TLS:
+          # readiness checks grpc.health.v1 over TLS with grpc_health_probe (ship it in the
+          # image, e.g. COPY it in deploy/Dockerfile), liveness only that the port accepts
           readinessProbe:
-            grpc: {port: 50051}
+            exec:
+              command: ["/usr/local/bin/grpc_health_probe", "-addr=127.0.0.1:50051", "-tls",
+                        "-tls-no-verify", "-service=pelletdem.v1.SimulationService"]
             periodSeconds: 10
           livenessProbe:
-            grpc: {port: 50051}
+            tcpSocket: {port: 50051}
             initialDelaySeconds: 10
             periodSeconds: 20
           volumeMounts:

@@ -288,7 +288,8 @@ v1::Scenario completeFrom(const sc::ScenarioSpec& s, const v1::Scenario& in) {
   c.set_seed(s.seed);
   if (in.has_threads()) c.set_threads(in.threads());
   if (in.has_fidelity()) c.set_fidelity(in.fidelity());
-  if (in.has_friction_from()) c.set_friction_from(in.friction_from());
+  // friction_from is resolved before this (its values are in the interactions): the complete
+  // scenario does not repeat it, so that it can be submitted again as it is
   if (s.regionOfInterest) {
     auto* r = c.mutable_region_of_interest();
     r->mutable_min()->set_x(s.regionOfInterest->min.x());

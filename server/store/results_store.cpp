@@ -672,9 +672,18 @@ void ResultsStore::write(const StoredRun& run) const {
         throw StoreError("run '" + run.runId + "': cannot write '" + xtmp.string() + "'");
       }
     }
-    fsyncPath(xtmp, false);
-    if (::rename(xtmp.c_str(), xdmf.c_str()) != 0)
-      throw StoreError("run '" + run.runId + "': cannot rename '" + xtmp.string() + "': " + errnoText(errno));
+    try {
+      fsyncPath(xtmp, false);
+      if (::rename(xtmp.c_str(), xdmf.c_str()) != 0) {
+        const int e = errno;
+        throw StoreError("cannot rename '" + xtmp.string() + "': " + errnoText(e));
+      }
+    } catch (const StoreError& e) {
+      std::error_code ignored;
+      fs::remove(xtmp, ignored);
+      fsyncPath(runsDir(root_), true);  // the .h5 is in place: make its rename durable anyway
+      throw StoreError("run '" + run.runId + "': " + e.what());
+    }
   }
   // the rename is durable once the folder's entry is on disk
   fsyncPath(runsDir(root_), true);
@@ -727,9 +736,12 @@ std::vector<solver::scenarios::ParticleSnapshot> readSnapshotsFile(const std::fi
     for (std::size_t i = 0; i + 2 < t.size(); i += 3) s.wallTriangles.push_back({t[i], t[i + 1], t[i + 2]});
     s.wallOfTriangle = readMatrix<std::uint32_t>(sg.get(), "wall_of_triangle", 1);
     const std::size_t n = s.position.size();
-    if (s.velocity.size() != n || s.radius.size() != n || s.pellet.size() != n || s.compressiveForce.size() != n ||
-        s.orientation.size() != n)
+    if (s.velocity.size() != n || s.angularVelocity.size() != n || s.radius.size() != n || s.pellet.size() != n ||
+        s.compressiveForce.size() != n || s.orientation.size() != n || s.wallOfTriangle.size() != s.wallTriangles.size())
       fail("snapshot " + snapshotName(k) + " has datasets of different lengths");
+    for (const auto& t : s.wallTriangles)
+      if (t[0] >= s.wallVertices.size() || t[1] >= s.wallVertices.size() || t[2] >= s.wallVertices.size())
+        fail("snapshot " + snapshotName(k) + " has a wall triangle beyond its vertices");
     out.push_back(std::move(s));
   }
   return out;
@@ -738,6 +750,7 @@ std::vector<solver::scenarios::ParticleSnapshot> readSnapshotsFile(const std::fi
 std::string xdmfText(const std::string& h5Name, const std::vector<solver::scenarios::ParticleSnapshot>& snaps,
                      const std::string& pelletModel) {
   std::ostringstream x;
+  x.precision(17);  // the times exactly as stored
   auto item = [&](const std::string& k, const char* ds, std::size_t rows, std::size_t cols, bool uint) {
     x << "        <DataItem Dimensions=\"" << rows;
     if (cols > 1) x << " " << cols;

@@ -68,7 +68,16 @@ void SeriesObserver::onSample(const Simulation& sim) {
   result_.samples.push_back(s);
   // samples fall on whole steps, so their spacing jitters by up to a step: a little slack
   if (snapshotInterval_ > 0 && s.time >= nextSnapshot_ - std::min(0.25 * snapshotInterval_, 1e-3)) {
-    result_.snapshots.push_back(takeSnapshot(sim, t0_));
+    // at most kMaxSnapshotSpheres sphere records in all (~140 bytes each): a large chute with
+    // a short interval stops there, with a warning, rather than filling the server's memory
+    if (snapshotSpheres_ + sim.spheres().size() <= kMaxSnapshotSpheres) {
+      result_.snapshots.push_back(takeSnapshot(sim, t0_));
+      snapshotSpheres_ += sim.spheres().size();
+    } else if (!snapshotsCapped_) {
+      snapshotsCapped_ = true;
+      result_.warnings.push_back("snapshots stopped at t = " + std::to_string(s.time) + " s: " +
+                                 std::to_string(kMaxSnapshotSpheres) + " sphere records in all (raise snapshot_interval)");
+    }
     nextSnapshot_ = s.time + snapshotInterval_;
   }
   if (out_) {

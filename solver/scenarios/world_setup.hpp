@@ -34,6 +34,9 @@ class SeriesObserver : public StepObserver {
   Region region_;
   double t0_, tEnd_, p0_, p1_;
   double snapshotInterval_ = 0, nextSnapshot_ = 0;
+  std::size_t snapshotSpheres_ = 0;
+  bool snapshotsCapped_ = false;
+  static constexpr std::size_t kMaxSnapshotSpheres = 20'000'000;
 };
 
 /// Lets a fill fall and settle: at least `minTime`, until the kinetic energy per pellet is

@@ -20,7 +20,7 @@ flags=(-std=c++20 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recov
        -I"$root" -I"$build/proto/gen" -I/usr/include/eigen3 -DSPDLOG_FMT_EXTERNAL)
 "$CXX" "${flags[@]}" -o "$out/scenario_fuzz" "$here/scenario_fuzz.cpp" "$root/server/api/scenario_api.cpp" \
   "$build/server/store/libpelletdem_store.a" "$build/solver/libpelletdem_solver.a" \
-  "$build/proto/libpelletdem_proto.a" $hdf5_libs -lprotobuf -lspdlog -lfmt -fopenmp -lpthread
+  "$build/proto/libpelletdem_proto.a" $hdf5_libs -lprotobuf -lspdlog -lfmt -lgomp -lpthread
 # dictionary: every field of the scenario schema in its JSON (lowerCamel) spelling, and a few tokens
 python3 - "$root/proto/pelletdem/v1/scenario.proto" > "$out/scenario.dict" <<'PY'
 import re, sys

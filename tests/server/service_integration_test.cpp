@@ -304,8 +304,10 @@ TEST_F(Service, FrictionFromTakesTheFrictionOfAFinishedRun) {
   ASSERT_EQ(second.rc, 0) << second.err;
   const std::string id = jsonField(second.out, "run_id");
   const std::string json = waitStatus(d, id, [](const std::string& j) { return jsonField(j, "state") == "SUCCEEDED"; });
-  // every pellet interaction carries the referenced pair; the reference is kept
-  EXPECT_EQ(jsonField(json, "frictionFrom").empty() && jsonField(json, "friction_from").empty(), false) << json;
+  // every pellet interaction carries the referenced pair (the complete scenario holds the
+  // values, not the reference, so that it can be submitted again as it is; the reference is a
+  // root attribute friction_from of the run's file)
+  EXPECT_TRUE(jsonField(json, "frictionFrom").empty() && jsonField(json, "friction_from").empty()) << json;
   // (the status JSON's keys come in no fixed order: look at each interaction object alone)
   int pelletPairs = 0;
   const std::regex object(R"(\{[^{}]*\})");
