@@ -23,6 +23,7 @@ struct ContactKinematics {
 struct ContactForce {
   double normalForce = 0;       ///< |Fn| >= 0 (total, clamped: no cohesion), N
   Vec3 tangentialForce = Vec3::Zero();  ///< N, in the tangent plane
+  double tangentialMagnitude = 0;       ///< |tangentialForce|, N (known to the kernel: no extra root)
   bool sliding = false;
 };
 
@@ -60,6 +61,9 @@ struct HertzMindlin {
       ft *= (ftNorm > 0 ? limit / ftNorm : 0.0);
       spring = (st > 0) ? Vec3(-ft / st) : Vec3::Zero();
       out.sliding = true;
+      out.tangentialMagnitude = ftNorm > 0 ? limit : 0.0;
+    } else {
+      out.tangentialMagnitude = ftNorm;
     }
     out.tangentialForce = ft;
     return out;

@@ -616,7 +616,7 @@ void Simulation::pairForces() {
       const ContactForce cf = HertzMindlin::evaluate(kin, p, hdt, pairSpring_[k]);
       const Vec3 f = cf.normalForce * nrm + cf.tangentialForce;
       const double ii = minInertia(bi), ij = minInertia(bj);
-      const double li = armI.norm(), lj = armJ.norm();
+      const double li = ri - 0.5 * overlap, lj = rj - 0.5 * overlap;  // |armI|, |armJ| (unit normal)
       const Vec3 tauRoll = HertzMindlin::rollingTorque(kin.relOmega, cf.normalForce, li,
                                                        p.rollingFriction, ii * ij / (ii + ij), dt);
       pairActive_[k] = 1;
@@ -624,7 +624,7 @@ void Simulation::pairForces() {
       pairTorqueI_[k] = armI.cross(f) + tauRoll;
       pairTorqueJ_[k] = armJ.cross(-f) - tauRoll * (li > 0 ? lj / li : 1.0);
       pairFn_[k] = cf.normalForce;
-      pairFt_[k] = cf.tangentialForce.norm();
+      pairFt_[k] = cf.tangentialMagnitude;
     }
   }
 }
@@ -744,7 +744,7 @@ void Simulation::wallForces() {
       s.force = cf.normalForce * nrm + cf.tangentialForce;
       s.point = point;
       s.normalForce = cf.normalForce;
-      s.tangentialForce = cf.tangentialForce.norm();
+      s.tangentialForce = cf.tangentialMagnitude;
     }
     wallCount_[i] = static_cast<std::uint8_t>(na);
   }
