@@ -83,6 +83,11 @@ int main(int argc, char** argv) {
                  "seconds between writes of a running run's file")
       ->check(CLI::Range(0.1, 3600.0))
       ->capture_default_str();
+  int maxStreamsPerClient = 256;
+  app.add_option("--max-streams-per-client", maxStreamsPerClient,
+                 "WatchRun streams one client address may hold open (more: RESOURCE_EXHAUSTED; 0: no limit)")
+      ->check(CLI::Range(0, 1000000))
+      ->capture_default_str();
   std::string tlsCert, tlsKey, tokenFile;
   bool insecure = false;
   app.add_option("--tls-cert", tlsCert, "PEM certificate chain: serve TLS (with --tls-key)");
@@ -146,7 +151,7 @@ int main(int argc, char** argv) {
   try {
     pelletdem::server::ResultsStore store(storeDir);
     pelletdem::server::RunManager manager(store, opts);
-    pelletdem::server::SimulationServiceImpl service(manager, token);
+    pelletdem::server::SimulationServiceImpl service(manager, token, maxStreamsPerClient);
 
     grpc::EnableDefaultHealthCheckService(true);
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();

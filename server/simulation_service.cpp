@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <functional>
 #include <mutex>
 
 #include "server/api/scenario_api.hpp"
@@ -39,6 +40,8 @@ grpc::Status guarded(const char* method, F&& f) {
   } catch (const UnauthenticatedError& e) {
     spdlog::warn("{}: refused: {}", method, e.what());
     return {grpc::StatusCode::UNAUTHENTICATED, e.what()};
+  } catch (const grpc::Status& st) {  // decided before the call (WatchReactor's `refused`)
+    return st;
   } catch (const std::exception& e) {
     spdlog::error("{}: {}", method, e.what());
     return {grpc::StatusCode::INTERNAL, e.what()};
@@ -91,10 +94,12 @@ void fillEvent(const WatchEvent& ev, v1::WatchRunResponse* out) {
 /// (by the run's worker) or a write completes. One write in flight at a time.
 class WatchReactor final : public grpc::ServerWriteReactor<v1::WatchRunResponse> {
  public:
-  WatchReactor(RunManager& manager, std::string runId, std::string authError)
-      : manager_(manager), runId_(std::move(runId)) {
+  /// `refused`: a status decided before the stream starts (token, stream limit); `onDone`:
+  /// called once when the stream ends (the per-client stream count).
+  WatchReactor(RunManager& manager, std::string runId, grpc::Status refused, std::function<void()> onDone)
+      : manager_(manager), runId_(std::move(runId)), onDone_(std::move(onDone)) {
     const grpc::Status st = guarded("WatchRun", [&] {
-      if (!authError.empty()) throw UnauthenticatedError(authError);
+      if (!refused.ok()) throw refused;
       checkRunId(runId_);
       sub_ = manager_.subscribe(runId_, [this] { pump(); });
     });
@@ -123,6 +128,7 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::WatchRunResponse>
   }
   void OnDone() override {
     if (sub_) sub_->cancel();
+    if (onDone_) onDone_();
     delete this;
   }
 
@@ -161,6 +167,7 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::WatchRunResponse>
 
   RunManager& manager_;
   std::string runId_;
+  std::function<void()> onDone_;
   std::shared_ptr<Subscription> sub_;
   std::mutex mutex_;
   WatchCursor cursor_;
@@ -296,13 +303,33 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::ListRuns(grpc::CallbackServerCo
 
 grpc::ServerWriteReactor<v1::WatchRunResponse>* SimulationServiceImpl::WatchRun(
     grpc::CallbackServerContext* ctx, const v1::WatchRunRequest* req) {
-  std::string authError;
   try {
     authorize(ctx);
   } catch (const UnauthenticatedError& e) {
-    authError = e.what();
+    return new WatchReactor(manager_, req->run_id(), grpc::Status(grpc::StatusCode::UNAUTHENTICATED, e.what()), {});
   }
-  return new WatchReactor(manager_, req->run_id(), std::move(authError));
+  // streams per client (its address without the port): a client that opens watches without
+  // closing them cannot take all the server's threads and memory
+  std::string client = ctx->peer();
+  if (const auto colon = client.rfind(':'); colon != std::string::npos) client = client.substr(0, colon);
+  {
+    std::lock_guard lock(streamsMutex_);
+    int& n = streams_[client];
+    if (maxStreamsPerClient_ > 0 && n >= maxStreamsPerClient_) {
+      spdlog::warn("WatchRun: refused: {} has {} streams open", client, n);
+      return new WatchReactor(
+          manager_, req->run_id(),
+          grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                       "this client has " + std::to_string(n) + " WatchRun streams open, the most the server allows "
+                       "(--max-streams-per-client)"),
+          {});
+    }
+    ++n;
+  }
+  return new WatchReactor(manager_, req->run_id(), grpc::Status::OK, [this, client] {
+    std::lock_guard lock(streamsMutex_);
+    if (--streams_[client] <= 0) streams_.erase(client);
+  });
 }
 
 grpc::ServerUnaryReactor* SimulationServiceImpl::CancelRun(grpc::CallbackServerContext* ctx,

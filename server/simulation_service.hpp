@@ -1,4 +1,6 @@
 #pragma once
+#include <map>
+#include <mutex>
 #include <stdexcept>
 #include <string>
 /// The gRPC service (callback API): thin handlers that validate and convert through server/api
@@ -18,8 +20,9 @@ class SimulationServiceImpl final : public pelletdem::v1::SimulationService::Cal
  public:
   /// `token`: the bearer token every call of the service must carry as `authorization:
   /// Bearer TOKEN` metadata; empty: no authentication (health and reflection never need one).
-  explicit SimulationServiceImpl(RunManager& manager, std::string token = {})
-      : manager_(manager), token_(std::move(token)) {}
+  /// `maxStreamsPerClient`: WatchRun streams one client address may hold open (0: no limit).
+  explicit SimulationServiceImpl(RunManager& manager, std::string token = {}, int maxStreamsPerClient = 256)
+      : manager_(manager), token_(std::move(token)), maxStreamsPerClient_(maxStreamsPerClient) {}
 
   grpc::ServerUnaryReactor* SubmitRun(grpc::CallbackServerContext* ctx,
                                       const v1::SubmitRunRequest* req,
@@ -47,6 +50,9 @@ class SimulationServiceImpl final : public pelletdem::v1::SimulationService::Cal
 
   RunManager& manager_;
   std::string token_;
+  int maxStreamsPerClient_ = 256;
+  std::mutex streamsMutex_;
+  std::map<std::string, int> streams_;  // open WatchRun streams per client address
 };
 
 /// The proto form of a run snapshot (the scenario parsed back from its stored JSON).

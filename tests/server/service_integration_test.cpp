@@ -392,6 +392,29 @@ TEST_F(Service, UnwritableStoreFailsTheRunAndKeepsServing) {
   EXPECT_TRUE(fs::exists(store_ / "runs" / (id + ".h5")));  // the file of its start
 }
 
+TEST_F(Service, StreamsPerClientAreLimited) {
+  Daemon d(store_, {"--max-streams-per-client", "2"});
+  const std::string id = submit(d, "long.json");
+  waitRunningWithSamples(d, id);
+  // two watchers hold their streams open (the run lasts 60 s)
+  std::vector<pid_t> watchers;
+  for (const char* k : {"0", "1"}) {
+    const fs::path out = root_ / (std::string("watch-out-") + k), err = root_ / (std::string("watch-err-") + k);
+    watchers.push_back(spawn({PELLETDEM_BIN, "--server", d.address(), "watch", id}, out, err));
+  }
+  std::this_thread::sleep_for(1500ms);
+  const Result third = cli(d.address(), {"watch", id});
+  EXPECT_NE(third.rc, 0);
+  EXPECT_NE(third.err.find("RESOURCE_EXHAUSTED: this client has 2 WatchRun streams open"), std::string::npos)
+      << third.err;
+  EXPECT_EQ(lines(third.err), 1) << third.err;
+  // the run ends, the streams close, and the count with them
+  EXPECT_EQ(cli(d.address(), {"cancel", id}).rc, 0);
+  for (pid_t w : watchers) waitFor(w, 20s);
+  const Result again = cli(d.address(), {"watch", id});
+  EXPECT_EQ(again.err.find("RESOURCE_EXHAUSTED"), std::string::npos) << again.err;
+}
+
 TEST(Daemon, RefusesNonLoopbackWithoutTls) {
   const fs::path dir = tempDir("nontls");
   const fs::path store = dir / "store";
