@@ -33,11 +33,6 @@ struct ExportOptions {
   std::string run, vtk, store = remote::defaultStore();
 };
 
-std::string indexName(std::size_t k) {
-  std::string s = std::to_string(k);
-  return s.size() < 5 ? std::string(5 - s.size(), '0') + s : s;
-}
-
 void writeParticles(const fs::path& path, const sc::ParticleSnapshot& s) {
   std::ofstream o(path);
   const std::size_t n = s.position.size();
@@ -84,7 +79,7 @@ void writePvd(const fs::path& path, const char* prefix, const std::vector<sc::Pa
   std::ofstream o(path);
   o << "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n  <Collection>\n";
   for (std::size_t k = 0; k < snaps.size(); ++k)
-    o << "    <DataSet timestep=\"" << snaps[k].time << "\" file=\"" << prefix << "_" << indexName(k) << ".vtk\"/>\n";
+    o << "    <DataSet timestep=\"" << snaps[k].time << "\" file=\"" << prefix << "_" << server::snapshotName(k) << ".vtk\"/>\n";
   o << "  </Collection>\n</VTKFile>\n";
 }
 
@@ -113,8 +108,8 @@ void runExport(const ExportOptions& o) {
                        "snapshotInterval)");
   fs::create_directories(o.vtk);
   for (std::size_t k = 0; k < snaps.size(); ++k) {
-    writeParticles(fs::path(o.vtk) / ("particles_" + indexName(k) + ".vtk"), snaps[k]);
-    writeWalls(fs::path(o.vtk) / ("walls_" + indexName(k) + ".vtk"), snaps[k]);
+    writeParticles(fs::path(o.vtk) / ("particles_" + server::snapshotName(k) + ".vtk"), snaps[k]);
+    writeWalls(fs::path(o.vtk) / ("walls_" + server::snapshotName(k) + ".vtk"), snaps[k]);
   }
   writePvd(fs::path(o.vtk) / "particles.pvd", "particles", snaps);
   writePvd(fs::path(o.vtk) / "walls.pvd", "walls", snaps);

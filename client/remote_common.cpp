@@ -2,6 +2,8 @@
 // cmd_remote.cpp (behaviour unchanged).
 #include "client/remote_common.hpp"
 
+#include "server/api/endpoint.hpp"
+
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -20,6 +22,7 @@
 namespace pelletdem::client::remote {
 
 namespace fs = std::filesystem;
+namespace api = pelletdem::server::api;
 
 Globals& globals() {
   static Globals g;
@@ -46,15 +49,13 @@ Remote::Remote(std::string address, bool embedded) : address_(std::move(address)
       creds = grpc::SslCredentials(ssl);
     }
     if (!g.tokenFile.empty()) {
-      std::istringstream lines(readWhole(g.tokenFile, "--token-file"));
-      std::getline(lines, token_);
-      while (!token_.empty() && (token_.back() == '\r' || token_.back() == ' ' || token_.back() == '\t'))
-        token_.pop_back();
-      if (token_.empty()) throw CommandError("--token-file " + g.tokenFile + ": the first line (the token) is empty");
+      try {
+        token_ = api::readBearerToken(g.tokenFile, "--token-file");
+      } catch (const std::runtime_error& e) {
+        throw CommandError(e.what());
+      }
       // a bearer token in clear text can be read off the wire: only to a loopback server
-      const std::string host = address_.substr(0, address_.rfind(':'));
-      const bool loopback = host == "localhost" || host == "[::1]" || host == "::1" || host.rfind("127.", 0) == 0;
-      if (g.tlsCa.empty() && !loopback)
+      if (g.tlsCa.empty() && !api::isLoopbackEndpoint(address_))
         throw CommandError("--token-file without --tls-ca to " + address_ +
                            ": the token would cross the network in clear text (give --tls-ca)");
     }

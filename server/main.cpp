@@ -6,8 +6,6 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
-#include <arpa/inet.h>
-#include <netinet/in.h>
 #include <pthread.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
@@ -21,6 +19,7 @@
 #include <sstream>
 #include <string>
 
+#include "server/api/endpoint.hpp"
 #include "server/run_manager.hpp"
 #include "server/simulation_service.hpp"
 
@@ -39,18 +38,6 @@ std::string readFileOrThrow(const std::string& path, const char* what) {
   std::ostringstream s;
   s << in.rdbuf();
   return s.str();
-}
-
-/// Loopback hosts: an IPv4 address in 127.0.0.0/8, ::1, or the name localhost (a host is parsed
-/// as an address, so that a name such as 127.example.com is not taken for one).
-bool isLoopback(const std::string& listen) {
-  std::string host = listen.substr(0, listen.rfind(':'));
-  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') host = host.substr(1, host.size() - 2);
-  if (host == "localhost") return true;
-  in_addr v4{};
-  if (inet_pton(AF_INET, host.c_str(), &v4) == 1) return (ntohl(v4.s_addr) >> 24) == 127;
-  in6_addr v6{};
-  return inet_pton(AF_INET6, host.c_str(), &v6) == 1 && IN6_IS_ADDR_LOOPBACK(&v6);
 }
 
 }  // namespace
@@ -118,23 +105,21 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "pelletdemd: error: --tls-cert and --tls-key go together\n");
     return 1;
   }
-  if (tlsCert.empty() && !insecure && !isLoopback(listen)) {
+  if (tlsCert.empty() && !insecure && !pelletdem::server::api::isLoopbackEndpoint(listen)) {
     std::fprintf(stderr,
                  "pelletdemd: error: --listen %s is beyond loopback: give --tls-cert and --tls-key, or --insecure "
                  "for plaintext\n",
                  listen.c_str());
     return 1;
   }
-  if (!isLoopback(listen) && tokenFile.empty())
+  if (!pelletdem::server::api::isLoopbackEndpoint(listen) && tokenFile.empty())
     std::fprintf(stderr, "pelletdemd: warning: --listen %s is beyond loopback without --token-file: any client that "
                          "reaches it can submit and cancel runs\n", listen.c_str());
   std::string token;
   std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
   try {
     if (!tokenFile.empty()) {
-      std::istringstream lines(readFileOrThrow(tokenFile, "--token-file"));
-      std::getline(lines, token);
-      while (!token.empty() && (token.back() == '\r' || token.back() == ' ' || token.back() == '\t')) token.pop_back();
+      token = pelletdem::server::api::readBearerToken(tokenFile, "--token-file");
       if (token.size() < 16)
         throw std::runtime_error("--token-file " + tokenFile + ": the token (first line) must have at least 16 characters");
     }

@@ -449,11 +449,6 @@ std::vector<T> readMatrix(hid_t group, const std::string& name, std::size_t cols
   return v;
 }
 
-std::string snapshotName(std::size_t k) {
-  std::string s = std::to_string(k);
-  return s.size() < 5 ? std::string(5 - s.size(), '0') + s : s;
-}
-
 void writeSnapshots(hid_t root, const std::vector<solver::scenarios::ParticleSnapshot>& snaps) {
   Handle g = check(H5Gcreate2(root, "snapshots", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
                    "cannot create /snapshots");
@@ -687,6 +682,11 @@ void ResultsStore::write(const StoredRun& run) const {
   }
   // the rename is durable once the folder's entry is on disk
   fsyncPath(runsDir(root_), true);
+}
+
+std::string snapshotName(std::size_t k) {
+  std::string s = std::to_string(k);
+  return s.size() < 5 ? std::string(5 - s.size(), '0') + s : s;
 }
 
 std::filesystem::path ResultsStore::xdmfPathOf(const std::string& runId) const {

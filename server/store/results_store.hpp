@@ -90,6 +90,8 @@ class ResultsStore {
   std::filesystem::path root_;
 };
 
+/// The name of snapshot k: its group under /snapshots and the suffix of its exports ("00042").
+std::string snapshotName(std::size_t k);
 /// Snapshots of an HDF5 run file at `path` (any file of the store's layout).
 std::vector<solver::scenarios::ParticleSnapshot> readSnapshotsFile(const std::filesystem::path& path);
 /// The XDMF 3 text describing the snapshots of `h5Name` (the HDF5 file's name, relative to the
