@@ -13,6 +13,9 @@ import subprocess
 import sys
 import tempfile
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from daemon import start_daemon  # noqa: E402
+
 SHORT = ('{"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 0.1, '
          '"steadyStart": 0.02, "sampleMass": 0.1}')
 
@@ -26,16 +29,13 @@ def main():
     store = os.path.join(tmp, "store")
     with open(os.path.join(tmp, "short.json"), "w") as f:
         f.write(SHORT)
-    server = subprocess.Popen([args.pelletdemd, "--listen", "127.0.0.1:0", "--store", store],
-                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    m = re.match(r"listening on (127\.0\.0\.1:\d+)", server.stdout.readline())
+    server, address = start_daemon(args.pelletdemd, store)
     ok = False
     try:
-        assert m, "pelletdemd did not start"
         example = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "examples", "python",
                                "submit_watch_plot.py")
         png = os.path.join(tmp, "forces.png")
-        r = subprocess.run([sys.executable, example, "--server", m.group(1), "--store", store,
+        r = subprocess.run([sys.executable, example, "--server", address, "--store", store,
                             "--scenario", os.path.join(tmp, "short.json"), "--out", png,
                             "--proto-dir", args.proto_dir, "--protoc", args.protoc,
                             "--grpc-python-plugin", args.grpc_python_plugin],

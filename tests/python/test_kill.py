@@ -13,16 +13,15 @@ Run by ctest (tests/server/CMakeLists.txt), with the same arguments as test_serv
 import argparse
 import os
 import random
-import re
 import shutil
 import signal
-import subprocess
 import sys
 import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import test_service  # noqa: E402  (generate_stubs)
+from daemon import start_daemon  # noqa: E402
 
 # 36 pellets, 0.15 s simulated: about half a second of wall time per run
 SHORT = ('{"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 0.1, '
@@ -30,14 +29,8 @@ SHORT = ('{"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 
 
 
 def start(pelletdemd, store, log):
-    p = subprocess.Popen([pelletdemd, "--listen", "127.0.0.1:0", "--store", store, "--workers", "2",
-                          "--threads-per-run", "1", "--persist-interval", "0.1"],
-                         stdout=subprocess.PIPE, stderr=log, text=True)
-    m = re.match(r"listening on (127\.0\.0\.1:\d+)", p.stdout.readline())
-    if not m:
-        p.kill()
-        raise RuntimeError("pelletdemd did not start")
-    return p, m.group(1)
+    return start_daemon(pelletdemd, store, ["--workers", "2", "--threads-per-run", "1", "--persist-interval", "0.1"],
+                        stderr=log)
 
 
 def main():

@@ -9,13 +9,14 @@ Run by ctest (tests/server/CMakeLists.txt):
 """
 import argparse
 import os
-import re
 import shutil
 import signal
 import subprocess
 import sys
 import tempfile
 import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 ARGS = None
 
@@ -98,15 +99,8 @@ class ServiceTest(unittest.TestCase):
         from pelletdem.v1 import scenario_pb2, service_pb2, service_pb2_grpc
         from pdtest import health_pb2, health_pb2_grpc, reflection_pb2, reflection_pb2_grpc
         cls.log = open(os.path.join(cls.tmp, "pelletdemd.log"), "w")
-        cls.server = subprocess.Popen(
-            [ARGS.pelletdemd, "--listen", "127.0.0.1:0", "--store", os.path.join(cls.tmp, "store")],
-            stdout=subprocess.PIPE, stderr=cls.log, text=True)
-        line = cls.server.stdout.readline()
-        m = re.match(r"listening on (127\.0\.0\.1:\d+)", line)
-        if not m:
-            cls.server.kill()
-            raise RuntimeError("pelletdemd did not start: %r" % line)
-        cls.address = m.group(1)
+        from daemon import start_daemon
+        cls.server, cls.address = start_daemon(ARGS.pelletdemd, os.path.join(cls.tmp, "store"), stderr=cls.log)
         cls.channel = grpc.insecure_channel(cls.address)
         grpc.channel_ready_future(cls.channel).result(timeout=20)
         cls.stub = service_pb2_grpc.SimulationServiceStub(cls.channel)

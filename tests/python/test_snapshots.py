@@ -9,12 +9,14 @@ the snapshots' compressive force equals the time series' mean_normal_force at th
 import argparse
 import json
 import os
-import re
 import shutil
 import signal
 import subprocess
 import sys
 import tempfile
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from daemon import start_daemon  # noqa: E402
 
 SHORT = {"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 0.1, "steadyStart": 0.02,
          "sampleMass": 0.1}
@@ -102,14 +104,11 @@ def main():
 
         # 2. through the server: submit --snapshot-interval, the sidecar in the store, export by id
         store = os.path.join(tmp, "store")
-        server = subprocess.Popen([args.pelletdemd, "--listen", "127.0.0.1:0", "--store", store],
-                                  stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        server, address = start_daemon(args.pelletdemd, store)
         try:
-            m = re.match(r"listening on (127\.0\.0\.1:\d+)", server.stdout.readline())
-            check(m, "pelletdemd did not start")
             with open(os.path.join(tmp, "short.json"), "w") as f:
                 json.dump(SHORT, f)
-            cli = [args.pelletdem, "--server", m.group(1)]
+            cli = [args.pelletdem, "--server", address]
             r = subprocess.run(cli + ["submit", "--file", os.path.join(tmp, "short.json"), "--snapshot-interval", "0.05",
                                       "--watch", "--json"], capture_output=True, text=True, timeout=120)
             check(r.returncode == 0, "submit: " + r.stderr)
