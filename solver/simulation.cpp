@@ -237,6 +237,19 @@ void Simulation::updateSpheresFromBodies() {
 
 void Simulation::prepare() {
   if (prepared_) return;
+  finalizeTables();
+  prepared_ = true;
+  updateWalls(time_);
+  updateSpheresFromBodies();
+  // The set-up evaluation only supplies the forces of the first half kick: no time passes, so the
+  // incremental history (tangential springs, bond loads) must not grow by v * dt here (it did,
+  // which doubled a bond's load after the first step and pre-loaded every initial contact).
+  historyDt_ = 0;
+  computeForces();
+  historyDt_ = config_.timeStep;
+}
+
+void Simulation::finalizeTables() {
   materials_.finalize();
   // every pair of materials that can touch needs an interaction: no silent default
   std::vector<std::uint8_t> used(materials_.size(), 0);
@@ -253,15 +266,6 @@ void Simulation::prepare() {
                          "' and wall '" + w.name + "' material '" +
                          materials_.material(w.material).name + "'");
   }
-  prepared_ = true;
-  updateWalls(time_);
-  updateSpheresFromBodies();
-  // The set-up evaluation only supplies the forces of the first half kick: no time passes, so the
-  // incremental history (tangential springs, bond loads) must not grow by v * dt here (it did,
-  // which doubled a bond's load after the first step and pre-loaded every initial contact).
-  historyDt_ = 0;
-  computeForces();
-  historyDt_ = config_.timeStep;
 }
 
 bool Simulation::pairExcluded(SphereIndex i, SphereIndex j) const {
@@ -1159,16 +1163,19 @@ void Simulation::step() {
 }
 
 RunResult Simulation::run(double endTime, double sampleInterval, StepObserver* observer,
-                          const std::atomic<bool>* cancel) {
+                          const std::atomic<bool>* cancel, double sampleOrigin) {
   prepare();
   RunResult r;
   if (observer) observer->onStart(*this);
   const double dt = config_.timeStep;
-  // samples every sampleInterval counted from the start of this run (k-th sample at
-  // t_start + k * interval, computed from k so that rounding does not accumulate)
-  const double tStart = time_;
+  // samples every sampleInterval counted from the origin (k-th sample at origin + k * interval,
+  // computed from k so that rounding does not accumulate); a resumed run goes on with the k
+  // after the sample it was saved at
+  const double tStart = std::isnan(sampleOrigin) ? time_ : sampleOrigin;
   std::uint64_t k = 1;
-  double nextSample = sampleInterval > 0 ? tStart + sampleInterval : 1e300;
+  if (!std::isnan(sampleOrigin) && sampleInterval > 0 && time_ > tStart)
+    k = static_cast<std::uint64_t>(std::llround((time_ - tStart) / sampleInterval)) + 1;
+  double nextSample = sampleInterval > 0 ? tStart + static_cast<double>(k) * sampleInterval : 1e300;
   while (time_ < endTime - 0.5 * dt) {
     if (cancel && cancel->load(std::memory_order_relaxed)) {
       r.cancelled = true;
@@ -1276,6 +1283,233 @@ TimeStepReport Simulation::checkTimeStep(double impactSpeed) const {
     r.warnings.push_back(s.str());
   }
   return r;
+}
+
+// ---- checkpoint and resume -------------------------------------------------------------------
+
+namespace {
+constexpr std::uint32_t kStateVersion = 1;
+}  // namespace
+
+void Simulation::saveState(StateWriter& out) const {
+  out.section("simulation");
+  out.value(kStateVersion);
+  // what the loading world must share (its set-up), checked on load
+  out.value(config_.timeStep);
+  out.value(static_cast<std::uint64_t>(materials_.size()));
+  out.value(static_cast<std::uint64_t>(templates_.size()));
+  out.value(static_cast<std::uint64_t>(walls_.size()));
+  for (const Wall& w : walls_) {
+    out.value(static_cast<std::uint64_t>(w.mesh.vertices.size()));
+    out.value(static_cast<std::uint64_t>(w.mesh.triangles.size()));
+  }
+  out.section("spheres");
+  out.values(spheres_.position);
+  out.values(spheres_.velocity);
+  out.values(spheres_.radius);
+  out.values(spheres_.body);
+  out.values(spheres_.pellet);
+  out.values(spheres_.material);
+  out.values(spheres_.localOffset);
+  out.values(spheres_.force);
+  out.values(spheres_.torque);
+  out.section("bodies");
+  out.values(bodies_.position);
+  out.values(bodies_.velocity);
+  out.values(bodies_.orientation);
+  out.values(bodies_.angularMomentum);
+  out.values(bodies_.angularVelocity);
+  out.values(bodies_.mass);
+  out.values(bodies_.principalInertia);
+  out.values(bodies_.firstSphere);
+  out.values(bodies_.sphereCount);
+  out.values(bodies_.force);
+  out.values(bodies_.torque);
+  out.section("bonds");
+  out.values(bonds_.a);
+  out.values(bonds_.b);
+  out.values(bonds_.restLength);
+  out.values(bonds_.type);
+  out.values(bonds_.types);
+  out.values(bonds_.normalForce);
+  out.values(bonds_.shearForce);
+  out.values(bonds_.twistMoment);
+  out.values(bonds_.bendMoment);
+  out.values(bonds_.broken);
+  out.section("walls");
+  for (const Wall& w : walls_) {
+    out.value(w.motion);
+    out.values(w.worldVertices);
+    out.value(w.rotation);
+    out.value(w.translation);
+    out.value(w.angularVelocity);
+    out.value(w.velocity);
+    out.values(w.verticesAtRebuild);
+  }
+  out.section("clock");
+  out.value(time_);
+  out.value(stepCount_);
+  out.value(nextPellet_);
+  out.value(static_cast<std::uint64_t>(brokenBonds_));
+  out.value(removedBodies_);
+  out.value(rebuilds_);
+  out.value(prepared_);
+  out.value(historyDt_);
+  out.value(forceRebuild_);
+  out.value(skin_);
+  out.value(maxRadius_);
+  out.section("neighbours");
+  out.value(grid_);
+  out.value(gridOrigin_);
+  out.values(sphereCell_);
+  out.values(positionAtRebuild_);
+  out.values(pairStart_);
+  out.values(pairJ_);
+  out.values(pairSpring_);
+  out.values(pairActive_);
+  out.values(pairForce_);
+  out.values(pairTorqueI_);
+  out.values(pairTorqueJ_);
+  out.values(pairFn_);
+  out.values(pairFt_);
+  out.values(revStart_);
+  out.values(revPair_);
+  out.section("wall contacts");
+  out.values(wallCandStart_);
+  out.values(wallCand_);
+  out.values(wallSlotStart_);
+  out.values(wallSlots_);
+  out.values(wallSlotsPrev_);
+  out.values(wallCount_);
+  out.values(wallCountPrev_);
+  out.section("bond incidence");
+  out.value(bondIncidenceDirty_);
+  out.values(sphereBondStart_);
+  out.values(sphereBonds_);
+  out.values(bondGroupStart_);
+  out.values(bondGroupSpheres_);
+  out.values(bondSphereForce_);
+  out.values(bondSphereTorque_);
+  out.section("end");
+}
+
+void Simulation::loadState(StateReader& in) {
+  in.section("simulation");
+  in.expect(kStateVersion, "state version");
+  in.expect(config_.timeStep, "time step");
+  in.expect(static_cast<std::uint64_t>(materials_.size()), "material count");
+  in.expect(static_cast<std::uint64_t>(templates_.size()), "clump template count");
+  in.expect(static_cast<std::uint64_t>(walls_.size()), "wall count");
+  for (const Wall& w : walls_) {
+    in.expect(static_cast<std::uint64_t>(w.mesh.vertices.size()), "wall vertex count");
+    in.expect(static_cast<std::uint64_t>(w.mesh.triangles.size()), "wall triangle count");
+  }
+  in.section("spheres");
+  in.values(spheres_.position);
+  in.values(spheres_.velocity);
+  in.values(spheres_.radius);
+  in.values(spheres_.body);
+  in.values(spheres_.pellet);
+  in.values(spheres_.material);
+  in.values(spheres_.localOffset);
+  in.values(spheres_.force);
+  in.values(spheres_.torque);
+  in.section("bodies");
+  in.values(bodies_.position);
+  in.values(bodies_.velocity);
+  in.values(bodies_.orientation);
+  in.values(bodies_.angularMomentum);
+  in.values(bodies_.angularVelocity);
+  in.values(bodies_.mass);
+  in.values(bodies_.principalInertia);
+  in.values(bodies_.firstSphere);
+  in.values(bodies_.sphereCount);
+  in.values(bodies_.force);
+  in.values(bodies_.torque);
+  in.section("bonds");
+  in.values(bonds_.a);
+  in.values(bonds_.b);
+  in.values(bonds_.restLength);
+  in.values(bonds_.type);
+  in.values(bonds_.types);
+  in.values(bonds_.normalForce);
+  in.values(bonds_.shearForce);
+  in.values(bonds_.twistMoment);
+  in.values(bonds_.bendMoment);
+  in.values(bonds_.broken);
+  in.section("walls");
+  for (Wall& w : walls_) {
+    in.value(w.motion);
+    in.values(w.worldVertices);
+    in.value(w.rotation);
+    in.value(w.translation);
+    in.value(w.angularVelocity);
+    in.value(w.velocity);
+    in.values(w.verticesAtRebuild);
+    if (w.worldVertices.size() != w.mesh.vertices.size() || w.verticesAtRebuild.size() != w.mesh.vertices.size())
+      throw CheckpointError("checkpoint does not match this run: wall '" + w.name + "' vertices");
+  }
+  in.section("clock");
+  in.value(time_);
+  in.value(stepCount_);
+  in.value(nextPellet_);
+  brokenBonds_ = static_cast<std::size_t>(in.get<std::uint64_t>());
+  in.value(removedBodies_);
+  in.value(rebuilds_);
+  const bool wasPrepared = in.get<bool>();
+  in.value(historyDt_);
+  in.value(forceRebuild_);
+  in.value(skin_);
+  in.value(maxRadius_);
+  in.section("neighbours");
+  in.value(grid_);
+  in.value(gridOrigin_);
+  in.values(sphereCell_);
+  in.values(positionAtRebuild_);
+  in.values(pairStart_);
+  in.values(pairJ_);
+  in.values(pairSpring_);
+  in.values(pairActive_);
+  in.values(pairForce_);
+  in.values(pairTorqueI_);
+  in.values(pairTorqueJ_);
+  in.values(pairFn_);
+  in.values(pairFt_);
+  in.values(revStart_);
+  in.values(revPair_);
+  in.section("wall contacts");
+  in.values(wallCandStart_);
+  in.values(wallCand_);
+  in.values(wallSlotStart_);
+  in.values(wallSlots_);
+  in.values(wallSlotsPrev_);
+  in.values(wallCount_);
+  in.values(wallCountPrev_);
+  in.section("bond incidence");
+  in.value(bondIncidenceDirty_);
+  in.values(sphereBondStart_);
+  in.values(sphereBonds_);
+  in.values(bondGroupStart_);
+  in.values(bondGroupSpheres_);
+  in.values(bondSphereForce_);
+  in.values(bondSphereTorque_);
+  in.section("end");
+  const std::size_t ns = spheres_.size(), nb = bodies_.size();
+  if (spheres_.velocity.size() != ns || spheres_.body.size() != ns || bodies_.mass.size() != nb ||
+      bodies_.firstSphere.size() != nb || positionAtRebuild_.size() != (wasPrepared ? ns : positionAtRebuild_.size()))
+    throw CheckpointError("checkpoint is inconsistent (array sizes)");
+  for (MaterialId m : spheres_.material)
+    if (m >= materials_.size()) throw CheckpointError("checkpoint names a material this run does not have");
+  // The triangle bins are a function of the walls' geometry and the grid: built again at the next
+  // rebuild, as they were built in the saved run. The sphere bins are rebuilt at every rebuild.
+  staticBinsDirty_ = true;
+  escapeFlag_.store(false);
+  if (wasPrepared) {
+    finalizeTables();
+    prepared_ = true;  // the saved forces are those of the next first half kick
+  } else {
+    prepared_ = false;
+  }
 }
 
 }  // namespace pelletdem::solver

@@ -8,6 +8,7 @@
 /// with the Verlet list and is carried over at every rebuild.
 #include <atomic>
 #include <functional>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -19,6 +20,7 @@
 #include "solver/materials.hpp"
 #include "solver/mesh.hpp"
 #include "solver/observer.hpp"
+#include "solver/state_archive.hpp"
 #include "solver/vec.hpp"
 
 namespace pelletdem::solver {
@@ -92,6 +94,14 @@ struct WallContact {
 };
 inline constexpr int kMaxWallContacts = 6;
 
+// plain records of Eigen vectors and numbers: checkpointed as their bytes
+template <>
+struct ArchivedAsBytes<WallContact> : std::true_type {};
+template <>
+struct ArchivedAsBytes<WallMotion> : std::true_type {};
+template <>
+struct ArchivedAsBytes<GridGeometry> : std::true_type {};
+
 /// Rayleigh-time check (PHYSICS.md section 7).
 struct TimeStepReport {
   double rayleighTime = 0;        ///< s, of the smallest sphere
@@ -147,9 +157,22 @@ class Simulation {
   /// Advances one time step.
   void step();
   /// Runs until `endTime` (s), calling `observer->onSample` every `sampleInterval` (s) of simulated
-  /// time counted from the call's start time. Returns early (cancelled) when `*cancel` becomes true (checked every step).
+  /// time counted from `sampleOrigin` (s; NaN: the call's start time), i.e. at origin + k x
+  /// interval (a run resumed from a checkpoint keeps the clock of the run it continues).
+  /// Returns early (cancelled) when `*cancel` becomes true (checked every step).
   RunResult run(double endTime, double sampleInterval, StepObserver* observer = nullptr,
-                const std::atomic<bool>* cancel = nullptr);
+                const std::atomic<bool>* cancel = nullptr,
+                double sampleOrigin = std::numeric_limits<double>::quiet_NaN());
+
+  // ---- checkpoint and resume (issue 8) ----
+  /// Writes the whole dynamic state: spheres, bodies, bonds, the Verlet lists with their contact
+  /// history, the wall contacts, every wall's motion and pose, time, step count and counters.
+  /// Loaded into a Simulation set up the same way (same materials, templates and walls, in the
+  /// same order), the run continues bit for bit as the saved one would have.
+  void saveState(StateWriter& out) const;
+  /// Replaces the dynamic state with a saved one. Throws CheckpointError when the set-up
+  /// differs (materials, templates, walls, time step) or the bytes are not a saved state.
+  void loadState(StateReader& in);
   /// Called after every step (used by scenarios for insertion, door opening, removal).
   void setStepHook(std::function<void(Simulation&)> hook) { stepHook_ = std::move(hook); }
 
@@ -196,6 +219,7 @@ class Simulation {
 
  private:
   void prepare();                     // finalize tables, first force evaluation
+  void finalizeTables();              // material tables and the interaction check
   void updateWalls(double t);
   void updateSpheresFromBodies();
   bool needsRebuild() const;

@@ -1,6 +1,7 @@
 #include "solver/scenarios/scenario_run.hpp"
 
 #include <cmath>
+#include <optional>
 #include <random>
 
 #include "solver/scenarios/calibration_scenarios.hpp"
@@ -23,7 +24,7 @@ void checkCommon(const ScenarioSpec& spec) {
 }
 
 ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
-                              const std::atomic<bool>* cancel) {
+                              const std::atomic<bool>* cancel, const std::string* resumeFrom) {
   const TumblingCanSpec& can = spec.tumblingCan;
   if (!(can.width > 0.05 && can.height > 0.05 && can.depth > 0.03))
     throw SetupError("scenario.tumbling_can dimensions must be > 0.05 m (depth > 0.03 m)");
@@ -71,27 +72,47 @@ ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
   result.sampleMassKg = sample.totalMass;
   result.warnings = sim.checkTimeStep(3.0).warnings;
 
-  // fill and settle with the can at rest
+  // fill and settle with the can at rest (a resumed run: the set-up above, deterministic, gives
+  // the same world, and the checkpoint replaces its state with that of the rotating can)
   const double settleShare = spec.settleTime / (spec.settleTime + spec.duration);
-  if (out) out->onPhase("settle");
-  if (!settle(sim, std::min(0.3, spec.settleTime), spec.settleTime, 2e-6, out, 0.0, settleShare, cancel)) {
-    result.cancelled = true;
-    result.steps = sim.stepCount();
-    return result;
+  std::optional<StateReader> resume;
+  double t0 = 0;
+  if (resumeFrom) {
+    resume.emplace(*resumeFrom);
+    resume->section("tumbling_can");
+    resume->value(t0);
+    sim.loadState(*resume);
+  } else {
+    if (out) out->onPhase("settle");
+    if (!settle(sim, std::min(0.3, spec.settleTime), spec.settleTime, 2e-6, out, 0.0, settleShare, cancel)) {
+      result.cancelled = true;
+      result.steps = sim.stepCount();
+      return result;
+    }
+    t0 = sim.time();
+    WallMotion rot;
+    rot.kind = WallMotion::Kind::Rotation;
+    rot.axis = Vec3::UnitY();
+    rot.origin = Vec3::Zero();
+    rot.angularVelocity = tumblingCanOmega(can);
+    rot.startTime = t0;
+    for (WallId w : walls) sim.setWallMotion(w, rot);
   }
-  const double t0 = sim.time();
-  WallMotion rot;
-  rot.kind = WallMotion::Kind::Rotation;
-  rot.axis = Vec3::UnitY();
-  rot.origin = Vec3::Zero();
-  rot.angularVelocity = tumblingCanOmega(can);
-  rot.startTime = t0;
-  for (WallId w : walls) sim.setWallMotion(w, rot);
 
   if (out) out->onPhase("rotate");
   SeriesObserver obs(result, out, spec.regionOfInterest.value_or(Region{}), t0, t0 + spec.duration,
                      settleShare, 1.0, spec.snapshotInterval);
-  const RunResult r = sim.run(t0 + spec.duration, spec.outputInterval, &obs, cancel);
+  obs.enableCheckpoints([&](const Simulation& s, StateWriter& w) {
+    w.section("tumbling_can");
+    w.value(t0);
+    s.saveState(w);
+    obs.saveSeries(w);
+  });
+  if (resume) {
+    obs.loadSeries(*resume);
+    if (!resume->atEnd()) throw CheckpointError("checkpoint has trailing bytes");
+  }
+  const RunResult r = sim.run(t0 + spec.duration, spec.outputInterval, &obs, cancel, t0);
   result.cancelled = r.cancelled;
   result.steps = sim.stepCount();
   const double windowStart = spec.steadyStart >= 0 ? spec.steadyStart : 60.0 / can.rpm;
@@ -107,11 +128,15 @@ ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
 
 }  // namespace
 
+bool checkpointsSupported(ScenarioKind kind) { return kind == ScenarioKind::TumblingCan; }
+
 ScenarioResult runScenario(const ScenarioSpec& spec, RunObserver* observer,
-                           const std::atomic<bool>* cancel) {
+                           const std::atomic<bool>* cancel, const std::string* resumeFrom) {
   checkCommon(spec);
+  if (resumeFrom && !checkpointsSupported(spec.kind))
+    throw CheckpointError(std::string("runs of kind '") + scenarioKindName(spec.kind) + "' do not resume from checkpoints");
   switch (spec.kind) {
-    case ScenarioKind::TumblingCan: return runTumblingCan(spec, observer, cancel);
+    case ScenarioKind::TumblingCan: return runTumblingCan(spec, observer, cancel, resumeFrom);
     case ScenarioKind::LedgeTest: return runLedgeTest(spec, observer, cancel);
     case ScenarioKind::LiftingCan: return runLiftingCan(spec, observer, cancel);
     case ScenarioKind::BulkDensity: return runBulkDensity(spec, observer, cancel);

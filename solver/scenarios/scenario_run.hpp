@@ -21,6 +21,15 @@ class RunObserver {
   virtual void onSample(const ForceSample& /*sample*/, double /*progress 0..1*/) {}
   /// Progress without a sample (during fill and settle), 0..1 of the whole run.
   virtual void onProgress(double /*progress*/, double /*simulatedTime s*/) {}
+  /// Asked after every sample of a measured phase that can be checkpointed (tumbling can,
+  /// chute): true makes the run save its complete state and hand it to onCheckpoint.
+  virtual bool checkpointDue() { return false; }
+  /// A checkpoint: the run's complete state after the sample just reported (opaque bytes for
+  /// runScenario's `resumeFrom`); `simulatedTime` s of the whole run.
+  virtual void onCheckpoint(std::string&& /*state*/, double /*simulatedTime*/) {}
+  /// The run goes on from a checkpoint: these are the samples it had reported up to it (the
+  /// ones reported after it by the interrupted run are void).
+  virtual void onResume(const std::vector<ForceSample>& /*samplesSoFar*/) {}
 };
 
 /// The particles and walls at one moment of the measured phase (issue 9: ParaView / VTK).
@@ -55,8 +64,15 @@ struct ScenarioResult {
 };
 
 /// Runs the scenario to the end (or until *cancel). Throws SetupError on an invalid spec and
-/// SimulationError when the run breaks an invariant.
+/// SimulationError when the run breaks an invariant. `resumeFrom`: a checkpoint of the same
+/// scenario (RunObserver::onCheckpoint) to go on from; the result equals the uninterrupted
+/// run's. Throws CheckpointError (before any step) if it does not fit the scenario.
 ScenarioResult runScenario(const ScenarioSpec& spec, RunObserver* observer = nullptr,
-                           const std::atomic<bool>* cancel = nullptr);
+                           const std::atomic<bool>* cancel = nullptr,
+                           const std::string* resumeFrom = nullptr);
+
+/// Whether runs of this kind write checkpoints (in their measured phase); the others start
+/// again from the beginning when resumed (they take minutes).
+bool checkpointsSupported(ScenarioKind kind);
 
 }  // namespace pelletdem::solver::scenarios

@@ -83,7 +83,61 @@ void SeriesObserver::onSample(const Simulation& sim) {
   if (out_) {
     const double f = std::clamp((sim.time() - t0_) / (tEnd_ - t0_), 0.0, 1.0);
     out_->onSample(s, p0_ + (p1_ - p0_) * f);
+    if (checkpoint_ && out_->checkpointDue()) {
+      StateWriter w;
+      checkpoint_(sim, w);
+      out_->onCheckpoint(w.take(), sim.time());
+    }
   }
+}
+
+void SeriesObserver::saveSeries(StateWriter& out) const {
+  out.section("series");
+  out.values(result_.samples);
+  out.value(static_cast<std::uint64_t>(result_.warnings.size()));
+  for (const auto& w : result_.warnings) out.text(w);
+  out.value(nextSnapshot_);
+  out.value(static_cast<std::uint64_t>(snapshotSpheres_));
+  out.value(snapshotsCapped_);
+  out.value(static_cast<std::uint64_t>(result_.snapshots.size()));
+  for (const ParticleSnapshot& p : result_.snapshots) {
+    out.value(p.time);
+    out.values(p.position);
+    out.values(p.velocity);
+    out.values(p.angularVelocity);
+    out.values(p.orientation);
+    out.values(p.radius);
+    out.values(p.pellet);
+    out.values(p.compressiveForce);
+    out.values(p.wallVertices);
+    out.values(p.wallTriangles);
+    out.values(p.wallOfTriangle);
+  }
+}
+
+void SeriesObserver::loadSeries(StateReader& in) {
+  in.section("series");
+  in.values(result_.samples);
+  result_.warnings.resize(in.get<std::uint64_t>());
+  for (auto& w : result_.warnings) w = in.text();
+  in.value(nextSnapshot_);
+  snapshotSpheres_ = static_cast<std::size_t>(in.get<std::uint64_t>());
+  in.value(snapshotsCapped_);
+  result_.snapshots.resize(in.get<std::uint64_t>());
+  for (ParticleSnapshot& p : result_.snapshots) {
+    in.value(p.time);
+    in.values(p.position);
+    in.values(p.velocity);
+    in.values(p.angularVelocity);
+    in.values(p.orientation);
+    in.values(p.radius);
+    in.values(p.pellet);
+    in.values(p.compressiveForce);
+    in.values(p.wallVertices);
+    in.values(p.wallTriangles);
+    in.values(p.wallOfTriangle);
+  }
+  if (out_) out_->onResume(result_.samples);
 }
 
 bool settle(Simulation& sim, double minTime, double maxTime, double kePerPellet, RunObserver* out,

@@ -28,6 +28,15 @@ class SeriesObserver : public StepObserver {
         snapshotInterval_(snapshotInterval) {}
   void onSample(const Simulation& sim) override;
 
+  /// After each sample, if the run's observer says a checkpoint is due, `write` saves the
+  /// scenario's state (it calls saveSeries for this observer's part).
+  using CheckpointWriter = std::function<void(const Simulation&, StateWriter&)>;
+  void enableCheckpoints(CheckpointWriter write) { checkpoint_ = std::move(write); }
+  /// The series so far (samples, snapshots, warnings, snapshot cadence).
+  void saveSeries(StateWriter& out) const;
+  /// Restores what saveSeries wrote and tells the run's observer (onResume).
+  void loadSeries(StateReader& in);
+
  private:
   ScenarioResult& result_;
   RunObserver* out_;
@@ -36,6 +45,7 @@ class SeriesObserver : public StepObserver {
   double snapshotInterval_ = 0, nextSnapshot_ = 0;
   std::size_t snapshotSpheres_ = 0;
   bool snapshotsCapped_ = false;
+  CheckpointWriter checkpoint_;
   static constexpr std::size_t kMaxSnapshotSpheres = 20'000'000;
 };
 

@@ -1,0 +1,119 @@
+#pragma once
+/// A flat binary archive of a run's state (checkpoint and resume, issue 8). The solver writes
+/// into a byte string and reads from one; files are the server's business. Values are copied
+/// as their bytes: a checkpoint is read back by the same build on the same machine kind only
+/// (the server refuses a checkpoint of another solver version). Sections are tagged, so that a
+/// reader that expects another layout stops with CheckpointError instead of reading garbage.
+#include <cstdint>
+#include <cstring>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "solver/vec.hpp"
+
+namespace pelletdem::solver {
+
+/// A checkpoint that does not fit the world it is loaded into (truncated, other layout, other
+/// set-up). The caller starts the run from the beginning instead.
+class CheckpointError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Types copied as their bytes: trivially copyable ones and Eigen's fixed-size vectors,
+/// matrices and quaternions (plain arrays of doubles, not trivially copyable by the trait).
+/// Plain aggregates of those (a contact record, a pair of indices) opt in by specializing.
+template <class T>
+struct ArchivedAsBytes
+    : std::bool_constant<std::is_trivially_copyable_v<T> || std::is_same_v<T, Vec3> ||
+                         std::is_same_v<T, Mat3> || std::is_same_v<T, Quat> ||
+                         std::is_same_v<T, Eigen::Vector4d>> {};
+template <class A, class B>
+struct ArchivedAsBytes<std::pair<A, B>>
+    : std::bool_constant<ArchivedAsBytes<A>::value && ArchivedAsBytes<B>::value> {};
+template <class T>
+inline constexpr bool kArchivedAsBytes = ArchivedAsBytes<T>::value;
+
+class StateWriter {
+ public:
+  /// A section marker checked by StateReader::section.
+  void section(std::string_view name) { text(name); }
+  template <class T>
+  void value(const T& v) {
+    static_assert(kArchivedAsBytes<T>, "archive only plain values");
+    const auto* p = reinterpret_cast<const char*>(&v);
+    bytes_.append(p, sizeof(T));
+  }
+  template <class T>
+  void values(const std::vector<T>& v) {
+    static_assert(kArchivedAsBytes<T>, "archive only vectors of plain values");
+    value(static_cast<std::uint64_t>(v.size()));
+    if (!v.empty()) bytes_.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+  }
+  void text(std::string_view s) {
+    value(static_cast<std::uint64_t>(s.size()));
+    bytes_.append(s.data(), s.size());
+  }
+  [[nodiscard]] const std::string& bytes() const { return bytes_; }
+  std::string take() { return std::move(bytes_); }
+
+ private:
+  std::string bytes_;
+};
+
+class StateReader {
+ public:
+  explicit StateReader(std::string_view bytes) : p_(bytes.data()), end_(bytes.data() + bytes.size()) {}
+  void section(std::string_view name) {
+    if (text() != name) throw CheckpointError("checkpoint layout differs at section '" + std::string(name) + "'");
+  }
+  template <class T>
+  void value(T& v) {
+    static_assert(kArchivedAsBytes<T>, "archive only plain values");
+    need(sizeof(T));
+    std::memcpy(reinterpret_cast<void*>(&v), p_, sizeof(T));
+    p_ += sizeof(T);
+  }
+  template <class T>
+  [[nodiscard]] T get() {
+    T v{};
+    value(v);
+    return v;
+  }
+  template <class T>
+  void values(std::vector<T>& v) {
+    static_assert(kArchivedAsBytes<T>, "archive only vectors of plain values");
+    const auto n = get<std::uint64_t>();
+    if (n > static_cast<std::uint64_t>(end_ - p_) / (sizeof(T) ? sizeof(T) : 1))
+      throw CheckpointError("checkpoint truncated (a vector of " + std::to_string(n) + " elements)");
+    v.resize(n);
+    if (n) std::memcpy(reinterpret_cast<void*>(v.data()), p_, n * sizeof(T));
+    p_ += n * sizeof(T);
+  }
+  std::string text() {
+    const auto n = get<std::uint64_t>();
+    need(n);
+    std::string s(p_, n);
+    p_ += n;
+    return s;
+  }
+  /// Throws unless `value` equals what the checkpoint holds (`what` names it).
+  template <class T>
+  void expect(const T& value, const char* what) {
+    if (get<T>() != value) throw CheckpointError(std::string("checkpoint does not match this run: ") + what);
+  }
+  [[nodiscard]] bool atEnd() const { return p_ == end_; }
+
+ private:
+  void need(std::uint64_t n) const {
+    if (n > static_cast<std::uint64_t>(end_ - p_)) throw CheckpointError("checkpoint truncated");
+  }
+  const char* p_;
+  const char* end_;
+};
+
+}  // namespace pelletdem::solver
