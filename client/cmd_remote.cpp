@@ -222,6 +222,10 @@ std::string runText(const v1::Run& r) {
   row("wall", clockText(r.wall_seconds()));
   row("samples", std::to_string(r.samples()));
   if (r.threads() > 0) row("threads", std::to_string(r.threads()));
+  if (r.checkpoint_time() > 0) row("checkpoint", fmt::format("t {:.4g} s", r.checkpoint_time()));
+  if (r.resumes() > 0)
+    row("resumed", fmt::format("{} time{}, last from {}{}", r.resumes(), r.resumes() == 1 ? "" : "s",
+                               r.resumed_from(), r.resumed_from().rfind("start", 0) == 0 ? "" : " s"));
   if (r.has_latest_sample())
     row("latest", fmt::format("t {:.3f} s  Fn {:.4g} N  Ft {:.4g} N  contacts {}", r.latest_sample().time(),
                               r.latest_sample().mean_normal_force(),
@@ -516,6 +520,31 @@ void addRemoteCommands(CLI::App& app) {
         std::printf("%s %s (%u samples kept)\n", r.run_id().c_str(), stateName(r.state()).c_str(),
                     r.samples());
       if (!terminal(r.state())) throw CommandError("run " + *id + " has not stopped after 30 s");
+    });
+  }
+
+  // resume
+  {
+    auto id = std::make_shared<std::string>();
+    auto json = std::make_shared<bool>(false);
+    auto watch = std::make_shared<bool>(false);
+    auto* c = app.add_subcommand(
+        "resume", "queue an INTERRUPTED run again: from its last checkpoint, or from the beginning without one");
+    c->fallthrough();
+    c->add_option("run_id", *id, "run id")->required();
+    c->add_flag("--watch", *watch, "watch it until it ends");
+    c->add_flag("--json", *json, "print the run as JSON");
+    c->callback([id, json, watch] {
+      Remote remote(globals().server);
+      const v1::Run r = remote.resume(*id);
+      if (*watch) {
+        finishWatch(watchRun(remote, *id), *json);
+        return;
+      }
+      if (*json)
+        std::printf("%s\n", jsonText(runJson(r, false), false).c_str());
+      else
+        std::printf("%s %s (resume %u)\n", r.run_id().c_str(), stateName(r.state()).c_str(), r.resumes());
     });
   }
 

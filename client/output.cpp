@@ -165,6 +165,9 @@ JsonValue runJson(const v1::Run& r, bool withScenario) {
       {"samples", jsonNumber(r.samples())},
       {"threads", jsonNumber(r.threads())},
       {"cancel_requested", jsonBool(r.cancel_requested())},
+      {"resumes", jsonNumber(r.resumes())},
+      {"checkpoint_time", r.checkpoint_time() > 0 ? jsonNumber(r.checkpoint_time()) : jsonNull()},
+      {"resumed_from", r.resumed_from().empty() ? jsonNull() : jsonString(r.resumed_from())},
       {"warnings", jsonList(std::move(warnings))},
       {"summary", r.has_summary() ? summaryJson(r.summary()) : jsonNull()},
   };

@@ -92,6 +92,13 @@ class Remote {
     check(stub_->CancelRun(context().get(), req, &resp));
     return resp.run();
   }
+  v1::Run resume(const std::string& id) {
+    v1::ResumeRunRequest req;
+    req.set_run_id(id);
+    v1::ResumeRunResponse resp;
+    check(stub_->ResumeRun(context().get(), req, &resp));
+    return resp.run();
+  }
   v1::GetComparisonTableResponse table(const std::vector<std::string>& ids) {
     v1::GetComparisonTableRequest req;
     for (const auto& id : ids) req.add_run_ids(id);

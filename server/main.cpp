@@ -70,6 +70,15 @@ int main(int argc, char** argv) {
                  "seconds between writes of a running run's file")
       ->check(CLI::Range(0.1, 3600.0))
       ->capture_default_str();
+  app.add_option("--checkpoint-interval", opts.checkpointInterval,
+                 "seconds of wall-clock time between checkpoints of a running tumbling can (its complete "
+                 "state, STORE/checkpoints/RUN.ckpt; 0: none)")
+      ->check(CLI::Range(0.0, 86400.0))
+      ->capture_default_str();
+  bool resumeInterrupted = false;
+  app.add_flag("--resume-interrupted", resumeInterrupted,
+               "at start, queue every INTERRUPTED run again: it goes on from its last checkpoint, or "
+               "from the beginning without one (else: pelletdem resume RUN)");
   int maxStreamsPerClient = 256;
   app.add_option("--max-streams-per-client", maxStreamsPerClient,
                  "WatchRun streams one client address may hold open (more: RESOURCE_EXHAUSTED; 0: no limit)")
@@ -149,6 +158,10 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "pelletdemd: error: cannot listen on %s\n", listen.c_str());
       manager.shutdown();
       return 1;
+    }
+    if (resumeInterrupted) {
+      const int n = pelletdem::server::resumeInterruptedRuns(manager);
+      spdlog::info("--resume-interrupted: {} run{} queued again", n, n == 1 ? "" : "s");
     }
     if (auto* health = server->GetHealthCheckService())
       health->SetServingStatus(pelletdem::v1::SimulationService::service_full_name(), true);

@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "solver/scenarios/scenario_run.hpp"
+#include "solver/state_archive.hpp"
 
 namespace pelletdem::server {
 
@@ -50,6 +51,12 @@ std::string isoNow() {
   char out[48];
   std::snprintf(out, sizeof out, "%s.%03dZ", buf, static_cast<int>(ms));
   return out;
+}
+
+std::string fmtSeconds(double s) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", s);
+  return buf;
 }
 
 std::string joinLines(const std::vector<std::string>& v) {
@@ -95,6 +102,8 @@ struct RunManager::Record {
   bool abandoned = false;  // stored INTERRUPTED by a shutdown that could not wait for it
   bool finishing = false;  // its worker is writing its end state (a shutdown must not overwrite it)
   bool cancelRequested = false;
+  bool resume = false;     // queued again by resume(): go on from the checkpoint if it fits
+  Clock::time_point lastCheckpoint{};
   std::string phase;
   double simulatedTime = 0;
   std::string startedAt;
@@ -129,6 +138,51 @@ class RunManager::Observer : public sc::RunObserver {
       rec_->simulatedTime = sample.time;
       ++rec_->version;
     }
+    after();
+  }
+  bool checkpointDue() override {
+    const double every = manager_.options_.checkpointInterval;
+    std::lock_guard lock(rec_->m);
+    return every > 0 && Clock::now() - rec_->lastCheckpoint >= std::chrono::duration<double>(every);
+  }
+  void onCheckpoint(std::string&& state, double simulatedTime) override {
+    const auto t0 = Clock::now();
+    StoredCheckpoint c;
+    c.solverVersion = PELLETDEM_VERSION;
+    {
+      std::lock_guard lock(rec_->m);
+      c.scenarioHash = scenarioHash(rec_->run.scenarioJson);
+    }
+    c.simulatedTime = simulatedTime;
+    c.state = std::move(state);
+    try {
+      manager_.store_.writeCheckpoint(rec_->run.runId, c);  // its own file: no store lock needed
+    } catch (const std::exception& e) {
+      // the run goes on; a later resume starts from the previous checkpoint or the beginning
+      spdlog::error("run {}: checkpoint not written: {}", rec_->run.runId, e.what());
+      std::lock_guard lock(rec_->m);
+      rec_->lastCheckpoint = Clock::now();
+      return;
+    }
+    std::size_t samples;
+    {
+      std::lock_guard lock(rec_->m);
+      rec_->lastCheckpoint = Clock::now();
+      samples = rec_->samples.size();
+      rec_->run.attributes["checkpoint_time"] = fmtSeconds(simulatedTime);
+      rec_->run.attributes["checkpoint_samples"] = std::to_string(samples);
+    }
+    spdlog::info("run {}: checkpoint at t = {:.3f} s ({} samples, {:.1f} MB, {:.0f} ms)", rec_->run.runId,
+                 simulatedTime, samples, static_cast<double>(c.state.size()) / 1e6,
+                 std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+  }
+  void onResume(const std::vector<solver::ForceSample>& soFar) override {
+    {
+      std::lock_guard lock(rec_->m);
+      rec_->samples = soFar;
+      ++rec_->version;
+    }
+    spdlog::info("run {}: resumed from its checkpoint ({} samples kept)", rec_->run.runId, soFar.size());
     after();
   }
   /// Progress without a sample: watchers hear of it at most 10 times a second.
@@ -282,6 +336,51 @@ RunSnapshot RunManager::submit(RunRequest request) {
   spdlog::info("run {}: queued ({} {}{}{})", id, rec->run.scenarioKind, rec->run.pelletModel,
                rec->run.chuteType.empty() ? "" : " ", rec->run.chuteType);
   return queued;
+}
+
+RunSnapshot RunManager::resume(const std::string& runId, RunRequest request) {
+  auto rec = find(runId);
+  RunSnapshot snap;
+  {
+    std::lock_guard lock(mutex_);
+    if (stopping_) throw ShuttingDownError("the server is shutting down");
+    std::lock_guard rlock(rec->m);
+    if (rec->state != RunState::Interrupted)
+      throw WrongStateError("run " + runId + " is " + rec->run.state + "; only INTERRUPTED runs can be resumed");
+    if (queue_.size() >= options_.maxQueue)
+      throw QueueFullError("the run queue is full (" + std::to_string(options_.maxQueue) +
+                           " runs waiting; --max-queue)");
+    // the stored scenario stays the run's (the checkpoint's hash is of it)
+    request.scenarioJson = rec->run.scenarioJson;
+    for (const auto& [k, v] : rec->request.attributes) request.attributes.emplace(k, v);
+    rec->request = std::move(request);
+    rec->state = RunState::Queued;
+    rec->run.state = runStateName(RunState::Queued);
+    rec->run.error.clear();
+    rec->run.finishedAt.clear();
+    rec->run.summary.reset();
+    const auto it = rec->run.attributes.find("resumes");
+    const int resumes = it == rec->run.attributes.end() ? 0 : std::atoi(it->second.c_str());
+    rec->run.attributes["resumes"] = std::to_string(resumes + 1);
+    // wall time spent by the earlier attempts (this attempt's own is wall_seconds)
+    const auto earlier = rec->run.attributes.find("wall_seconds_earlier");
+    const double before = earlier == rec->run.attributes.end() ? 0.0 : std::atof(earlier->second.c_str());
+    rec->run.attributes["wall_seconds_earlier"] = fmtSeconds(before + rec->run.wallSeconds);
+    rec->run.wallSeconds = 0;
+    rec->cancel = false;
+    rec->interrupt = false;
+    rec->abandoned = false;
+    rec->cancelRequested = false;
+    rec->resume = true;
+    ++rec->version;
+    queue_.push_back(rec);
+    snap = snapshotLocked(*rec, false);
+  }
+  persist(rec);
+  queueCv_.notify_one();
+  notify(rec);
+  spdlog::info("run {}: queued again (resume)", runId);
+  return snap;
 }
 
 std::shared_ptr<RunManager::Record> RunManager::find(const std::string& runId) const {
@@ -563,8 +662,56 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
   Observer observer(*this, rec);
   std::optional<sc::ScenarioResult> result;
   std::string error;
+  // a resumed run: its checkpoint, if one fits (else it starts again from the beginning)
+  std::optional<StoredCheckpoint> checkpoint;
+  bool resuming = false;
+  {
+    std::lock_guard lock(rec->m);
+    resuming = rec->resume;
+    rec->resume = false;
+    rec->lastCheckpoint = Clock::now();
+  }
+  if (resuming) {
+    std::string from = "start";
+    try {
+      checkpoint = store_.readCheckpoint(id);
+      if (!checkpoint) {
+        from = "start (no checkpoint)";
+      } else if (checkpoint->solverVersion != PELLETDEM_VERSION) {
+        from = "start (checkpoint of solver " + checkpoint->solverVersion + ")";
+        checkpoint.reset();
+      } else if (checkpoint->scenarioHash != scenarioHash(rec->run.scenarioJson)) {
+        from = "start (checkpoint of another scenario)";
+        checkpoint.reset();
+      } else {
+        from = fmtSeconds(checkpoint->simulatedTime);
+      }
+    } catch (const std::exception& e) {
+      spdlog::error("run {}: checkpoint unusable: {}", id, e.what());
+      from = "start (checkpoint damaged)";
+      checkpoint.reset();
+    }
+    spdlog::info("run {}: resumes from {}{}", id, from, checkpoint ? " s" : "");
+    std::lock_guard lock(rec->m);
+    rec->run.attributes["resumed_from"] = from;
+    if (!checkpoint) rec->samples.clear();
+    ++rec->version;
+  }
   try {
-    result = sc::runScenario(spec, &observer, &rec->cancel);
+    try {
+      result = sc::runScenario(spec, &observer, &rec->cancel, checkpoint ? &checkpoint->state : nullptr);
+    } catch (const solver::CheckpointError& e) {
+      if (!checkpoint) throw;
+      spdlog::error("run {}: checkpoint does not fit ({}); starting again from the beginning", id, e.what());
+      checkpoint.reset();
+      {
+        std::lock_guard lock(rec->m);
+        rec->run.attributes["resumed_from"] = "start (checkpoint did not fit)";
+        rec->samples.clear();
+        ++rec->version;
+      }
+      result = sc::runScenario(spec, &observer, &rec->cancel);
+    }
   } catch (const solver::SetupError& e) {
     error = std::string("invalid set-up: ") + e.what();
   } catch (const solver::SimulationError& e) {
@@ -622,6 +769,7 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
   out.snapshots = std::move(snapshots);
   const bool stored = writeStored(out);
   out = StoredRun{};
+  if (stored && state != RunState::Interrupted) store_.removeCheckpoint(id);  // not needed any more
   if (!stored) {
     // a full disk or an unwritable store: the run is FAILED with the reason, in memory and (if
     // the store takes the smaller record without its series and snapshots) on disk

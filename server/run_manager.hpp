@@ -121,6 +121,9 @@ class RunManager {
     /// Lend the threads of idle workers (workers x threadsPerRun in all) to the running runs
     /// that did not ask for a thread count; results do not depend on the thread count.
     bool lendIdleThreads = true;
+    /// s of wall-clock time between checkpoints of a run that can be checkpointed (tumbling
+    /// can: its rotating phase); 0: none. A checkpoint is taken at the first sample after that.
+    double checkpointInterval = 60.0;
   };
 
   /// Rebuilds the run list from the store: runs that were QUEUED or RUNNING when the last server
@@ -140,6 +143,12 @@ class RunManager {
   /// Cancels a queued run at once, or asks a running one to stop (it stops within the solver's
   /// cancel check, well under a second). Throws RunNotFoundError, WrongStateError (finished).
   RunSnapshot cancel(const std::string& runId);
+  /// Queues an INTERRUPTED run again (`request`: its stored scenario, prepared again). It goes
+  /// on from its last checkpoint when there is one that fits (same solver version, same
+  /// scenario), else from the beginning; either way its result equals an uninterrupted run's.
+  /// Throws RunNotFoundError, WrongStateError (not INTERRUPTED), QueueFullError,
+  /// ShuttingDownError, StoreError.
+  RunSnapshot resume(const std::string& runId, RunRequest request);
   /// Samples [from, end) and the total count. Throws RunNotFoundError.
   std::vector<solver::ForceSample> timeSeries(const std::string& runId, std::size_t from,
                                               std::size_t* total, RunState* state) const;

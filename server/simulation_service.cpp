@@ -177,6 +177,18 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::WatchRunResponse>
 
 }  // namespace
 
+static RunRequest runRequest(api::PreparedScenario p) {
+  RunRequest r;
+  r.threadsGiven = p.complete.has_threads() && p.complete.threads() > 0;
+  r.duration = api::measuredDuration(p.complete);
+  r.spec = std::move(p.spec);
+  r.scenarioJson = std::move(p.json);
+  r.scenarioKind = p.kind;
+  r.pelletModel = p.pelletModel;
+  r.chuteType = p.chuteType;
+  return r;
+}
+
 void toProto(const RunSnapshot& s, v1::Run* out) {
   out->Clear();
   const StoredRun& r = s.stored;
@@ -219,6 +231,11 @@ void toProto(const RunSnapshot& s, v1::Run* out) {
   for (const auto& w : s.warnings) out->add_warnings(w);
   out->set_cancel_requested(s.cancelRequested);
   out->set_solver_version(r.solverVersion);
+  if (auto it = r.attributes.find("resumes"); it != r.attributes.end())
+    out->set_resumes(static_cast<std::uint32_t>(std::strtoul(it->second.c_str(), nullptr, 10)));
+  if (auto it = r.attributes.find("checkpoint_time"); it != r.attributes.end())
+    out->set_checkpoint_time(std::strtod(it->second.c_str(), nullptr));
+  if (auto it = r.attributes.find("resumed_from"); it != r.attributes.end()) out->set_resumed_from(it->second);
 }
 
 void SimulationServiceImpl::authorize(const grpc::CallbackServerContext* ctx) const {
@@ -262,18 +279,44 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::SubmitRun(grpc::CallbackServerC
       return ref.stored.scenarioJson;
     });
     const std::string frictionFrom = scenario.has_friction_from() ? scenario.friction_from() : "";
-    api::PreparedScenario p = api::prepareScenario(scenario);
-    RunRequest r;
+    RunRequest r = runRequest(api::prepareScenario(scenario));
     if (!frictionFrom.empty()) r.attributes["friction_from"] = frictionFrom;  // provenance, in the file
-    r.threadsGiven = p.complete.has_threads() && p.complete.threads() > 0;
-    r.duration = api::measuredDuration(p.complete);
-    r.spec = std::move(p.spec);
-    r.scenarioJson = std::move(p.json);
-    r.scenarioKind = p.kind;
-    r.pelletModel = p.pelletModel;
-    r.chuteType = p.chuteType;
     toProto(manager_.submit(std::move(r)), resp->mutable_run());
   }));
+}
+
+grpc::ServerUnaryReactor* SimulationServiceImpl::ResumeRun(grpc::CallbackServerContext* ctx,
+                                                           const v1::ResumeRunRequest* req,
+                                                           v1::ResumeRunResponse* resp) {
+  return finish(ctx, guarded("ResumeRun", [&] {
+    authorize(ctx);
+    checkRunId(req->run_id());
+    toProto(resumeRun(manager_, req->run_id()), resp->mutable_run());
+  }));
+}
+
+RunSnapshot resumeRun(RunManager& manager, const std::string& runId) {
+  const RunSnapshot run = manager.get(runId);
+  if (run.state != RunState::Interrupted)  // before the scenario is parsed: the clearer error
+    throw WrongStateError("run " + runId + " is " + runStateName(run.state) +
+                          "; only INTERRUPTED runs can be resumed");
+  return manager.resume(runId, runRequest(api::prepareScenario(api::parseScenarioJson(run.stored.scenarioJson))));
+}
+
+int resumeInterruptedRuns(RunManager& manager) {
+  int queued = 0;
+  auto runs = manager.list();
+  std::reverse(runs.begin(), runs.end());  // oldest first, as they were submitted
+  for (const auto& r : runs) {
+    if (r.state != RunState::Interrupted) continue;
+    try {
+      resumeRun(manager, r.stored.runId);
+      ++queued;
+    } catch (const std::exception& e) {
+      spdlog::warn("run {}: not resumed: {}", r.stored.runId, e.what());
+    }
+  }
+  return queued;
 }
 
 grpc::ServerUnaryReactor* SimulationServiceImpl::GetRun(grpc::CallbackServerContext* ctx,

@@ -37,6 +37,9 @@ class SimulationServiceImpl final : public pelletdem::v1::SimulationService::Cal
   grpc::ServerUnaryReactor* CancelRun(grpc::CallbackServerContext* ctx,
                                       const v1::CancelRunRequest* req,
                                       v1::CancelRunResponse* resp) override;
+  grpc::ServerUnaryReactor* ResumeRun(grpc::CallbackServerContext* ctx,
+                                      const v1::ResumeRunRequest* req,
+                                      v1::ResumeRunResponse* resp) override;
   grpc::ServerUnaryReactor* GetTimeSeries(grpc::CallbackServerContext* ctx,
                                           const v1::GetTimeSeriesRequest* req,
                                           v1::GetTimeSeriesResponse* resp) override;
@@ -54,6 +57,13 @@ class SimulationServiceImpl final : public pelletdem::v1::SimulationService::Cal
   std::mutex streamsMutex_;
   std::map<std::string, int> streams_;  // open WatchRun streams per client address
 };
+
+/// Queues an INTERRUPTED run again from its stored scenario (RunManager::resume); throws as
+/// that, and api::ValidationError if the stored scenario no longer validates.
+RunSnapshot resumeRun(RunManager& manager, const std::string& runId);
+/// Resumes every INTERRUPTED run of the manager (pelletdemd --resume-interrupted); returns how
+/// many were queued again (the others are logged with the reason).
+int resumeInterruptedRuns(RunManager& manager);
 
 /// The proto form of a run snapshot (the scenario parsed back from its stored JSON).
 void toProto(const RunSnapshot& snapshot, v1::Run* out);

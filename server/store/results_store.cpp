@@ -1,5 +1,7 @@
 #include "server/store/results_store.hpp"
 
+#include "solver/state_archive.hpp"
+
 #include <fcntl.h>
 #include <hdf5.h>
 #include <unistd.h>
@@ -10,6 +12,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 #include <mutex>
 #include <set>
@@ -561,7 +564,7 @@ void fsyncPath(const fs::path& path, bool directory) {
 }
 
 bool isTemporaryName(const std::string& name) {
-  for (const std::string suffix : {".h5.tmp", ".xdmf.tmp"})
+  for (const std::string suffix : {".h5.tmp", ".xdmf.tmp", ".ckpt.tmp"})
     if (name.size() > suffix.size() + 1 && name.front() == '.' &&
         name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0)
       return true;
@@ -569,6 +572,7 @@ bool isTemporaryName(const std::string& name) {
 }
 
 fs::path runsDir(const fs::path& root) { return root / "runs"; }
+fs::path checkpointsDir(const fs::path& root) { return root / "checkpoints"; }
 
 void requireValid(const std::string& runId) {
   if (!ResultsStore::validRunId(runId)) throw InvalidRunId(runId);
@@ -596,18 +600,118 @@ ResultsStore::ResultsStore(std::filesystem::path root) : root_(std::move(root)) 
     const int e = errno;
     throw StoreError("store folder '" + runs.string() + "' is not writable: " + errnoText(e));
   }
+  const fs::path checkpoints = checkpointsDir(root_);
+  fs::create_directories(checkpoints, ec);
+  if (ec) throw StoreError("cannot create store folder '" + checkpoints.string() + "': " + ec.message());
   // Temporaries are left only by a write that died (crash, kill): none of them is a result.
   std::lock_guard lock(writeMutex());
-  for (fs::directory_iterator it(runs, ec), end; !ec && it != end; it.increment(ec)) {
-    const std::string name = it->path().filename().string();
-    if (!isTemporaryName(name)) continue;
-    std::error_code rm;
-    fs::remove(it->path(), rm);
-    if (rm)
-      throw StoreError("cannot remove stale temporary '" + it->path().string() + "': " +
-                       rm.message());
+  for (const fs::path& dir : {runs, checkpoints}) {
+    for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+      const std::string name = it->path().filename().string();
+      if (!isTemporaryName(name)) continue;
+      std::error_code rm;
+      fs::remove(it->path(), rm);
+      if (rm)
+        throw StoreError("cannot remove stale temporary '" + it->path().string() + "': " +
+                         rm.message());
+    }
+    if (ec) throw StoreError("cannot list store folder '" + dir.string() + "': " + ec.message());
   }
-  if (ec) throw StoreError("cannot list store folder '" + runs.string() + "': " + ec.message());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Checkpoints: a small header (solver::StateWriter layout) then the solver's state bytes.
+
+namespace {
+constexpr std::uint32_t kCheckpointFormat = 1;
+constexpr std::uint64_t kCheckpointHeaderMax = 1 << 16;
+}  // namespace
+
+std::uint64_t scenarioHash(const std::string& text) {
+  std::uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : text) {
+    h ^= c;
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+std::filesystem::path ResultsStore::checkpointPathOf(const std::string& runId) const {
+  requireValid(runId);
+  return checkpointsDir(root_) / (runId + ".ckpt");
+}
+
+void ResultsStore::writeCheckpoint(const std::string& runId, const StoredCheckpoint& c) const {
+  const fs::path finalPath = checkpointPathOf(runId);
+  const fs::path tmp = checkpointsDir(root_) / ("." + runId + ".ckpt.tmp");
+  solver::StateWriter header;
+  header.section("pelletdem checkpoint");
+  header.value(kCheckpointFormat);
+  header.text(c.solverVersion);
+  header.value(c.scenarioHash);
+  header.value(c.simulatedTime);
+  header.value(static_cast<std::uint64_t>(c.state.size()));
+  header.value(scenarioHash(c.state));  // the payload's checksum
+  const std::uint64_t headerSize = header.bytes().size();
+  try {
+    {
+      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+      if (!out) throw StoreError("cannot create '" + tmp.string() + "': " + errnoText(errno));
+      out.write(reinterpret_cast<const char*>(&headerSize), sizeof headerSize);
+      out.write(header.bytes().data(), static_cast<std::streamsize>(headerSize));
+      out.write(c.state.data(), static_cast<std::streamsize>(c.state.size()));
+      out.flush();
+      if (!out) throw StoreError("cannot write '" + tmp.string() + "' (disk full?)");
+    }
+    fsyncPath(tmp, false);
+    if (::rename(tmp.c_str(), finalPath.c_str()) != 0)
+      throw StoreError("cannot rename '" + tmp.string() + "': " + errnoText(errno));
+    fsyncPath(checkpointsDir(root_), true);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw;
+  }
+}
+
+std::optional<StoredCheckpoint> ResultsStore::readCheckpoint(const std::string& runId) const {
+  const fs::path path = checkpointPathOf(runId);
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) return std::nullopt;
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw StoreError("cannot open checkpoint '" + path.string() + "'");
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::uint64_t headerSize = 0;
+  if (bytes.size() < sizeof headerSize) throw StoreError("checkpoint '" + path.string() + "' is truncated");
+  std::memcpy(&headerSize, bytes.data(), sizeof headerSize);
+  if (headerSize > kCheckpointHeaderMax || headerSize > bytes.size() - sizeof headerSize)
+    throw StoreError("checkpoint '" + path.string() + "' has a damaged header");
+  StoredCheckpoint c;
+  std::uint64_t size = 0, sum = 0;
+  try {
+    solver::StateReader header(std::string_view(bytes).substr(sizeof headerSize, headerSize));
+    header.section("pelletdem checkpoint");
+    header.expect(kCheckpointFormat, "checkpoint format");
+    c.solverVersion = header.text();
+    header.value(c.scenarioHash);
+    header.value(c.simulatedTime);
+    header.value(size);
+    header.value(sum);
+  } catch (const solver::CheckpointError& e) {
+    throw StoreError("checkpoint '" + path.string() + "' has a damaged header: " + e.what());
+  }
+  const std::size_t start = sizeof headerSize + headerSize;
+  if (bytes.size() - start != size)
+    throw StoreError("checkpoint '" + path.string() + "' is truncated (" + std::to_string(bytes.size() - start) +
+                     " of " + std::to_string(size) + " bytes)");
+  c.state = bytes.substr(start);
+  if (scenarioHash(c.state) != sum) throw StoreError("checkpoint '" + path.string() + "' fails its checksum");
+  return c;
+}
+
+void ResultsStore::removeCheckpoint(const std::string& runId) const {
+  std::error_code ec;
+  fs::remove(checkpointPathOf(runId), ec);
 }
 
 bool ResultsStore::validRunId(const std::string& runId) {

@@ -57,6 +57,18 @@ struct StoredRun {
   std::vector<solver::scenarios::ParticleSnapshot> snapshots;
 };
 
+/// A run's checkpoint (issue 8): the solver's opaque state plus what decides whether it may be
+/// used - the solver version that wrote it and a hash of the complete scenario.
+struct StoredCheckpoint {
+  std::string solverVersion;
+  std::uint64_t scenarioHash = 0;  ///< scenarioHash(scenario JSON)
+  double simulatedTime = 0;        ///< s of the whole run
+  std::string state;               ///< solver::scenarios::runScenario's resumeFrom
+};
+
+/// FNV-1a 64 of a text (the complete scenario's canonical JSON).
+std::uint64_t scenarioHash(const std::string& text);
+
 class ResultsStore {
  public:
   /// Opens (creating if needed) the store folder; removes stale temporary files.
@@ -81,6 +93,18 @@ class ResultsStore {
   /// InvalidRunId.
   [[nodiscard]] std::filesystem::path temporaryPathOf(const std::string& runId) const;
   [[nodiscard]] const std::filesystem::path& root() const { return root_; }
+
+  /// Writes a run's checkpoint atomically (temporary, fsync, rename, folder fsync) to
+  /// STORE/checkpoints/<run_id>.ckpt; the previous one stays intact until the rename. Throws
+  /// InvalidRunId, StoreError.
+  void writeCheckpoint(const std::string& runId, const StoredCheckpoint& checkpoint) const;
+  /// The run's checkpoint, nullopt if it has none; throws StoreError if the file is damaged
+  /// (bad header, truncated, checksum mismatch) - the caller then starts the run again.
+  [[nodiscard]] std::optional<StoredCheckpoint> readCheckpoint(const std::string& runId) const;
+  /// Removes a run's checkpoint (no error if it has none).
+  void removeCheckpoint(const std::string& runId) const;
+  /// STORE/checkpoints/<run_id>.ckpt; throws InvalidRunId.
+  [[nodiscard]] std::filesystem::path checkpointPathOf(const std::string& runId) const;
 
   /// A run id is 1-64 characters of [A-Za-z0-9_-]; anything else is refused before any path
   /// is built from it.

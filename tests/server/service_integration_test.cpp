@@ -28,6 +28,9 @@ using namespace pelletdem::testing;
 /// 36 pellets, settle 0.05 s, 0.1 s of tumbling; time_step 1e-5 s.
 const char* kShort = R"({"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 0.1,
   "steadyStart": 0.02, "sampleMass": 0.1})";
+/// A few seconds of wall time: long enough to be killed after its first checkpoint.
+const char* kMid = R"({"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 4,
+  "steadyStart": 0.5, "sampleMass": 0.1})";
 /// Like kShort but 60 s of tumbling: runs until cancelled.
 const char* kLong = R"({"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 60,
   "sampleMass": 0.1})";
@@ -471,6 +474,62 @@ TEST_F(Service, RestartFindsEveryRun) {
   const Result t = cli(d.address(), {"table", "--format", "json"});
   EXPECT_NE(t.out.find(done), std::string::npos) << t.out;
   EXPECT_EQ(t.out.find(cancelled), std::string::npos);
+}
+
+// Issue 8: a tumbling can killed (SIGKILL) after a checkpoint goes on from it when the server
+// comes back with --resume-interrupted, and ends with exactly the series and summary of the same
+// scenario run without interruption; its checkpoint is removed once it has SUCCEEDED.
+TEST_F(Service, KilledRunResumesFromItsCheckpointWithTheSameResult) {
+  std::ofstream(root_ / "mid.json") << kMid;
+  std::string killed, reference;
+  const fs::path checkpoint = [&] {
+    Daemon d(store_, {"--checkpoint-interval", "0.3"});
+    killed = submit(d, "mid.json");
+    const std::string j = waitStatus(d, killed, [](const std::string& j) { return jsonNumber(j, "checkpoint_time") > 0; });
+    EXPECT_EQ(jsonField(j, "state"), "RUNNING") << j;  // still running: killed mid-way
+    d.stop(SIGKILL);
+    return store_ / "checkpoints" / (killed + ".ckpt");
+  }();
+  EXPECT_TRUE(fs::exists(checkpoint));
+  {
+    Daemon d(store_, {"--checkpoint-interval", "0.3", "--resume-interrupted"});
+    const std::string j = waitStatus(
+        d, killed,
+        [](const std::string& j) {
+          const std::string s = jsonField(j, "state");
+          return s != "QUEUED" && s != "RUNNING" && s != "INTERRUPTED";
+        },
+        180s);
+    EXPECT_EQ(jsonField(j, "state"), "SUCCEEDED") << j;
+    EXPECT_EQ(jsonNumber(j, "resumes"), 1) << j;
+    const std::string from = jsonField(j, "resumed_from");
+    EXPECT_GT(std::atof(from.c_str()), 0.05) << "resumed from " << from;  // a checkpoint, not the start
+    reference = submit(d, "mid.json");
+    EXPECT_EQ(cli(d.address(), {"watch", reference}, 180s).rc, 0);
+    // only INTERRUPTED runs resume
+    const Result again = cli(d.address(), {"resume", killed});
+    EXPECT_NE(again.rc, 0);
+    EXPECT_NE(again.err.find("FAILED_PRECONDITION"), std::string::npos) << again.err;
+    EXPECT_NE(again.err.find("only INTERRUPTED runs can be resumed"), std::string::npos) << again.err;
+  }
+  EXPECT_FALSE(fs::exists(checkpoint));
+  pelletdem::server::ResultsStore store(store_);
+  const auto a = store.read(killed), b = store.read(reference);
+  ASSERT_EQ(a.timeseries.size(), b.timeseries.size());
+  ASSERT_GT(a.timeseries.size(), 100u);
+  for (std::size_t i = 0; i < a.timeseries.size(); ++i) {  // identical numbers, not close ones
+    ASSERT_EQ(a.timeseries[i].time, b.timeseries[i].time) << i;
+    ASSERT_EQ(a.timeseries[i].meanNormalForce, b.timeseries[i].meanNormalForce) << i;
+    ASSERT_EQ(a.timeseries[i].meanTangentialForce, b.timeseries[i].meanTangentialForce) << i;
+    ASSERT_EQ(a.timeseries[i].contacts, b.timeseries[i].contacts) << i;
+    ASSERT_EQ(a.timeseries[i].kineticEnergy, b.timeseries[i].kineticEnergy) << i;
+  }
+  ASSERT_TRUE(a.summary && b.summary);
+  EXPECT_EQ(a.summary->normal.mean, b.summary->normal.mean);
+  EXPECT_EQ(a.summary->normal.low, b.summary->normal.low);
+  EXPECT_EQ(a.summary->tangential.mean, b.summary->tangential.mean);
+  EXPECT_EQ(a.attributes.at("steps"), b.attributes.at("steps"));
+  EXPECT_EQ(a.attributes.at("resumes"), "1");
 }
 
 TEST(Client, CompareStartsAnEmbeddedServer) {
