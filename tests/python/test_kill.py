@@ -101,10 +101,18 @@ def main():
             problems.append("round %d: files left in the store: %s" % (round_no, leftovers))
 
     def stale_temporaries():
+        # (name, inode, mtime): a resumed run's next write reuses its temporary's name
         out = []
         for sub, keep in (("runs", (".h5", ".xdmf")), ("checkpoints", (".ckpt",))):
             d = os.path.join(store, sub)
-            out += [os.path.join(sub, f) for f in os.listdir(d) if not f.endswith(keep)] if os.path.isdir(d) else []
+            for f in (os.listdir(d) if os.path.isdir(d) else []):
+                if f.endswith(keep):
+                    continue
+                try:
+                    st = os.stat(os.path.join(d, f))
+                except FileNotFoundError:
+                    continue  # renamed meanwhile
+                out.append((os.path.join(sub, f), st.st_ino, st.st_mtime_ns))
         return out
 
     stale_before = []
