@@ -241,6 +241,10 @@ void checkChute(const v1::Chute& c, sc::ChuteSpec& t, sc::ScenarioSpec& s) {
     std::error_code ec;
     if (!std::filesystem::is_regular_file(p, ec))
       fail(f + "custom_stl_path", "names no readable file: '" + p + "'");
+    const std::uintmax_t bytes = std::filesystem::file_size(p, ec);
+    if (ec || bytes > kMaxStlBytes)
+      fail(f + "custom_stl_path", "'" + p + "' has " + (ec ? std::string("an unknown size") : std::to_string(bytes) + " bytes") +
+                                      "; at most " + std::to_string(kMaxStlBytes) + " (64 MiB) are allowed");
     t.customStlPath = p;
   } else if (c.has_custom_stl_path()) {
     fail(f + "custom_stl_path", "applies to type custom only");

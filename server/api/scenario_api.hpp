@@ -1,4 +1,5 @@
 #pragma once
+#include <cstdint>
 /// The one place of validation and proto <-> solver conversion (ARCHITECTURE.md "Layers").
 /// A scenario arrives as proto (gRPC) or as its canonical JSON (a file); it is validated field by
 /// field (errors name the field path, e.g. `scenario.tumbling_can.rpm must be > 0, got -5`),
@@ -35,6 +36,9 @@ class ValidationError : public std::invalid_argument {
 inline constexpr double kMaxSampleMass = 10.0;  ///< kg (about 3600 pellets of 2.74 g)
 inline constexpr double kMaxDuration = 3600.0;  ///< s of simulated time
 inline constexpr double kMaxSamples = 1e6;      ///< duration / output_interval
+/// Bytes of a custom chute's STL file: 64 MiB, about 1.3 million binary triangles (the parser
+/// holds the file and its mesh in memory; a chute of this study needs some thousands).
+inline constexpr std::uintmax_t kMaxStlBytes = std::uintmax_t{64} << 20;
 
 /// Parses a scenario file's text (the proto's canonical JSON mapping; unknown fields refused).
 /// Throws ValidationError with field "scenario".

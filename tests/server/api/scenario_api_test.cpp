@@ -2,6 +2,10 @@
 // naming its field path (the service maps it to INVALID_ARGUMENT); good ones are completed with
 // the solver's defaults and converted to the spec.
 #include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
 
 #include "server/api/scenario_api.hpp"
 #include "solver/scenarios/fidelity.hpp"
@@ -138,6 +142,26 @@ TEST_P(BadScenario, IsRefusedWithItsFieldPath) {
 
 INSTANTIATE_TEST_SUITE_P(Table, BadScenario, ::testing::ValuesIn(kBad),
                          [](const auto& info) { return std::string(info.param.name); });
+
+// Issue 8 limits: a custom chute's STL over 64 MiB is refused at validation, with the field and
+// the limit named, before anything reads it (a sparse file: no 64 MiB written).
+TEST(PrepareScenario, OversizedStlIsRefused) {
+  const std::filesystem::path stl =
+      std::filesystem::temp_directory_path() / ("pelletdem-big-" + std::to_string(::getpid()) + ".stl");
+  { std::ofstream(stl) << "solid x\n"; }
+  std::filesystem::resize_file(stl, api::kMaxStlBytes + 1);
+  try {
+    api::prepareScenario(api::parseScenarioJson(R"({"chute": {"type": "custom", "customStlPath": ")" +
+                                                stl.string() + R"("}})"));
+    ADD_FAILURE() << "accepted";
+  } catch (const ValidationError& e) {
+    EXPECT_EQ(e.field(), "scenario.chute.custom_stl_path");
+    EXPECT_NE(std::string(e.what()).find("has 67108865 bytes; at most 67108864 (64 MiB) are allowed"),
+              std::string::npos)
+        << e.what();
+  }
+  std::filesystem::remove(stl);
+}
 
 TEST(PrepareScenario, FillsTheSolverDefaults) {
   const auto p = api::prepareScenario(api::parseScenarioJson(R"({"tumblingCan": {}})"));
