@@ -36,7 +36,7 @@ spec:
       containers:
         - name: pelletdemd
           image: pelletdem:latest
-          args: ["--workers", "2", "--threads-per-run", "1",
+          args: ["--workers", "2", "--threads-per-run", "1", "--resume-interrupted",
                  "--tls-cert", "/etc/pelletdem/tls/tls.crt", "--tls-key", "/etc/pelletdem/tls/tls.key",
                  "--token-file", "/etc/pelletdem/token/token"]
           ports:
