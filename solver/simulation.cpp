@@ -1495,8 +1495,9 @@ void Simulation::loadState(StateReader& in) {
   in.values(bondSphereTorque_);
   in.section("end");
   const std::size_t ns = spheres_.size(), nb = bodies_.size();
-  if (spheres_.velocity.size() != ns || spheres_.body.size() != ns || bodies_.mass.size() != nb ||
-      bodies_.firstSphere.size() != nb || positionAtRebuild_.size() != (wasPrepared ? ns : positionAtRebuild_.size()))
+  // (positionAtRebuild_ may be shorter: spheres added since the last rebuild force the next one)
+  if (spheres_.velocity.size() != ns || spheres_.body.size() != ns || spheres_.radius.size() != ns ||
+      bodies_.mass.size() != nb || bodies_.firstSphere.size() != nb)
     throw CheckpointError("checkpoint is inconsistent (array sizes)");
   for (MaterialId m : spheres_.material)
     if (m >= materials_.size()) throw CheckpointError("checkpoint names a material this run does not have");

@@ -1,9 +1,12 @@
 #include "solver/scenarios/chutes.hpp"
 
 #include <algorithm>
+#include <functional>
 #include <cmath>
 #include <memory>
 #include <numbers>
+#include <optional>
+#include <sstream>
 #include <random>
 
 #include "solver/scenarios/pellet_sample.hpp"
@@ -294,6 +297,33 @@ class BeltFeeder {
   [[nodiscard]] bool saturated() const { return saturated_; }
   /// Time the inserted mass stands for: batches x interval, s.
   [[nodiscard]] double feedTime() const { return batches_ * interval_; }
+  /// What changes as it feeds (a checkpoint); the rest follows from the spec.
+  void save(StateWriter& out) const {
+    out.section("feeder");
+    std::ostringstream rng;
+    rng << rng_;
+    out.text(rng.str());
+    out.value(nextTime_);
+    out.values(variantMass_);
+    out.value(inserted_);
+    out.value(count_);
+    out.value(batches_);
+    out.value(saturated_);
+  }
+  void load(StateReader& in) {
+    in.section("feeder");
+    std::istringstream rng(in.text());
+    rng >> rng_;
+    if (!rng) throw CheckpointError("checkpoint's feeder random state is unreadable");
+    in.value(nextTime_);
+    in.values(variantMass_);
+    if (variantMass_.size() != sample_.variantMass.size())
+      throw CheckpointError("checkpoint does not match this run: pellet variants");
+    in.value(inserted_);
+    in.value(count_);
+    in.value(batches_);
+    in.value(saturated_);
+  }
 
  private:
   int nextVariant() {  // the variant furthest below its mass share
@@ -321,8 +351,13 @@ class BeltFeeder {
   bool saturated_ = false;
 };
 
+/// `saveOuter` writes runChute's own state first in a checkpoint; `resume`: go on from a
+/// checkpoint of this replicate (read past runChute's part); `reportedBefore`: the samples the
+/// earlier replicates reported.
 ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObserver* out,
-                            double p0, double p1, const std::atomic<bool>* cancel) {
+                            double p0, double p1, const std::atomic<bool>* cancel,
+                            const std::function<void(StateWriter&)>& saveOuter, StateReader* resume,
+                            const std::vector<ForceSample>& reportedBefore) {
   const ChuteSpec& c = spec.chute;
   const std::vector<ChutePart> parts = transferParts(c);
   Vec3 lo = Vec3::Constant(1e300), hi = Vec3::Constant(-1e300);
@@ -348,7 +383,7 @@ ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObs
   PelletSample sample = registerModel(sim, makePelletModel(spec.pelletModel), pellet, spec.bond);
   auto feeder = std::make_shared<BeltFeeder>(c, sample, seed);
   sim.setStepHook([feeder](Simulation& s) { (*feeder)(s); });
-  (*feeder)(sim);  // the first batch at t = 0
+  if (!resume) (*feeder)(sim);  // the first batch at t = 0
 
   ScenarioResult r;
   r.warnings = sim.checkTimeStep(std::sqrt(2 * 9.81 * c.dropHeight) + c.beltSpeed).warnings;
@@ -359,13 +394,27 @@ ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObs
     std::vector<ForceSample>& domain;
     Both(SeriesObserver& c, std::vector<ForceSample>& d) : chute(c), domain(d) {}
     void onSample(const Simulation& s) override {
+      domain.push_back(measureForces(s, Region{}));  // first: a checkpoint in chute's holds it
       chute.onSample(s);
-      domain.push_back(measureForces(s, Region{}));
     }
   };
   std::vector<ForceSample> domainSeries;
   Both both(obs, domainSeries);
-  const RunResult rr = sim.run(c.duration, spec.outputInterval, &both, cancel);
+  obs.enableCheckpoints([&](const Simulation& s, StateWriter& w) {
+    saveOuter(w);
+    feeder->save(w);
+    s.saveState(w);
+    w.values(domainSeries);
+    obs.saveSeries(w);
+  });
+  if (resume) {
+    feeder->load(*resume);
+    sim.loadState(*resume);
+    resume->values(domainSeries);
+    obs.loadSeries(*resume, reportedBefore);
+    if (!resume->atEnd()) throw CheckpointError("checkpoint has trailing bytes");
+  }
+  const RunResult rr = sim.run(c.duration, spec.outputInterval, &both, cancel, 0.0);
   r.cancelled = rr.cancelled;
   r.steps = sim.stepCount();
   r.pellets = static_cast<std::uint32_t>(feeder->count());
@@ -392,7 +441,54 @@ ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObs
 
 }  // namespace
 
-ScenarioResult runChute(const ScenarioSpec& spec, RunObserver* out, const std::atomic<bool>* cancel) {
+namespace {
+// A finished replicate's result (the first one's is the run's, completed by the others').
+void saveResult(StateWriter& w, const ScenarioResult& r) {
+  w.section("replicate result");
+  w.values(r.samples);
+  w.value(r.summary.windowStart);
+  w.value(r.summary.windowEnd);
+  w.value(r.summary.normal);
+  w.value(r.summary.tangential);
+  w.value(r.summary.tangentialToNormal);
+  w.value(static_cast<std::uint64_t>(r.summary.extras.size()));
+  for (const auto& [k, v] : r.summary.extras) {
+    w.text(k);
+    w.value(v);
+  }
+  w.value(r.pellets);
+  w.value(r.spheres);
+  w.value(r.sampleMassKg);
+  w.value(r.steps);
+  w.value(static_cast<std::uint64_t>(r.warnings.size()));
+  for (const auto& x : r.warnings) w.text(x);
+  saveSnapshots(w, r.snapshots);
+}
+void loadResult(StateReader& in, ScenarioResult& r) {
+  in.section("replicate result");
+  in.values(r.samples);
+  in.value(r.summary.windowStart);
+  in.value(r.summary.windowEnd);
+  in.value(r.summary.normal);
+  in.value(r.summary.tangential);
+  in.value(r.summary.tangentialToNormal);
+  const auto n = in.get<std::uint64_t>();
+  for (std::uint64_t i = 0; i < n; ++i) {
+    std::string k = in.text();
+    r.summary.extras[k] = in.get<double>();
+  }
+  in.value(r.pellets);
+  in.value(r.spheres);
+  in.value(r.sampleMassKg);
+  in.value(r.steps);
+  r.warnings.resize(in.get<std::uint64_t>());
+  for (auto& x : r.warnings) x = in.text();
+  loadSnapshots(in, r.snapshots);
+}
+}  // namespace
+
+ScenarioResult runChute(const ScenarioSpec& spec, RunObserver* out, const std::atomic<bool>* cancel,
+                        const std::string* resumeFrom) {
   const ChuteSpec& c = spec.chute;
   if (!(c.beltSpeed > 0 && c.beltSpeed <= 20))
     throw SetupError("scenario.chute.belt_speed must be in (0, 20] m/s, got " + std::to_string(c.beltSpeed));
@@ -407,9 +503,33 @@ ScenarioResult runChute(const ScenarioSpec& spec, RunObserver* out, const std::a
   if (out) out->onPhase("flow");
   ScenarioResult total;
   std::vector<double> normalMeans, tangentialMeans;
-  for (int k = 0; k < c.replicates; ++k) {
+  std::vector<ForceSample> reported;  // what the finished replicates reported, in order
+  int first = 0;
+  std::optional<StateReader> resume;
+  if (resumeFrom) {
+    resume.emplace(*resumeFrom);
+    resume->section("chute");
+    resume->value(first);
+    resume->values(normalMeans);
+    resume->values(tangentialMeans);
+    resume->values(reported);
+    if (first < 0 || first >= c.replicates || normalMeans.size() != static_cast<std::size_t>(first))
+      throw CheckpointError("checkpoint does not match this run: replicates");
+    if (first > 0) loadResult(*resume, total);
+  }
+  for (int k = first; k < c.replicates; ++k) {
     const double p0 = static_cast<double>(k) / c.replicates, p1 = static_cast<double>(k + 1) / c.replicates;
-    ScenarioResult r = runChuteOnce(spec, spec.seed + static_cast<std::uint64_t>(k), out, p0, p1, cancel);
+    auto saveOuter = [&](StateWriter& w) {
+      w.section("chute");
+      w.value(k);
+      w.values(normalMeans);
+      w.values(tangentialMeans);
+      w.values(reported);
+      if (k > 0) saveResult(w, total);
+    };
+    ScenarioResult r = runChuteOnce(spec, spec.seed + static_cast<std::uint64_t>(k), out, p0, p1, cancel, saveOuter,
+                                    k == first && resume ? &*resume : nullptr, reported);
+    reported.insert(reported.end(), r.samples.begin(), r.samples.end());
     normalMeans.push_back(r.summary.normal.mean);
     tangentialMeans.push_back(r.summary.tangential.mean);
     if (k == 0) {

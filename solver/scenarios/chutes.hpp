@@ -46,6 +46,7 @@ ChuteType chuteTypeFromName(const std::string& name);
 double detectSteadyStart(const std::vector<ForceSample>& samples, double window = 0.25,
                          double tolerance = 0.05);
 
-ScenarioResult runChute(const ScenarioSpec& spec, RunObserver* out, const std::atomic<bool>* cancel);
+ScenarioResult runChute(const ScenarioSpec& spec, RunObserver* out, const std::atomic<bool>* cancel,
+                        const std::string* resumeFrom = nullptr);
 
 }  // namespace pelletdem::solver::scenarios

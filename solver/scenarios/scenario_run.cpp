@@ -128,7 +128,9 @@ ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
 
 }  // namespace
 
-bool checkpointsSupported(ScenarioKind kind) { return kind == ScenarioKind::TumblingCan; }
+bool checkpointsSupported(ScenarioKind kind) {
+  return kind == ScenarioKind::TumblingCan || kind == ScenarioKind::Chute;
+}
 
 ScenarioResult runScenario(const ScenarioSpec& spec, RunObserver* observer,
                            const std::atomic<bool>* cancel, const std::string* resumeFrom) {
@@ -140,7 +142,7 @@ ScenarioResult runScenario(const ScenarioSpec& spec, RunObserver* observer,
     case ScenarioKind::LedgeTest: return runLedgeTest(spec, observer, cancel);
     case ScenarioKind::LiftingCan: return runLiftingCan(spec, observer, cancel);
     case ScenarioKind::BulkDensity: return runBulkDensity(spec, observer, cancel);
-    case ScenarioKind::Chute: return runChute(spec, observer, cancel);
+    case ScenarioKind::Chute: return runChute(spec, observer, cancel, resumeFrom);
     default:
       throw SetupError(std::string("scenario kind '") + scenarioKindName(spec.kind) +
                        "' is not implemented yet");

@@ -91,16 +91,9 @@ void SeriesObserver::onSample(const Simulation& sim) {
   }
 }
 
-void SeriesObserver::saveSeries(StateWriter& out) const {
-  out.section("series");
-  out.values(result_.samples);
-  out.value(static_cast<std::uint64_t>(result_.warnings.size()));
-  for (const auto& w : result_.warnings) out.text(w);
-  out.value(nextSnapshot_);
-  out.value(static_cast<std::uint64_t>(snapshotSpheres_));
-  out.value(snapshotsCapped_);
-  out.value(static_cast<std::uint64_t>(result_.snapshots.size()));
-  for (const ParticleSnapshot& p : result_.snapshots) {
+void saveSnapshots(StateWriter& out, const std::vector<ParticleSnapshot>& snapshots) {
+  out.value(static_cast<std::uint64_t>(snapshots.size()));
+  for (const ParticleSnapshot& p : snapshots) {
     out.value(p.time);
     out.values(p.position);
     out.values(p.velocity);
@@ -115,16 +108,9 @@ void SeriesObserver::saveSeries(StateWriter& out) const {
   }
 }
 
-void SeriesObserver::loadSeries(StateReader& in) {
-  in.section("series");
-  in.values(result_.samples);
-  result_.warnings.resize(in.get<std::uint64_t>());
-  for (auto& w : result_.warnings) w = in.text();
-  in.value(nextSnapshot_);
-  snapshotSpheres_ = static_cast<std::size_t>(in.get<std::uint64_t>());
-  in.value(snapshotsCapped_);
-  result_.snapshots.resize(in.get<std::uint64_t>());
-  for (ParticleSnapshot& p : result_.snapshots) {
+void loadSnapshots(StateReader& in, std::vector<ParticleSnapshot>& snapshots) {
+  snapshots.resize(in.get<std::uint64_t>());
+  for (ParticleSnapshot& p : snapshots) {
     in.value(p.time);
     in.values(p.position);
     in.values(p.velocity);
@@ -137,7 +123,33 @@ void SeriesObserver::loadSeries(StateReader& in) {
     in.values(p.wallTriangles);
     in.values(p.wallOfTriangle);
   }
-  if (out_) out_->onResume(result_.samples);
+}
+
+void SeriesObserver::saveSeries(StateWriter& out) const {
+  out.section("series");
+  out.values(result_.samples);
+  out.value(static_cast<std::uint64_t>(result_.warnings.size()));
+  for (const auto& w : result_.warnings) out.text(w);
+  out.value(nextSnapshot_);
+  out.value(static_cast<std::uint64_t>(snapshotSpheres_));
+  out.value(snapshotsCapped_);
+  saveSnapshots(out, result_.snapshots);
+}
+
+void SeriesObserver::loadSeries(StateReader& in, const std::vector<ForceSample>& reportedBefore) {
+  in.section("series");
+  in.values(result_.samples);
+  result_.warnings.resize(in.get<std::uint64_t>());
+  for (auto& w : result_.warnings) w = in.text();
+  in.value(nextSnapshot_);
+  snapshotSpheres_ = static_cast<std::size_t>(in.get<std::uint64_t>());
+  in.value(snapshotsCapped_);
+  loadSnapshots(in, result_.snapshots);
+  if (out_) {
+    std::vector<ForceSample> reported = reportedBefore;
+    reported.insert(reported.end(), result_.samples.begin(), result_.samples.end());
+    out_->onResume(reported);
+  }
 }
 
 bool settle(Simulation& sim, double minTime, double maxTime, double kePerPellet, RunObserver* out,

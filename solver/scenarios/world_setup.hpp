@@ -34,8 +34,9 @@ class SeriesObserver : public StepObserver {
   void enableCheckpoints(CheckpointWriter write) { checkpoint_ = std::move(write); }
   /// The series so far (samples, snapshots, warnings, snapshot cadence).
   void saveSeries(StateWriter& out) const;
-  /// Restores what saveSeries wrote and tells the run's observer (onResume).
-  void loadSeries(StateReader& in);
+  /// Restores what saveSeries wrote and tells the run's observer (onResume) the samples it had
+  /// reported: `reportedBefore` (earlier replicates of a chute), then this series'.
+  void loadSeries(StateReader& in, const std::vector<ForceSample>& reportedBefore = {});
 
  private:
   ScenarioResult& result_;
@@ -48,6 +49,10 @@ class SeriesObserver : public StepObserver {
   CheckpointWriter checkpoint_;
   static constexpr std::size_t kMaxSnapshotSpheres = 20'000'000;
 };
+
+/// Particle snapshots in a checkpoint.
+void saveSnapshots(StateWriter& out, const std::vector<ParticleSnapshot>& snapshots);
+void loadSnapshots(StateReader& in, std::vector<ParticleSnapshot>& snapshots);
 
 /// Lets a fill fall and settle: at least `minTime`, until the kinetic energy per pellet is
 /// below `kePerPellet` (J) or `maxTime` is reached. Progress goes from p0 to p1. Returns false

@@ -6,6 +6,7 @@
 #include <random>
 
 #include "solver/pellet_models.hpp"
+#include "solver/scenarios/fidelity.hpp"
 #include "solver/scenarios/pellet_sample.hpp"
 #include "solver/scenarios/scenario_run.hpp"
 #include "solver/scenarios/tumbling_can.hpp"
@@ -220,4 +221,37 @@ TEST(Checkpoint, CheckpointOfAnotherScenarioIsRefused) {
   EXPECT_THROW(runScenario(ledge, nullptr, nullptr, &obs.checkpoint), CheckpointError);
   std::string cut = obs.checkpoint.substr(0, obs.checkpoint.size() - 8);
   EXPECT_THROW(runScenario(spec, nullptr, nullptr, &cut), CheckpointError);
+}
+
+// A chute with two replicates: resumed from a checkpoint in the first replicate and from one in
+// the second (the first's result carried in it), the run ends exactly as the uninterrupted one:
+// the feeder's random state and mass account, removals and both series go on unchanged.
+TEST(Checkpoint, ResumedChuteEqualsTheUninterruptedRun) {
+  ScenarioSpec spec = defaultScenario(ScenarioKind::Chute);
+  spec.chute.type = ChuteType::Sloped;
+  applyFidelity(spec, Fidelity::Quick);
+  spec.chute.duration = 0.4;
+  spec.chute.replicates = 2;
+  spec.chute.steadyStart = 0.2;
+  spec.outputInterval = 0.01;
+  spec.threads = 1;
+  CheckpointingObserver inFirst(15), inSecond(55);  // 40 samples per replicate
+  const ScenarioResult full = runScenario(spec, &inFirst);
+  runScenario(spec, &inSecond);
+  ASSERT_FALSE(inFirst.checkpoint.empty());
+  ASSERT_FALSE(inSecond.checkpoint.empty());
+  ASSERT_EQ(inFirst.samples.size(), 80u);
+  EXPECT_GT(full.summary.extras.at("inserted_pellets"), 50.0);
+  for (const std::string* ck : {&inFirst.checkpoint, &inSecond.checkpoint}) {
+    CheckpointingObserver again(1000);
+    const ScenarioResult resumed = runScenario(spec, &again, nullptr, ck);
+    EXPECT_EQ(again.resumes, 1);
+    expectSameSamples(full.samples, resumed.samples);
+    expectSameSamples(inFirst.samples, again.samples);  // both replicates, as the server keeps them
+    EXPECT_EQ(full.summary.normal.mean, resumed.summary.normal.mean);
+    EXPECT_EQ(full.summary.normal.high, resumed.summary.normal.high);
+    EXPECT_EQ(full.summary.extras, resumed.summary.extras);
+    EXPECT_EQ(full.steps, resumed.steps);
+    EXPECT_EQ(full.pellets, resumed.pellets);
+  }
 }
