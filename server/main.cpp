@@ -71,7 +71,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.1, 3600.0))
       ->capture_default_str();
   app.add_option("--checkpoint-interval", opts.checkpointInterval,
-                 "seconds of wall-clock time between checkpoints of a running tumbling can (its complete "
+                 "seconds of wall-clock time between checkpoints of a running tumbling can or chute (its complete "
                  "state, STORE/checkpoints/RUN.ckpt; 0: none)")
       ->check(CLI::Range(0.0, 86400.0))
       ->capture_default_str();

@@ -122,7 +122,7 @@ class RunManager {
     /// that did not ask for a thread count; results do not depend on the thread count.
     bool lendIdleThreads = true;
     /// s of wall-clock time between checkpoints of a run that can be checkpointed (tumbling
-    /// can: its rotating phase); 0: none. A checkpoint is taken at the first sample after that.
+    /// can, chute: their measured phase); 0: none. A checkpoint is taken at the first sample after that.
     double checkpointInterval = 60.0;
   };
 
