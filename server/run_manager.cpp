@@ -92,6 +92,12 @@ struct RunManager::Record {
   mutable std::mutex m;
   StoredRun run;  // run.timeseries stays empty: the samples live in `samples`
   std::vector<solver::ForceSample> samples;
+  // A finished run whose file holds its series keeps none of it in memory (nor its request's
+  // spec): a server that has finished many runs does not grow with them. Only the count and
+  // the latest sample stay.
+  bool samplesOnDisk = false;
+  std::size_t diskSampleCount = 0;
+  std::optional<solver::ForceSample> diskLatest;
   RunState state = RunState::Queued;
   RunRequest request;
   std::atomic<bool> cancel{false};
@@ -113,6 +119,30 @@ struct RunManager::Record {
   std::uint64_t version = 0;
   std::vector<std::weak_ptr<Subscription>> subscribers;
 };
+
+namespace {
+template <class Rec>
+std::size_t sampleCountOf(const Rec& r) {
+  return r.samplesOnDisk ? r.diskSampleCount : r.samples.size();
+}
+template <class Rec>
+std::optional<solver::ForceSample> latestSampleOf(const Rec& r) {
+  if (r.samplesOnDisk) return r.diskLatest;
+  if (r.samples.empty()) return std::nullopt;
+  return r.samples.back();
+}
+/// Drops a finished, stored run's series and request from memory (caller holds r.m).
+template <class Rec>
+void releaseFinished(Rec& r) {
+  r.diskSampleCount = r.samples.size();
+  r.diskLatest = r.samples.empty() ? std::nullopt : std::optional<solver::ForceSample>(r.samples.back());
+  std::vector<solver::ForceSample>().swap(r.samples);
+  r.samplesOnDisk = true;
+  const double duration = r.request.duration;
+  r.request = {};
+  r.request.duration = duration;
+}
+}  // namespace
 
 /// Feeds the solver's progress into the record (on the run's worker thread).
 class RunManager::Observer : public sc::RunObserver {
@@ -259,6 +289,7 @@ RunManager::RunManager(ResultsStore& store, Options options) : store_(store), op
     runs_[rec->run.runId] = rec;
   }
   for (const auto& rec : rewrite) persist(rec);
+  for (auto& [id, rec] : runs_) releaseFinished(*rec);  // every loaded run is terminal and stored
   spdlog::info("store {}: {} runs ({} marked INTERRUPTED)", store_.root().string(), runs_.size(),
                rewrite.size());
   for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { workerLoop(); });
@@ -372,6 +403,11 @@ RunSnapshot RunManager::resume(const std::string& runId, RunRequest request) {
     rec->abandoned = false;
     rec->cancelRequested = false;
     rec->resume = true;
+    // the interrupted attempt's series is void: a checkpoint brings back its own (onResume)
+    rec->samples.clear();
+    rec->samplesOnDisk = false;
+    rec->diskSampleCount = 0;
+    rec->diskLatest.reset();
     ++rec->version;
     queue_.push_back(rec);
     snap = snapshotLocked(*rec, false);
@@ -393,7 +429,7 @@ std::shared_ptr<RunManager::Record> RunManager::find(const std::string& runId) c
 RunSnapshot RunManager::snapshotLocked(const Record& rec, bool withTimeseries) {
   RunSnapshot s;
   s.stored = rec.run;
-  if (withTimeseries) s.stored.timeseries = rec.samples;
+  if (withTimeseries) s.stored.timeseries = rec.samples;  // get() reads a finished run's from the store
   s.state = rec.state;
   s.phase = rec.phase;
   s.simulatedTime = rec.simulatedTime;
@@ -402,8 +438,8 @@ RunSnapshot RunManager::snapshotLocked(const Record& rec, bool withTimeseries) {
   s.startedAt = rec.startedAt;
   s.cancelRequested = rec.cancelRequested;
   s.warnings = rec.warnings;
-  s.sampleCount = rec.samples.size();
-  if (!rec.samples.empty()) s.latestSample = rec.samples.back();
+  s.sampleCount = sampleCountOf(rec);
+  s.latestSample = latestSampleOf(rec);
   if (rec.state == RunState::Running) {
     const double elapsed = std::chrono::duration<double>(Clock::now() - rec.started).count();
     s.stored.wallSeconds = elapsed;
@@ -417,8 +453,25 @@ RunSnapshot RunManager::snapshotLocked(const Record& rec, bool withTimeseries) {
 
 RunSnapshot RunManager::get(const std::string& runId, bool withTimeseries) const {
   auto rec = find(runId);
-  std::lock_guard lock(rec->m);
-  return snapshotLocked(*rec, withTimeseries);
+  RunSnapshot s;
+  bool onDisk;
+  {
+    std::lock_guard lock(rec->m);
+    s = snapshotLocked(*rec, withTimeseries);
+    onDisk = rec->samplesOnDisk;
+  }
+  if (withTimeseries && onDisk) s.stored.timeseries = readStoredSamples(runId);
+  return s;
+}
+
+std::vector<solver::ForceSample> RunManager::readStoredSamples(const std::string& runId) const {
+  try {
+    std::lock_guard lock(storeMutex_);
+    return store_.read(runId).timeseries;
+  } catch (const std::exception& e) {
+    spdlog::error("run {}: cannot read its stored series: {}", runId, e.what());
+    throw;
+  }
 }
 
 std::vector<RunSnapshot> RunManager::list() const {
@@ -470,11 +523,21 @@ RunSnapshot RunManager::cancel(const std::string& runId) {
 std::vector<solver::ForceSample> RunManager::timeSeries(const std::string& runId, std::size_t from,
                                                         std::size_t* total, RunState* state) const {
   auto rec = find(runId);
-  std::lock_guard lock(rec->m);
-  if (total) *total = rec->samples.size();
-  if (state) *state = rec->state;
-  if (from >= rec->samples.size()) return {};
-  return {rec->samples.begin() + static_cast<std::ptrdiff_t>(from), rec->samples.end()};
+  std::vector<solver::ForceSample> stored;
+  {
+    std::lock_guard lock(rec->m);
+    if (state) *state = rec->state;
+    if (!rec->samplesOnDisk) {
+      if (total) *total = rec->samples.size();
+      if (from >= rec->samples.size()) return {};
+      return {rec->samples.begin() + static_cast<std::ptrdiff_t>(from), rec->samples.end()};
+    }
+  }
+  stored = readStoredSamples(runId);  // a finished run: from its file
+  if (total) *total = stored.size();
+  if (from >= stored.size()) return {};
+  stored.erase(stored.begin(), stored.begin() + static_cast<std::ptrdiff_t>(from));
+  return stored;
 }
 
 std::shared_ptr<Subscription> RunManager::subscribe(const std::string& runId,
@@ -488,7 +551,18 @@ std::shared_ptr<Subscription> RunManager::subscribe(const std::string& runId,
 
 bool RunManager::nextEvent(const std::string& runId, WatchCursor& c, WatchEvent& ev) const {
   auto rec = find(runId);
+  if (!c.storedSamples && !c.finishedSent) {
+    bool onDisk;
+    {
+      std::lock_guard lock(rec->m);
+      onDisk = rec->samplesOnDisk;
+    }
+    if (onDisk) c.storedSamples = std::make_shared<const std::vector<solver::ForceSample>>(readStoredSamples(runId));
+  }
   std::lock_guard lock(rec->m);
+  static const std::vector<solver::ForceSample> kNone;
+  const std::vector<solver::ForceSample>& samples =
+      rec->samplesOnDisk ? (c.storedSamples ? *c.storedSamples : kNone) : rec->samples;
   auto light = [&] {
     RunSnapshot s;
     s.state = rec->state;
@@ -497,8 +571,8 @@ bool RunManager::nextEvent(const std::string& runId, WatchCursor& c, WatchEvent&
     s.simulatedTime = rec->simulatedTime;
     s.threads = rec->state == RunState::Running ? rec->threads.load() : 0;
     s.duration = rec->request.duration;
-    s.sampleCount = rec->samples.size();
-    if (!rec->samples.empty()) s.latestSample = rec->samples.back();
+    s.sampleCount = sampleCountOf(*rec);
+    s.latestSample = latestSampleOf(*rec);
     if (rec->state == RunState::Running) {
       const double elapsed = std::chrono::duration<double>(Clock::now() - rec->started).count();
       const double p = rec->run.progress;
@@ -511,15 +585,15 @@ bool RunManager::nextEvent(const std::string& runId, WatchCursor& c, WatchEvent&
   if (c.finishedSent) return false;
   if (!c.started) {
     c.started = true;
-    c.replayEnd = rec->samples.size();
+    c.replayEnd = samples.size();
     c.lastState = rec->state;
     c.seenVersion = rec->version;
     ev = WatchEvent{WatchEvent::Type::State, snapshotLocked(*rec, false), std::nullopt, 0, false};
     return true;
   }
-  if (c.nextSample < rec->samples.size()) {
+  if (c.nextSample < samples.size()) {
     const std::size_t i = c.nextSample++;
-    ev = WatchEvent{WatchEvent::Type::Sample, light(), rec->samples[i], i, i < c.replayEnd};
+    ev = WatchEvent{WatchEvent::Type::Sample, light(), samples[i], i, i < c.replayEnd};
     return true;
   }
   if (rec->state != c.lastState) {
@@ -790,6 +864,7 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     rec->warnings = std::move(fin->warnings);
     rec->state = state;
     rec->lastPersist = Clock::now();
+    if (stored) releaseFinished(*rec);  // its file has the series
     ++rec->version;
   }
   notify(rec);
@@ -797,7 +872,7 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     spdlog::error("run {}: FAILED after {:.1f} s: {}", id, rec->run.wallSeconds, error);
   else
     spdlog::info("run {}: {} after {:.1f} s ({} samples)", id, rec->run.state, rec->run.wallSeconds,
-                 rec->samples.size());
+                 sampleCountOf(*rec));
 }
 
 bool RunManager::shutdown(std::chrono::duration<double> grace) {

@@ -87,6 +87,9 @@ struct WatchCursor {
   RunState lastState = RunState::Queued;
   std::uint64_t seenVersion = 0;
   bool finishedSent = false;
+  /// A finished run's series, read from the store once for this watcher (finished runs keep
+  /// their samples on disk only).
+  std::shared_ptr<const std::vector<solver::ForceSample>> storedSamples;
 };
 
 struct WatchEvent {
@@ -182,6 +185,8 @@ class RunManager {
   void notify(const std::shared_ptr<Record>& rec);
   std::shared_ptr<Record> find(const std::string& runId) const;
   static RunSnapshot snapshotLocked(const Record& rec, bool withTimeseries);
+  /// A run's stored series (finished runs: their samples are not kept in memory).
+  std::vector<solver::ForceSample> readStoredSamples(const std::string& runId) const;
 
   ResultsStore& store_;
   Options options_;
@@ -193,7 +198,7 @@ class RunManager {
   std::map<std::string, std::shared_ptr<Record>> runs_;
   std::deque<std::shared_ptr<Record>> queue_;
   bool stopping_ = false;
-  std::mutex storeMutex_;  // one store call at a time (HDF5 is not built thread-safe)
+  mutable std::mutex storeMutex_;  // one store call at a time (HDF5 is not built thread-safe)
   std::vector<std::thread> workers_;
 };
 
