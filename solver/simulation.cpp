@@ -56,6 +56,7 @@ BodyIndex Simulation::addSphereWithMass(const Vec3& position, double radius, dou
   bodies_.position.push_back(position);
   bodies_.velocity.push_back(velocity);
   bodies_.orientation.push_back(Quat::Identity());
+  bodies_.rotation.push_back(Mat3::Identity());
   bodies_.angularMomentum.push_back(inertia * omega);
   bodies_.angularVelocity.push_back(omega);
   bodies_.mass.push_back(mass);
@@ -99,6 +100,7 @@ BodyIndex Simulation::addClump(TemplateId t, const Vec3& position, const Quat& o
   bodies_.position.push_back(position);
   bodies_.velocity.push_back(velocity);
   bodies_.orientation.push_back(q);
+  bodies_.rotation.push_back(q.toRotationMatrix());
   bodies_.angularMomentum.push_back(r * iw.asDiagonal() * r.transpose() * omega);
   bodies_.angularVelocity.push_back(omega);
   bodies_.mass.push_back(tp.mass);
@@ -208,6 +210,7 @@ void Simulation::setBodyPose(BodyIndex b, const Vec3& position, const Quat& orie
   bodies_.position[b] = position;
   bodies_.orientation[b] = orientation.normalized();
   const Mat3 r = bodies_.orientation[b].toRotationMatrix();
+  bodies_.rotation[b] = r;
   bodies_.angularMomentum[b] = r * bodies_.principalInertia[b].asDiagonal() * r.transpose() * omega;
   updateSpheresFromBodies();
   forceRebuild_ = true;
@@ -934,7 +937,7 @@ void Simulation::reduceBodies(double halfDt) {
         bodies_.angularVelocity[b] = bodies_.angularMomentum[b] / inertia.x();
         updateBodySpheres(static_cast<BodyIndex>(b), false);
       } else {
-        const Mat3 r = bodies_.orientation[b].toRotationMatrix();  // one matrix for both uses
+        const Mat3& r = bodies_.rotation[b];  // the drift's, for both uses
         bodies_.angularVelocity[b] =
             r * (inertia.cwiseInverse().asDiagonal() * (r.transpose() * bodies_.angularMomentum[b]));
         setSpheresFromRotation(static_cast<BodyIndex>(b), r, false);
@@ -1039,10 +1042,11 @@ void Simulation::driftBody(BodyIndex b, double dt) {
     return q;
   };
   const Quat q0 = bodies_.orientation[b];
-  const Quat qHalf = unit(expMap(0.5 * dt * omegaAt(q0.toRotationMatrix())) * q0);
+  const Quat qHalf = unit(expMap(0.5 * dt * omegaAt(bodies_.rotation[b])) * q0);
   const Quat q1 = unit(expMap(dt * omegaAt(qHalf.toRotationMatrix())) * q0);
   bodies_.orientation[b] = q1;
   const Mat3 r1 = q1.toRotationMatrix();
+  bodies_.rotation[b] = r1;
   bodies_.angularVelocity[b] = omegaAt(r1);
   setSpheresFromRotation(b, r1, true);
 }
@@ -1089,6 +1093,7 @@ void Simulation::removeBodies(std::vector<BodyIndex> gone) {
     nbod.position.push_back(bodies_.position[b]);
     nbod.velocity.push_back(bodies_.velocity[b]);
     nbod.orientation.push_back(bodies_.orientation[b]);
+    nbod.rotation.push_back(bodies_.rotation[b]);
     nbod.angularMomentum.push_back(bodies_.angularMomentum[b]);
     nbod.angularVelocity.push_back(bodies_.angularVelocity[b]);
     nbod.mass.push_back(bodies_.mass[b]);
@@ -1317,6 +1322,7 @@ void Simulation::saveState(StateWriter& out) const {
   out.values(bodies_.position);
   out.values(bodies_.velocity);
   out.values(bodies_.orientation);
+  out.values(bodies_.rotation);
   out.values(bodies_.angularMomentum);
   out.values(bodies_.angularVelocity);
   out.values(bodies_.mass);
@@ -1418,6 +1424,7 @@ void Simulation::loadState(StateReader& in) {
   in.values(bodies_.position);
   in.values(bodies_.velocity);
   in.values(bodies_.orientation);
+  in.values(bodies_.rotation);
   in.values(bodies_.angularMomentum);
   in.values(bodies_.angularVelocity);
   in.values(bodies_.mass);
@@ -1497,7 +1504,7 @@ void Simulation::loadState(StateReader& in) {
   const std::size_t ns = spheres_.size(), nb = bodies_.size();
   // (positionAtRebuild_ may be shorter: spheres added since the last rebuild force the next one)
   if (spheres_.velocity.size() != ns || spheres_.body.size() != ns || spheres_.radius.size() != ns ||
-      bodies_.mass.size() != nb || bodies_.firstSphere.size() != nb)
+      bodies_.mass.size() != nb || bodies_.firstSphere.size() != nb || bodies_.rotation.size() != nb)
     throw CheckpointError("checkpoint is inconsistent (array sizes)");
   for (MaterialId m : spheres_.material)
     if (m >= materials_.size()) throw CheckpointError("checkpoint names a material this run does not have");

@@ -57,6 +57,9 @@ struct BodyStore {
   std::vector<Vec3> position;          ///< centre of mass, m
   std::vector<Vec3> velocity;          ///< m/s
   std::vector<Quat> orientation;       ///< body (principal) frame -> world
+  /// `orientation` as a matrix, kept with it for bodies of unequal principal inertia (their
+  /// drift and second half kick use it; it was converted four times per step)
+  std::vector<Mat3> rotation;
   std::vector<Vec3> angularMomentum;   ///< kg m^2/s, world frame
   std::vector<Vec3> angularVelocity;   ///< rad/s, world frame
   std::vector<double> mass;            ///< kg
