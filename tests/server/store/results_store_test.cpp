@@ -22,6 +22,8 @@ using pelletdem::server::InvalidRunId;
 using pelletdem::server::ResultsStore;
 using pelletdem::server::RunNotFound;
 using pelletdem::server::StoredRun;
+using pelletdem::server::StoredCheckpoint;
+using pelletdem::server::scenarioHash;
 using pelletdem::server::StoreError;
 using pelletdem::solver::ForceSample;
 using pelletdem::solver::ForceSummary;
@@ -421,13 +423,52 @@ TEST_F(StoreTest, InvalidRunIdsAreRefusedBeforeAnyPathIsBuilt) {
     EXPECT_THROW((void)store.read(id), InvalidRunId) << id;
     EXPECT_THROW((void)store.pathOf(id), InvalidRunId) << id;
     EXPECT_FALSE(store.exists(id)) << id;
+    EXPECT_THROW(store.writeCheckpoint(id, StoredCheckpoint{"v", 1, 0.5, "state"}), InvalidRunId) << id;
+    EXPECT_THROW((void)store.readCheckpoint(id), InvalidRunId) << id;
   }
   EXPECT_TRUE(ResultsStore::validRunId(std::string(64, 'a')));
   EXPECT_TRUE(ResultsStore::validRunId("Run-2024_05-01"));
   // nothing was written anywhere
   EXPECT_TRUE(fs::is_empty(dir_ / "store" / "runs"));
+  EXPECT_TRUE(fs::is_empty(dir_ / "store" / "checkpoints"));
   EXPECT_EQ(fileNames(dir_), std::set<std::string>{"store"});
-  EXPECT_EQ(fileNames(dir_ / "store"), std::set<std::string>{"runs"});
+  EXPECT_EQ(fileNames(dir_ / "store"), (std::set<std::string>{"checkpoints", "runs"}));
+}
+
+// Issue 8: a checkpoint reads back as written; a truncated or altered file is reported, never
+// handed to the solver; a stale temporary is removed when the store opens.
+TEST_F(StoreTest, CheckpointsRoundTripAndDamageIsDetected) {
+  ResultsStore store(dir_ / "store");
+  EXPECT_FALSE(store.readCheckpoint("r1").has_value());
+  std::string state(100000, '\0');
+  for (std::size_t i = 0; i < state.size(); ++i) state[i] = static_cast<char>(i * 7919 % 251);
+  store.writeCheckpoint("r1", StoredCheckpoint{"1.2.3", scenarioHash("{}"), 4.25, state});
+  store.writeCheckpoint("r1", StoredCheckpoint{"1.2.3", scenarioHash("{}"), 4.5, state});  // replaces it
+  const auto c = store.readCheckpoint("r1");
+  ASSERT_TRUE(c.has_value());
+  EXPECT_EQ(c->solverVersion, "1.2.3");
+  EXPECT_EQ(c->scenarioHash, scenarioHash("{}"));
+  EXPECT_NE(scenarioHash("{}"), scenarioHash("{ }"));
+  EXPECT_EQ(c->simulatedTime, 4.5);
+  EXPECT_EQ(c->state, state);
+  EXPECT_EQ(fileNames(dir_ / "store" / "checkpoints"), std::set<std::string>{"r1.ckpt"});
+  const fs::path path = store.checkpointPathOf("r1");
+  const auto size = fs::file_size(path);
+  {  // one byte of the state altered: the checksum catches it
+    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(static_cast<std::streamoff>(size - 10));
+    f.put('x');
+  }
+  EXPECT_THROW((void)store.readCheckpoint("r1"), StoreError);
+  fs::resize_file(path, size / 2);  // truncated
+  EXPECT_THROW((void)store.readCheckpoint("r1"), StoreError);
+  fs::resize_file(path, 3);  // not even a header
+  EXPECT_THROW((void)store.readCheckpoint("r1"), StoreError);
+  store.removeCheckpoint("r1");
+  EXPECT_FALSE(store.readCheckpoint("r1").has_value());
+  std::ofstream(dir_ / "store" / "checkpoints" / ".r2.ckpt.tmp") << "half";
+  ResultsStore reopened(dir_ / "store");
+  EXPECT_TRUE(fs::is_empty(dir_ / "store" / "checkpoints"));
 }
 
 TEST_F(StoreTest, ReservedAttributeNamesAreRefused) {
