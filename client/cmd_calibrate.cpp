@@ -39,7 +39,7 @@ using namespace remote;
 struct CalibrateOptions {
   std::string muS = "0.2:0.5:0.05", muR = "0:0.05:0.01", fidelity = "quick", format = "text",
               ledge = "39.9:42.3:41.1", liftingCan = "23.1:25.7:24.4", store = defaultStore(), file;
-  int maxPoints = 200, workers = 0;
+  int maxPoints = 200, workers = 0, replicates = 1;
   bool json = false;
 };
 
@@ -114,6 +114,7 @@ v1::Scenario baseScenario(const std::string& file, const std::string& text, v1::
 
 struct SubRun {
   std::size_t point = 0;
+  int replicate = 0;  // seed = the base's seed + replicate
   bool ledge = true;
   std::string id;
   v1::Run run;
@@ -128,6 +129,12 @@ double angleOf(const v1::Run& r) {
   return it == e.end() ? std::nan("") : it->second;
 }
 
+JsonValue idList(const std::vector<std::string>& ids) {
+  std::vector<JsonValue> v;
+  for (const auto& id : ids) v.push_back(jsonString(id));
+  return jsonList(std::move(v));
+}
+
 std::string optInt(const std::optional<int>& v) { return v ? std::to_string(*v) : "-"; }
 std::string angleText(double a) { return std::isfinite(a) ? fmt::format("{:.1f}", a) : "-"; }
 
@@ -138,6 +145,8 @@ void runCalibrate(const CalibrateOptions& o) {
   const auto ledgeIv = parseInterval("--ledge", o.ledge);
   const auto liftIv = parseInterval("--lifting-can", o.liftingCan);
   if (o.maxPoints < 1) throw CommandError("--max-points must be >= 1");
+  if (o.replicates < 1 || o.replicates > 10)
+    throw CommandError(fmt::format("--replicates must be in [1, 10], got {}", o.replicates));
   const std::size_t nPoints = muS.size() * muR.size();
   if (nPoints > static_cast<std::size_t>(o.maxPoints))
     throw CommandError(fmt::format("--mu-s {} x --mu-r {} is {} x {} = {} points, more than --max-points {}",
@@ -160,7 +169,8 @@ void runCalibrate(const CalibrateOptions& o) {
   std::string address = globals().server;
   if (globals().serverOption->count() == 0) {
     const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-    const int workers = o.workers > 0 ? o.workers : std::min<int>(hw, static_cast<int>(2 * nPoints));
+    const int workers =
+        o.workers > 0 ? o.workers : std::min<int>(hw, static_cast<int>(2 * nPoints * static_cast<std::size_t>(o.replicates)));
     embedded = std::make_unique<EmbeddedServer>(findDaemon(), o.store, workers);
     address = embedded->address();
     line.message(fmt::format("calibrate: embedded pelletdemd on {} ({} workers), store {}", address,
@@ -174,19 +184,26 @@ void runCalibrate(const CalibrateOptions& o) {
   std::vector<v1::Scenario> scenarios;
   std::string ledgeNote, liftNote;
   for (std::size_t i = 0; i < points.size(); ++i)
-    for (const bool ledge : {true, false}) {
-      v1::Scenario s = ledge ? ledgeBase : liftBase;
-      s.set_name(fmt::format("calibrate-{}-mus{:.4g}-mur{:.4g}-{}", ledge ? "ledge" : "lifting-can",
-                             points[i].muS, points[i].muR, o.fidelity));
-      s.set_fidelity(o.fidelity);
-      (ledge ? ledgeNote : liftNote) = api::fidelityNote(s);
-      api::applyInteractionOverrides(s, points[i].muS, points[i].muR, std::nullopt);
-      SubRun sub;
-      sub.point = i;
-      sub.ledge = ledge;
-      subs.push_back(std::move(sub));
-      scenarios.push_back(std::move(s));
-    }
+    for (int rep = 0; rep < o.replicates; ++rep)
+      for (const bool ledge : {true, false}) {
+        v1::Scenario s = ledge ? ledgeBase : liftBase;
+        s.set_name(fmt::format("calibrate-{}-mus{:.4g}-mur{:.4g}-{}{}", ledge ? "ledge" : "lifting-can",
+                               points[i].muS, points[i].muR, o.fidelity,
+                               o.replicates > 1 ? fmt::format("-seed{}", rep) : std::string()));
+        s.set_fidelity(o.fidelity);
+        // replicate k: the base's seed + k (replicate 0 is the single run of --replicates 1)
+        if (rep > 0)
+          s.set_seed((s.has_seed() ? s.seed() : sc::defaultScenario(sc::ScenarioKind::LedgeTest).seed) +
+                     static_cast<std::uint64_t>(rep));
+        (ledge ? ledgeNote : liftNote) = api::fidelityNote(s);
+        api::applyInteractionOverrides(s, points[i].muS, points[i].muR, std::nullopt);
+        SubRun sub;
+        sub.point = i;
+        sub.replicate = rep;
+        sub.ledge = ledge;
+        subs.push_back(std::move(sub));
+        scenarios.push_back(std::move(s));
+      }
   std::size_t submitted = 0;
   auto submitMore = [&] {
     try {
@@ -208,9 +225,11 @@ void runCalibrate(const CalibrateOptions& o) {
   if (submitted == 0) throw CommandError("the server's queue is full: no calibration run could be submitted");
   if (!ledgeNote.empty()) line.message("calibrate: ledge test " + ledgeNote);
   if (!liftNote.empty()) line.message("calibrate: lifting can " + liftNote);
-  line.message(fmt::format("calibrate: {} point{} ({} mu_s x {} mu_r), {} runs ({} submitted, the rest as the queue "
-                           "frees)",
-                           nPoints, nPoints == 1 ? "" : "s", muS.size(), muR.size(), subs.size(), submitted));
+  line.message(fmt::format("calibrate: {} point{} ({} mu_s x {} mu_r){}, {} runs ({} submitted, the rest as the "
+                           "queue frees)",
+                           nPoints, nPoints == 1 ? "" : "s", muS.size(), muR.size(),
+                           o.replicates > 1 ? fmt::format(" x {} seeds", o.replicates) : std::string(), subs.size(),
+                           submitted));
 
   // watch until every sub-run has ended
   const auto t0 = std::chrono::steady_clock::now();
@@ -236,8 +255,10 @@ void runCalibrate(const CalibrateOptions& o) {
           } else {
             what = std::isfinite(a) ? fmt::format("{:.1f} deg", a) : "no angle fit";
           }
-          line.message(fmt::format("[{}/{}] {} mu_s={:.2f} mu_r={:.2f} -> {} (run {})", done, subs.size(),
-                                   sub.ledge ? "ledge" : "lifting-can", p.muS, p.muR, what, sub.id));
+          line.message(fmt::format("[{}/{}] {} mu_s={:.2f} mu_r={:.2f}{} -> {} (run {})", done, subs.size(),
+                                   sub.ledge ? "ledge" : "lifting-can", p.muS, p.muR,
+                                   o.replicates > 1 ? fmt::format(" seed+{}", sub.replicate) : std::string(), what,
+                                   sub.id));
         }
       }
       progress += sub.done ? 1.0 : sub.run.progress();
@@ -253,14 +274,36 @@ void runCalibrate(const CalibrateOptions& o) {
   line.clear();
 
   // rank
+  // a point's angle per test: the mean over its replicates (all must have an angle), with the
+  // sample standard deviation when there are several
   std::vector<std::array<std::string, 2>> runIds(points.size());
+  std::vector<std::array<std::vector<std::string>, 2>> allIds(points.size());
+  std::vector<std::array<std::vector<double>, 2>> angles(points.size());
   for (const auto& sub : subs) {
-    auto& p = points[sub.point];
-    const double a = angleOf(sub.run);
-    (sub.ledge ? p.ledgeAngleDeg : p.liftingCanAngleDeg) = a;
-    (sub.ledge ? p.ledgeValid : p.liftingCanValid) = std::isfinite(a);
-    runIds[sub.point][sub.ledge ? 0 : 1] = sub.id;
+    const int t = sub.ledge ? 0 : 1;
+    angles[sub.point][t].push_back(angleOf(sub.run));
+    allIds[sub.point][t].push_back(sub.id);
+    if (sub.replicate == 0) runIds[sub.point][t] = sub.id;
   }
+  std::vector<std::array<double, 2>> spread(points.size(), {std::nan(""), std::nan("")});
+  for (std::size_t i = 0; i < points.size(); ++i)
+    for (int t = 0; t < 2; ++t) {
+      const auto& v = angles[i][t];
+      double m = 0;
+      bool ok = !v.empty();
+      for (double a : v) {
+        ok = ok && std::isfinite(a);
+        m += a;
+      }
+      m /= static_cast<double>(std::max<std::size_t>(1, v.size()));
+      if (ok && v.size() > 1) {
+        double s2 = 0;
+        for (double a : v) s2 += (a - m) * (a - m);
+        spread[i][t] = std::sqrt(s2 / static_cast<double>(v.size() - 1));
+      }
+      (t == 0 ? points[i].ledgeAngleDeg : points[i].liftingCanAngleDeg) = ok ? m : std::nan("");
+      (t == 0 ? points[i].ledgeValid : points[i].liftingCanValid) = ok;
+    }
   const auto best = sc::rankCalibration(points, ledgeIv, liftIv);
   std::vector<std::size_t> order(points.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
@@ -281,7 +324,12 @@ void runCalibrate(const CalibrateOptions& o) {
                        {"within_both", jsonBool(p.withinBoth)},
                        {"rank_sum", p.rankSum ? jsonNumber(*p.rankSum) : jsonNull()},
                        {"run_ids", jsonObject({{"ledge", jsonString(runIds[i][0])},
-                                               {"lifting_can", jsonString(runIds[i][1])}})}});
+                                               {"lifting_can", jsonString(runIds[i][1])}})},
+                       {"replicates", jsonNumber(o.replicates)},
+                       {"ledge_angle_sd_deg", o.replicates > 1 ? jsonNumber(spread[i][0]) : jsonNull()},
+                       {"lifting_can_angle_sd_deg", o.replicates > 1 ? jsonNumber(spread[i][1]) : jsonNull()},
+                       {"replicate_run_ids", jsonObject({{"ledge", idList(allIds[i][0])},
+                                                         {"lifting_can", idList(allIds[i][1])}})}});
   };
   const std::string intervals =
       fmt::format("ledge {:.1f}-{:.1f} deg (mean {:.1f}), lifting can {:.1f}-{:.1f} deg (mean {:.1f})",
@@ -293,8 +341,12 @@ void runCalibrate(const CalibrateOptions& o) {
                                              {"best", best ? pointJson(*best) : jsonNull()}}))
                             .c_str());
   } else {
-    const std::vector<std::string> head = {"rank", "mu_s",    "mu_r",     "ledge_deg", "ledge_rank",
-                                           "lifting_can_deg", "lifting_can_rank", "rank_sum", "within_both"};
+    std::vector<std::string> head = {"rank", "mu_s",    "mu_r",     "ledge_deg", "ledge_rank",
+                                     "lifting_can_deg", "lifting_can_rank", "rank_sum", "within_both"};
+    if (o.replicates > 1) {  // the replicates' spread beside each mean
+      head.insert(head.begin() + 4, "ledge_sd");
+      head.insert(head.begin() + 7, "lifting_can_sd");
+    }
     std::vector<std::vector<std::string>> rows;
     for (std::size_t k = 0; k < order.size(); ++k) {
       const auto& p = points[order[k]];
@@ -303,6 +355,11 @@ void runCalibrate(const CalibrateOptions& o) {
                       optInt(p.ledgeRank),
                       angleText(p.liftingCanValid ? p.liftingCanAngleDeg : std::nan("")),
                       optInt(p.liftingCanRank), optInt(p.rankSum), p.withinBoth ? "yes" : "no"});
+      if (o.replicates > 1) {
+        auto& r = rows.back();
+        r.insert(r.begin() + 4, angleText(spread[order[k]][0]));
+        r.insert(r.begin() + 7, angleText(spread[order[k]][1]));
+      }
     }
     if (format == "csv") {
       auto csvRow = [](const std::vector<std::string>& r) {
@@ -325,7 +382,8 @@ void runCalibrate(const CalibrateOptions& o) {
           s += md ? fmt::format(" {:<{}} |", r[c], w[c]) : fmt::format("{}{:>{}}", c ? "  " : "", r[c], w[c]);
         return s + "\n";
       };
-      std::printf("Calibration (paper 3.1): %s\n\n", intervals.c_str());
+      std::printf("Calibration (paper 3.1): %s%s\n\n", intervals.c_str(),
+                  o.replicates > 1 ? fmt::format("; angles: mean (sd) of {} seeds per point", o.replicates).c_str() : "");
       std::printf("%s", row(head).c_str());
       if (md) {
         std::string s = "|";
@@ -374,6 +432,9 @@ void addCalibrateCommand(CLI::App& app) {
   c->add_option("--lifting-can", o->liftingCan, "lifting-can experiment LOW:HIGH:MEAN in degrees")
       ->capture_default_str();
   c->add_option("--max-points", o->maxPoints, "refuse grids with more points")->capture_default_str();
+  c->add_option("--replicates", o->replicates,
+                "runs per test and point with seeds seed, seed+1, ...; the point's angle is their mean (1-10)")
+      ->capture_default_str();
   c->add_option("--format", o->format, "text, csv, md or json")
       ->check(CLI::IsMember({"text", "csv", "md", "json"}))
       ->capture_default_str();

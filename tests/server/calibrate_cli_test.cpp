@@ -3,6 +3,8 @@
 // (sphere_equivalent pellets, a small box and can, short flow / rest times); and the refused
 // option values (one line, exit 1, naming the option) that fail before any server is reached.
 #include <gtest/gtest.h>
+
+#include <cmath>
 #include <google/protobuf/struct.pb.h>
 #include <google/protobuf/util/json_util.h>
 #include <fcntl.h>
@@ -112,6 +114,48 @@ TEST(Calibrate, TinySweepOnTheService) {
   fs::remove_all(dir);
 }
 
+// Issue 5: replicates per point. Two seeds of one point: four sub-runs, the point's angle per
+// test is the mean of its two runs' angles (read back from the server) with their spread.
+TEST(Calibrate, ReplicatesAverageSeedsPerPoint) {
+  const fs::path dir = tempDir("calibrate-rep");
+  std::ofstream(dir / "base.json") << kBase;
+  Daemon d(dir / "store", {"--workers", "2", "--threads-per-run", "1"});
+  const Result r = cli(d.address(), {"calibrate", "--mu-s", "0.4:0.4:0.1", "--mu-r", "0.04:0.04:0.01", "--file",
+                                     (dir / "base.json").string(), "--replicates", "2", "--format", "json"},
+                       240s);
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.err.find("[4/4] "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("x 2 seeds"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("ledge mu_s=0.40 mu_r=0.04 seed+1 -> "), std::string::npos) << r.err;
+  google::protobuf::Struct doc;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(r.out, &doc).ok()) << r.out;
+  const auto& point = field(doc, "points")->list_value().values(0).struct_value();
+  expectPoint(point);
+  EXPECT_EQ(field(point, "replicates")->number_value(), 2);
+  const auto& ids = field(point, "replicate_run_ids")->struct_value();
+  for (const auto& [test, key] : {std::pair<std::string, std::string>{"ledge", "ledge_angle_deg"},
+                                  {"lifting_can", "lifting_can_angle_deg"}}) {
+    const auto& list = field(ids, test)->list_value();
+    ASSERT_EQ(list.values_size(), 2) << test;
+    std::vector<double> a;
+    for (const auto& id : list.values()) {
+      const Result st = cli(d.address(), {"status", id.string_value(), "--json"});
+      ASSERT_EQ(st.rc, 0) << st.err;
+      google::protobuf::Struct run;
+      ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(st.out, &run).ok()) << st.out;
+      a.push_back(field(field(field(run, "summary")->struct_value(), "extras")->struct_value(),
+                        "angle_of_repose_deg")
+                      ->number_value());
+    }
+    EXPECT_NE(list.values(0).string_value(), list.values(1).string_value());
+    EXPECT_NE(a[0], a[1]) << test << ": the second seed gave the same angle";
+    EXPECT_NEAR(field(point, key)->number_value(), 0.5 * (a[0] + a[1]), 1e-9) << test;
+    const double sd = std::abs(a[0] - a[1]) / std::sqrt(2.0);
+    EXPECT_NEAR(field(point, key.substr(0, key.size() - 4) + "_sd_deg")->number_value(), sd, 1e-9) << test;
+  }
+  fs::remove_all(dir);
+}
+
 TEST(Calibrate, BadOptionsAreOneLineNamingTheOption) {
   // refused before any server is contacted (127.0.0.1:1 is never reachable)
   const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
@@ -123,6 +167,8 @@ TEST(Calibrate, BadOptionsAreOneLineNamingTheOption) {
       {{"--ledge", "43:40:41"}, "--ledge"},       // LOW > HIGH
       {{"--lifting-can", "20:30"}, "--lifting-can"},
       {{"--mu-s", "0:1:0.001"}, "--max-points"},  // 1001 x 6 points
+      {{"--replicates", "0"}, "--replicates"},
+      {{"--replicates", "11"}, "--replicates"},
   };
   for (const auto& [args, option] : cases) {
     std::vector<std::string> a = {"calibrate"};
