@@ -40,7 +40,7 @@ struct CalibrateOptions {
   std::string muS = "0.2:0.5:0.05", muR = "0:0.05:0.01", fidelity = "quick", format = "text",
               ledge = "39.9:42.3:41.1", liftingCan = "23.1:25.7:24.4", store = defaultStore(), file;
   int maxPoints = 200, workers = 0, replicates = 1;
-  bool json = false;
+  bool json = false, noReuse = false;
 };
 
 /// "a:b:c" as three finite numbers; a CommandError naming `option` otherwise.
@@ -119,6 +119,7 @@ struct SubRun {
   std::string id;
   v1::Run run;
   bool done = false;
+  bool reused = false;  // a SUCCEEDED run of the same complete scenario already in the store
 };
 
 /// The angle of a finished sub-run (NaN if it did not succeed or has no fit).
@@ -204,10 +205,42 @@ void runCalibrate(const CalibrateOptions& o) {
         subs.push_back(std::move(sub));
         scenarios.push_back(std::move(s));
       }
+  // Reuse: a sub-run whose complete scenario (every default filled in, hence the same fidelity,
+  // seed, frictions and base file) already SUCCEEDED on this server with this solver version is
+  // not run again - the solver is deterministic, so it would give the same angle. An interrupted
+  // sweep thus goes on where it stopped when started again on the same store.
+  std::size_t reused = 0;
+  if (!o.noReuse) {
+    std::map<std::string, std::vector<std::string>> byName;  // scenario name -> SUCCEEDED runs
+    for (const auto& r : remote.list())
+      if (r.state() == v1::RUN_STATE_SUCCEEDED && r.solver_version() == PELLETDEM_VERSION &&
+          r.scenario().name().rfind("calibrate-", 0) == 0)
+        byName[r.scenario().name()].push_back(r.run_id());
+    for (std::size_t k = 0; k < subs.size(); ++k) {
+      const auto it = byName.find(scenarios[k].name());
+      if (it == byName.end()) continue;
+      std::string want;
+      try {
+        want = api::prepareScenario(scenarios[k]).json;
+      } catch (const api::ValidationError&) {
+        continue;  // the submit will say what is wrong
+      }
+      for (const auto& id : it->second) {
+        const v1::Run full = remote.get(id);
+        if (api::scenarioToJson(full.scenario()) != want) continue;
+        subs[k].id = id;
+        subs[k].run = full;
+        subs[k].reused = true;
+        ++reused;
+        break;
+      }
+    }
+  }
   std::size_t submitted = 0;
   auto submitMore = [&] {
     try {
       for (; submitted < subs.size(); ++submitted) {
+        if (subs[submitted].reused) continue;
         auto run = remote.trySubmit(scenarios[submitted]);
         if (!run) break;  // queue full: the rest later
         subs[submitted].id = run->run_id();
@@ -222,14 +255,22 @@ void runCalibrate(const CalibrateOptions& o) {
     }
   };
   submitMore();
-  if (submitted == 0) throw CommandError("the server's queue is full: no calibration run could be submitted");
+  if (submitted == 0 && reused < subs.size())
+    throw CommandError("the server's queue is full: no calibration run could be submitted");
+  if (reused > 0)
+    line.message(fmt::format("calibrate: {} of {} sub-runs reused from the store (SUCCEEDED, same complete scenario "
+                             "and solver version; --no-reuse runs them again)",
+                             reused, subs.size()));
+  if (o.replicates > 1 && ledgeBase.pellet_model() == "sphere_equivalent")
+    line.message("calibrate: warning: sphere_equivalent pellets fill their lattice with nothing random to draw: "
+                 "the replicates of a point are the same run");
   if (!ledgeNote.empty()) line.message("calibrate: ledge test " + ledgeNote);
   if (!liftNote.empty()) line.message("calibrate: lifting can " + liftNote);
   line.message(fmt::format("calibrate: {} point{} ({} mu_s x {} mu_r){}, {} runs ({} submitted, the rest as the "
                            "queue frees)",
                            nPoints, nPoints == 1 ? "" : "s", muS.size(), muR.size(),
                            o.replicates > 1 ? fmt::format(" x {} seeds", o.replicates) : std::string(), subs.size(),
-                           submitted));
+                           std::count_if(subs.begin(), subs.end(), [](const SubRun& x) { return !x.reused && !x.id.empty(); })));
 
   // watch until every sub-run has ended
   const auto t0 = std::chrono::steady_clock::now();
@@ -254,6 +295,7 @@ void runCalibrate(const CalibrateOptions& o) {
                                            sub.ledge ? "ledge" : "lifting-can", p.muS, p.muR, what, sub.id));
           } else {
             what = std::isfinite(a) ? fmt::format("{:.1f} deg", a) : "no angle fit";
+            if (sub.reused) what += ", reused";
           }
           line.message(fmt::format("[{}/{}] {} mu_s={:.2f} mu_r={:.2f}{} -> {} (run {})", done, subs.size(),
                                    sub.ledge ? "ledge" : "lifting-can", p.muS, p.muR,
@@ -443,6 +485,8 @@ void addCalibrateCommand(CLI::App& app) {
                 "base scenario (JSON) of the sub-runs: common fields plus optional ledgeTest and "
                 "liftingCan objects; the preset fills only what it leaves unset");
   c->add_option("--store", o->store, "store of the embedded server")->capture_default_str();
+  c->add_flag("--no-reuse", o->noReuse,
+              "run every sub-run even if a SUCCEEDED run of the same complete scenario is in the store");
   c->add_option("--workers", o->workers, "runs at once on the embedded server (default: cores, at most 2 per point)");
   c->callback([o] { runCalibrate(*o); });
 }

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <google/protobuf/struct.pb.h>
 #include <google/protobuf/util/json_util.h>
+#include <google/protobuf/util/message_differencer.h>
 #include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
@@ -111,6 +112,16 @@ TEST(Calibrate, TinySweepOnTheService) {
   } else {
     EXPECT_TRUE(best->has_null_value());
   }
+  // the same sweep again: every sub-run is in the store already, nothing is run, same table
+  const Result again = cli(d.address(), {"calibrate", "--mu-s", "0.3:0.4:0.1", "--mu-r", "0.04:0.04:0.01", "--file",
+                                         (dir / "base.json").string(), "--format", "json"},
+                           60s);
+  ASSERT_EQ(again.rc, 0) << again.err;
+  EXPECT_NE(again.err.find("4 of 4 sub-runs reused from the store"), std::string::npos) << again.err;
+  EXPECT_NE(again.err.find("deg, reused (run "), std::string::npos) << again.err;
+  google::protobuf::Struct docAgain;  // the same table (the printer's key order is a map's)
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(again.out, &docAgain).ok()) << again.out;
+  EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(doc, docAgain)) << again.out << "\n" << r.out;
   fs::remove_all(dir);
 }
 
@@ -138,6 +149,7 @@ TEST(Calibrate, ReplicatesAverageSeedsPerPoint) {
     const auto& list = field(ids, test)->list_value();
     ASSERT_EQ(list.values_size(), 2) << test;
     std::vector<double> a;
+    std::vector<std::string> seeds;
     for (const auto& id : list.values()) {
       const Result st = cli(d.address(), {"status", id.string_value(), "--json"});
       ASSERT_EQ(st.rc, 0) << st.err;
@@ -146,9 +158,14 @@ TEST(Calibrate, ReplicatesAverageSeedsPerPoint) {
       a.push_back(field(field(field(run, "summary")->struct_value(), "extras")->struct_value(),
                         "angle_of_repose_deg")
                       ->number_value());
+      const auto* seed = field(field(run, "scenario")->struct_value(), "seed");
+      ASSERT_NE(seed, nullptr) << st.out;
+      seeds.push_back(seed->string_value());
     }
     EXPECT_NE(list.values(0).string_value(), list.values(1).string_value());
-    EXPECT_NE(a[0], a[1]) << test << ": the second seed gave the same angle";
+    // seed, seed + 1 (the angles themselves may agree here: sphere_equivalent pellets fill a
+    // lattice with nothing random to draw, so their replicates are the same run)
+    EXPECT_EQ(std::stoull(seeds[1]), std::stoull(seeds[0]) + 1) << test;
     EXPECT_NEAR(field(point, key)->number_value(), 0.5 * (a[0] + a[1]), 1e-9) << test;
     const double sd = std::abs(a[0] - a[1]) / std::sqrt(2.0);
     EXPECT_NEAR(field(point, key.substr(0, key.size() - 4) + "_sd_deg")->number_value(), sd, 1e-9) << test;
