@@ -474,6 +474,57 @@ std::vector<solver::ForceSample> RunManager::readStoredSamples(const std::string
   }
 }
 
+std::vector<RunSnapshot> RunManager::listPage(const std::function<bool(RunState)>& keep,
+                                              const std::string& pageToken, std::size_t limit,
+                                              std::string* nextToken) const {
+  // keys first (created_at, run id: the order of list()), then copies of the page's runs only
+  struct Key {
+    std::string createdAt, runId;
+    std::shared_ptr<Record> rec;
+  };
+  std::vector<Key> keys;
+  {
+    std::lock_guard lock(mutex_);
+    keys.reserve(runs_.size());
+    for (const auto& [id, r] : runs_) {
+      std::lock_guard rlock(r->m);
+      if (keep && !keep(r->state)) continue;
+      keys.push_back({r->run.createdAt, id, r});
+    }
+  }
+  std::sort(keys.begin(), keys.end(), [](const Key& a, const Key& b) {
+    return std::tie(a.createdAt, a.runId) > std::tie(b.createdAt, b.runId);
+  });
+  std::size_t first = 0;
+  if (!pageToken.empty()) {
+    const auto bar = pageToken.find('|');
+    const std::string created = bar == std::string::npos ? "" : pageToken.substr(0, bar);
+    const std::string id = bar == std::string::npos ? "" : pageToken.substr(bar + 1);
+    const bool createdOk = !created.empty() && created.size() <= 40 &&
+                           std::all_of(created.begin(), created.end(), [](char c) {
+                             return (c >= '0' && c <= '9') || c == 'T' || c == 'Z' || c == ':' || c == '.' || c == '-';
+                           });
+    if (!createdOk || !ResultsStore::validRunId(id))
+      throw std::invalid_argument("page_token is not a page token of this server");
+    // the first run after the token's (runs are never removed, so the order is stable)
+    first = static_cast<std::size_t>(
+        std::upper_bound(keys.begin(), keys.end(), std::make_pair(created, id),
+                         [](const std::pair<std::string, std::string>& t, const Key& k) {
+                           return std::tie(t.first, t.second) > std::tie(k.createdAt, k.runId);
+                         }) -
+        keys.begin());
+  }
+  const std::size_t end = limit == 0 ? keys.size() : std::min(keys.size(), first + limit);
+  std::vector<RunSnapshot> out;
+  out.reserve(end > first ? end - first : 0);
+  for (std::size_t k = first; k < end; ++k) {
+    std::lock_guard lock(keys[k].rec->m);
+    out.push_back(snapshotLocked(*keys[k].rec, false));
+  }
+  if (nextToken) *nextToken = end < keys.size() && end > first ? keys[end - 1].createdAt + "|" + keys[end - 1].runId : "";
+  return out;
+}
+
 std::vector<RunSnapshot> RunManager::list() const {
   std::vector<std::shared_ptr<Record>> recs;
   {

@@ -143,6 +143,13 @@ class RunManager {
   [[nodiscard]] RunSnapshot get(const std::string& runId, bool withTimeseries = false) const;
   /// Every run, newest first (no time series).
   [[nodiscard]] std::vector<RunSnapshot> list() const;
+  /// A page of the runs, newest first: those `keep` accepts (by state), after the run of
+  /// `pageToken` ("" : from the newest), at most `limit` (0: no limit). `*nextToken` is the token
+  /// of the page's last run when more follow, else "". Only the page's runs are copied. Throws
+  /// std::invalid_argument for a token this manager did not make.
+  [[nodiscard]] std::vector<RunSnapshot> listPage(const std::function<bool(RunState)>& keep,
+                                                  const std::string& pageToken, std::size_t limit,
+                                                  std::string* nextToken) const;
   /// Cancels a queued run at once, or asks a running one to stop (it stops within the solver's
   /// cancel check, well under a second). Throws RunNotFoundError, WrongStateError (finished).
   RunSnapshot cancel(const std::string& runId);

@@ -334,13 +334,20 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::ListRuns(grpc::CallbackServerCo
                                                           v1::ListRunsResponse* resp) {
   return finish(ctx, guarded("ListRuns", [&] {
     authorize(ctx);
-    for (const auto& s : manager_.list()) {
-      const v1::RunState st = toProto(s.state);
-      if (req->states_size() > 0 &&
-          std::find(req->states().begin(), req->states().end(), st) == req->states().end())
-        continue;
-      toProto(s, resp->add_runs());
+    auto keep = [&](RunState s) {
+      return req->states_size() == 0 ||
+             std::find(req->states().begin(), req->states().end(), toProto(s)) != req->states().end();
+    };
+    const std::size_t limit = req->page_size() == 0 ? 0 : std::min<std::size_t>(req->page_size(), 1000);
+    std::string next;
+    std::vector<RunSnapshot> page;
+    try {
+      page = manager_.listPage(keep, req->page_token(), limit, &next);
+    } catch (const std::invalid_argument&) {
+      throw api::ValidationError("page_token", "is not a page token of this server");
     }
+    for (const auto& s : page) toProto(s, resp->add_runs());
+    resp->set_next_page_token(next);
   }));
 }
 

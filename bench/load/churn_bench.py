@@ -5,7 +5,7 @@ minutes); the server's memory (VmRSS) every second gives the memory curve.
 
 Each client thread loops: SubmitRun (--scenario, a small tumbling can that finishes in well under
 a second) -> WatchRun until FINISHED -> GetRun -> GetTimeSeries -> ListRuns (every
---list-every loops).
+--list-every loops; the newest --page-size runs, as a client showing a list would ask).
 Every call's latency is recorded by kind; the runs finished per second, the watch streams' event
 counts, errors by code and the RSS curve are reported. A flat memory curve is the claim to
 check: the server keeps finished runs' series on disk, not in memory (only running runs' samples
@@ -32,10 +32,10 @@ SMALL = ('{"tumblingCan": {}, "pelletModel": "simple", "timeStep": 1e-5, "settle
 
 
 class Client(threading.Thread):
-    def __init__(self, idx, stub, scenario, stop_at, list_every=10):
+    def __init__(self, idx, stub, scenario, stop_at, list_every=10, page_size=100):
         super().__init__(daemon=True, name="client-%d" % idx)
         self.idx, self.stub, self.scenario, self.stop_at = idx, stub, scenario, stop_at
-        self.list_every = list_every
+        self.list_every, self.page_size = list_every, page_size
         self.lat = {"SubmitRun": [], "WatchRun": [], "GetRun": [], "GetTimeSeries": [], "ListRuns": []}
         self.errors = {}
         self.runs = 0
@@ -83,7 +83,8 @@ class Client(threading.Thread):
             if g is not None and ts is not None and (g.run.samples != ts.total or len(ts.samples) != ts.total):
                 self.samples_mismatch += 1
             if self.list_every and loop % self.list_every == 0:
-                self.timed("ListRuns", lambda: self.stub.ListRuns(lb.pb.ListRunsRequest(), timeout=60))
+                self.timed("ListRuns", lambda: self.stub.ListRuns(lb.pb.ListRunsRequest(page_size=self.page_size),
+                                                                  timeout=60))
             self.runs += 1
 
 
@@ -98,6 +99,7 @@ def main():
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--scenario", default=SMALL)
     p.add_argument("--list-every", type=int, default=10, help="ListRuns every N loops of a client (0: never)")
+    p.add_argument("--page-size", type=int, default=100, help="ListRuns page_size (0: every run in one answer)")
     p.add_argument("--csv", help="memory curve: t_s, rss_mb, hwm_mb, threads, cpu_s, runs_finished")
     p.add_argument("--png", help="memory curve plotted (matplotlib)")
     p.add_argument("--json", help="raw numbers")
@@ -113,7 +115,7 @@ def main():
     lb.grpc.channel_ready_future(channel).result(timeout=20)
     stub = lb.pbg.SimulationServiceStub(channel)
     stop_at = time.monotonic() + args.seconds
-    clients = [Client(k, stub, args.scenario, stop_at, args.list_every) for k in range(args.clients)]
+    clients = [Client(k, stub, args.scenario, stop_at, args.list_every, args.page_size) for k in range(args.clients)]
     for c in clients:
         c.start()
     for c in clients:

@@ -179,6 +179,28 @@ class ServiceTest(unittest.TestCase):
         self.assertEqual(table.rows[0].run_id, run.run_id)
         self.assertAlmostEqual(table.rows[0].ratio_to_can, 1.0)
 
+    def test_list_runs_in_pages(self):
+        # five queued-or-finished runs of our own, then page through every run two at a time
+        for _ in range(5):
+            self.stub.SubmitRun(service_pb2.SubmitRunRequest(scenario_json=SHORT), timeout=10)
+        everything = [r.run_id for r in self.stub.ListRuns(service_pb2.ListRunsRequest(), timeout=10).runs]
+        self.assertGreaterEqual(len(everything), 5)
+        paged, token, pages = [], "", 0
+        while True:
+            page = self.stub.ListRuns(service_pb2.ListRunsRequest(page_size=2, page_token=token), timeout=10)
+            self.assertLessEqual(len(page.runs), 2)
+            paged += [r.run_id for r in page.runs]
+            pages += 1
+            token = page.next_page_token
+            if not token:
+                break
+        self.assertEqual(paged, everything)  # the same runs, newest first, none twice
+        self.assertEqual(pages, (len(everything) + 1) // 2)
+        with self.assertRaises(grpc.RpcError) as e:
+            self.stub.ListRuns(service_pb2.ListRunsRequest(page_size=2, page_token="../etc"), timeout=10)
+        self.assertEqual(e.exception.code(), grpc.StatusCode.INVALID_ARGUMENT)
+        self.assertEqual(e.exception.details(), "page_token is not a page token of this server")
+
     def test_bad_scenario_is_invalid_argument(self):
         with self.assertRaises(grpc.RpcError) as e:
             self.stub.SubmitRun(service_pb2.SubmitRunRequest(
