@@ -596,7 +596,11 @@ std::shared_ptr<Subscription> RunManager::subscribe(const std::string& runId,
   auto rec = find(runId);
   auto sub = std::make_shared<Subscription>(std::move(wake));
   std::lock_guard lock(rec->m);
-  rec->subscribers.push_back(sub);
+  // drop the watchers that are gone: a finished run is never notified again, and each expired
+  // weak_ptr kept its Subscription's memory (~150 bytes a WatchRun) for the server's life
+  auto& v = rec->subscribers;
+  v.erase(std::remove_if(v.begin(), v.end(), [](const auto& w) { return w.expired(); }), v.end());
+  v.push_back(sub);
   return sub;
 }
 

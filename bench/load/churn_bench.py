@@ -36,6 +36,7 @@ class Client(threading.Thread):
         super().__init__(daemon=True, name="client-%d" % idx)
         self.idx, self.stub, self.scenario, self.stop_at = idx, stub, scenario, stop_at
         self.list_every, self.page_size = list_every, page_size
+        self.fixed = []  # --fixed-runs: run ids to read instead of submitting
         self.lat = {"SubmitRun": [], "WatchRun": [], "GetRun": [], "GetTimeSeries": [], "ListRuns": []}
         self.errors = {}
         self.runs = 0
@@ -55,14 +56,19 @@ class Client(threading.Thread):
 
     def run(self):
         loop = 0
+        import random
+        rng = random.Random(self.idx)
         while time.monotonic() < self.stop_at:
             loop += 1
-            r = self.timed("SubmitRun", lambda: self.stub.SubmitRun(
-                lb.pb.SubmitRunRequest(scenario_json=self.scenario), timeout=30))
-            if r is None:
-                time.sleep(0.05)
-                continue
-            rid = r.run.run_id
+            if self.fixed:  # read-only load on the runs made beforehand
+                rid = rng.choice(self.fixed)
+            else:
+                r = self.timed("SubmitRun", lambda: self.stub.SubmitRun(
+                    lb.pb.SubmitRunRequest(scenario_json=self.scenario), timeout=30))
+                if r is None:
+                    time.sleep(0.05)
+                    continue
+                rid = r.run.run_id
 
             def watch():
                 n, fin = 0, None
@@ -100,6 +106,9 @@ def main():
     p.add_argument("--scenario", default=SMALL)
     p.add_argument("--list-every", type=int, default=10, help="ListRuns every N loops of a client (0: never)")
     p.add_argument("--page-size", type=int, default=100, help="ListRuns page_size (0: every run in one answer)")
+    p.add_argument("--fixed-runs", type=int, default=0,
+                   help="submit this many runs first, then only watch / get / list them (no new runs: the memory "
+                        "curve of a read load)")
     p.add_argument("--csv", help="memory curve: t_s, rss_mb, hwm_mb, threads, cpu_s, runs_finished")
     p.add_argument("--png", help="memory curve plotted (matplotlib)")
     p.add_argument("--json", help="raw numbers")
@@ -107,15 +116,27 @@ def main():
     tmp = tempfile.mkdtemp(prefix="pelletdem-churn-")
     lb.generate_stubs(args, tmp)
     store = os.path.join(tmp, "store")
-    proc, log, address = lb.start_server(args, store, os.path.join(tmp, "pelletdemd.log"), 4 * args.clients)
+    proc, log, address = lb.start_server(args, store, os.path.join(tmp, "pelletdemd.log"),
+                                         max(4 * args.clients, args.fixed_runs + 16))
     t0 = time.monotonic()
     sampler = lb.Sampler(proc.pid, t0)
     sampler.start()
     channel = lb.grpc.insecure_channel(address)
     lb.grpc.channel_ready_future(channel).result(timeout=20)
     stub = lb.pbg.SimulationServiceStub(channel)
+    fixed = []
+    if args.fixed_runs:
+        for _ in range(args.fixed_runs):
+            fixed.append(stub.SubmitRun(lb.pb.SubmitRunRequest(scenario_json=args.scenario), timeout=30).run.run_id)
+        for rid in fixed:  # all finished before the load starts
+            for _ in stub.WatchRun(lb.pb.WatchRunRequest(run_id=rid), timeout=600):
+                pass
+        print("churn: %d runs made and finished in %.0f s; read-only load from now on"
+              % (len(fixed), time.monotonic() - t0))
     stop_at = time.monotonic() + args.seconds
     clients = [Client(k, stub, args.scenario, stop_at, args.list_every, args.page_size) for k in range(args.clients)]
+    for c in clients:
+        c.fixed = fixed
     for c in clients:
         c.start()
     for c in clients:
@@ -139,7 +160,8 @@ def main():
         done = sum(1 for t in finished if t <= s["t"])
         curve.append((s["t"], s["rss_kb"] / 1024.0, s["hwm_kb"] / 1024.0, s["threads"], s["cpu_s"], done))
     # memory at the start of the load (after 10 s, once the clients are going), and at the end
-    early = [c for c in curve if 10 <= c[0] <= 20]
+    load_t0 = stop_at - args.seconds - t0
+    early = [c for c in curve if load_t0 + 10 <= c[0] <= load_t0 + 20]
     late = [c for c in curve if c[0] >= t_end - 10]
     mean = lambda xs: sum(xs) / len(xs) if xs else float("nan")  # noqa: E731
     rss_early, rss_late = mean([c[1] for c in early]), mean([c[1] for c in late])
@@ -155,7 +177,7 @@ def main():
         if s["count"]:
             print("%-14s %8d %9.2f %9.2f %9.2f %9.2f" % (k, s["count"], s["p50_ms"], s["p90_ms"], s["p99_ms"],
                                                          s["max_ms"]))
-    print("memory: RSS %.1f MB at 10-20 s (%d runs done), %.1f MB in the last 10 s (%d runs done): "
+    print("memory: RSS %.1f MB at 10-20 s of the load (%d runs done), %.1f MB in the last 10 s (%d runs done): "
           "%.2f kB per finished run; peak %.1f MB; server exit %s after %.1f s"
           % (rss_early, runs_early, rss_late, runs_late, per_run_kb, max(c[2] for c in curve), rc, stop_s))
     if args.csv:
