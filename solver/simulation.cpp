@@ -1296,6 +1296,101 @@ namespace {
 constexpr std::uint32_t kStateVersion = 1;
 }  // namespace
 
+// The dynamic state, in one list for both directions (Archive: StateWriter with a const
+// Simulation, StateReader with a mutable one), so that save and load cannot drift apart.
+template <class Archive, class Self>
+void Simulation::archiveState(Archive& a, Self& self) {
+  a.section("spheres");
+  a.values(self.spheres_.position);
+  a.values(self.spheres_.velocity);
+  a.values(self.spheres_.radius);
+  a.values(self.spheres_.body);
+  a.values(self.spheres_.pellet);
+  a.values(self.spheres_.material);
+  a.values(self.spheres_.localOffset);
+  a.values(self.spheres_.force);
+  a.values(self.spheres_.torque);
+  a.section("bodies");
+  a.values(self.bodies_.position);
+  a.values(self.bodies_.velocity);
+  a.values(self.bodies_.orientation);
+  a.values(self.bodies_.rotation);
+  a.values(self.bodies_.angularMomentum);
+  a.values(self.bodies_.angularVelocity);
+  a.values(self.bodies_.mass);
+  a.values(self.bodies_.principalInertia);
+  a.values(self.bodies_.firstSphere);
+  a.values(self.bodies_.sphereCount);
+  a.values(self.bodies_.force);
+  a.values(self.bodies_.torque);
+  a.section("bonds");
+  a.values(self.bonds_.a);
+  a.values(self.bonds_.b);
+  a.values(self.bonds_.restLength);
+  a.values(self.bonds_.type);
+  a.values(self.bonds_.types);
+  a.values(self.bonds_.normalForce);
+  a.values(self.bonds_.shearForce);
+  a.values(self.bonds_.twistMoment);
+  a.values(self.bonds_.bendMoment);
+  a.values(self.bonds_.broken);
+  a.section("walls");
+  for (auto& w : self.walls_) {
+    a.value(w.motion);
+    a.values(w.worldVertices);
+    a.value(w.rotation);
+    a.value(w.translation);
+    a.value(w.angularVelocity);
+    a.value(w.velocity);
+    a.values(w.verticesAtRebuild);
+  }
+  a.section("clock");
+  a.value(self.time_);
+  a.value(self.stepCount_);
+  a.value(self.nextPellet_);
+  a.value(self.brokenBonds_);
+  a.value(self.removedBodies_);
+  a.value(self.rebuilds_);
+  a.value(self.prepared_);
+  a.value(self.historyDt_);
+  a.value(self.forceRebuild_);
+  a.value(self.skin_);
+  a.value(self.maxRadius_);
+  a.section("neighbours");
+  a.value(self.grid_);
+  a.value(self.gridOrigin_);
+  a.values(self.sphereCell_);
+  a.values(self.positionAtRebuild_);
+  a.values(self.pairStart_);
+  a.values(self.pairJ_);
+  a.values(self.pairSpring_);
+  a.values(self.pairActive_);
+  a.values(self.pairForce_);
+  a.values(self.pairTorqueI_);
+  a.values(self.pairTorqueJ_);
+  a.values(self.pairFn_);
+  a.values(self.pairFt_);
+  a.values(self.revStart_);
+  a.values(self.revPair_);
+  a.section("wall contacts");
+  a.values(self.wallCandStart_);
+  a.values(self.wallCand_);
+  a.values(self.wallSlotStart_);
+  a.values(self.wallSlots_);
+  a.values(self.wallSlotsPrev_);
+  a.values(self.wallCount_);
+  a.values(self.wallCountPrev_);
+  a.section("bond incidence");
+  a.value(self.bondIncidenceDirty_);
+  a.values(self.sphereBondStart_);
+  a.values(self.sphereBonds_);
+  a.values(self.bondGroupStart_);
+  a.values(self.bondGroupSpheres_);
+  a.values(self.bondSphereForce_);
+  a.values(self.bondSphereTorque_);
+  a.section("end");
+}
+
 void Simulation::saveState(StateWriter& out) const {
   out.section("simulation");
   out.value(kStateVersion);
@@ -1308,96 +1403,9 @@ void Simulation::saveState(StateWriter& out) const {
     out.value(static_cast<std::uint64_t>(w.mesh.vertices.size()));
     out.value(static_cast<std::uint64_t>(w.mesh.triangles.size()));
   }
-  out.section("spheres");
-  out.values(spheres_.position);
-  out.values(spheres_.velocity);
-  out.values(spheres_.radius);
-  out.values(spheres_.body);
-  out.values(spheres_.pellet);
-  out.values(spheres_.material);
-  out.values(spheres_.localOffset);
-  out.values(spheres_.force);
-  out.values(spheres_.torque);
-  out.section("bodies");
-  out.values(bodies_.position);
-  out.values(bodies_.velocity);
-  out.values(bodies_.orientation);
-  out.values(bodies_.rotation);
-  out.values(bodies_.angularMomentum);
-  out.values(bodies_.angularVelocity);
-  out.values(bodies_.mass);
-  out.values(bodies_.principalInertia);
-  out.values(bodies_.firstSphere);
-  out.values(bodies_.sphereCount);
-  out.values(bodies_.force);
-  out.values(bodies_.torque);
-  out.section("bonds");
-  out.values(bonds_.a);
-  out.values(bonds_.b);
-  out.values(bonds_.restLength);
-  out.values(bonds_.type);
-  out.values(bonds_.types);
-  out.values(bonds_.normalForce);
-  out.values(bonds_.shearForce);
-  out.values(bonds_.twistMoment);
-  out.values(bonds_.bendMoment);
-  out.values(bonds_.broken);
-  out.section("walls");
-  for (const Wall& w : walls_) {
-    out.value(w.motion);
-    out.values(w.worldVertices);
-    out.value(w.rotation);
-    out.value(w.translation);
-    out.value(w.angularVelocity);
-    out.value(w.velocity);
-    out.values(w.verticesAtRebuild);
-  }
-  out.section("clock");
-  out.value(time_);
-  out.value(stepCount_);
-  out.value(nextPellet_);
-  out.value(static_cast<std::uint64_t>(brokenBonds_));
-  out.value(removedBodies_);
-  out.value(rebuilds_);
-  out.value(prepared_);
-  out.value(historyDt_);
-  out.value(forceRebuild_);
-  out.value(skin_);
-  out.value(maxRadius_);
-  out.section("neighbours");
-  out.value(grid_);
-  out.value(gridOrigin_);
-  out.values(sphereCell_);
-  out.values(positionAtRebuild_);
-  out.values(pairStart_);
-  out.values(pairJ_);
-  out.values(pairSpring_);
-  out.values(pairActive_);
-  out.values(pairForce_);
-  out.values(pairTorqueI_);
-  out.values(pairTorqueJ_);
-  out.values(pairFn_);
-  out.values(pairFt_);
-  out.values(revStart_);
-  out.values(revPair_);
-  out.section("wall contacts");
-  out.values(wallCandStart_);
-  out.values(wallCand_);
-  out.values(wallSlotStart_);
-  out.values(wallSlots_);
-  out.values(wallSlotsPrev_);
-  out.values(wallCount_);
-  out.values(wallCountPrev_);
-  out.section("bond incidence");
-  out.value(bondIncidenceDirty_);
-  out.values(sphereBondStart_);
-  out.values(sphereBonds_);
-  out.values(bondGroupStart_);
-  out.values(bondGroupSpheres_);
-  out.values(bondSphereForce_);
-  out.values(bondSphereTorque_);
-  out.section("end");
+  archiveState(out, *this);
 }
+
 
 void Simulation::loadState(StateReader& in) {
   in.section("simulation");
@@ -1410,97 +1418,10 @@ void Simulation::loadState(StateReader& in) {
     in.expect(static_cast<std::uint64_t>(w.mesh.vertices.size()), "wall vertex count");
     in.expect(static_cast<std::uint64_t>(w.mesh.triangles.size()), "wall triangle count");
   }
-  in.section("spheres");
-  in.values(spheres_.position);
-  in.values(spheres_.velocity);
-  in.values(spheres_.radius);
-  in.values(spheres_.body);
-  in.values(spheres_.pellet);
-  in.values(spheres_.material);
-  in.values(spheres_.localOffset);
-  in.values(spheres_.force);
-  in.values(spheres_.torque);
-  in.section("bodies");
-  in.values(bodies_.position);
-  in.values(bodies_.velocity);
-  in.values(bodies_.orientation);
-  in.values(bodies_.rotation);
-  in.values(bodies_.angularMomentum);
-  in.values(bodies_.angularVelocity);
-  in.values(bodies_.mass);
-  in.values(bodies_.principalInertia);
-  in.values(bodies_.firstSphere);
-  in.values(bodies_.sphereCount);
-  in.values(bodies_.force);
-  in.values(bodies_.torque);
-  in.section("bonds");
-  in.values(bonds_.a);
-  in.values(bonds_.b);
-  in.values(bonds_.restLength);
-  in.values(bonds_.type);
-  in.values(bonds_.types);
-  in.values(bonds_.normalForce);
-  in.values(bonds_.shearForce);
-  in.values(bonds_.twistMoment);
-  in.values(bonds_.bendMoment);
-  in.values(bonds_.broken);
-  in.section("walls");
-  for (Wall& w : walls_) {
-    in.value(w.motion);
-    in.values(w.worldVertices);
-    in.value(w.rotation);
-    in.value(w.translation);
-    in.value(w.angularVelocity);
-    in.value(w.velocity);
-    in.values(w.verticesAtRebuild);
+  archiveState(in, *this);
+  for (const Wall& w : walls_)
     if (w.worldVertices.size() != w.mesh.vertices.size() || w.verticesAtRebuild.size() != w.mesh.vertices.size())
       throw CheckpointError("checkpoint does not match this run: wall '" + w.name + "' vertices");
-  }
-  in.section("clock");
-  in.value(time_);
-  in.value(stepCount_);
-  in.value(nextPellet_);
-  brokenBonds_ = static_cast<std::size_t>(in.get<std::uint64_t>());
-  in.value(removedBodies_);
-  in.value(rebuilds_);
-  const bool wasPrepared = in.get<bool>();
-  in.value(historyDt_);
-  in.value(forceRebuild_);
-  in.value(skin_);
-  in.value(maxRadius_);
-  in.section("neighbours");
-  in.value(grid_);
-  in.value(gridOrigin_);
-  in.values(sphereCell_);
-  in.values(positionAtRebuild_);
-  in.values(pairStart_);
-  in.values(pairJ_);
-  in.values(pairSpring_);
-  in.values(pairActive_);
-  in.values(pairForce_);
-  in.values(pairTorqueI_);
-  in.values(pairTorqueJ_);
-  in.values(pairFn_);
-  in.values(pairFt_);
-  in.values(revStart_);
-  in.values(revPair_);
-  in.section("wall contacts");
-  in.values(wallCandStart_);
-  in.values(wallCand_);
-  in.values(wallSlotStart_);
-  in.values(wallSlots_);
-  in.values(wallSlotsPrev_);
-  in.values(wallCount_);
-  in.values(wallCountPrev_);
-  in.section("bond incidence");
-  in.value(bondIncidenceDirty_);
-  in.values(sphereBondStart_);
-  in.values(sphereBonds_);
-  in.values(bondGroupStart_);
-  in.values(bondGroupSpheres_);
-  in.values(bondSphereForce_);
-  in.values(bondSphereTorque_);
-  in.section("end");
   const std::size_t ns = spheres_.size(), nb = bodies_.size();
   // (positionAtRebuild_ may be shorter: spheres added since the last rebuild force the next one)
   if (spheres_.velocity.size() != ns || spheres_.body.size() != ns || spheres_.radius.size() != ns ||
@@ -1512,12 +1433,7 @@ void Simulation::loadState(StateReader& in) {
   // rebuild, as they were built in the saved run. The sphere bins are rebuilt at every rebuild.
   staticBinsDirty_ = true;
   escapeFlag_.store(false);
-  if (wasPrepared) {
-    finalizeTables();
-    prepared_ = true;  // the saved forces are those of the next first half kick
-  } else {
-    prepared_ = false;
-  }
+  if (prepared_) finalizeTables();  // no first force pass: the saved forces are the next kick's
 }
 
 }  // namespace pelletdem::solver

@@ -223,6 +223,9 @@ class Simulation {
  private:
   void prepare();                     // finalize tables, first force evaluation
   void finalizeTables();              // material tables and the interaction check
+  // saveState / loadState's arrays and counters, one list for both directions
+  template <class Archive, class Self>
+  static void archiveState(Archive& a, Self& self);
   void updateWalls(double t);
   void updateSpheresFromBodies();
   bool needsRebuild() const;

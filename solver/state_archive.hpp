@@ -6,6 +6,7 @@
 /// reader that expects another layout stops with CheckpointError instead of reading garbage.
 #include <cstdint>
 #include <cstring>
+#include <map>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -58,6 +59,22 @@ class StateWriter {
     value(static_cast<std::uint64_t>(s.size()));
     bytes_.append(s.data(), s.size());
   }
+  // the same calls as StateReader's, for code that archives in both directions
+  template <class T>
+  void length(const std::vector<T>& v) {
+    value(static_cast<std::uint64_t>(v.size()));
+  }
+  void texts(const std::vector<std::string>& v) {
+    length(v);
+    for (const auto& s : v) text(s);
+  }
+  void entries(const std::map<std::string, double>& m) {
+    value(static_cast<std::uint64_t>(m.size()));
+    for (const auto& [k, x] : m) {
+      text(k);
+      value(x);
+    }
+  }
   [[nodiscard]] const std::string& bytes() const { return bytes_; }
   std::string take() { return std::move(bytes_); }
 
@@ -100,6 +117,25 @@ class StateReader {
     std::string s(p_, n);
     p_ += n;
     return s;
+  }
+  /// Resizes `v` to the saved length (its elements follow, archived one by one).
+  template <class T>
+  void length(std::vector<T>& v) {
+    const auto n = get<std::uint64_t>();
+    need(n);  // every element takes at least a byte
+    v.resize(n);
+  }
+  void texts(std::vector<std::string>& v) {
+    length(v);
+    for (auto& s : v) s = text();
+  }
+  void entries(std::map<std::string, double>& m) {
+    m.clear();
+    const auto n = get<std::uint64_t>();
+    for (std::uint64_t i = 0; i < n; ++i) {
+      std::string k = text();
+      m[std::move(k)] = get<double>();
+    }
   }
   /// Throws unless `value` equals what the checkpoint holds (`what` names it).
   template <class T>

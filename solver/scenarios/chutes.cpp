@@ -443,46 +443,28 @@ ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObs
 
 namespace {
 // A finished replicate's result (the first one's is the run's, completed by the others').
+template <class Archive, class Result>
+void archiveResult(Archive& a, Result& r) {
+  a.section("replicate result");
+  a.values(r.samples);
+  a.value(r.summary.windowStart);
+  a.value(r.summary.windowEnd);
+  a.value(r.summary.normal);
+  a.value(r.summary.tangential);
+  a.value(r.summary.tangentialToNormal);
+  a.entries(r.summary.extras);
+  a.value(r.pellets);
+  a.value(r.spheres);
+  a.value(r.sampleMassKg);
+  a.value(r.steps);
+  a.texts(r.warnings);
+}
 void saveResult(StateWriter& w, const ScenarioResult& r) {
-  w.section("replicate result");
-  w.values(r.samples);
-  w.value(r.summary.windowStart);
-  w.value(r.summary.windowEnd);
-  w.value(r.summary.normal);
-  w.value(r.summary.tangential);
-  w.value(r.summary.tangentialToNormal);
-  w.value(static_cast<std::uint64_t>(r.summary.extras.size()));
-  for (const auto& [k, v] : r.summary.extras) {
-    w.text(k);
-    w.value(v);
-  }
-  w.value(r.pellets);
-  w.value(r.spheres);
-  w.value(r.sampleMassKg);
-  w.value(r.steps);
-  w.value(static_cast<std::uint64_t>(r.warnings.size()));
-  for (const auto& x : r.warnings) w.text(x);
+  archiveResult(w, r);
   saveSnapshots(w, r.snapshots);
 }
 void loadResult(StateReader& in, ScenarioResult& r) {
-  in.section("replicate result");
-  in.values(r.samples);
-  in.value(r.summary.windowStart);
-  in.value(r.summary.windowEnd);
-  in.value(r.summary.normal);
-  in.value(r.summary.tangential);
-  in.value(r.summary.tangentialToNormal);
-  const auto n = in.get<std::uint64_t>();
-  for (std::uint64_t i = 0; i < n; ++i) {
-    std::string k = in.text();
-    r.summary.extras[k] = in.get<double>();
-  }
-  in.value(r.pellets);
-  in.value(r.spheres);
-  in.value(r.sampleMassKg);
-  in.value(r.steps);
-  r.warnings.resize(in.get<std::uint64_t>());
-  for (auto& x : r.warnings) x = in.text();
+  archiveResult(in, r);
   loadSnapshots(in, r.snapshots);
 }
 }  // namespace

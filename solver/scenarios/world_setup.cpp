@@ -91,45 +91,33 @@ void SeriesObserver::onSample(const Simulation& sim) {
   }
 }
 
-void saveSnapshots(StateWriter& out, const std::vector<ParticleSnapshot>& snapshots) {
-  out.value(static_cast<std::uint64_t>(snapshots.size()));
-  for (const ParticleSnapshot& p : snapshots) {
-    out.value(p.time);
-    out.values(p.position);
-    out.values(p.velocity);
-    out.values(p.angularVelocity);
-    out.values(p.orientation);
-    out.values(p.radius);
-    out.values(p.pellet);
-    out.values(p.compressiveForce);
-    out.values(p.wallVertices);
-    out.values(p.wallTriangles);
-    out.values(p.wallOfTriangle);
+namespace {
+template <class Archive, class Snapshots>
+void archiveSnapshots(Archive& a, Snapshots& snapshots) {
+  a.length(snapshots);
+  for (auto& p : snapshots) {
+    a.value(p.time);
+    a.values(p.position);
+    a.values(p.velocity);
+    a.values(p.angularVelocity);
+    a.values(p.orientation);
+    a.values(p.radius);
+    a.values(p.pellet);
+    a.values(p.compressiveForce);
+    a.values(p.wallVertices);
+    a.values(p.wallTriangles);
+    a.values(p.wallOfTriangle);
   }
 }
+}  // namespace
 
-void loadSnapshots(StateReader& in, std::vector<ParticleSnapshot>& snapshots) {
-  snapshots.resize(in.get<std::uint64_t>());
-  for (ParticleSnapshot& p : snapshots) {
-    in.value(p.time);
-    in.values(p.position);
-    in.values(p.velocity);
-    in.values(p.angularVelocity);
-    in.values(p.orientation);
-    in.values(p.radius);
-    in.values(p.pellet);
-    in.values(p.compressiveForce);
-    in.values(p.wallVertices);
-    in.values(p.wallTriangles);
-    in.values(p.wallOfTriangle);
-  }
-}
+void saveSnapshots(StateWriter& out, const std::vector<ParticleSnapshot>& snapshots) { archiveSnapshots(out, snapshots); }
+void loadSnapshots(StateReader& in, std::vector<ParticleSnapshot>& snapshots) { archiveSnapshots(in, snapshots); }
 
 void SeriesObserver::saveSeries(StateWriter& out) const {
   out.section("series");
   out.values(result_.samples);
-  out.value(static_cast<std::uint64_t>(result_.warnings.size()));
-  for (const auto& w : result_.warnings) out.text(w);
+  out.texts(result_.warnings);
   out.value(nextSnapshot_);
   out.value(static_cast<std::uint64_t>(snapshotSpheres_));
   out.value(snapshotsCapped_);
@@ -139,8 +127,7 @@ void SeriesObserver::saveSeries(StateWriter& out) const {
 void SeriesObserver::loadSeries(StateReader& in, const std::vector<ForceSample>& reportedBefore) {
   in.section("series");
   in.values(result_.samples);
-  result_.warnings.resize(in.get<std::uint64_t>());
-  for (auto& w : result_.warnings) w = in.text();
+  in.texts(result_.warnings);
   in.value(nextSnapshot_);
   snapshotSpheres_ = static_cast<std::size_t>(in.get<std::uint64_t>());
   in.value(snapshotsCapped_);
