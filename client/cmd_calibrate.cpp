@@ -318,14 +318,13 @@ void runCalibrate(const CalibrateOptions& o) {
   // rank
   // a point's angle per test: the mean over its replicates (all must have an angle), with the
   // sample standard deviation when there are several
-  std::vector<std::array<std::string, 2>> runIds(points.size());
+  // every replicate's run id per point and test, replicate 0 first (subs are in that order)
   std::vector<std::array<std::vector<std::string>, 2>> allIds(points.size());
   std::vector<std::array<std::vector<double>, 2>> angles(points.size());
   for (const auto& sub : subs) {
     const int t = sub.ledge ? 0 : 1;
     angles[sub.point][t].push_back(angleOf(sub.run));
     allIds[sub.point][t].push_back(sub.id);
-    if (sub.replicate == 0) runIds[sub.point][t] = sub.id;
   }
   std::vector<std::array<double, 2>> spread(points.size(), {std::nan(""), std::nan("")});
   for (std::size_t i = 0; i < points.size(); ++i)
@@ -365,8 +364,8 @@ void runCalibrate(const CalibrateOptions& o) {
                         jsonNumber(p.liftingCanValid ? p.liftingCanAngleDeg : std::nan(""))},
                        {"within_both", jsonBool(p.withinBoth)},
                        {"rank_sum", p.rankSum ? jsonNumber(*p.rankSum) : jsonNull()},
-                       {"run_ids", jsonObject({{"ledge", jsonString(runIds[i][0])},
-                                               {"lifting_can", jsonString(runIds[i][1])}})},
+                       {"run_ids", jsonObject({{"ledge", jsonString(allIds[i][0].front())},
+                                               {"lifting_can", jsonString(allIds[i][1].front())}})},
                        {"replicates", jsonNumber(o.replicates)},
                        {"ledge_angle_sd_deg", o.replicates > 1 ? jsonNumber(spread[i][0]) : jsonNull()},
                        {"lifting_can_angle_sd_deg", o.replicates > 1 ? jsonNumber(spread[i][1]) : jsonNull()},
@@ -439,7 +438,7 @@ void runCalibrate(const CalibrateOptions& o) {
         std::printf("best: mu_s = %.3g, mu_r = %.3g (rank sum %d; ledge %.1f deg, lifting can %.1f deg)\n",
                     p.muS, p.muR, *p.rankSum, p.ledgeAngleDeg, p.liftingCanAngleDeg);
         std::printf("use it: pelletdem submit ... --friction-from %s (or \"frictionFrom\": \"%s\" in a scenario)\n",
-                    runIds[*best][0].c_str(), runIds[*best][0].c_str());
+                    allIds[*best][0].front().c_str(), allIds[*best][0].front().c_str());
       } else {
         std::printf("best: none - no point lies inside both intervals (%s)\n", intervals.c_str());
       }

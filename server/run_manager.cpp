@@ -181,7 +181,7 @@ class RunManager::Observer : public sc::RunObserver {
     c.solverVersion = PELLETDEM_VERSION;
     {
       std::lock_guard lock(rec_->m);
-      c.scenarioHash = scenarioHash(rec_->run.scenarioJson);
+      c.scenarioHash = fnv1a64(rec_->run.scenarioJson);
     }
     c.simulatedTime = simulatedTime;
     c.state = std::move(state);
@@ -381,9 +381,9 @@ RunSnapshot RunManager::resume(const std::string& runId, RunRequest request) {
     if (queue_.size() >= options_.maxQueue)
       throw QueueFullError("the run queue is full (" + std::to_string(options_.maxQueue) +
                            " runs waiting; --max-queue)");
-    // the stored scenario stays the run's (the checkpoint's hash is of it)
+    // the stored scenario stays the run's (the checkpoint's hash is of it); its attributes
+    // (friction_from ...) are in rec->run already
     request.scenarioJson = rec->run.scenarioJson;
-    for (const auto& [k, v] : rec->request.attributes) request.attributes.emplace(k, v);
     rec->request = std::move(request);
     rec->state = RunState::Queued;
     rec->run.state = runStateName(RunState::Queued);
@@ -525,22 +525,7 @@ std::vector<RunSnapshot> RunManager::listPage(const std::function<bool(RunState)
   return out;
 }
 
-std::vector<RunSnapshot> RunManager::list() const {
-  std::vector<std::shared_ptr<Record>> recs;
-  {
-    std::lock_guard lock(mutex_);
-    for (const auto& [id, r] : runs_) recs.push_back(r);
-  }
-  std::vector<RunSnapshot> out;
-  for (const auto& r : recs) {
-    std::lock_guard lock(r->m);
-    out.push_back(snapshotLocked(*r, false));
-  }
-  std::sort(out.begin(), out.end(), [](const RunSnapshot& a, const RunSnapshot& b) {
-    return std::tie(a.stored.createdAt, a.stored.runId) > std::tie(b.stored.createdAt, b.stored.runId);
-  });
-  return out;
-}
+std::vector<RunSnapshot> RunManager::list() const { return listPage({}, "", 0, nullptr); }
 
 RunSnapshot RunManager::cancel(const std::string& runId) {
   auto rec = find(runId);
@@ -809,7 +794,7 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
       } else if (checkpoint->solverVersion != PELLETDEM_VERSION) {
         from = "start (checkpoint of solver " + checkpoint->solverVersion + ")";
         checkpoint.reset();
-      } else if (checkpoint->scenarioHash != scenarioHash(rec->run.scenarioJson)) {
+      } else if (checkpoint->scenarioHash != fnv1a64(rec->run.scenarioJson)) {
         from = "start (checkpoint of another scenario)";
         checkpoint.reset();
       } else {
@@ -822,8 +807,7 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     }
     spdlog::info("run {}: resumes from {}{}", id, from, checkpoint ? " s" : "");
     std::lock_guard lock(rec->m);
-    rec->run.attributes["resumed_from"] = from;
-    if (!checkpoint) rec->samples.clear();
+    rec->run.attributes["resumed_from"] = from;  // (resume() cleared the interrupted series)
     ++rec->version;
   }
   try {

@@ -1178,7 +1178,7 @@ RunResult Simulation::run(double endTime, double sampleInterval, StepObserver* o
   // after the sample it was saved at
   const double tStart = std::isnan(sampleOrigin) ? time_ : sampleOrigin;
   std::uint64_t k = 1;
-  if (!std::isnan(sampleOrigin) && sampleInterval > 0 && time_ > tStart)
+  if (sampleInterval > 0 && time_ > tStart)
     k = static_cast<std::uint64_t>(std::llround((time_ - tStart) / sampleInterval)) + 1;
   double nextSample = sampleInterval > 0 ? tStart + static_cast<double>(k) * sampleInterval : 1e300;
   while (time_ < endTime - 0.5 * dt) {
@@ -1314,7 +1314,6 @@ void Simulation::archiveState(Archive& a, Self& self) {
   a.values(self.bodies_.position);
   a.values(self.bodies_.velocity);
   a.values(self.bodies_.orientation);
-  a.values(self.bodies_.rotation);
   a.values(self.bodies_.angularMomentum);
   a.values(self.bodies_.angularVelocity);
   a.values(self.bodies_.mass);
@@ -1425,8 +1424,11 @@ void Simulation::loadState(StateReader& in) {
   const std::size_t ns = spheres_.size(), nb = bodies_.size();
   // (positionAtRebuild_ may be shorter: spheres added since the last rebuild force the next one)
   if (spheres_.velocity.size() != ns || spheres_.body.size() != ns || spheres_.radius.size() != ns ||
-      bodies_.mass.size() != nb || bodies_.firstSphere.size() != nb || bodies_.rotation.size() != nb)
+      bodies_.mass.size() != nb || bodies_.firstSphere.size() != nb || bodies_.orientation.size() != nb)
     throw CheckpointError("checkpoint is inconsistent (array sizes)");
+  // the rotation matrices follow from the orientations, as the drift computes them
+  bodies_.rotation.resize(nb);
+  for (std::size_t b = 0; b < nb; ++b) bodies_.rotation[b] = bodies_.orientation[b].toRotationMatrix();
   for (MaterialId m : spheres_.material)
     if (m >= materials_.size()) throw CheckpointError("checkpoint names a material this run does not have");
   // The triangle bins are a function of the walls' geometry and the grid: built again at the next

@@ -52,7 +52,7 @@ class StateWriter {
   template <class T>
   void values(const std::vector<T>& v) {
     static_assert(kArchivedAsBytes<T>, "archive only vectors of plain values");
-    value(static_cast<std::uint64_t>(v.size()));
+    length(v);
     if (!v.empty()) bytes_.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
   }
   void text(std::string_view s) {

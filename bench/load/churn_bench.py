@@ -19,6 +19,7 @@ and a small record per run stay resident).
 import argparse
 import json
 import os
+import random
 import sys
 import tempfile
 import threading
@@ -56,7 +57,6 @@ class Client(threading.Thread):
 
     def run(self):
         loop = 0
-        import random
         rng = random.Random(self.idx)
         while time.monotonic() < self.stop_at:
             loop += 1

@@ -12,7 +12,6 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
-#include <iterator>
 #include <sstream>
 #include <mutex>
 #include <set>
@@ -627,7 +626,7 @@ constexpr std::uint32_t kCheckpointFormat = 1;
 constexpr std::uint64_t kCheckpointHeaderMax = 1 << 16;
 }  // namespace
 
-std::uint64_t scenarioHash(const std::string& text) {
+std::uint64_t fnv1a64(const std::string& text) {
   std::uint64_t h = 1469598103934665603ull;
   for (unsigned char c : text) {
     h ^= c;
@@ -651,7 +650,7 @@ void ResultsStore::writeCheckpoint(const std::string& runId, const StoredCheckpo
   header.value(c.scenarioHash);
   header.value(c.simulatedTime);
   header.value(static_cast<std::uint64_t>(c.state.size()));
-  header.value(scenarioHash(c.state));  // the payload's checksum
+  header.value(fnv1a64(c.state));  // the state's checksum
   const std::uint64_t headerSize = header.bytes().size();
   try {
     {
@@ -680,16 +679,16 @@ std::optional<StoredCheckpoint> ResultsStore::readCheckpoint(const std::string& 
   if (!fs::is_regular_file(path, ec)) return std::nullopt;
   std::ifstream in(path, std::ios::binary);
   if (!in) throw StoreError("cannot open checkpoint '" + path.string() + "'");
-  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   std::uint64_t headerSize = 0;
-  if (bytes.size() < sizeof headerSize) throw StoreError("checkpoint '" + path.string() + "' is truncated");
-  std::memcpy(&headerSize, bytes.data(), sizeof headerSize);
-  if (headerSize > kCheckpointHeaderMax || headerSize > bytes.size() - sizeof headerSize)
+  if (!in.read(reinterpret_cast<char*>(&headerSize), sizeof headerSize))
+    throw StoreError("checkpoint '" + path.string() + "' is truncated");
+  std::string headerBytes(headerSize <= kCheckpointHeaderMax ? headerSize : 0, '\0');
+  if (headerSize > kCheckpointHeaderMax || !in.read(headerBytes.data(), static_cast<std::streamsize>(headerSize)))
     throw StoreError("checkpoint '" + path.string() + "' has a damaged header");
   StoredCheckpoint c;
   std::uint64_t size = 0, sum = 0;
   try {
-    solver::StateReader header(std::string_view(bytes).substr(sizeof headerSize, headerSize));
+    solver::StateReader header(headerBytes);
     header.section("pelletdem checkpoint");
     header.expect(kCheckpointFormat, "checkpoint format");
     c.solverVersion = header.text();
@@ -700,12 +699,16 @@ std::optional<StoredCheckpoint> ResultsStore::readCheckpoint(const std::string& 
   } catch (const solver::CheckpointError& e) {
     throw StoreError("checkpoint '" + path.string() + "' has a damaged header: " + e.what());
   }
-  const std::size_t start = sizeof headerSize + headerSize;
-  if (bytes.size() - start != size)
-    throw StoreError("checkpoint '" + path.string() + "' is truncated (" + std::to_string(bytes.size() - start) +
-                     " of " + std::to_string(size) + " bytes)");
-  c.state = bytes.substr(start);
-  if (scenarioHash(c.state) != sum) throw StoreError("checkpoint '" + path.string() + "' fails its checksum");
+  // the state straight into its string (it can be tens of MB: no second copy)
+  const std::uintmax_t fileSize = fs::file_size(path, ec);
+  if (ec || fileSize != sizeof headerSize + headerSize + size)
+    throw StoreError("checkpoint '" + path.string() + "' is truncated (" +
+                     std::to_string(fileSize - sizeof headerSize - headerSize) + " of " + std::to_string(size) +
+                     " bytes)");
+  c.state.resize(size);
+  if (!in.read(c.state.data(), static_cast<std::streamsize>(size)))
+    throw StoreError("checkpoint '" + path.string() + "' is truncated");
+  if (fnv1a64(c.state) != sum) throw StoreError("checkpoint '" + path.string() + "' fails its checksum");
   return c;
 }
 

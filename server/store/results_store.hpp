@@ -61,13 +61,13 @@ struct StoredRun {
 /// used - the solver version that wrote it and a hash of the complete scenario.
 struct StoredCheckpoint {
   std::string solverVersion;
-  std::uint64_t scenarioHash = 0;  ///< scenarioHash(scenario JSON)
+  std::uint64_t scenarioHash = 0;  ///< fnv1a64 of the complete scenario's JSON
   double simulatedTime = 0;        ///< s of the whole run
   std::string state;               ///< solver::scenarios::runScenario's resumeFrom
 };
 
-/// FNV-1a 64 of a text (the complete scenario's canonical JSON).
-std::uint64_t scenarioHash(const std::string& text);
+/// FNV-1a 64 of bytes: a checkpoint's scenario hash and its state's checksum.
+std::uint64_t fnv1a64(const std::string& text);
 
 class ResultsStore {
  public:

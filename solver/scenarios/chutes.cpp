@@ -297,35 +297,35 @@ class BeltFeeder {
   [[nodiscard]] bool saturated() const { return saturated_; }
   /// Time the inserted mass stands for: batches x interval, s.
   [[nodiscard]] double feedTime() const { return batches_ * interval_; }
-  /// What changes as it feeds (a checkpoint); the rest follows from the spec.
+  /// What changes as it feeds (a checkpoint); the rest follows from the spec. The random
+  /// engine goes as its standard text form.
   void save(StateWriter& out) const {
     out.section("feeder");
     std::ostringstream rng;
     rng << rng_;
     out.text(rng.str());
-    out.value(nextTime_);
-    out.values(variantMass_);
-    out.value(inserted_);
-    out.value(count_);
-    out.value(batches_);
-    out.value(saturated_);
+    archiveCounters(out, *this);
   }
   void load(StateReader& in) {
     in.section("feeder");
     std::istringstream rng(in.text());
     rng >> rng_;
     if (!rng) throw CheckpointError("checkpoint's feeder random state is unreadable");
-    in.value(nextTime_);
-    in.values(variantMass_);
+    archiveCounters(in, *this);
     if (variantMass_.size() != sample_.variantMass.size())
       throw CheckpointError("checkpoint does not match this run: pellet variants");
-    in.value(inserted_);
-    in.value(count_);
-    in.value(batches_);
-    in.value(saturated_);
   }
 
  private:
+  template <class Archive, class Self>
+  static void archiveCounters(Archive& a, Self& self) {
+    a.value(self.nextTime_);
+    a.values(self.variantMass_);
+    a.value(self.inserted_);
+    a.value(self.count_);
+    a.value(self.batches_);
+    a.value(self.saturated_);
+  }
   int nextVariant() {  // the variant furthest below its mass share
     int best = 0;
     double deficit = -1e300;

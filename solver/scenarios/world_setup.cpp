@@ -114,24 +114,21 @@ void archiveSnapshots(Archive& a, Snapshots& snapshots) {
 void saveSnapshots(StateWriter& out, const std::vector<ParticleSnapshot>& snapshots) { archiveSnapshots(out, snapshots); }
 void loadSnapshots(StateReader& in, std::vector<ParticleSnapshot>& snapshots) { archiveSnapshots(in, snapshots); }
 
-void SeriesObserver::saveSeries(StateWriter& out) const {
-  out.section("series");
-  out.values(result_.samples);
-  out.texts(result_.warnings);
-  out.value(nextSnapshot_);
-  out.value(static_cast<std::uint64_t>(snapshotSpheres_));
-  out.value(snapshotsCapped_);
-  saveSnapshots(out, result_.snapshots);
+template <class Archive, class Self>
+void SeriesObserver::archiveSeries(Archive& a, Self& self) {
+  a.section("series");
+  a.values(self.result_.samples);
+  a.texts(self.result_.warnings);
+  a.value(self.nextSnapshot_);
+  a.value(self.snapshotSpheres_);
+  a.value(self.snapshotsCapped_);
+  archiveSnapshots(a, self.result_.snapshots);
 }
 
+void SeriesObserver::saveSeries(StateWriter& out) const { archiveSeries(out, *this); }
+
 void SeriesObserver::loadSeries(StateReader& in, const std::vector<ForceSample>& reportedBefore) {
-  in.section("series");
-  in.values(result_.samples);
-  in.texts(result_.warnings);
-  in.value(nextSnapshot_);
-  snapshotSpheres_ = static_cast<std::size_t>(in.get<std::uint64_t>());
-  in.value(snapshotsCapped_);
-  loadSnapshots(in, result_.snapshots);
+  archiveSeries(in, *this);
   if (out_) {
     std::vector<ForceSample> reported = reportedBefore;
     reported.insert(reported.end(), result_.samples.begin(), result_.samples.end());

@@ -47,6 +47,8 @@ class SeriesObserver : public StepObserver {
   std::size_t snapshotSpheres_ = 0;
   bool snapshotsCapped_ = false;
   CheckpointWriter checkpoint_;
+  template <class Archive, class Self>
+  static void archiveSeries(Archive& a, Self& self);  // saveSeries / loadSeries, one list
   static constexpr std::size_t kMaxSnapshotSpheres = 20'000'000;
 };
 

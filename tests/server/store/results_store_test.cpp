@@ -23,7 +23,7 @@ using pelletdem::server::ResultsStore;
 using pelletdem::server::RunNotFound;
 using pelletdem::server::StoredRun;
 using pelletdem::server::StoredCheckpoint;
-using pelletdem::server::scenarioHash;
+using pelletdem::server::fnv1a64;
 using pelletdem::server::StoreError;
 using pelletdem::solver::ForceSample;
 using pelletdem::solver::ForceSummary;
@@ -442,13 +442,13 @@ TEST_F(StoreTest, CheckpointsRoundTripAndDamageIsDetected) {
   EXPECT_FALSE(store.readCheckpoint("r1").has_value());
   std::string state(100000, '\0');
   for (std::size_t i = 0; i < state.size(); ++i) state[i] = static_cast<char>(i * 7919 % 251);
-  store.writeCheckpoint("r1", StoredCheckpoint{"1.2.3", scenarioHash("{}"), 4.25, state});
-  store.writeCheckpoint("r1", StoredCheckpoint{"1.2.3", scenarioHash("{}"), 4.5, state});  // replaces it
+  store.writeCheckpoint("r1", StoredCheckpoint{"1.2.3", fnv1a64("{}"), 4.25, state});
+  store.writeCheckpoint("r1", StoredCheckpoint{"1.2.3", fnv1a64("{}"), 4.5, state});  // replaces it
   const auto c = store.readCheckpoint("r1");
   ASSERT_TRUE(c.has_value());
   EXPECT_EQ(c->solverVersion, "1.2.3");
-  EXPECT_EQ(c->scenarioHash, scenarioHash("{}"));
-  EXPECT_NE(scenarioHash("{}"), scenarioHash("{ }"));
+  EXPECT_EQ(c->scenarioHash, fnv1a64("{}"));
+  EXPECT_NE(fnv1a64("{}"), fnv1a64("{ }"));
   EXPECT_EQ(c->simulatedTime, 4.5);
   EXPECT_EQ(c->state, state);
   EXPECT_EQ(fileNames(dir_ / "store" / "checkpoints"), std::set<std::string>{"r1.ckpt"});
