@@ -177,7 +177,7 @@ def main():
         if s["count"]:
             print("%-14s %8d %9.2f %9.2f %9.2f %9.2f" % (k, s["count"], s["p50_ms"], s["p90_ms"], s["p99_ms"],
                                                          s["max_ms"]))
-    print("memory: RSS %.1f MB at 10-20 s of the load (%d runs done), %.1f MB in the last 10 s (%d runs done): "
+    print("memory: RSS %.1f MB at 10-20 s of the load (%.0f runs done), %.1f MB in the last 10 s (%.0f runs done): "
           "%.2f kB per finished run; peak %.1f MB; server exit %s after %.1f s"
           % (rss_early, runs_early, rss_late, runs_late, per_run_kb, max(c[2] for c in curve), rc, stop_s))
     if args.csv:
