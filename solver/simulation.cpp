@@ -38,6 +38,47 @@ Simulation::Simulation(SimulationConfig config) : config_(std::move(config)) {
     throw SetupError("domain max must be above domain min in every direction");
   if (config_.threads < 1) throw SetupError("threads must be >= 1");
   if (config_.skin < 0) throw SetupError("skin must be >= 0 m");
+  escapeMin_ = config_.domainMin;
+  escapeMax_ = config_.domainMax;
+  for (int d = 0; d < 3; ++d)
+    if (config_.periodic[d]) {
+      periodic_ = true;
+      period_[d] = config_.domainMax[d] - config_.domainMin[d];
+      escapeMin_[d] = -std::numeric_limits<double>::infinity();
+      escapeMax_[d] = std::numeric_limits<double>::infinity();
+    }
+}
+
+void Simulation::wrapPeriodic() {
+  // A pellet moves as a whole (its bonds and clump stay intact): the shift that brings its first
+  // sphere's body into [min, max) along each periodic axis moves all of its bodies and spheres.
+  const std::size_t ns = spheres_.size();
+  std::size_t s = 0;
+  while (s < ns) {
+    std::size_t e = s + 1;
+    while (e < ns && spheres_.pellet[e] == spheres_.pellet[s]) ++e;
+    const Vec3& x = bodies_.position[spheres_.body[s]];
+    Vec3 shift = Vec3::Zero();
+    for (int d = 0; d < 3; ++d)
+      if (config_.periodic[d]) shift[d] = -period_[d] * std::floor((x[d] - config_.domainMin[d]) / period_[d]);
+    if (!shift.isZero(0)) {
+      BodyIndex last = kInvalidIndex;
+      for (std::size_t k = s; k < e; ++k) {
+        spheres_.position[k] += shift;
+        if (spheres_.body[k] != last) bodies_.position[spheres_.body[k]] += shift;
+        last = spheres_.body[k];
+      }
+    }
+    s = e;
+  }
+}
+
+std::uint64_t Simulation::cellKey(const Vec3& x) const {
+  if (!periodic_) return grid_.key(x);
+  Vec3 w = x;
+  for (int d = 0; d < 3; ++d)
+    if (config_.periodic[d]) w[d] -= period_[d] * std::floor((x[d] - config_.domainMin[d]) / period_[d]);
+  return grid_.key(w);
 }
 
 TemplateId Simulation::addClumpTemplate(ClumpTemplate t) {
@@ -301,19 +342,29 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     grid_.origin = config_.domainMin;
     grid_.cellSize = cellSize;
     const Vec3 extent = config_.domainMax - config_.domainMin;
-    for (int d = 0; d < 3; ++d) grid_.dims[d] = std::max(1LL, static_cast<long long>(std::ceil(extent[d] / cellSize)));
+    for (int d = 0; d < 3; ++d) {
+      // a periodic axis has whole cells only (the last one takes the remainder) so that they
+      // tile the period; at least 3, or a cell's two neighbours would be one cell
+      grid_.dims[d] = std::max(1LL, static_cast<long long>(config_.periodic[d] ? std::floor(extent[d] / cellSize)
+                                                                                : std::ceil(extent[d] / cellSize)));
+      if (config_.periodic[d] && grid_.dims[d] < 3)
+        throw SetupError("periodic direction " + std::string(1, "xyz"[d]) + ": the domain's extent " +
+                         std::to_string(extent[d]) + " m must be at least 3 cells = 3 x (largest diameter + skin) = " +
+                         std::to_string(3 * cellSize) + " m");
+    }
     if (static_cast<double>(grid_.dims[0]) * grid_.dims[1] * grid_.dims[2] > 4e18)
       throw SetupError("domain too large for the cell grid; shrink the domain");
     gridOrigin_ = config_.domainMin;
     staticBinsDirty_ = true;
   }
 
+  if (periodic_) wrapPeriodic();
   // spheres into cells: sort by cell key (deterministic; cost independent of empty cells)
   sphereCell_.resize(n);
   {
     std::vector<std::pair<std::uint64_t, std::uint32_t>> entries(n);
     for (std::size_t i = 0; i < n; ++i) {
-      sphereCell_[i] = grid_.key(spheres_.position[i]);
+      sphereCell_[i] = cellKey(spheres_.position[i]);
       entries[i] = {sphereCell_[i], static_cast<std::uint32_t>(i)};
     }
     sphereBins_.build(entries);
@@ -369,22 +420,40 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     bondIncidenceDirty_ = false;
   }
 
-  // half Verlet list: j > i within r_i + r_j + skin, not excluded
+  // half Verlet list: j > i within r_i + r_j + skin, not excluded; periodic axes wrap the
+  // neighbouring cells and take j's image nearest i (at most one is in reach: >= 3 cells)
   auto visit = [&](std::size_t i, auto&& emit) {
     const Vec3& xi = spheres_.position[i];
     const double ri = spheres_.radius[i];
     const auto c = grid_.coords(xi);
+    std::array<long long, 3> cw = c;
+    if (periodic_) {
+      const std::uint64_t key = sphereCell_[i];  // wrapped: recover its coordinates
+      cw = {static_cast<long long>(key % grid_.dims[0]), static_cast<long long>((key / grid_.dims[0]) % grid_.dims[1]),
+            static_cast<long long>(key / grid_.dims[0] / grid_.dims[1])};
+    }
     for (long long dz = -1; dz <= 1; ++dz)
       for (long long dy = -1; dy <= 1; ++dy)
         for (long long dx = -1; dx <= 1; ++dx) {
-          const long long x = c[0] + dx, y = c[1] + dy, z = c[2] + dz;
+          long long x = cw[0] + dx, y = cw[1] + dy, z = cw[2] + dz;
+          if (periodic_) {
+            long long* v[3] = {&x, &y, &z};
+            for (int d = 0; d < 3; ++d)
+              if (config_.periodic[d]) *v[d] = (*v[d] + grid_.dims[d]) % grid_.dims[d];
+          }
           if (!grid_.inside(x, y, z)) continue;
           sphereBins_.forEach(grid_.key(x, y, z), [&](std::uint32_t j) {
             if (j <= i) return;
             const double cut = ri + spheres_.radius[j] + skin_;
-            if ((spheres_.position[j] - xi).squaredNorm() < cut * cut &&
-                !pairExcluded(static_cast<SphereIndex>(i), j))
-              emit(j);
+            Vec3 shift = Vec3::Zero();
+            Vec3 d = spheres_.position[j] - xi;
+            if (periodic_)
+              for (int a = 0; a < 3; ++a)
+                if (config_.periodic[a]) {
+                  shift[a] = -period_[a] * std::round(d[a] / period_[a]);
+                  d[a] += shift[a];
+                }
+            if (d.squaredNorm() < cut * cut && !pairExcluded(static_cast<SphereIndex>(i), j)) emit(j, shift);
           });
         }
   };
@@ -393,7 +462,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
 #pragma omp parallel for schedule(dynamic, 256) num_threads(config_.threads)
   for (std::ptrdiff_t i = 0; i < sn; ++i) {
     std::uint32_t count = 0;
-    visit(static_cast<std::size_t>(i), [&](std::uint32_t) { ++count; });
+    visit(static_cast<std::size_t>(i), [&](std::uint32_t, const Vec3&) { ++count; });
     newStart[i + 1] = count;
   }
   for (std::size_t i = 0; i < n; ++i) newStart[i + 1] += newStart[i];
@@ -401,11 +470,23 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   std::vector<std::uint32_t> newJ(np);
   std::vector<Vec3> newSpring(np, Vec3::Zero());
   std::vector<std::uint8_t> newActive(np, 0);
+  std::vector<Vec3> newShift(periodic_ ? np : 0);
 #pragma omp parallel for schedule(dynamic, 256) num_threads(config_.threads)
   for (std::ptrdiff_t i = 0; i < sn; ++i) {
     std::uint32_t w = newStart[i];
-    visit(static_cast<std::size_t>(i), [&](std::uint32_t j) { newJ[w++] = j; });
-    std::sort(newJ.begin() + newStart[i], newJ.begin() + newStart[i + 1]);
+    if (!periodic_) {
+      visit(static_cast<std::size_t>(i), [&](std::uint32_t j, const Vec3&) { newJ[w++] = j; });
+      std::sort(newJ.begin() + newStart[i], newJ.begin() + newStart[i + 1]);
+    } else {
+      // sorted by j with the shifts along (one image per j)
+      std::vector<std::pair<std::uint32_t, Vec3>> found;
+      visit(static_cast<std::size_t>(i), [&](std::uint32_t j, const Vec3& sh) { found.emplace_back(j, sh); });
+      std::sort(found.begin(), found.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+      for (const auto& [j, sh] : found) {
+        newJ[w] = j;
+        newShift[w++] = sh;
+      }
+    }
   }
 
   // carry the tangential history over (no hashing: short sorted lists, searched at rebuild only)
@@ -450,6 +531,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   }
   pairStart_ = std::move(newStart);
   pairJ_ = std::move(newJ);
+  pairShift_ = std::move(newShift);
   pairSpring_ = std::move(newSpring);
   pairActive_ = std::move(newActive);
   pairForce_.assign(np, Vec3::Zero());
@@ -498,7 +580,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       const Wall& wall = walls_[movingWalls_[k]];
       const Vec3 rest = wall.rotation.transpose() * (spheres_.position[i] - wall.motion.origin - wall.translation) +
                         wall.motion.origin;
-      movingWallBins_[k].forEach(grid_.key(rest), test);
+      movingWallBins_[k].forEach(cellKey(rest), test);
     }
   };
 #pragma omp parallel for schedule(dynamic, 256) num_threads(config_.threads)
@@ -544,7 +626,8 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
 void Simulation::binTriangles(const std::vector<WallId>& walls, bool restFrame, KeyedBins<TriangleRef>& bins) const {
   std::vector<std::pair<std::uint64_t, TriangleRef>> binned;
   const double margin = maxRadius_ + skin_;
-  const double reach = margin + 0.5 * std::sqrt(3.0) * grid_.cellSize;
+  // (+ a cell along a periodic axis: its last cell may be up to twice as long)
+  const double reach = margin + (periodic_ ? 1.5 : 0.5) * std::sqrt(3.0) * grid_.cellSize;
   for (WallId w : walls) {
     const Wall& wall = walls_[w];
     const std::vector<Vec3>& verts = restFrame ? wall.mesh.vertices : wall.worldVertices;
@@ -580,6 +663,7 @@ void Simulation::pairForces() {
   const double dt = config_.timeStep;
   const double hdt = historyDt_;  // 0 in the set-up evaluation: history must not advance
   const auto n = static_cast<std::ptrdiff_t>(spheres_.size());
+  const bool periodic = periodic_;
 #pragma omp for schedule(dynamic, 128) nowait
   for (std::ptrdiff_t i = 0; i < n; ++i) {
     const Vec3 xi = spheres_.position[i];
@@ -588,7 +672,8 @@ void Simulation::pairForces() {
     const MaterialId mi = spheres_.material[i];
     for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k) {
       const std::uint32_t j = pairJ_[k];
-      const Vec3 d = xi - spheres_.position[j];
+      Vec3 d = xi - spheres_.position[j];
+      if (periodic) d -= pairShift_[k];  // j's image nearest i
       const double rj = spheres_.radius[j];
       const double dist2 = d.squaredNorm();
       const double rs = ri + rj;
@@ -944,9 +1029,7 @@ void Simulation::reduceBodies(double halfDt) {
       }
     }
     const Vec3& x = bodies_.position[b];
-    if (!x.allFinite() || !bodies_.velocity[b].allFinite() ||
-        (x.array() < config_.domainMin.array()).any() || (x.array() > config_.domainMax.array()).any())
-      bad = true;
+    if (!x.allFinite() || !bodies_.velocity[b].allFinite() || outsideDomain(x)) bad = true;
   }
   if (bad) escapeFlag_.store(true, std::memory_order_relaxed);
 }
@@ -1068,7 +1151,7 @@ void Simulation::handleEscapes() {
     if (!x.allFinite() || !bodies_.velocity[b].allFinite())
       throw SimulationError("non-finite state of body " + std::to_string(b) + " at t = " +
                             std::to_string(time_) + " s (time step unstable?)");
-    if ((x.array() < config_.domainMin.array()).any() || (x.array() > config_.domainMax.array()).any())
+    if (outsideDomain(x))
       escaped.push_back(static_cast<BodyIndex>(b));
   }
   if (escaped.empty()) return;
@@ -1228,7 +1311,8 @@ double Simulation::elasticEnergy() const {
     for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k) {
       const std::uint32_t j = pairJ_[k];
       const double rs = spheres_.radius[i] + spheres_.radius[j];
-      const double d = rs - (spheres_.position[i] - spheres_.position[j]).norm();
+      const Vec3 shift = pairShift_.empty() ? Vec3::Zero() : pairShift_[k];
+      const double d = rs - (spheres_.position[i] - spheres_.position[j] - shift).norm();
       if (d <= 0) continue;
       const auto& p = materials_.params(spheres_.material[i], spheres_.material[j]);
       const double rstar = spheres_.radius[i] * spheres_.radius[j] / rs;
@@ -1293,7 +1377,7 @@ TimeStepReport Simulation::checkTimeStep(double impactSpeed) const {
 // ---- checkpoint and resume -------------------------------------------------------------------
 
 namespace {
-constexpr std::uint32_t kStateVersion = 1;
+constexpr std::uint32_t kStateVersion = 2;  // 2: pair image shifts (periodic worlds)
 }  // namespace
 
 // The dynamic state, in one list for both directions (Archive: StateWriter with a const
@@ -1362,6 +1446,7 @@ void Simulation::archiveState(Archive& a, Self& self) {
   a.values(self.positionAtRebuild_);
   a.values(self.pairStart_);
   a.values(self.pairJ_);
+  a.values(self.pairShift_);
   a.values(self.pairSpring_);
   a.values(self.pairActive_);
   a.values(self.pairForce_);

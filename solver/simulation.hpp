@@ -6,6 +6,7 @@
 ///   atomics: results do not depend on the thread count) -> reduce per body -> second half kick.
 /// Particles and bodies are structures of arrays; contact history lives in flat arrays aligned
 /// with the Verlet list and is carried over at every rebuild.
+#include <array>
 #include <atomic>
 #include <functional>
 #include <limits>
@@ -36,6 +37,13 @@ struct SimulationConfig {
   /// a running run). Results do not depend on the thread count, so it may change mid-run.
   const std::atomic<int>* threadBudget = nullptr;
   enum class EscapePolicy { Fail, Remove } escape = EscapePolicy::Fail;
+  /// Periodic directions (x, y, z): along them the domain's extent is the period, a pellet that
+  /// leaves one side comes back through the other and contacts act across the boundary
+  /// (minimum image). Contract: the extent is at least 3 cells (3 x (largest diameter + skin));
+  /// walls must repeat with the period - in practice span the domain along it, with a margin of
+  /// a pellet length past both sides (pellets are wrapped back into the domain at each
+  /// neighbour-list rebuild, so in between, and by their own extent, they stick out a little).
+  std::array<bool, 3> periodic{false, false, false};
 };
 
 /// Spheres: one entry per sphere, grouped by body (a body's spheres are contiguous).
@@ -246,6 +254,11 @@ class Simulation {
   void updateBodySpheres(BodyIndex b, bool positions);
   void setSpheresFromRotation(BodyIndex b, const Mat3& r, bool positions);
   void handleEscapes();
+  [[nodiscard]] bool outsideDomain(const Vec3& x) const {
+    return (x.array() < escapeMin_.array()).any() || (x.array() > escapeMax_.array()).any();
+  }
+  void wrapPeriodic();                                   // pellets back into the period
+  [[nodiscard]] std::uint64_t cellKey(const Vec3& x) const;  // wrapped along periodic axes
   [[nodiscard]] bool pairExcluded(SphereIndex i, SphereIndex j) const;
   [[nodiscard]] double minInertia(BodyIndex b) const;
 
@@ -269,6 +282,11 @@ class Simulation {
   bool forceRebuild_ = true;
   double skin_ = 0;
   double maxRadius_ = 0;
+  // periodic boundaries: the period along each periodic axis (0 elsewhere) and the escape box
+  // (unbounded along periodic axes)
+  bool periodic_ = false;
+  Vec3 period_ = Vec3::Zero();
+  Vec3 escapeMin_, escapeMax_;
 
   // broad phase: sparse cell grid (occupied cells only)
   GridGeometry grid_;
@@ -287,6 +305,9 @@ class Simulation {
   std::vector<std::uint8_t> pairActive_;
   std::vector<Vec3> pairForce_, pairTorqueI_, pairTorqueJ_;
   std::vector<double> pairFn_, pairFt_;
+  // periodic worlds only: the image offset of j for each pair (j's position + shift is the image
+  // nearest i), fixed between rebuilds because positions are wrapped only at a rebuild
+  std::vector<Vec3> pairShift_;
   std::vector<std::uint32_t> revStart_, revPair_;  // for each j: the pairs k with pairJ_[k] == j
 
   // wall contacts

@@ -13,6 +13,7 @@
 #include <tuple>
 
 #include "solver/pellet_models.hpp"
+#include "solver/scenarios/chutes.hpp"
 #include "solver/scenarios/fidelity.hpp"
 
 namespace pelletdem::server::api {
@@ -232,6 +233,10 @@ void checkChute(const v1::Chute& c, sc::ChuteSpec& t, sc::ScenarioSpec& s) {
     check(f + "replicates", c.replicates(), atLeast(1), atMost(10));
     t.replicates = static_cast<int>(c.replicates());
   }
+  if (c.has_periodic_sides()) t.periodicSides = c.periodic_sides();
+  if (t.periodicSides && !sc::chuteRepeatsAcrossBelt(t.type))
+    fail(f + "periodic_sides", std::string("must be false for type ") + sc::chuteTypeName(t.type) +
+                                   ": only rockbox, sloped, hood and hood_spoon repeat across the belt");
   if (t.type == sc::ChuteType::Custom) {
     const std::string& p = c.custom_stl_path();
     std::string lower = p;
@@ -368,6 +373,7 @@ v1::Scenario completeFrom(const sc::ScenarioSpec& s, const v1::Scenario& in) {
       t->set_duration(h.duration);
       if (h.steadyStart >= 0) t->set_steady_start(h.steadyStart);
       t->set_replicates(static_cast<std::uint32_t>(h.replicates));
+      t->set_periodic_sides(h.periodicSides);
       if (!h.customStlPath.empty()) t->set_custom_stl_path(h.customStlPath);
       t->set_wall_material(h.wallMaterial);
       t->set_belt_material(h.beltMaterial);
@@ -690,6 +696,7 @@ std::string fidelityNote(const v1::Scenario& s) {
       given(s.chute().has_receiving_length(), "chute.receiving_length");
       given(s.chute().has_duration(), "chute.duration");
       given(s.chute().has_replicates(), "chute.replicates");
+      given(s.chute().has_periodic_sides(), "chute.periodic_sides");
       break;
     case v1::Scenario::kLedgeTest: given(s.ledge_test().has_flow_time(), "ledge_test.flow_time"); break;
     case v1::Scenario::kLiftingCan: given(s.lifting_can().has_rest_time(), "lifting_can.rest_time"); break;

@@ -133,8 +133,21 @@ ChuteType chuteTypeFromName(const std::string& n) {
   throw SetupError("chute_type must be one of rockbox, sloped, hood, hood_spoon, tralix, custom; got '" + n + "'");
 }
 
+bool chuteRepeatsAcrossBelt(ChuteType t) {
+  return t == ChuteType::Rockbox || t == ChuteType::Sloped || t == ChuteType::Hood || t == ChuteType::HoodSpoon;
+}
+
+namespace {
+// the y extent of belts and chute: the belt width, or past it on both sides with periodic sides
+std::pair<double, double> acrossBelt(const ChuteSpec& s) {
+  const double half = s.beltWidth / 2 + (s.periodicSides ? kPeriodicMargin : 0.0);
+  return {-half, half};
+}
+}  // namespace
+
 std::vector<ChutePart> chuteParts(const ChuteSpec& s) {
-  const double H = s.dropHeight, W = s.beltWidth, y0 = -W / 2, y1 = W / 2, t = 0.01;
+  const auto [y0, y1] = acrossBelt(s);
+  const double H = s.dropHeight, t = 0.01;
   std::vector<ChutePart> parts;
   auto add = [&](std::string name, TriangleMesh m) { parts.push_back({std::move(name), std::move(m), false, {}}); };
   // Positions scale with the drop height where they describe the fall (H = 4.7 m by default).
@@ -192,7 +205,8 @@ std::vector<ChutePart> chuteParts(const ChuteSpec& s) {
 }
 
 std::vector<ChutePart> transferParts(const ChuteSpec& s) {
-  const double H = s.dropHeight, W = s.beltWidth, y0 = -W / 2, y1 = W / 2, v = s.beltSpeed;
+  const auto [y0, y1] = acrossBelt(s);
+  const double H = s.dropHeight, v = s.beltSpeed;
   const double R = s.pulleyRadius;
   std::vector<ChutePart> parts;
   ChutePart feed{"feed_belt", boxMesh(Vec3(-s.feedLength, y0, H - 0.02), Vec3(0, y1, H)), true, {}};
@@ -207,13 +221,14 @@ std::vector<ChutePart> transferParts(const ChuteSpec& s) {
   ChutePart recv{"receiving_belt", boxMesh(Vec3(xr0, y0, -0.02), Vec3(xr1, y1, 0)), true, {}};
   recv.motion.surfaceVelocity = Vec3(v, 0, 0);
   parts.push_back(recv);
-  // side walls: along the feed belt; for the tralix along both belts only, else the whole height
-  if (helix) {
+  // side walls: along the feed belt; for the tralix along both belts only, else the whole height;
+  // none with periodic sides (the slice is the inside of an endless belt)
+  if (!s.periodicSides && helix) {
     for (double y : {y0 - 0.01, y1}) {
       parts.push_back({"feed_skirt", boxMesh(Vec3(-s.feedLength, y, H), Vec3(0.2, y + 0.01, H + 0.4)), false, {}});
       parts.push_back({"receiving_skirt", boxMesh(Vec3(xr0 + 1.2, y, 0), Vec3(xr1, y + 0.01, 0.4)), false, {}});
     }
-  } else {
+  } else if (!s.periodicSides) {
     for (double y : {y0 - 0.01, y1})
       parts.push_back({"side_wall", boxMesh(Vec3(-s.feedLength, y, -0.02), Vec3(xr1, y + 0.01, H + 0.7)), false, {}});
   }
@@ -230,8 +245,10 @@ TriangleMesh chuteMesh(const ChuteSpec& s) {
 Region chuteRegion(const ChuteSpec& s) {
   Region r;
   const bool helix = s.type == ChuteType::Tralix;
-  r.min = Vec3(0.02, helix ? -0.5 : -s.beltWidth / 2, 0.1);
-  r.max = Vec3(helix ? 2.2 : 3.2, helix ? 2.1 : s.beltWidth / 2, s.dropHeight - 0.05);
+  // with periodic sides every pellet of the slice counts (its centre may stick out a little)
+  const double half = s.beltWidth / 2 + (s.periodicSides ? kPeriodicMargin : 0.0);
+  r.min = Vec3(0.02, helix ? -0.5 : -half, 0.1);
+  r.max = Vec3(helix ? 2.2 : 3.2, helix ? 2.1 : half, s.dropHeight - 0.05);
   return r;
 }
 
@@ -373,6 +390,11 @@ ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObs
   // pellets leaving this box (off the receiving belt's end, over the sides) are removed
   cfg.domainMin = Vec3(lo.x() - 0.1, lo.y() - 0.05, -0.3);
   cfg.domainMax = Vec3(hi.x() + 0.3, hi.y() + 0.05, c.dropHeight + 0.7);
+  if (c.periodicSides) {  // the period is the belt slice
+    cfg.periodic = {false, true, false};
+    cfg.domainMin.y() = -c.beltWidth / 2;
+    cfg.domainMax.y() = c.beltWidth / 2;
+  }
   cfg.escape = SimulationConfig::EscapePolicy::Remove;
   Simulation sim(cfg);
   addMaterials(sim, spec);
@@ -480,6 +502,9 @@ ScenarioResult runChute(const ScenarioSpec& spec, RunObserver* out, const std::a
   if (!(c.dropHeight >= 0.5 && c.dropHeight <= 30)) throw SetupError("scenario.chute.drop_height must be in [0.5, 30] m");
   if (!(c.duration > 0 && c.duration <= 600)) throw SetupError("scenario.chute.duration must be in (0, 600] s");
   if (c.replicates < 1 || c.replicates > 10) throw SetupError("scenario.chute.replicates must be in [1, 10]");
+  if (c.periodicSides && !chuteRepeatsAcrossBelt(c.type))
+    throw SetupError(std::string("scenario.chute.periodic_sides: only rockbox, sloped, hood and hood_spoon repeat across "
+                                 "the belt; chute_type ") + chuteTypeName(c.type) + " needs side walls (periodic_sides false)");
   if (!(c.feedLength >= 0.5 && c.receivingLength >= 1.0))
     throw SetupError("scenario.chute: feed_length must be >= 0.5 m and receiving_length >= 1 m");
   if (out) out->onPhase("flow");

@@ -29,6 +29,13 @@ TriangleMesh boxMesh(const Vec3& lo, const Vec3& hi);
 /// A closed cylinder along y (pulley) with outward normals.
 TriangleMesh cylinderAlongY(const Vec3& centre, double radius, double y0, double y1, int segments = 48);
 
+/// With periodic sides, how far belts, pulley and chute reach past each side of the belt slice,
+/// m: pellets are wrapped back into the slice only at a neighbour-list rebuild and stick out by
+/// their own length (up to 2 bounding radii from the first sphere of a bonded pellet).
+inline constexpr double kPeriodicMargin = 0.06;
+/// Whether a chute type may run with periodic sides (it repeats across the belt).
+bool chuteRepeatsAcrossBelt(ChuteType t);
+
 /// The chute itself (without belts and pulley), as one closed mesh per part.
 std::vector<ChutePart> chuteParts(const ChuteSpec& spec);
 /// Everything of the transfer: belts, pulley, skirts and the chute.

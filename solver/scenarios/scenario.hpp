@@ -88,6 +88,10 @@ struct ChuteSpec {
   double duration = 5.0;        ///< s of simulated time
   double steadyStart = -1;      ///< s; < 0: detected (moving-mean rule)
   int replicates = 1;           ///< runs with seeds seed, seed+1, ...
+  /// The belt width is a slice of an endless belt: periodic across the belt (y) instead of side
+  /// walls; belts and chute are extended past both sides by kPeriodicMargin. Drop chutes only
+  /// (rockbox, sloped, hood, hood_spoon): a helix or a custom STL does not repeat across the belt.
+  bool periodicSides = false;
   std::string customStlPath;    ///< type Custom: a closed STL of the chute (m)
   std::string wallMaterial = "steel";
   std::string beltMaterial = "steel";  ///< paper Table 2 gives only steel walls

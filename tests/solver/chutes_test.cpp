@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -82,6 +83,64 @@ TEST(Conveyor, BeltCarriesRestingPelletAtBeltSpeed) {
   sim.run(1.5, 0);
   EXPECT_NEAR(sim.bodies().velocity[b].x(), 4.0, 0.04);
   EXPECT_NEAR(sim.bodies().velocity[b].z(), 0.0, 0.01);
+}
+
+// Periodic sides: a pellet sliding across a belt slice comes back through the other side and keeps
+// resting on the belt (its wall contacts are found after every wrap).
+TEST(Conveyor, PelletCrossesThePeriodicSidesOfABeltSliceOnTheBelt) {
+  SimulationConfig cfg;
+  cfg.domainMin = Vec3(-1, -0.05, -0.5);
+  cfg.domainMax = Vec3(10, 0.05, 1);
+  cfg.periodic = {false, true, false};
+  cfg.escape = SimulationConfig::EscapePolicy::Fail;
+  Simulation sim(cfg);
+  const MaterialId p = sim.materials().add({"pellet", 1389, 1e8, 0.1});
+  const MaterialId s = sim.materials().add({"steel", 7800, 7e10, 0.3});
+  sim.materials().setInteraction(p, p, {0.02, 0.4, 0.04});
+  sim.materials().setInteraction(p, s, {0.02, 0.0, 0.0});  // frictionless: the sideways speed stays
+  WallMotion belt;
+  belt.surfaceVelocity = Vec3(4.0, 0, 0);
+  // as the chutes extend their belts past a periodic slice
+  sim.addWall("belt", boxMesh(Vec3(-1, -0.05 - kPeriodicMargin, -0.02), Vec3(10, 0.05 + kPeriodicMargin, 0)), s, belt);
+  const TemplateId t = sim.addClumpTemplate(ClumpTemplate::fromSpheres("simple", threeSpherePellet(0.022), 1389));
+  const BodyIndex b = sim.addClump(t, Vec3(0, 0.0, 0.0061), Quat(Eigen::AngleAxisd(M_PI / 2, Vec3::UnitY())), p,
+                                   Vec3(0.0, 0.5, 0.0));
+  double lowest = 1e9, travelled = 0, lastY = 0;
+  for (int k = 0; k < 100; ++k) {
+    sim.run(sim.time() + 0.01, 0);
+    const Vec3& x = sim.bodies().position[b];
+    lowest = std::min(lowest, x.z());
+    double dy = x.y() - lastY;
+    dy -= 0.1 * std::round(dy / 0.1);
+    travelled += dy;
+    lastY = x.y();
+  }
+  EXPECT_GT(lowest, 0.0055) << "the pellet sank into the belt at a side";
+  EXPECT_NEAR(travelled, 0.5, 0.01);  // 1 s at 0.5 m/s: five times across the 0.1 m slice
+  EXPECT_NEAR(sim.bodies().velocity[b].y(), 0.5, 0.01);
+  EXPECT_EQ(sim.removedBodies(), 0u);
+}
+
+// Periodic sides only where the chute repeats across the belt; the quick preset follows that.
+TEST(ChuteRun, PeriodicSidesOnlyForChutesThatRepeatAcrossTheBelt) {
+  for (ChuteType t : kTypes) {
+    ScenarioSpec spec = defaultScenario(ScenarioKind::Chute);
+    spec.chute.type = t;
+    applyFidelity(spec, Fidelity::Quick);
+    EXPECT_EQ(spec.chute.periodicSides, t != ChuteType::Tralix) << chuteTypeName(t);
+    bool sideWalls = false;
+    for (const auto& p : transferParts(spec.chute)) sideWalls = sideWalls || p.name == "side_wall" || p.name == "feed_skirt";
+    EXPECT_EQ(sideWalls, !spec.chute.periodicSides) << chuteTypeName(t);
+  }
+  ScenarioSpec spec = defaultScenario(ScenarioKind::Chute);
+  spec.chute.type = ChuteType::Tralix;
+  spec.chute.periodicSides = true;
+  try {
+    runScenario(spec);
+    FAIL() << "a periodic Tralix was accepted";
+  } catch (const SetupError& e) {
+    EXPECT_NE(std::string(e.what()).find("scenario.chute.periodic_sides"), std::string::npos) << e.what();
+  }
 }
 
 // A short quick-fidelity hood run: the inserted mass per second matches the requested rate

@@ -109,6 +109,8 @@ const BadCase kBad[] = {
     {"ChuteReplicates", R"({"chute": {"type": "sloped", "replicates": 11}})", "scenario.chute.replicates",
      "must be <= 10, got 11"},
     {"MissingChuteType", R"({"chute": {}})", "scenario.chute.type", "got ''"},
+    {"PeriodicTralix", R"({"chute": {"type": "tralix", "periodicSides": true}})", "scenario.chute.periodic_sides",
+     "must be false for type tralix: only rockbox, sloped, hood and hood_spoon repeat across the belt"},
     {"NegativeBeltSpeed", R"({"chute": {"type": "rockbox", "beltSpeed": -4}})", "scenario.chute.belt_speed",
      "must be > 0, got -4"},
     {"LedgeFillAboveDoor", R"({"ledgeTest": {"doorHeight": 0.2, "fillHeight": 0.25}})",
@@ -260,6 +262,19 @@ TEST(PrepareScenario, FidelityPresetSitsBetweenDefaultsAndFieldsGiven) {
   EXPECT_EQ(tx.spec.chute.beltWidth, tralix.chute.beltWidth);
   EXPECT_EQ(tx.spec.chute.dropHeight, 11.2);
   EXPECT_EQ(tx.spec.chute.replicates, 2);
+  EXPECT_FALSE(tx.spec.chute.periodicSides);  // the helix needs its side walls
+  // quick drop chutes are periodic slices, the paper's are whole belts; a scenario may choose
+  const auto hood = api::prepareScenario(api::parseScenarioJson(R"({"fidelity": "quick", "chute": {"type": "hood"}})"));
+  EXPECT_TRUE(hood.spec.chute.periodicSides);
+  EXPECT_TRUE(hood.complete.chute().periodic_sides());
+  const auto whole = api::prepareScenario(
+      api::parseScenarioJson(R"({"fidelity": "quick", "chute": {"type": "hood", "periodicSides": false}})"));
+  EXPECT_FALSE(whole.spec.chute.periodicSides);
+  EXPECT_NE(api::fidelityNote(api::parseScenarioJson(R"({"fidelity": "quick", "chute": {"type": "hood", "periodicSides": false}})"))
+                .find("kept as given: chute.periodic_sides"),
+            std::string::npos);
+  EXPECT_FALSE(api::prepareScenario(api::parseScenarioJson(R"({"fidelity": "paper", "chute": {"type": "hood"}})"))
+                   .spec.chute.periodicSides);
 }
 
 TEST(ApplyInteractionOverrides, SetsEveryPelletPair) {
