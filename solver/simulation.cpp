@@ -478,14 +478,18 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       visit(static_cast<std::size_t>(i), [&](std::uint32_t j, const Vec3&) { newJ[w++] = j; });
       std::sort(newJ.begin() + newStart[i], newJ.begin() + newStart[i + 1]);
     } else {
-      // sorted by j with the shifts along (one image per j)
-      std::vector<std::pair<std::uint32_t, Vec3>> found;
-      visit(static_cast<std::size_t>(i), [&](std::uint32_t j, const Vec3& sh) { found.emplace_back(j, sh); });
-      std::sort(found.begin(), found.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-      for (const auto& [j, sh] : found) {
-        newJ[w] = j;
-        newShift[w++] = sh;
-      }
+      // sorted by j with the shifts along (one image per j): insertion sort in place, the
+      // lists are short (no allocation per sphere: rebuilds are frequent in a fast stream)
+      const std::uint32_t b = newStart[i];
+      visit(static_cast<std::size_t>(i), [&](std::uint32_t j, const Vec3& sh) {
+        std::uint32_t k = w++;
+        for (; k > b && newJ[k - 1] > j; --k) {
+          newJ[k] = newJ[k - 1];
+          newShift[k] = newShift[k - 1];
+        }
+        newJ[k] = j;
+        newShift[k] = sh;
+      });
     }
   }
 
@@ -627,7 +631,24 @@ void Simulation::binTriangles(const std::vector<WallId>& walls, bool restFrame, 
   std::vector<std::pair<std::uint64_t, TriangleRef>> binned;
   const double margin = maxRadius_ + skin_;
   // (+ a cell along a periodic axis: its last cell may be up to twice as long)
-  const double reach = margin + (periodic_ ? 1.5 : 0.5) * std::sqrt(3.0) * grid_.cellSize;
+  const double reach = margin + 0.5 * std::sqrt(3.0) * grid_.cellSize;
+  // along a periodic axis the last cell takes the remainder of the period (1 to 2 cells long):
+  // its true centre and half-diagonal
+  const long long lastX = grid_.dims[0] - 1, lastY = grid_.dims[1] - 1, lastZ = grid_.dims[2] - 1;
+  auto cellBounds = [&](long long x, long long y, long long z, Vec3& centre, double& cellReach) {
+    centre = grid_.origin + Vec3(x + 0.5, y + 0.5, z + 0.5) * grid_.cellSize;
+    cellReach = reach;
+    if (!periodic_) return;
+    Vec3 half = Vec3::Constant(0.5 * grid_.cellSize);
+    const long long c[3] = {x, y, z}, last[3] = {lastX, lastY, lastZ};
+    for (int d = 0; d < 3; ++d)
+      if (config_.periodic[d] && c[d] == last[d]) {
+        const double lo = grid_.origin[d] + last[d] * grid_.cellSize, hi = config_.domainMax[d];
+        centre[d] = 0.5 * (lo + hi);
+        half[d] = 0.5 * (hi - lo);
+      }
+    cellReach = margin + half.norm();
+  };
   for (WallId w : walls) {
     const Wall& wall = walls_[w];
     const std::vector<Vec3>& verts = restFrame ? wall.mesh.vertices : wall.worldVertices;
@@ -649,9 +670,11 @@ void Simulation::binTriangles(const std::vector<WallId>& walls, bool restFrame, 
       for (long long z = l[2]; z <= h[2]; ++z)
         for (long long y = l[1]; y <= h[1]; ++y)
           for (long long x = l[0]; x <= h[0]; ++x) {
-            const Vec3 centre = grid_.origin + Vec3(x + 0.5, y + 0.5, z + 0.5) * grid_.cellSize;
+            Vec3 centre;
+            double cellReach;
+            cellBounds(x, y, z, centre, cellReach);
             const ClosestPoint cp = closestPointOnTriangle(centre, a, b, c, 0, 1, 2);
-            if ((cp.point - centre).squaredNorm() > reach * reach) continue;
+            if ((cp.point - centre).squaredNorm() > cellReach * cellReach) continue;
             binned.push_back({grid_.key(x, y, z), TriangleRef{w, t}});
           }
     }
