@@ -22,15 +22,18 @@ const ChuteType kTypes[] = {ChuteType::Rockbox, ChuteType::Sloped, ChuteType::Ho
 // Every generated part is a closed surface (each edge shared by exactly two triangles, opposite
 // directions) with outward normals (positive enclosed volume).
 TEST(ChuteGeometry, EveryPartIsClosedWithOutwardNormals) {
-  for (ChuteType t : kTypes) {
-    ChuteSpec c;
-    c.type = t;
-    if (t == ChuteType::Tralix) c.dropHeight = 11.2;
-    for (const auto& p : transferParts(c)) {
-      EXPECT_TRUE(p.mesh.isClosed()) << chuteTypeName(t) << " / " << p.name;
-      EXPECT_GT(p.mesh.signedVolume(), 0.0) << chuteTypeName(t) << " / " << p.name;
+  for (ChuteType t : kTypes)
+    for (bool periodic : {false, true}) {
+      if (periodic && !chuteRepeatsAcrossBelt(t)) continue;
+      ChuteSpec c;
+      c.type = t;
+      c.periodicSides = periodic;  // parts reach past the slice's sides
+      if (t == ChuteType::Tralix) c.dropHeight = 11.2;
+      for (const auto& p : transferParts(c)) {
+        EXPECT_TRUE(p.mesh.isClosed()) << chuteTypeName(t) << " / " << p.name << " periodic " << periodic;
+        EXPECT_GT(p.mesh.signedVolume(), 0.0) << chuteTypeName(t) << " / " << p.name << " periodic " << periodic;
+      }
     }
-  }
 }
 
 // A chute written as STL and read back is the same closed mesh; it is accepted as a custom chute.
