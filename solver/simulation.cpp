@@ -57,10 +57,7 @@ void Simulation::wrapPeriodic() {
   while (s < ns) {
     std::size_t e = s + 1;
     while (e < ns && spheres_.pellet[e] == spheres_.pellet[s]) ++e;
-    const Vec3& x = bodies_.position[spheres_.body[s]];
-    Vec3 shift = Vec3::Zero();
-    for (int d = 0; d < 3; ++d)
-      if (config_.periodic[d]) shift[d] = -period_[d] * std::floor((x[d] - config_.domainMin[d]) / period_[d]);
+    const Vec3 shift = periodicShift(bodies_.position[spheres_.body[s]]);
     if (!shift.isZero(0)) {
       BodyIndex last = kInvalidIndex;
       for (std::size_t k = s; k < e; ++k) {
@@ -73,12 +70,15 @@ void Simulation::wrapPeriodic() {
   }
 }
 
-std::uint64_t Simulation::cellKey(const Vec3& x) const {
-  if (!periodic_) return grid_.key(x);
-  Vec3 w = x;
+Vec3 Simulation::periodicShift(const Vec3& x) const {
+  Vec3 shift = Vec3::Zero();
   for (int d = 0; d < 3; ++d)
-    if (config_.periodic[d]) w[d] -= period_[d] * std::floor((x[d] - config_.domainMin[d]) / period_[d]);
-  return grid_.key(w);
+    if (config_.periodic[d]) shift[d] = -period_[d] * std::floor((x[d] - config_.domainMin[d]) / period_[d]);
+  return shift;
+}
+
+std::uint64_t Simulation::cellKey(const Vec3& x) const {
+  return grid_.key(periodic_ ? Vec3(x + periodicShift(x)) : x);
 }
 
 TemplateId Simulation::addClumpTemplate(ClumpTemplate t) {
@@ -425,24 +425,15 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   auto visit = [&](std::size_t i, auto&& emit) {
     const Vec3& xi = spheres_.position[i];
     const double ri = spheres_.radius[i];
-    const auto c = grid_.coords(xi);
-    std::array<long long, 3> cw = c;
-    if (periodic_) {
-      const std::uint64_t key = sphereCell_[i];  // wrapped: recover its coordinates
-      cw = {static_cast<long long>(key % grid_.dims[0]), static_cast<long long>((key / grid_.dims[0]) % grid_.dims[1]),
-            static_cast<long long>(key / grid_.dims[0] / grid_.dims[1])};
-    }
+    const auto c = grid_.coords(periodic_ ? Vec3(xi + periodicShift(xi)) : xi);  // its cell, wrapped
     for (long long dz = -1; dz <= 1; ++dz)
       for (long long dy = -1; dy <= 1; ++dy)
         for (long long dx = -1; dx <= 1; ++dx) {
-          long long x = cw[0] + dx, y = cw[1] + dy, z = cw[2] + dz;
-          if (periodic_) {
-            long long* v[3] = {&x, &y, &z};
-            for (int d = 0; d < 3; ++d)
-              if (config_.periodic[d]) *v[d] = (*v[d] + grid_.dims[d]) % grid_.dims[d];
-          }
-          if (!grid_.inside(x, y, z)) continue;
-          sphereBins_.forEach(grid_.key(x, y, z), [&](std::uint32_t j) {
+          std::array<long long, 3> n{c[0] + dx, c[1] + dy, c[2] + dz};
+          for (int d = 0; d < 3; ++d)
+            if (config_.periodic[d]) n[d] = (n[d] + grid_.dims[d]) % grid_.dims[d];
+          if (!grid_.inside(n[0], n[1], n[2])) continue;
+          sphereBins_.forEach(grid_.key(n[0], n[1], n[2]), [&](std::uint32_t j) {
             if (j <= i) return;
             const double cut = ri + spheres_.radius[j] + skin_;
             Vec3 shift = Vec3::Zero();
@@ -634,16 +625,15 @@ void Simulation::binTriangles(const std::vector<WallId>& walls, bool restFrame, 
   const double reach = margin + 0.5 * std::sqrt(3.0) * grid_.cellSize;
   // along a periodic axis the last cell takes the remainder of the period (1 to 2 cells long):
   // its true centre and half-diagonal
-  const long long lastX = grid_.dims[0] - 1, lastY = grid_.dims[1] - 1, lastZ = grid_.dims[2] - 1;
   auto cellBounds = [&](long long x, long long y, long long z, Vec3& centre, double& cellReach) {
     centre = grid_.origin + Vec3(x + 0.5, y + 0.5, z + 0.5) * grid_.cellSize;
     cellReach = reach;
     if (!periodic_) return;
     Vec3 half = Vec3::Constant(0.5 * grid_.cellSize);
-    const long long c[3] = {x, y, z}, last[3] = {lastX, lastY, lastZ};
+    const long long c[3] = {x, y, z};
     for (int d = 0; d < 3; ++d)
-      if (config_.periodic[d] && c[d] == last[d]) {
-        const double lo = grid_.origin[d] + last[d] * grid_.cellSize, hi = config_.domainMax[d];
+      if (config_.periodic[d] && c[d] == grid_.dims[d] - 1) {
+        const double lo = grid_.origin[d] + c[d] * grid_.cellSize, hi = config_.domainMax[d];
         centre[d] = 0.5 * (lo + hi);
         half[d] = 0.5 * (hi - lo);
       }

@@ -258,6 +258,8 @@ class Simulation {
     return (x.array() < escapeMin_.array()).any() || (x.array() > escapeMax_.array()).any();
   }
   void wrapPeriodic();                                   // pellets back into the period
+  /// The multiple of the period along each periodic axis that brings x into [min, max).
+  [[nodiscard]] Vec3 periodicShift(const Vec3& x) const;
   [[nodiscard]] std::uint64_t cellKey(const Vec3& x) const;  // wrapped along periodic axes
   [[nodiscard]] bool pairExcluded(SphereIndex i, SphereIndex j) const;
   [[nodiscard]] double minInertia(BodyIndex b) const;
