@@ -68,22 +68,30 @@ class KeyedBins {
   /// Calls f(value) for each value stored under `key`.
   template <class F>
   void forEach(std::uint64_t key, F&& f) const {
-    if (keys_.empty()) return;
+    const std::uint32_t u = find(key);
+    if (u == kEmpty) return;
+    for (std::uint32_t k = starts_[u]; k < starts_[u + 1]; ++k) f(values_[k]);
+  }
+  /// The occupied cell with this key (an index in [0, cells())), or kEmpty.
+  [[nodiscard]] std::uint32_t find(std::uint64_t key) const {
+    if (keys_.empty()) return kEmpty;
     std::size_t h = hash(key);
     while (true) {
       const std::uint32_t u = table_[h];
-      if (u == kEmpty) return;
-      if (keys_[u] == key) {
-        for (std::uint32_t k = starts_[u]; k < starts_[u + 1]; ++k) f(values_[k]);
-        return;
-      }
+      if (u == kEmpty || keys_[u] == key) return u;
       h = (h + 1) & mask_;
     }
   }
+  // occupied cells in ascending key order: cell u holds values()[begin(u), end(u))
+  [[nodiscard]] std::size_t cells() const { return keys_.size(); }
+  [[nodiscard]] std::uint64_t key(std::uint32_t u) const { return keys_[u]; }
+  [[nodiscard]] std::uint32_t begin(std::uint32_t u) const { return starts_[u]; }
+  [[nodiscard]] std::uint32_t end(std::uint32_t u) const { return starts_[u + 1]; }
+  [[nodiscard]] const std::vector<Value>& values() const { return values_; }
   [[nodiscard]] std::size_t size() const { return values_.size(); }
+  static constexpr std::uint32_t kEmpty = 0xffffffffu;
 
  private:
-  static constexpr std::uint32_t kEmpty = 0xffffffffu;
   [[nodiscard]] std::size_t hash(std::uint64_t k) const {
     return static_cast<std::size_t>((k * 0x9E3779B97F4A7C15ull) >> 17) & mask_;
   }

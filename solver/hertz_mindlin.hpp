@@ -36,22 +36,26 @@ struct HertzMindlin {
     const double sqrtRd = std::sqrt(k.effRadius * k.overlap);
     // eq. (Fn = 4/3 E* sqrt(R*) d^3/2), Sn = 2 E* sqrt(R* d)
     const double fnElastic = (4.0 / 3.0) * p.effectiveYoungs * sqrtRd * k.overlap;
-    const double sn = 2.0 * p.effectiveYoungs * sqrtRd;
     const double vn = k.relVelocity.dot(k.normal);  // > 0 separating
-    const double cn = p.dampingFactor * std::sqrt(sn * k.effMass);
+    // c_n = beta' sqrt(S_n m*), c_t = beta' sqrt(S_t m*): one root for both (see ContactParams)
+    const double dampRoot = std::sqrt(sqrtRd * k.effMass);
+    const double cn = p.normalDamping * dampRoot;
     double fn = fnElastic - cn * vn;
     if (fn < 0) fn = 0;
     out.normalForce = fn;
 
-    // Tangential spring: rotate into the current tangent plane keeping its length.
-    const double len0 = spring.norm();
-    spring -= spring.dot(k.normal) * k.normal;
-    const double len1 = spring.norm();
-    if (len1 > 0 && len0 > 0) spring *= len0 / len1;
+    // Tangential spring: rotate into the current tangent plane keeping its length (one root:
+    // the ratio of the squared lengths).
+    const double len0sq = spring.squaredNorm();
+    if (len0sq > 0) {
+      spring -= spring.dot(k.normal) * k.normal;
+      const double len1sq = spring.squaredNorm();
+      if (len1sq > 0) spring *= std::sqrt(len0sq / len1sq);
+    }
     const Vec3 vt = k.relVelocity - vn * k.normal;
     spring += vt * dt;
     const double st = 8.0 * p.effectiveShear * sqrtRd;
-    const double ct = p.dampingFactor * std::sqrt(st * k.effMass);
+    const double ct = p.tangentialDamping * dampRoot;
     Vec3 ft = -st * spring - ct * vt;
     const double limit = p.staticFriction * fn;
     const double ftNorm = ft.norm();

@@ -92,6 +92,8 @@ void MaterialTable::finalize() {
           1.0 / (2 * (2 - ma.poissonRatio) * (1 + ma.poissonRatio) / ma.youngsModulus +
                  2 * (2 - mb.poissonRatio) * (1 + mb.poissonRatio) / mb.youngsModulus);
       p.dampingFactor = 2.0 * std::sqrt(5.0 / 6.0) * std::abs(dampingBeta(in.restitution));
+      p.normalDamping = p.dampingFactor * std::sqrt(2.0 * p.effectiveYoungs);
+      p.tangentialDamping = p.dampingFactor * std::sqrt(8.0 * p.effectiveShear);
       p.staticFriction = in.staticFriction;
       p.rollingFriction = in.rollingFriction;
       params_[a * n + b] = p;

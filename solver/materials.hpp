@@ -27,6 +27,10 @@ struct ContactParams {
   double effectiveYoungs = 0;  ///< E*, Pa
   double effectiveShear = 0;   ///< G*, Pa
   double dampingFactor = 0;    ///< 2 sqrt(5/6) |beta|, from the restitution
+  // the damping coefficients without their sqrt(sqrt(R* d) m*) factor, which the kernel takes
+  // once for both: c_n = dampingFactor sqrt(S_n m*) with S_n = 2 E* sqrt(R* d), likewise c_t
+  double normalDamping = 0;      ///< dampingFactor sqrt(2 E*)
+  double tangentialDamping = 0;  ///< dampingFactor sqrt(8 G*)
   double staticFriction = 0;
   double rollingFriction = 0;
 };
