@@ -421,81 +421,91 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   }
 
   // half Verlet list: j > i within r_i + r_j + skin, not excluded; periodic axes wrap the
-  // neighbouring cells and take j's image nearest i (at most one is in reach: >= 3 cells)
-  auto visit = [&](std::size_t i, auto&& emit) {
-    const Vec3& xi = spheres_.position[i];
-    const double ri = spheres_.radius[i];
-    const auto c = grid_.coords(periodic_ ? Vec3(xi + periodicShift(xi)) : xi);  // its cell, wrapped
+  // neighbouring cells and take j's image nearest i (at most one is in reach: >= 3 cells).
+  // Cell by cell: an occupied cell looks its (up to) 27 neighbour cells up once for all of its
+  // spheres (a lookup per sphere and cell was most of a rebuild).
+  const auto ncells = static_cast<std::ptrdiff_t>(sphereBins_.cells());
+  auto neighbourCells = [&](std::uint32_t u, std::array<std::uint32_t, 27>& out) {
+    const std::uint64_t key = sphereBins_.key(u);
+    const auto d0 = static_cast<std::uint64_t>(grid_.dims[0]), d1 = static_cast<std::uint64_t>(grid_.dims[1]);
+    const std::array<long long, 3> c{static_cast<long long>(key % d0), static_cast<long long>((key / d0) % d1),
+                                     static_cast<long long>(key / (d0 * d1))};
+    int count = 0;
     for (long long dz = -1; dz <= 1; ++dz)
       for (long long dy = -1; dy <= 1; ++dy)
         for (long long dx = -1; dx <= 1; ++dx) {
-          std::array<long long, 3> n{c[0] + dx, c[1] + dy, c[2] + dz};
+          std::array<long long, 3> m{c[0] + dx, c[1] + dy, c[2] + dz};
           for (int d = 0; d < 3; ++d)
-            if (config_.periodic[d]) n[d] = (n[d] + grid_.dims[d]) % grid_.dims[d];
-          if (!grid_.inside(n[0], n[1], n[2])) continue;
-          sphereBins_.forEach(grid_.key(n[0], n[1], n[2]), [&](std::uint32_t j) {
-            if (j <= i) return;
-            const double cut = ri + spheres_.radius[j] + skin_;
-            Vec3 shift = Vec3::Zero();
-            Vec3 d = spheres_.position[j] - xi;
-            if (periodic_)
-              for (int a = 0; a < 3; ++a)
-                if (config_.periodic[a]) {
-                  shift[a] = -period_[a] * std::round(d[a] / period_[a]);
-                  d[a] += shift[a];
-                }
-            if (d.squaredNorm() < cut * cut && !pairExcluded(static_cast<SphereIndex>(i), j)) emit(j, shift);
-          });
+            if (config_.periodic[d]) m[d] = (m[d] + grid_.dims[d]) % grid_.dims[d];
+          if (!grid_.inside(m[0], m[1], m[2])) continue;
+          const std::uint32_t v = sphereBins_.find(grid_.key(m[0], m[1], m[2]));
+          if (v != sphereBins_.kEmpty) out[count++] = v;
         }
+    return count;
+  };
+  // calls emit(i, j, shift) for every pair of a sphere i of cell u
+  auto visitCell = [&](std::uint32_t u, auto&& emit) {
+    std::array<std::uint32_t, 27> near{};
+    const int nn = neighbourCells(u, near);
+    const auto& members = sphereBins_.values();
+    for (std::uint32_t q = sphereBins_.begin(u); q < sphereBins_.end(u); ++q) {
+      const std::uint32_t i = members[q];
+      const Vec3& xi = spheres_.position[i];
+      const double ri = spheres_.radius[i];
+      for (int c = 0; c < nn; ++c)
+        for (std::uint32_t r = sphereBins_.begin(near[c]); r < sphereBins_.end(near[c]); ++r) {
+          const std::uint32_t j = members[r];
+          if (j <= i) continue;
+          const double cut = ri + spheres_.radius[j] + skin_;
+          Vec3 shift = Vec3::Zero();
+          Vec3 d = spheres_.position[j] - xi;
+          if (periodic_)
+            for (int a = 0; a < 3; ++a)
+              if (config_.periodic[a]) {
+                shift[a] = -period_[a] * std::round(d[a] / period_[a]);
+                d[a] += shift[a];
+              }
+          if (d.squaredNorm() < cut * cut && !pairExcluded(static_cast<SphereIndex>(i), j)) emit(i, j, shift);
+        }
+    }
   };
   std::vector<std::uint32_t> newStart(n + 1, 0);
   const auto sn = static_cast<std::ptrdiff_t>(n);
-#pragma omp parallel for schedule(dynamic, 256) num_threads(config_.threads)
-  for (std::ptrdiff_t i = 0; i < sn; ++i) {
-    std::uint32_t count = 0;
-    visit(static_cast<std::size_t>(i), [&](std::uint32_t, const Vec3&) { ++count; });
-    newStart[i + 1] = count;
-  }
+#pragma omp parallel for schedule(dynamic, 64) num_threads(config_.threads)
+  for (std::ptrdiff_t u = 0; u < ncells; ++u)
+    visitCell(static_cast<std::uint32_t>(u), [&](std::uint32_t i, std::uint32_t, const Vec3&) { ++newStart[i + 1]; });
   for (std::size_t i = 0; i < n; ++i) newStart[i + 1] += newStart[i];
   const std::size_t np = newStart[n];
   std::vector<std::uint32_t> newJ(np);
   std::vector<Vec3> newSpring(np, Vec3::Zero());
   std::vector<std::uint8_t> newActive(np, 0);
   std::vector<Vec3> newShift(periodic_ ? np : 0);
-#pragma omp parallel for schedule(dynamic, 256) num_threads(config_.threads)
-  for (std::ptrdiff_t i = 0; i < sn; ++i) {
-    std::uint32_t w = newStart[i];
-    if (!periodic_) {
-      visit(static_cast<std::size_t>(i), [&](std::uint32_t j, const Vec3&) { newJ[w++] = j; });
-      std::sort(newJ.begin() + newStart[i], newJ.begin() + newStart[i + 1]);
-    } else {
-      // sorted by j with the shifts along (one image per j): insertion sort in place, the
-      // lists are short (no allocation per sphere: rebuilds are frequent in a fast stream)
-      const std::uint32_t b = newStart[i];
-      visit(static_cast<std::size_t>(i), [&](std::uint32_t j, const Vec3& sh) {
-        std::uint32_t k = w++;
+  {
+    // fill: each sphere's list sorted by j, with the shifts along (one image per j): insertion
+    // sort in place, the lists are short (no allocation per sphere: rebuilds are frequent in a
+    // fast stream); `fill` is each sphere's write position
+    std::vector<std::uint32_t> fill(newStart.begin(), newStart.end() - 1);
+#pragma omp parallel for schedule(dynamic, 64) num_threads(config_.threads)
+    for (std::ptrdiff_t u = 0; u < ncells; ++u)
+      visitCell(static_cast<std::uint32_t>(u), [&](std::uint32_t i, std::uint32_t j, const Vec3& sh) {
+        const std::uint32_t b = newStart[i];
+        std::uint32_t k = fill[i]++;
         for (; k > b && newJ[k - 1] > j; --k) {
           newJ[k] = newJ[k - 1];
-          newShift[k] = newShift[k - 1];
+          if (periodic_) newShift[k] = newShift[k - 1];
         }
         newJ[k] = j;
-        newShift[k] = sh;
+        if (periodic_) newShift[k] = sh;
       });
-    }
   }
 
   // carry the tangential history over (no hashing: short sorted lists, searched at rebuild only)
   if (!pairStart_.empty()) {
     const std::size_t oldN = pairStart_.size() - 1;
-    std::vector<std::uint32_t> oldToNew;
-    if (newToOld) {
-      oldToNew.assign(oldN, kInvalidIndex);
-      for (std::size_t i = 0; i < n; ++i)
-        if ((*newToOld)[i] != kInvalidIndex) oldToNew[(*newToOld)[i]] = static_cast<std::uint32_t>(i);
-    }
+    // spheres added since the last rebuild (old index >= oldN) have no history yet
     auto oldIndex = [&](std::uint32_t i) -> std::uint32_t {
-      if (newToOld) return (*newToOld)[i];
-      return i < oldN ? i : kInvalidIndex;
+      const std::uint32_t o = newToOld ? (*newToOld)[i] : i;
+      return o < oldN ? o : kInvalidIndex;
     };
     auto findOld = [&](std::uint32_t oi, std::uint32_t oj, Vec3& spring, std::uint8_t& active) {
       if (oi == kInvalidIndex || oj == kInvalidIndex) return false;
@@ -702,7 +712,7 @@ void Simulation::pairForces() {
         continue;
       }
       const double dist = std::sqrt(dist2);
-      const Vec3 nrm = dist > 0 ? Vec3(d / dist) : Vec3::UnitZ();
+      const Vec3 nrm = dist > 0 ? Vec3(d * (1.0 / dist)) : Vec3::UnitZ();  // one division, not three
       const double overlap = rs - dist;
       const BodyIndex bj = spheres_.body[j];
       const Vec3 armI = -nrm * (ri - 0.5 * overlap);
@@ -1179,12 +1189,67 @@ void Simulation::removeBodies(std::vector<BodyIndex> gone) {
   if (gone.empty()) return;
   std::sort(gone.begin(), gone.end());
   gone.erase(std::unique(gone.begin(), gone.end()), gone.end());
-  const std::size_t nb = bodies_.size(), ns = spheres_.size();
+  const std::size_t nb = bodies_.size();
   std::vector<std::uint8_t> dropBody(nb, 0);
   for (auto b : gone) dropBody.at(b) = 1;
+  std::vector<BodyIndex> keep;
+  keep.reserve(nb - gone.size());
+  for (std::size_t b = 0; b < nb; ++b)
+    if (!dropBody[b]) keep.push_back(static_cast<BodyIndex>(b));
+  removedBodies_ += gone.size();
+  applyBodyOrder(keep);
+}
+
+namespace {
+/// Morton (Z-order) code of three cell coordinates of up to 21 bits each: cells close in space
+/// get close codes on every axis (the row-major cell key keeps only x neighbours close).
+std::uint64_t mortonCode(const std::array<long long, 3>& c) {
+  auto spread = [](std::uint64_t v) {
+    v &= 0x1fffff;
+    v = (v | v << 32) & 0x1f00000000ffffULL;
+    v = (v | v << 16) & 0x1f0000ff0000ffULL;
+    v = (v | v << 8) & 0x100f00f00f00f00fULL;
+    v = (v | v << 4) & 0x10c30c30c30c30c3ULL;
+    v = (v | v << 2) & 0x1249249249249249ULL;
+    return v;
+  };
+  return spread(static_cast<std::uint64_t>(c[0])) | spread(static_cast<std::uint64_t>(c[1])) << 1 |
+         spread(static_cast<std::uint64_t>(c[2])) << 2;
+}
+}  // namespace
+
+bool Simulation::reorderBySpace() {
+  // Units are runs of consecutive bodies of one pellet (a bonded pellet's spheres stay
+  // contiguous, as the bond groups need); each moves as a whole, ordered by the Morton code of
+  // its first body's cell, ties by its old place (deterministic).
+  const std::size_t nb = bodies_.size();
+  std::vector<std::array<std::uint64_t, 3>> units;  // (code, first body, end body)
+  for (std::size_t b = 0; b < nb;) {
+    const std::uint32_t p = spheres_.pellet[bodies_.firstSphere[b]];
+    std::size_t e = b + 1;
+    while (e < nb && spheres_.pellet[bodies_.firstSphere[e]] == p) ++e;
+    const Vec3& x = bodies_.position[b];
+    units.push_back({mortonCode(grid_.coords(periodic_ ? Vec3(x + periodicShift(x)) : x)), b, e});
+    b = e;
+  }
+  if (std::is_sorted(units.begin(), units.end())) return false;
+  std::sort(units.begin(), units.end());
+  std::vector<BodyIndex> order;
+  order.reserve(nb);
+  for (const auto& u : units)
+    for (std::uint64_t b = u[1]; b < u[2]; ++b) order.push_back(static_cast<BodyIndex>(b));
+  applyBodyOrder(order);
+  return true;
+}
+
+void Simulation::applyBodyOrder(const std::vector<BodyIndex>& order) {
+  const std::size_t nb = bodies_.size(), ns = spheres_.size();
   std::vector<std::uint32_t> sphereNewToOld, bodyOldToNew(nb, kInvalidIndex), sphereOldToNew(ns, kInvalidIndex);
   BodyStore nbod;
   SphereStore nsph;
+  // each pellet's rank in the new order: bonds follow their pellets, in their old order within one
+  std::vector<std::uint32_t> pelletRank(nextPellet_, kInvalidIndex);
+  std::uint32_t ranks = 0;
   auto copyBody = [&](std::size_t b) {
     nbod.position.push_back(bodies_.position[b]);
     nbod.velocity.push_back(bodies_.velocity[b]);
@@ -1199,8 +1264,7 @@ void Simulation::removeBodies(std::vector<BodyIndex> gone) {
     nbod.force.push_back(bodies_.force[b]);
     nbod.torque.push_back(bodies_.torque[b]);
   };
-  for (std::size_t b = 0; b < nb; ++b) {
-    if (dropBody[b]) continue;
+  for (const BodyIndex b : order) {
     bodyOldToNew[b] = static_cast<std::uint32_t>(nbod.size());
     copyBody(b);
     for (std::uint32_t s = bodies_.firstSphere[b]; s < bodies_.firstSphere[b] + bodies_.sphereCount[b]; ++s) {
@@ -1215,16 +1279,22 @@ void Simulation::removeBodies(std::vector<BodyIndex> gone) {
       nsph.localOffset.push_back(spheres_.localOffset[s]);
       nsph.force.push_back(spheres_.force[s]);
       nsph.torque.push_back(spheres_.torque[s]);
+      if (pelletRank[spheres_.pellet[s]] == kInvalidIndex) pelletRank[spheres_.pellet[s]] = ranks++;
     }
   }
-  // bonds whose spheres both survive
+  // bonds whose spheres both survive, grouped in the new pellet order
+  std::vector<std::uint32_t> bondOrder;
+  for (std::size_t k = 0; k < bonds_.size(); ++k)
+    if (sphereOldToNew[bonds_.a[k]] != kInvalidIndex && sphereOldToNew[bonds_.b[k]] != kInvalidIndex)
+      bondOrder.push_back(static_cast<std::uint32_t>(k));
+  std::stable_sort(bondOrder.begin(), bondOrder.end(), [&](std::uint32_t x, std::uint32_t y) {
+    return pelletRank[spheres_.pellet[bonds_.a[x]]] < pelletRank[spheres_.pellet[bonds_.a[y]]];
+  });
   BondStore nbonds;
   std::size_t broken = 0;
-  for (std::size_t k = 0; k < bonds_.size(); ++k) {
-    const auto a = sphereOldToNew[bonds_.a[k]], b = sphereOldToNew[bonds_.b[k]];
-    if (a == kInvalidIndex || b == kInvalidIndex) continue;
+  for (const std::uint32_t k : bondOrder) {
     const BondType& t = bonds_.typeOf(k);
-    nbonds.add(a, b, t.radius, bonds_.restLength[k], t.params);
+    nbonds.add(sphereOldToNew[bonds_.a[k]], sphereOldToNew[bonds_.b[k]], t.radius, bonds_.restLength[k], t.params);
     const std::size_t q = nbonds.size() - 1;
     nbonds.normalForce[q] = bonds_.normalForce[k];
     nbonds.shearForce[q] = bonds_.shearForce[k];
@@ -1233,17 +1303,12 @@ void Simulation::removeBodies(std::vector<BodyIndex> gone) {
     nbonds.broken[q] = bonds_.broken[k];
     broken += bonds_.broken[k];
   }
-  removedBodies_ += gone.size();
   bodies_ = std::move(nbod);
   spheres_ = std::move(nsph);
   bonds_ = std::move(nbonds);
   brokenBonds_ = broken;
   bondIncidenceDirty_ = true;
-  // positions at rebuild follow the spheres
-  std::vector<Vec3> atRebuild(spheres_.size());
-  for (std::size_t i = 0; i < spheres_.size(); ++i) atRebuild[i] = positionAtRebuild_[sphereNewToOld[i]];
-  positionAtRebuild_ = std::move(atRebuild);
-  rebuildNeighbors(&sphereNewToOld);
+  rebuildNeighbors(&sphereNewToOld);  // (which also takes the positions at rebuild anew)
 }
 
 void Simulation::step() {
@@ -1257,7 +1322,13 @@ void Simulation::step() {
   time_ += dt;
   ++stepCount_;
   updateWalls(time_);
-  if (forceRebuild_ || 2 * maxDisp > skin_ || wallsMovedTooFar(maxDisp)) rebuildNeighbors(nullptr);
+  if (forceRebuild_ || 2 * maxDisp > skin_ || wallsMovedTooFar(maxDisp)) {
+    // every reorderEveryRebuilds-th rebuild renumbers the pellets in space (the grid exists
+    // after the first rebuild); the rebuild counter is checkpointed, so a resumed run reorders
+    // at the same steps
+    const std::uint32_t every = config_.reorderEveryRebuilds;
+    if (!(every > 0 && rebuilds_ > 0 && (rebuilds_ + 1) % every == 0 && reorderBySpace())) rebuildNeighbors(nullptr);
+  }
   forcePass(0.5 * dt);
   if (escapeFlag_.exchange(false, std::memory_order_relaxed)) handleEscapes();
   if (stepHook_) stepHook_(*this);

@@ -44,6 +44,11 @@ struct SimulationConfig {
   /// a pellet length past both sides (pellets are wrapped back into the domain at each
   /// neighbour-list rebuild, so in between, and by their own extent, they stick out a little).
   std::array<bool, 3> periodic{false, false, false};
+  /// Every this many neighbour-list rebuilds, the bodies are renumbered in the spatial (Morton)
+  /// order of their cells, a pellet's bodies staying together, so that contact neighbours lie
+  /// close in memory (LIGGGHTS' atom sort); 0: never. Body and sphere indices change then
+  /// (pellet ids do not), as after removeBodies: only for callers that track pellets by id.
+  std::uint32_t reorderEveryRebuilds = 0;
 };
 
 /// Spheres: one entry per sphere, grouped by body (a body's spheres are contiguous).
@@ -254,6 +259,10 @@ class Simulation {
   void updateBodySpheres(BodyIndex b, bool positions);
   void setSpheresFromRotation(BodyIndex b, const Mat3& r, bool positions);
   void handleEscapes();
+  // renumbers bodies (kept ones in `order`, old indices) and their spheres, bonds and contact
+  // history, then rebuilds the neighbour lists; removeBodies and the spatial reorder use it
+  void applyBodyOrder(const std::vector<BodyIndex>& order);
+  bool reorderBySpace();  // false: already in order (nothing done)
   [[nodiscard]] bool outsideDomain(const Vec3& x) const {
     return (x.array() < escapeMin_.array()).any() || (x.array() > escapeMax_.array()).any();
   }

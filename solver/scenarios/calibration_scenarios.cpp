@@ -115,6 +115,7 @@ SimulationConfig configFor(const ScenarioSpec& spec, const Vec3& lo, const Vec3&
   cfg.timeStep = spec.timeStep;
   cfg.threads = spec.threads;
   cfg.threadBudget = spec.threadBudget;
+  cfg.reorderEveryRebuilds = kReorderEveryRebuilds;
   cfg.domainMin = lo;
   cfg.domainMax = hi;
   cfg.escape = SimulationConfig::EscapePolicy::Remove;  // spilled pellets leave the domain

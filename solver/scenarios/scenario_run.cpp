@@ -37,6 +37,7 @@ ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
   cfg.timeStep = spec.timeStep;
   cfg.threads = spec.threads;
   cfg.threadBudget = spec.threadBudget;
+  cfg.reorderEveryRebuilds = kReorderEveryRebuilds;
   const double reach = 0.5 * std::sqrt(can.width * can.width + can.height * can.height) + 0.02;
   cfg.domainMin = Vec3(-reach, -can.depth / 2 - 0.02, -reach);
   cfg.domainMax = Vec3(reach, can.depth / 2 + 0.02, reach);

@@ -1,0 +1,235 @@
+// Spatial reordering (SimulationConfig::reorderEveryRebuilds, issue 7): at a rebuild the bodies
+// are renumbered in the Morton order of their cells, pellet by pellet. It must be invisible to
+// the physics: every pellet keeps its state, every contact its history, the bonds stay with
+// their spheres, a checkpoint goes on bit for bit and the thread count still changes nothing.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+#include <random>
+#include <set>
+#include <tuple>
+
+#include "solver/clump_template.hpp"
+#include "solver/pellet_models.hpp"
+#include "solver/simulation.hpp"
+
+using namespace pelletdem::solver;
+
+namespace {
+
+// A sphere's identity that survives renumbering: its pellet and its place within the pellet.
+using SphereId = std::pair<std::uint32_t, std::uint32_t>;
+
+std::vector<SphereId> sphereIds(const Simulation& sim) {
+  const auto& pellet = sim.spheres().pellet;
+  std::vector<SphereId> ids(pellet.size());
+  for (std::size_t s = 0, k = 0; s < pellet.size(); ++s) {
+    k = (s > 0 && pellet[s] == pellet[s - 1]) ? k + 1 : 0;
+    ids[s] = {pellet[s], static_cast<std::uint32_t>(k)};
+  }
+  return ids;
+}
+
+struct ContactRecord {
+  double fn, ft;
+};
+std::map<std::pair<SphereId, SphereId>, ContactRecord> contacts(const Simulation& sim) {
+  const auto ids = sphereIds(sim);
+  std::map<std::pair<SphereId, SphereId>, ContactRecord> out;
+  sim.forEachPairContact([&](SphereIndex i, SphereIndex j, double fn, double ft) {
+    const auto a = ids[i], b = ids[j];
+    out[a < b ? std::pair(a, b) : std::pair(b, a)] = {fn, ft};
+  });
+  return out;
+}
+
+std::map<SphereId, Vec3> positions(const Simulation& sim) {
+  const auto ids = sphereIds(sim);
+  std::map<SphereId, Vec3> out;
+  for (std::size_t s = 0; s < ids.size(); ++s) out[ids[s]] = sim.spheres().position[s];
+  return out;
+}
+
+// A box of single spheres, 3-sphere clumps and bonded pellets, dropped in a random order (so
+// that the creation order is far from the spatial one) and shaken by a rotating box.
+void buildMixedBox(Simulation& sim) {
+  const MaterialId m = sim.materials().add({"pellet", 1389, 1e8, 0.1});
+  sim.materials().setInteraction(m, m, {0.3, 0.4, 0.04});
+  TriangleMesh box;
+  const double h = 0.05;
+  box.addQuad({-h, -h, -h}, {h, -h, -h}, {h, h, -h}, {-h, h, -h});
+  box.addQuad({-h, -h, h}, {-h, h, h}, {h, h, h}, {h, -h, h});
+  box.addQuad({-h, -h, -h}, {-h, h, -h}, {-h, h, h}, {-h, -h, h});
+  box.addQuad({h, -h, -h}, {h, -h, h}, {h, h, h}, {h, h, -h});
+  box.addQuad({-h, -h, -h}, {-h, -h, h}, {h, -h, h}, {h, -h, -h});
+  box.addQuad({-h, h, -h}, {h, h, -h}, {h, h, h}, {-h, h, h});
+  WallMotion spin;
+  spin.kind = WallMotion::Kind::Rotation;
+  spin.axis = Vec3::UnitY();
+  spin.angularVelocity = 3.0;
+  sim.addWall("box", box, m, spin);
+  const TemplateId clump = sim.addClumpTemplate(ClumpTemplate::fromSpheres(
+      "rod", {{Vec3(-0.004, 0, 0), 0.003}, {Vec3(0, 0, 0), 0.003}, {Vec3(0.004, 0, 0), 0.003}}, 1389));
+  std::mt19937 rng(11);
+  std::vector<Vec3> slots;
+  for (int i = 0; i < 6; ++i)
+    for (int j = 0; j < 6; ++j)
+      for (int k = 0; k < 5; ++k) slots.emplace_back(-0.035 + 0.014 * i, -0.035 + 0.014 * j, -0.035 + 0.014 * k);
+  std::shuffle(slots.begin(), slots.end(), rng);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  BondParams bond;
+  bond.radius = 0.002;
+  bond.normalStiffness = bond.shearStiffness = 5e6;
+  bond.criticalNormalStress = bond.criticalShearStress = 1e9;
+  for (std::size_t s = 0; s < slots.size(); ++s) {
+    const Vec3 v(u(rng), u(rng), u(rng));
+    const Quat q = Quat(Eigen::AngleAxisd(3 * u(rng), Vec3(u(rng), u(rng), 1).normalized()));
+    if (s % 3 == 0) sim.addSphere(slots[s], 0.004, m, v);
+    else if (s % 3 == 1) sim.addClump(clump, slots[s], q, m, v);
+    else sim.addBondedPellet(clump, slots[s], q, m, bond, v);
+  }
+}
+
+SimulationConfig mixedBoxConfig(std::uint32_t reorderEvery, int threads = 1) {
+  SimulationConfig cfg;
+  cfg.timeStep = 1e-5;
+  cfg.domainMin = Vec3::Constant(-0.08);
+  cfg.domainMax = Vec3::Constant(0.08);
+  cfg.threads = threads;
+  cfg.reorderEveryRebuilds = reorderEvery;
+  return cfg;
+}
+
+// mean |i - j| over the touching sphere pairs: how far apart in memory contact partners are
+double meanIndexGap(const Simulation& sim) {
+  double sum = 0;
+  int n = 0;
+  sim.forEachPairContact([&](SphereIndex i, SphereIndex j, double, double) {
+    sum += std::abs(static_cast<double>(i) - static_cast<double>(j));
+    ++n;
+  });
+  return n ? sum / n : 0;
+}
+
+}  // namespace
+
+TEST(Reorder, PelletsKeepTheirStateAndContactsTheirHistory) {
+  // A world without reordering runs on; at several points its state is loaded into a plain copy
+  // and into one that reorders at every rebuild, and both step until the latter has reordered.
+  // Then the two must agree on every contact's forces (tangential history included) and every
+  // sphere's position: only the summation order of the forces differs, by rounding. (Compared
+  // right after the reorder: over longer runs a granular flow amplifies rounding by itself.)
+  Simulation world(mixedBoxConfig(0));
+  buildMixedBox(world);
+  int checks = 0, compared = 0;
+  double gapPlain = 0, gapSorted = 0;
+  for (int block = 0; block < 6; ++block) {
+    for (int s = 0; s < 5000; ++s) world.step();
+    StateWriter w;
+    world.saveState(w);
+    const std::string saved = w.take();
+    Simulation plain(mixedBoxConfig(0)), sorted(mixedBoxConfig(1));
+    buildMixedBox(plain);
+    buildMixedBox(sorted);
+    StateReader r1(saved), r2(saved);
+    plain.loadState(r1);
+    sorted.loadState(r2);
+    const std::uint64_t rebuilds = sorted.neighborRebuilds();
+    for (int s = 0; s < 2000 && sorted.neighborRebuilds() == rebuilds; ++s) {
+      plain.step();
+      sorted.step();
+    }
+    ASSERT_GT(sorted.neighborRebuilds(), rebuilds) << "no rebuild within 2000 steps";
+    ++checks;
+    const auto a = contacts(plain), b = contacts(sorted);
+    ASSERT_EQ(a.size(), b.size()) << "block " << block;
+    for (const auto& [key, ca] : a) {
+      const auto it = b.find(key);
+      ASSERT_NE(it, b.end()) << "block " << block << ": a contact lost in the reorder";
+      ASSERT_NEAR(it->second.fn, ca.fn, 1e-9 * (1 + ca.fn)) << "block " << block;
+      ASSERT_NEAR(it->second.ft, ca.ft, 1e-9 * (1 + ca.ft)) << "block " << block << ": tangential history lost";
+      ++compared;
+    }
+    const auto pa = positions(plain), pb = positions(sorted);
+    for (const auto& [id, x] : pa) ASSERT_LT((pb.at(id) - x).norm(), 1e-12) << "block " << block;
+    EXPECT_EQ(plain.brokenBonds(), sorted.brokenBonds());
+    EXPECT_EQ(plain.bonds().size(), sorted.bonds().size());
+    // the renumbering did happen: the pellets are no longer in creation order
+    const auto& pellet = sorted.spheres().pellet;
+    EXPECT_FALSE(std::is_sorted(pellet.begin(), pellet.end())) << "block " << block;
+    gapPlain += meanIndexGap(plain);
+    gapSorted += meanIndexGap(sorted);
+  }
+  EXPECT_EQ(checks, 6);
+  EXPECT_GT(compared, 500) << "too few contacts compared";
+  // the point of it: contact partners are close in memory
+  EXPECT_LT(gapSorted, 0.5 * gapPlain);
+}
+
+TEST(Reorder, CheckpointedWorldGoesOnBitForBit) {
+  Simulation a(mixedBoxConfig(2)), b(mixedBoxConfig(2));
+  buildMixedBox(a);
+  buildMixedBox(b);
+  for (int s = 0; s < 3000; ++s) a.step();
+  StateWriter w;
+  a.saveState(w);
+  const std::string saved = w.take();
+  for (int s = 0; s < 3000; ++s) a.step();
+  StateReader r(saved);
+  b.loadState(r);
+  for (int s = 0; s < 3000; ++s) b.step();
+  ASSERT_EQ(a.spheres().size(), b.spheres().size());
+  for (std::size_t i = 0; i < a.spheres().size(); ++i) {
+    ASSERT_EQ(a.spheres().pellet[i], b.spheres().pellet[i]) << "sphere " << i;
+    ASSERT_EQ(a.spheres().position[i], b.spheres().position[i]) << "sphere " << i;
+    ASSERT_EQ(a.spheres().velocity[i], b.spheres().velocity[i]) << "sphere " << i;
+  }
+}
+
+TEST(Reorder, ThreadCountStillChangesNothing) {
+  Simulation one(mixedBoxConfig(1, 1)), two(mixedBoxConfig(1, 2));
+  buildMixedBox(one);
+  buildMixedBox(two);
+  for (int s = 0; s < 4000; ++s) {
+    one.step();
+    two.step();
+  }
+  ASSERT_EQ(one.neighborRebuilds(), two.neighborRebuilds());
+  for (std::size_t i = 0; i < one.spheres().size(); ++i) {
+    ASSERT_EQ(one.spheres().pellet[i], two.spheres().pellet[i]) << "sphere " << i;
+    ASSERT_EQ(one.spheres().position[i], two.spheres().position[i]) << "sphere " << i;
+  }
+}
+
+TEST(Reorder, PelletsInsertedBetweenRebuildsAreKeptWhole) {
+  // a chute's insertion: pellets arrive in the step hook, so a reorder can meet spheres that no
+  // neighbour list has seen yet (they have no history and no place in the old lists)
+  Simulation sim(mixedBoxConfig(1));
+  buildMixedBox(sim);
+  const TemplateId clump = 0;
+  const MaterialId m = 0;
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(-0.03, 0.03);
+  int added = 0;
+  sim.setStepHook([&](Simulation& s) {
+    if (s.stepCount() % 40 == 0 && added < 60) {
+      s.addClump(clump, Vec3(u(rng), u(rng), 0.04), Quat::Identity(), m, Vec3(0, 0, -0.5));
+      ++added;
+    }
+  });
+  const std::size_t spheres0 = sim.spheres().size();
+  for (int s = 0; s < 3000; ++s) sim.step();
+  EXPECT_EQ(added, 60);
+  EXPECT_EQ(sim.spheres().size(), spheres0 + 3 * 60);
+  // every sphere once, every pellet's spheres together
+  const auto ids = sphereIds(sim);
+  std::set<SphereId> unique(ids.begin(), ids.end());
+  EXPECT_EQ(unique.size(), ids.size());
+  std::set<std::uint32_t> seen;
+  for (std::size_t s = 0; s < ids.size(); ++s)
+    if (s == 0 || ids[s].first != ids[s - 1].first) {
+      EXPECT_TRUE(seen.insert(ids[s].first).second) << "pellet split";
+    }
+  EXPECT_GT(sim.neighborRebuilds(), 20u);
+}
