@@ -102,6 +102,7 @@ BodyIndex Simulation::addSphereWithMass(const Vec3& position, double radius, dou
   bodies_.angularVelocity.push_back(omega);
   bodies_.mass.push_back(mass);
   bodies_.principalInertia.push_back(Vec3::Constant(inertia));
+  bodies_.inverseInertia.push_back(Vec3::Constant(1.0 / inertia));
   bodies_.firstSphere.push_back(static_cast<std::uint32_t>(spheres_.size()));
   bodies_.sphereCount.push_back(1);
   bodies_.force.push_back(mass * config_.gravity);  // until its first force pass: its weight
@@ -146,6 +147,7 @@ BodyIndex Simulation::addClump(TemplateId t, const Vec3& position, const Quat& o
   bodies_.angularVelocity.push_back(omega);
   bodies_.mass.push_back(tp.mass);
   bodies_.principalInertia.push_back(iw);
+  bodies_.inverseInertia.push_back(iw.cwiseInverse());
   bodies_.firstSphere.push_back(static_cast<std::uint32_t>(spheres_.size()));
   bodies_.sphereCount.push_back(static_cast<std::uint32_t>(tp.spheres.size()));
   bodies_.force.push_back(tp.mass * config_.gravity);
@@ -1041,13 +1043,13 @@ void Simulation::reduceBodies(double halfDt) {
       bodies_.velocity[b] += halfDt / bodies_.mass[b] * f;
       bodies_.angularMomentum[b] += halfDt * t;
       const Vec3& inertia = bodies_.principalInertia[b];
+      const Vec3& invI = bodies_.inverseInertia[b];
       if (inertia.x() == inertia.y() && inertia.y() == inertia.z()) {
-        bodies_.angularVelocity[b] = bodies_.angularMomentum[b] / inertia.x();
+        bodies_.angularVelocity[b] = bodies_.angularMomentum[b] * invI.x();
         updateBodySpheres(static_cast<BodyIndex>(b), false);
       } else {
         const Mat3& r = bodies_.rotation[b];  // the drift's, for both uses
-        bodies_.angularVelocity[b] =
-            r * (inertia.cwiseInverse().asDiagonal() * (r.transpose() * bodies_.angularMomentum[b]));
+        bodies_.angularVelocity[b] = r * (invI.asDiagonal() * (r.transpose() * bodies_.angularMomentum[b]));
         setSpheresFromRotation(static_cast<BodyIndex>(b), r, false);
       }
     }
@@ -1125,9 +1127,10 @@ void Simulation::driftBody(BodyIndex b, double dt) {
   // spheres' positions and velocities are those of the end of the drift.
   bodies_.position[b] += dt * bodies_.velocity[b];
   const Vec3& inertia = bodies_.principalInertia[b];
+  const Vec3& invI = bodies_.inverseInertia[b];
   const Vec3& L = bodies_.angularMomentum[b];
   if (inertia.x() == inertia.y() && inertia.y() == inertia.z()) {
-    bodies_.angularVelocity[b] = L / inertia.x();
+    bodies_.angularVelocity[b] = L * invI.x();
     // isotropic: the orientation only matters for reporting (and offset spheres, if any)
     Quat& q = bodies_.orientation[b];
     q = expMap(dt * bodies_.angularVelocity[b]) * q;
@@ -1137,18 +1140,17 @@ void Simulation::driftBody(BodyIndex b, double dt) {
   }
   // Rigid rotation at constant angular momentum: midpoint rule on the orientation so that the
   // angular velocity seen by the rotation is the one of the half-turned body.
-  // (one division each for the inverse inertia and the normalisation: the divisions' latency
-  // was a third of this function's time)
-  const double invProduct = 1 / (inertia.x() * inertia.y() * inertia.z());
-  const Vec3 invI(inertia.y() * inertia.z() * invProduct, inertia.x() * inertia.z() * invProduct,
-                  inertia.x() * inertia.y() * invProduct);
+  // (no division here: the inverse inertia is stored, the half-step orientation serves only
+  // its rotation matrix, and the product of two unit quaternions is unit to rounding, so one
+  // Newton step of 1/sqrt renormalises it; divisions' latency was a third of this function)
   auto omegaAt = [&](const Mat3& r) { return Vec3(r * (invI.asDiagonal() * (r.transpose() * L))); };
   auto unit = [](Quat q) {
-    q.coeffs() *= 1 / std::sqrt(q.coeffs().squaredNorm());
+    const double n2 = q.coeffs().squaredNorm();
+    q.coeffs() *= std::abs(n2 - 1.0) < 1e-6 ? 1.5 - 0.5 * n2 : 1 / std::sqrt(n2);
     return q;
   };
   const Quat q0 = bodies_.orientation[b];
-  const Quat qHalf = unit(expMap(0.5 * dt * omegaAt(bodies_.rotation[b])) * q0);
+  const Quat qHalf = expMap(0.5 * dt * omegaAt(bodies_.rotation[b])) * q0;
   const Quat q1 = unit(expMap(dt * omegaAt(qHalf.toRotationMatrix())) * q0);
   bodies_.orientation[b] = q1;
   const Mat3 r1 = q1.toRotationMatrix();
@@ -1259,6 +1261,7 @@ void Simulation::applyBodyOrder(const std::vector<BodyIndex>& order) {
     nbod.angularVelocity.push_back(bodies_.angularVelocity[b]);
     nbod.mass.push_back(bodies_.mass[b]);
     nbod.principalInertia.push_back(bodies_.principalInertia[b]);
+    nbod.inverseInertia.push_back(bodies_.inverseInertia[b]);
     nbod.firstSphere.push_back(static_cast<std::uint32_t>(nsph.size()));
     nbod.sphereCount.push_back(bodies_.sphereCount[b]);
     nbod.force.push_back(bodies_.force[b]);
@@ -1598,6 +1601,8 @@ void Simulation::loadState(StateReader& in) {
   // the rotation matrices follow from the orientations, as the drift computes them
   bodies_.rotation.resize(nb);
   for (std::size_t b = 0; b < nb; ++b) bodies_.rotation[b] = bodies_.orientation[b].toRotationMatrix();
+  bodies_.inverseInertia.resize(nb);
+  for (std::size_t b = 0; b < nb; ++b) bodies_.inverseInertia[b] = bodies_.principalInertia[b].cwiseInverse();
   for (MaterialId m : spheres_.material)
     if (m >= materials_.size()) throw CheckpointError("checkpoint names a material this run does not have");
   // The triangle bins are a function of the walls' geometry and the grid: built again at the next

@@ -77,6 +77,7 @@ struct BodyStore {
   std::vector<Vec3> angularVelocity;   ///< rad/s, world frame
   std::vector<double> mass;            ///< kg
   std::vector<Vec3> principalInertia;  ///< kg m^2
+  std::vector<Vec3> inverseInertia;    ///< 1 / principalInertia, 1/(kg m^2) (the step divides no more)
   std::vector<std::uint32_t> firstSphere, sphereCount;
   std::vector<Vec3> force, torque;     ///< totals this step (gravity included), world
   [[nodiscard]] std::size_t size() const { return position.size(); }
