@@ -277,7 +277,7 @@ void Simulation::updateWalls(double t) {
 
 void Simulation::updateSpheresFromBodies() {
   const auto n = static_cast<std::ptrdiff_t>(bodies_.size());
-#pragma omp parallel for schedule(static) num_threads(config_.threads)
+#pragma omp parallel for schedule(static) num_threads(teamSize())
   for (std::ptrdiff_t b = 0; b < n; ++b) updateBodySpheres(static_cast<BodyIndex>(b), true);
 }
 
@@ -328,7 +328,7 @@ bool Simulation::needsRebuild() const {
   if (forceRebuild_) return true;
   const auto n = static_cast<std::ptrdiff_t>(spheres_.size());
   double maxDisp2 = 0;
-#pragma omp parallel for schedule(static) reduction(max : maxDisp2) num_threads(config_.threads)
+#pragma omp parallel for schedule(static) reduction(max : maxDisp2) num_threads(teamSize())
   for (std::ptrdiff_t i = 0; i < n; ++i)
     maxDisp2 = std::max(maxDisp2, (spheres_.position[i] - positionAtRebuild_[i]).squaredNorm());
   const double maxDisp = std::sqrt(maxDisp2);
@@ -473,7 +473,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   };
   std::vector<std::uint32_t> newStart(n + 1, 0);
   const auto sn = static_cast<std::ptrdiff_t>(n);
-#pragma omp parallel for schedule(dynamic, 64) num_threads(config_.threads)
+#pragma omp parallel for schedule(dynamic, 64) num_threads(teamSize())
   for (std::ptrdiff_t u = 0; u < ncells; ++u)
     visitCell(static_cast<std::uint32_t>(u), [&](std::uint32_t i, std::uint32_t, const Vec3&) { ++newStart[i + 1]; });
   for (std::size_t i = 0; i < n; ++i) newStart[i + 1] += newStart[i];
@@ -487,7 +487,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     // sort in place, the lists are short (no allocation per sphere: rebuilds are frequent in a
     // fast stream); `fill` is each sphere's write position
     std::vector<std::uint32_t> fill(newStart.begin(), newStart.end() - 1);
-#pragma omp parallel for schedule(dynamic, 64) num_threads(config_.threads)
+#pragma omp parallel for schedule(dynamic, 64) num_threads(teamSize())
     for (std::ptrdiff_t u = 0; u < ncells; ++u)
       visitCell(static_cast<std::uint32_t>(u), [&](std::uint32_t i, std::uint32_t j, const Vec3& sh) {
         const std::uint32_t b = newStart[i];
@@ -519,7 +519,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       active = pairActive_[k];
       return true;
     };
-#pragma omp parallel for schedule(dynamic, 256) num_threads(config_.threads)
+#pragma omp parallel for schedule(dynamic, 256) num_threads(teamSize())
     for (std::ptrdiff_t i = 0; i < sn; ++i) {
       const std::uint32_t oi = oldIndex(static_cast<std::uint32_t>(i));
       for (std::uint32_t k = newStart[i]; k < newStart[i + 1]; ++k) {
@@ -590,7 +590,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       movingWallBins_[k].forEach(cellKey(rest), test);
     }
   };
-#pragma omp parallel for schedule(dynamic, 256) num_threads(config_.threads)
+#pragma omp parallel for schedule(dynamic, 256) num_threads(teamSize())
   for (std::ptrdiff_t i = 0; i < sn; ++i) {
     std::uint32_t count = 0;
     wallVisit(static_cast<std::size_t>(i), [&](WallId, std::uint32_t) { ++count; });
@@ -598,7 +598,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   }
   for (std::size_t i = 0; i < n; ++i) wallCandStart_[i + 1] += wallCandStart_[i];
   wallCand_.resize(wallCandStart_[n]);
-#pragma omp parallel for schedule(dynamic, 256) num_threads(config_.threads)
+#pragma omp parallel for schedule(dynamic, 256) num_threads(teamSize())
   for (std::ptrdiff_t i = 0; i < sn; ++i) {
     std::uint32_t w = wallCandStart_[i];
     wallVisit(static_cast<std::size_t>(i), [&](WallId wid, std::uint32_t t) { wallCand_[w++] = {wid, t}; });
@@ -689,7 +689,9 @@ void Simulation::pairForces() {
   const double hdt = historyDt_;  // 0 in the set-up evaluation: history must not advance
   const auto n = static_cast<std::ptrdiff_t>(spheres_.size());
   const bool periodic = periodic_;
-#pragma omp for schedule(dynamic, 128) nowait
+  // static: each thread keeps the spheres it integrates and gathers (same partition), so their
+  // data stays in its cache; dynamic chunks moved nearly every sphere between cores each step
+#pragma omp for schedule(static) nowait
   for (std::ptrdiff_t i = 0; i < n; ++i) {
     const Vec3 xi = spheres_.position[i];
     const double ri = spheres_.radius[i];
@@ -749,7 +751,7 @@ void Simulation::pairForces() {
 void Simulation::wallForces() {
   const double dt = historyDt_;  // spring increment only; 0 in the set-up evaluation
   const auto n = static_cast<std::ptrdiff_t>(spheres_.size());
-#pragma omp for schedule(dynamic, 128) nowait
+#pragma omp for schedule(static) nowait  // as pairForces
   for (std::ptrdiff_t i = 0; i < n; ++i) {
     struct Candidate {
       WallId wall;
@@ -1065,7 +1067,7 @@ void Simulation::forcePass(double halfDt) {
   std::swap(wallSlots_, wallSlotsPrev_);
   std::swap(wallCount_, wallCountPrev_);
   const bool haveBonds = bonds_.size() > 0;
-#pragma omp parallel num_threads(config_.threads)
+#pragma omp parallel num_threads(teamSize())
   {
     pairForces();
     wallForces();
@@ -1098,7 +1100,7 @@ double Simulation::firstHalfStep(double dt) {
   const auto n = static_cast<std::ptrdiff_t>(bodies_.size());
   const bool track = !forceRebuild_ && positionAtRebuild_.size() == spheres_.size();
   double maxDisp2 = 0;
-#pragma omp parallel for schedule(static) reduction(max : maxDisp2) num_threads(config_.threads)
+#pragma omp parallel for schedule(static) reduction(max : maxDisp2) num_threads(teamSize())
   for (std::ptrdiff_t b = 0; b < n; ++b) {
     bodies_.velocity[b] += 0.5 * dt / bodies_.mass[b] * bodies_.force[b];
     bodies_.angularMomentum[b] += 0.5 * dt * bodies_.torque[b];

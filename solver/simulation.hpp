@@ -6,6 +6,7 @@
 ///   atomics: results do not depend on the thread count) -> reduce per body -> second half kick.
 /// Particles and bodies are structures of arrays; contact history lives in flat arrays aligned
 /// with the Verlet list and is carried over at every rebuild.
+#include <algorithm>
 #include <array>
 #include <atomic>
 #include <functional>
@@ -273,6 +274,15 @@ class Simulation {
   [[nodiscard]] std::uint64_t cellKey(const Vec3& x) const;  // wrapped along periodic axes
   [[nodiscard]] bool pairExcluded(SphereIndex i, SphereIndex j) const;
   [[nodiscard]] double minInertia(BodyIndex b) const;
+  /// Threads of the parallel loops: the configured count, but no more than one per
+  /// kMinSpheresPerThread spheres - below that the fork, join and barriers of a step cost more
+  /// than the work they share (the 179-sphere drum ran slower on 2 threads than on 1). Results
+  /// do not depend on it.
+  [[nodiscard]] int teamSize() const {
+    return static_cast<int>(std::clamp<std::size_t>(spheres_.size() / kMinSpheresPerThread, 1,
+                                                    static_cast<std::size_t>(config_.threads)));
+  }
+  static constexpr std::size_t kMinSpheresPerThread = 256;
 
   SimulationConfig config_;
   MaterialTable materials_;
