@@ -58,16 +58,18 @@ struct HertzMindlin {
     const double ct = p.tangentialDamping * dampRoot;
     Vec3 ft = -st * spring - ct * vt;
     const double limit = p.staticFriction * fn;
-    const double ftNorm = ft.norm();
-    if (ftNorm > limit) {
+    // squared lengths decide (no root on the branch's path); the root is for the report
+    const double ft2 = ft.squaredNorm();
+    if (ft2 > limit * limit) {
       // Gross sliding: force on the Coulomb limit, spring scaled back so it carries exactly that
       // force (damping dropped while sliding: no energy is created).
-      ft *= (ftNorm > 0 ? limit / ftNorm : 0.0);
-      spring = (st > 0) ? Vec3(-ft / st) : Vec3::Zero();
+      const double ftNorm = std::sqrt(ft2);
+      ft *= limit / ftNorm;  // ftNorm > limit >= 0
+      spring = (st > 0) ? Vec3(ft * (-1.0 / st)) : Vec3::Zero();
       out.sliding = true;
-      out.tangentialMagnitude = ftNorm > 0 ? limit : 0.0;
+      out.tangentialMagnitude = limit;
     } else {
-      out.tangentialMagnitude = ftNorm;
+      out.tangentialMagnitude = std::sqrt(ft2);
     }
     out.tangentialForce = ft;
     return out;
@@ -78,12 +80,14 @@ struct HertzMindlin {
   /// of inertia resisting it, kg m^2).
   static Vec3 rollingTorque(const Vec3& relOmega, double normalForce, double leverI,
                             double rollingFriction, double inertiaI, double dt) {
-    const double w = relOmega.norm();
-    if (w <= 0 || rollingFriction <= 0 || normalForce <= 0) return Vec3::Zero();
-    double mag = rollingFriction * normalForce * leverI;
-    const double cap = w * inertiaI / dt;
-    if (mag > cap) mag = cap;
-    return (-mag / w) * relOmega;
+    // compared squared, so that no root sits on the branch's path; capped, the torque is
+    // -(inertiaI / dt) relOmega and needs no root at all
+    const double w2 = relOmega.squaredNorm();
+    if (!(w2 > 0) || rollingFriction <= 0 || normalForce <= 0) return Vec3::Zero();
+    const double mag = rollingFriction * normalForce * leverI;
+    const double capRate = inertiaI / dt;  // cap = |w| inertiaI / dt
+    if (mag * mag > w2 * capRate * capRate) return (-capRate) * relOmega;
+    return (-mag / std::sqrt(w2)) * relOmega;
   }
 };
 
