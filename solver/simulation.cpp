@@ -1246,54 +1246,69 @@ bool Simulation::reorderBySpace() {
   return true;
 }
 
+namespace {
+/// v[i] = old v[newToOld[i]], through one temporary of v's size (field by field, so that a
+/// reorder of a million-sphere world never holds a second copy of all of its stores)
+template <class T>
+void gatherInto(std::vector<T>& v, const std::vector<std::uint32_t>& newToOld) {
+  std::vector<T> out(newToOld.size());
+  for (std::size_t i = 0; i < out.size(); ++i) out[i] = v[newToOld[i]];
+  v.swap(out);
+}
+}  // namespace
+
 void Simulation::applyBodyOrder(const std::vector<BodyIndex>& order) {
   const std::size_t nb = bodies_.size(), ns = spheres_.size();
-  std::vector<std::uint32_t> sphereNewToOld, bodyOldToNew(nb, kInvalidIndex), sphereOldToNew(ns, kInvalidIndex);
-  BodyStore nbod;
-  SphereStore nsph;
+  std::vector<std::uint32_t> bodyOldToNew(nb, kInvalidIndex), sphereNewToOld, newFirst;
+  sphereNewToOld.reserve(ns);
+  newFirst.reserve(order.size());
   // each pellet's rank in the new order: bonds follow their pellets, in their old order within one
   std::vector<std::uint32_t> pelletRank(nextPellet_, kInvalidIndex);
   std::uint32_t ranks = 0;
-  auto copyBody = [&](std::size_t b) {
-    nbod.position.push_back(bodies_.position[b]);
-    nbod.velocity.push_back(bodies_.velocity[b]);
-    nbod.orientation.push_back(bodies_.orientation[b]);
-    nbod.rotation.push_back(bodies_.rotation[b]);
-    nbod.angularMomentum.push_back(bodies_.angularMomentum[b]);
-    nbod.angularVelocity.push_back(bodies_.angularVelocity[b]);
-    nbod.mass.push_back(bodies_.mass[b]);
-    nbod.principalInertia.push_back(bodies_.principalInertia[b]);
-    nbod.inverseInertia.push_back(bodies_.inverseInertia[b]);
-    nbod.firstSphere.push_back(static_cast<std::uint32_t>(nsph.size()));
-    nbod.sphereCount.push_back(bodies_.sphereCount[b]);
-    nbod.force.push_back(bodies_.force[b]);
-    nbod.torque.push_back(bodies_.torque[b]);
-  };
-  for (const BodyIndex b : order) {
-    bodyOldToNew[b] = static_cast<std::uint32_t>(nbod.size());
-    copyBody(b);
+  for (std::size_t k = 0; k < order.size(); ++k) {
+    const BodyIndex b = order[k];
+    bodyOldToNew[b] = static_cast<std::uint32_t>(k);
+    newFirst.push_back(static_cast<std::uint32_t>(sphereNewToOld.size()));
     for (std::uint32_t s = bodies_.firstSphere[b]; s < bodies_.firstSphere[b] + bodies_.sphereCount[b]; ++s) {
-      sphereOldToNew[s] = static_cast<std::uint32_t>(nsph.size());
       sphereNewToOld.push_back(s);
-      nsph.position.push_back(spheres_.position[s]);
-      nsph.velocity.push_back(spheres_.velocity[s]);
-      nsph.radius.push_back(spheres_.radius[s]);
-      nsph.body.push_back(bodyOldToNew[b]);
-      nsph.pellet.push_back(spheres_.pellet[s]);
-      nsph.material.push_back(spheres_.material[s]);
-      nsph.localOffset.push_back(spheres_.localOffset[s]);
-      nsph.force.push_back(spheres_.force[s]);
-      nsph.torque.push_back(spheres_.torque[s]);
       if (pelletRank[spheres_.pellet[s]] == kInvalidIndex) pelletRank[spheres_.pellet[s]] = ranks++;
     }
   }
+  std::vector<std::uint32_t> sphereOldToNew(ns, kInvalidIndex);
+  for (std::size_t i = 0; i < sphereNewToOld.size(); ++i) sphereOldToNew[sphereNewToOld[i]] = static_cast<std::uint32_t>(i);
+  const std::vector<std::uint32_t> bodyNewToOld(order.begin(), order.end());
+  gatherInto(bodies_.position, bodyNewToOld);
+  gatherInto(bodies_.velocity, bodyNewToOld);
+  gatherInto(bodies_.orientation, bodyNewToOld);
+  gatherInto(bodies_.rotation, bodyNewToOld);
+  gatherInto(bodies_.angularMomentum, bodyNewToOld);
+  gatherInto(bodies_.angularVelocity, bodyNewToOld);
+  gatherInto(bodies_.mass, bodyNewToOld);
+  gatherInto(bodies_.principalInertia, bodyNewToOld);
+  gatherInto(bodies_.inverseInertia, bodyNewToOld);
+  gatherInto(bodies_.sphereCount, bodyNewToOld);
+  gatherInto(bodies_.force, bodyNewToOld);
+  gatherInto(bodies_.torque, bodyNewToOld);
+  bodies_.firstSphere = std::move(newFirst);
+  gatherInto(spheres_.position, sphereNewToOld);
+  gatherInto(spheres_.velocity, sphereNewToOld);
+  gatherInto(spheres_.radius, sphereNewToOld);
+  gatherInto(spheres_.body, sphereNewToOld);
+  for (auto& b : spheres_.body) b = bodyOldToNew[b];
+  gatherInto(spheres_.material, sphereNewToOld);
+  gatherInto(spheres_.localOffset, sphereNewToOld);
+  gatherInto(spheres_.force, sphereNewToOld);
+  gatherInto(spheres_.torque, sphereNewToOld);
+  // the pellet ids last: the bond order below reads the old ones
+  const std::vector<std::uint32_t> oldPellet = spheres_.pellet;
+  gatherInto(spheres_.pellet, sphereNewToOld);
   // bonds whose spheres both survive, grouped in the new pellet order
   std::vector<std::uint32_t> bondOrder;
   for (std::size_t k = 0; k < bonds_.size(); ++k)
     if (sphereOldToNew[bonds_.a[k]] != kInvalidIndex && sphereOldToNew[bonds_.b[k]] != kInvalidIndex)
       bondOrder.push_back(static_cast<std::uint32_t>(k));
   std::stable_sort(bondOrder.begin(), bondOrder.end(), [&](std::uint32_t x, std::uint32_t y) {
-    return pelletRank[spheres_.pellet[bonds_.a[x]]] < pelletRank[spheres_.pellet[bonds_.a[y]]];
+    return pelletRank[oldPellet[bonds_.a[x]]] < pelletRank[oldPellet[bonds_.a[y]]];
   });
   BondStore nbonds;
   std::size_t broken = 0;
@@ -1308,8 +1323,6 @@ void Simulation::applyBodyOrder(const std::vector<BodyIndex>& order) {
     nbonds.broken[q] = bonds_.broken[k];
     broken += bonds_.broken[k];
   }
-  bodies_ = std::move(nbod);
-  spheres_ = std::move(nsph);
   bonds_ = std::move(nbonds);
   brokenBonds_ = broken;
   bondIncidenceDirty_ = true;
