@@ -19,9 +19,6 @@ constexpr Interaction kInteraction{0.1, 0.4, 0.04};
 
 // Seeds of the random placements (any fixed values: the runs are reproducible).
 constexpr std::uint64_t kDrumSeed = 32452843;
-/// LIGGGHTS sorts its atoms in space every 1000 steps (atom_modify sort default); ours sorts
-/// every 10th neighbour-list rebuild (a reorder costs about one rebuild).
-constexpr std::uint32_t kBenchReorderEveryRebuilds = 10;
 constexpr std::uint64_t kStreamSeed = 15485863;
 
 struct Box {
@@ -94,7 +91,7 @@ std::unique_ptr<Simulation> makeDrum(const BenchCaseSpec& spec, int threads) {
   cfg.skin = spec.skin;
   cfg.threads = threads;
   cfg.escape = SimulationConfig::EscapePolicy::Fail;
-  cfg.reorderEveryRebuilds = kBenchReorderEveryRebuilds;
+  cfg.reorderEveryRebuilds = kReorderEveryRebuilds;  // as scenario worlds (LIGGGHTS sorts too)
   auto sim = std::make_unique<Simulation>(cfg);
   const auto [sphere, steel] = addBenchMaterials(*sim);
   sim->addWall("drum_box", closedBox(0.15, 0.0625, 0.15), steel);  // fixed until the segment
@@ -131,7 +128,7 @@ std::unique_ptr<Simulation> makeStream(const BenchCaseSpec& spec, int threads) {
   cfg.skin = spec.skin;
   cfg.threads = threads;
   cfg.escape = SimulationConfig::EscapePolicy::Remove;  // LIGGGHTS: thermo_modify lost ignore
-  cfg.reorderEveryRebuilds = kBenchReorderEveryRebuilds;
+  cfg.reorderEveryRebuilds = kReorderEveryRebuilds;
   auto sim = std::make_unique<Simulation>(cfg);
   const auto [sphere, steel] = addBenchMaterials(*sim);
   // open bin: floor and four side walls, 0.6 x 0.3 x 1.0 m

@@ -32,6 +32,11 @@ struct GridGeometry {
     const auto c = coords(x);
     return key(c[0], c[1], c[2]);
   }
+  /// The integer coordinates of a cell from its key (the inverse of key(x, y, z)).
+  [[nodiscard]] std::array<long long, 3> coordsOfKey(std::uint64_t k) const {
+    const auto d0 = static_cast<std::uint64_t>(dims[0]), d1 = static_cast<std::uint64_t>(dims[1]);
+    return {static_cast<long long>(k % d0), static_cast<long long>((k / d0) % d1), static_cast<long long>(k / (d0 * d1))};
+  }
   [[nodiscard]] bool inside(long long x, long long y, long long z) const {
     return x >= 0 && y >= 0 && z >= 0 && x < dims[0] && y < dims[1] && z < dims[2];
   }

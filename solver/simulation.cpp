@@ -428,10 +428,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   // spheres (a lookup per sphere and cell was most of a rebuild).
   const auto ncells = static_cast<std::ptrdiff_t>(sphereBins_.cells());
   auto neighbourCells = [&](std::uint32_t u, std::array<std::uint32_t, 27>& out) {
-    const std::uint64_t key = sphereBins_.key(u);
-    const auto d0 = static_cast<std::uint64_t>(grid_.dims[0]), d1 = static_cast<std::uint64_t>(grid_.dims[1]);
-    const std::array<long long, 3> c{static_cast<long long>(key % d0), static_cast<long long>((key / d0) % d1),
-                                     static_cast<long long>(key / (d0 * d1))};
+    const auto c = grid_.coordsOfKey(sphereBins_.key(u));
     int count = 0;
     for (long long dz = -1; dz <= 1; ++dz)
       for (long long dy = -1; dy <= 1; ++dy)
@@ -1232,8 +1229,7 @@ bool Simulation::reorderBySpace() {
     const std::uint32_t p = spheres_.pellet[bodies_.firstSphere[b]];
     std::size_t e = b + 1;
     while (e < nb && spheres_.pellet[bodies_.firstSphere[e]] == p) ++e;
-    const Vec3& x = bodies_.position[b];
-    units.push_back({mortonCode(grid_.coords(periodic_ ? Vec3(x + periodicShift(x)) : x)), b, e});
+    units.push_back({mortonCode(grid_.coordsOfKey(cellKey(bodies_.position[b]))), b, e});
     b = e;
   }
   if (std::is_sorted(units.begin(), units.end())) return false;
@@ -1299,8 +1295,6 @@ void Simulation::applyBodyOrder(const std::vector<BodyIndex>& order) {
   gatherInto(spheres_.localOffset, sphereNewToOld);
   gatherInto(spheres_.force, sphereNewToOld);
   gatherInto(spheres_.torque, sphereNewToOld);
-  // the pellet ids last: the bond order below reads the old ones
-  const std::vector<std::uint32_t> oldPellet = spheres_.pellet;
   gatherInto(spheres_.pellet, sphereNewToOld);
   // bonds whose spheres both survive, grouped in the new pellet order
   std::vector<std::uint32_t> bondOrder;
@@ -1308,7 +1302,8 @@ void Simulation::applyBodyOrder(const std::vector<BodyIndex>& order) {
     if (sphereOldToNew[bonds_.a[k]] != kInvalidIndex && sphereOldToNew[bonds_.b[k]] != kInvalidIndex)
       bondOrder.push_back(static_cast<std::uint32_t>(k));
   std::stable_sort(bondOrder.begin(), bondOrder.end(), [&](std::uint32_t x, std::uint32_t y) {
-    return pelletRank[oldPellet[bonds_.a[x]]] < pelletRank[oldPellet[bonds_.a[y]]];
+    auto rank = [&](std::uint32_t k) { return pelletRank[spheres_.pellet[sphereOldToNew[bonds_.a[k]]]]; };
+    return rank(x) < rank(y);
   });
   BondStore nbonds;
   std::size_t broken = 0;

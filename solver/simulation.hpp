@@ -51,6 +51,9 @@ struct SimulationConfig {
   /// (pellet ids do not), as after removeBodies: only for callers that track pellets by id.
   std::uint32_t reorderEveryRebuilds = 0;
 };
+/// The reorder interval the scenarios and the bench cases use (a reorder costs about a rebuild;
+/// LIGGGHTS sorts its atoms every 1000 steps by default).
+inline constexpr std::uint32_t kReorderEveryRebuilds = 10;
 
 /// Spheres: one entry per sphere, grouped by body (a body's spheres are contiguous).
 struct SphereStore {

@@ -246,9 +246,9 @@ Region chuteRegion(const ChuteSpec& s) {
   Region r;
   const bool helix = s.type == ChuteType::Tralix;
   // with periodic sides every pellet of the slice counts (its centre may stick out a little)
-  const double half = s.beltWidth / 2 + (s.periodicSides ? kPeriodicMargin : 0.0);
-  r.min = Vec3(0.02, helix ? -0.5 : -half, 0.1);
-  r.max = Vec3(helix ? 2.2 : 3.2, helix ? 2.1 : half, s.dropHeight - 0.05);
+  const auto [y0, y1] = acrossBelt(s);
+  r.min = Vec3(0.02, helix ? -0.5 : y0, 0.1);
+  r.max = Vec3(helix ? 2.2 : 3.2, helix ? 2.1 : y1, s.dropHeight - 0.05);
   return r;
 }
 

@@ -10,10 +10,6 @@
 
 namespace pelletdem::solver::scenarios {
 
-/// Scenario worlds renumber their pellets in space every 10th neighbour-list rebuild (issue 7:
-/// contact partners close in memory; scenarios track pellets by id, never by body index).
-inline constexpr std::uint32_t kReorderEveryRebuilds = 10;
-
 /// Adds the spec's materials and interactions to `sim`; throws SetupError naming the field.
 void addMaterials(Simulation& sim, const ScenarioSpec& spec);
 
