@@ -1139,18 +1139,26 @@ void Simulation::driftBody(BodyIndex b, double dt) {
   }
   // Rigid rotation at constant angular momentum: midpoint rule on the orientation so that the
   // angular velocity seen by the rotation is the one of the half-turned body.
-  // (no division here: the inverse inertia is stored, the half-step orientation serves only
-  // its rotation matrix, and the product of two unit quaternions is unit to rounding, so one
-  // Newton step of 1/sqrt renormalises it; divisions' latency was a third of this function)
+  // (no division here: the inverse inertia is stored, and the product of two unit quaternions
+  // is unit to rounding, so one Newton step of 1/sqrt renormalises it; divisions' latency was a
+  // third of this function)
   auto omegaAt = [&](const Mat3& r) { return Vec3(r * (invI.asDiagonal() * (r.transpose() * L))); };
   auto unit = [](Quat q) {
     const double n2 = q.coeffs().squaredNorm();
     q.coeffs() *= std::abs(n2 - 1.0) < 1e-6 ? 1.5 - 0.5 * n2 : 1 / std::sqrt(n2);
     return q;
   };
+  // The half-turned body to first order, R_h = (I + dt/2 [w0]x) R0 (the explicit midpoint
+  // rule's predictor: its O(dt^2) error in w_h keeps the step second order), so that no
+  // quaternion, exponential or matrix of the half step is formed:
+  // w_h = R_h I^-1 R_h^T L, R_h^T L = R0^T (L - dt/2 w0 x L), R_h u = u + dt/2 w0 x u.
+  const Mat3& r0 = bodies_.rotation[b];
+  const double h2 = 0.5 * dt;
+  const Vec3 w0 = omegaAt(r0);
+  const Vec3 u = r0 * (invI.asDiagonal() * (r0.transpose() * (L - h2 * w0.cross(L))));
+  const Vec3 wHalf = u + h2 * w0.cross(u);
   const Quat q0 = bodies_.orientation[b];
-  const Quat qHalf = expMap(0.5 * dt * omegaAt(bodies_.rotation[b])) * q0;
-  const Quat q1 = unit(expMap(dt * omegaAt(qHalf.toRotationMatrix())) * q0);
+  const Quat q1 = unit(expMap(dt * wHalf) * q0);
   bodies_.orientation[b] = q1;
   const Mat3 r1 = q1.toRotationMatrix();
   bodies_.rotation[b] = r1;
