@@ -19,6 +19,24 @@ inline __attribute__((always_inline)) Quat expMap(const Vec3& rotationVector) {
   const double angle = std::sqrt(t2);
   return Quat(Eigen::AngleAxisd(angle, rotationVector / angle));
 }
+// The triangles' unit normals in the wall's current position: a sphere farther from a
+// triangle's plane than its reach cannot touch it (the plane test before the closest point).
+void refreshWorldNormals(Wall& w) {
+  w.worldNormals.resize(w.mesh.triangles.size());
+  for (std::size_t t = 0; t < w.mesh.triangles.size(); ++t) {
+    const auto& tri = w.mesh.triangles[t];
+    const Vec3 n = (w.worldVertices[tri[1]] - w.worldVertices[tri[0]])
+                       .cross(w.worldVertices[tri[2]] - w.worldVertices[tri[0]]);
+    const double len = n.norm();
+    w.worldNormals[t] = len > 0 ? Vec3(n / len) : Vec3::Zero();  // zero: the test always passes
+  }
+}
+// Whether p lies at least `reach` from the plane of wall w's triangle t (then no point of the
+// triangle is nearer than `reach`).
+inline bool beyondPlane(const Wall& w, std::uint32_t t, const Vec3& p, double reach) {
+  const double s = (p - w.worldVertices[w.mesh.triangles[t][0]]).dot(w.worldNormals[t]);
+  return s * s >= reach * reach;
+}
 std::string vecStr(const Vec3& v) {
   std::ostringstream s;
   s << "(" << v.x() << ", " << v.y() << ", " << v.z() << ")";
@@ -220,6 +238,7 @@ WallId Simulation::addWall(std::string name, TriangleMesh mesh, MaterialId mater
   w.motion = motion;
   w.worldVertices = w.mesh.vertices;
   w.verticesAtRebuild = w.mesh.vertices;
+  refreshWorldNormals(w);
   walls_.push_back(std::move(w));
   updateWalls(time_);
   forceRebuild_ = true;
@@ -272,6 +291,7 @@ void Simulation::updateWalls(double t) {
     for (std::size_t v = 0; v < w.mesh.vertices.size(); ++v)
       w.worldVertices[v] =
           w.rotation * (w.mesh.vertices[v] - w.motion.origin) + w.motion.origin + w.translation;
+    refreshWorldNormals(w);
   }
 }
 
@@ -573,6 +593,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     const double cut = spheres_.radius[i] + skin_;
     auto test = [&](const TriangleRef& ref) {
       const Wall& wall = walls_[ref.wall];
+      if (beyondPlane(wall, ref.triangle, spheres_.position[i], cut)) return;
       const auto& tri = wall.mesh.triangles[ref.triangle];
       const ClosestPoint cp = closestPointOnTriangle(
           spheres_.position[i], wall.worldVertices[tri[0]], wall.worldVertices[tri[1]],
@@ -764,6 +785,7 @@ void Simulation::wallForces() {
     for (std::uint32_t k = wallCandStart_[i]; k < wallCandStart_[i + 1] && nc < kMaxCandidates; ++k) {
       const auto [w, t] = wallCand_[k];
       const Wall& wall = walls_[w];
+      if (beyondPlane(wall, t, xi, ri)) continue;
       const auto& tri = wall.mesh.triangles[t];
       const ClosestPoint cp =
           closestPointOnTriangle(xi, wall.worldVertices[tri[0]], wall.worldVertices[tri[1]],
@@ -813,7 +835,7 @@ void Simulation::wallForces() {
     for (int a = 0; a < na; ++a) {
       const Candidate& cd = cand[accepted[a]];
       const Wall& wall = walls_[cd.wall];
-      Vec3 nrm = cd.dist > 0 ? Vec3((xi - cd.cp.point) / cd.dist) : wall.mesh.normal(cd.tri);
+      Vec3 nrm = cd.dist > 0 ? Vec3((xi - cd.cp.point) / cd.dist) : wall.worldNormals[cd.tri];
       double overlap = ri - cd.dist;
       // A centre that crossed the triangle's plane while in contact (a deep overlap in a violent
       // impact) keeps the side it came from: the wall pushes it back instead of through.
@@ -1611,6 +1633,7 @@ void Simulation::loadState(StateReader& in) {
   for (const Wall& w : walls_)
     if (w.worldVertices.size() != w.mesh.vertices.size() || w.verticesAtRebuild.size() != w.mesh.vertices.size())
       throw CheckpointError("checkpoint does not match this run: wall '" + w.name + "' vertices");
+  for (Wall& w : walls_) refreshWorldNormals(w);
   const std::size_t ns = spheres_.size(), nb = bodies_.size();
   // (positionAtRebuild_ may be shorter: spheres added since the last rebuild force the next one)
   if (spheres_.velocity.size() != ns || spheres_.body.size() != ns || spheres_.radius.size() != ns ||

@@ -95,6 +95,7 @@ struct Wall {
   WallMotion motion;
   // state at the current time
   std::vector<Vec3> worldVertices;
+  std::vector<Vec3> worldNormals;  ///< unit, per triangle, from worldVertices (zero if degenerate)
   Mat3 rotation = Mat3::Identity();
   Vec3 translation = Vec3::Zero();
   Vec3 angularVelocity = Vec3::Zero();  ///< rad/s, world
