@@ -702,7 +702,23 @@ void Simulation::binTriangles(const std::vector<WallId>& walls, bool restFrame, 
   bins.build(binned);
 }
 
-void Simulation::pairForces() {
+void Simulation::pairForces(bool direct) {
+  if (direct) {
+    pairLoop<true>();
+  } else {
+    pairLoop<false>();
+  }
+}
+
+template <bool kDirect>
+void Simulation::pairLoop() {
+  // kDirect (one thread): sphere i's sum receives, in this order, its pairs as the j side (from
+  // the spheres before it, in their order = revPair_'s) and then its own pairs: the gather's
+  // order, so that both paths give the same bits. Walls and bonds are added by the gather.
+  if constexpr (kDirect) {
+    std::fill(spheres_.force.begin(), spheres_.force.end(), Vec3::Zero());
+    std::fill(spheres_.torque.begin(), spheres_.torque.end(), Vec3::Zero());
+  }
   const double dt = config_.timeStep;
   const double hdt = historyDt_;  // 0 in the set-up evaluation: history must not advance
   const auto n = static_cast<std::ptrdiff_t>(spheres_.size());
@@ -757,9 +773,20 @@ void Simulation::pairForces() {
       const Vec3 tauRoll = HertzMindlin::rollingTorque(kin.relOmega, cf.normalForce, li,
                                                        p.rollingFriction, ii * ij / (ii + ij), dt);
       pairActive_[k] = 1;
-      pairForce_[k] = f;
-      pairTorqueI_[k] = armI.cross(f) + tauRoll;
-      pairTorqueJ_[k] = armJ.cross(-f) - tauRoll * (li > 0 ? lj / li : 1.0);
+      const Vec3 torqueI = armI.cross(f) + tauRoll;
+      const Vec3 torqueJ = armJ.cross(-f) - tauRoll * (li > 0 ? lj / li : 1.0);
+      if constexpr (kDirect) {
+        // (the slots of touching pairs are not kept up to date on this path: only the zeros of
+        // ended contacts matter to the gather, which always rewrites touching pairs)
+        spheres_.force[i] += f;
+        spheres_.torque[i] += torqueI;
+        spheres_.force[j] -= f;
+        spheres_.torque[j] += torqueJ;
+      } else {
+        pairForce_[k] = f;
+        pairTorqueI_[k] = torqueI;
+        pairTorqueJ_[k] = torqueJ;
+      }
       pairFn_[k] = cf.normalForce;
       pairFt_[k] = cf.tangentialMagnitude;
     }
@@ -1010,20 +1037,27 @@ void Simulation::countBrokenBonds() {
   }
 }
 
-void Simulation::gatherSpheres() {
+void Simulation::gatherSpheres(bool direct) {
   const auto n = static_cast<std::ptrdiff_t>(spheres_.size());
   const bool haveBonds = bonds_.size() > 0;
 #pragma omp for schedule(static)
   for (std::ptrdiff_t i = 0; i < n; ++i) {
+    // pairs as the j side first (revPair_ is in pair order), then i's own: the order in which
+    // the direct path (one thread) adds them
     Vec3 f = Vec3::Zero(), t = Vec3::Zero();
-    for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k) {
-      f += pairForce_[k];
-      t += pairTorqueI_[k];
-    }
-    for (std::uint32_t q = revStart_[i]; q < revStart_[i + 1]; ++q) {
-      const std::uint32_t k = revPair_[q];
-      f -= pairForce_[k];
-      t += pairTorqueJ_[k];
+    if (direct) {
+      f = spheres_.force[i];
+      t = spheres_.torque[i];
+    } else {
+      for (std::uint32_t q = revStart_[i]; q < revStart_[i + 1]; ++q) {
+        const std::uint32_t k = revPair_[q];
+        f -= pairForce_[k];
+        t += pairTorqueJ_[k];
+      }
+      for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k) {
+        f += pairForce_[k];
+        t += pairTorqueI_[k];
+      }
     }
     const WallContact* slots = wallSlots_.data() + wallSlotStart_[i];
     for (int a = 0; a < wallCount_[i]; ++a) {
@@ -1086,13 +1120,15 @@ void Simulation::forcePass(double halfDt) {
   std::swap(wallSlots_, wallSlotsPrev_);
   std::swap(wallCount_, wallCountPrev_);
   const bool haveBonds = bonds_.size() > 0;
-#pragma omp parallel num_threads(teamSize())
+  const int team = teamSize();
+  const bool direct = team == 1;
+#pragma omp parallel num_threads(team)
   {
-    pairForces();
+    pairForces(direct);
     wallForces();
     if (haveBonds) bondForces();
 #pragma omp barrier
-    gatherSpheres();
+    gatherSpheres(direct);
     reduceBodies(halfDt);
   }
   if (haveBonds) countBrokenBonds();

@@ -37,6 +37,11 @@ struct SimulationConfig {
   /// When set, each step takes its thread count from here (>= 1; a service lends idle cores to
   /// a running run). Results do not depend on the thread count, so it may change mid-run.
   const std::atomic<int>* threadBudget = nullptr;
+  /// A step uses no more than one thread per this many spheres (below, the fork, join and
+  /// barriers of a step cost more than the work they share: the 179-sphere drum ran slower on 2
+  /// threads than on 1). Results do not depend on it; tests lower it to run small worlds on
+  /// several threads.
+  std::size_t minSpheresPerThread = 256;
   enum class EscapePolicy { Fail, Remove } escape = EscapePolicy::Fail;
   /// Periodic directions (x, y, z): along them the domain's extent is the period, a pellet that
   /// leaves one side comes back through the other and contacts act across the boundary
@@ -210,6 +215,9 @@ class Simulation {
   [[nodiscard]] std::size_t brokenBonds() const { return brokenBonds_; }
   [[nodiscard]] std::uint64_t removedBodies() const { return removedBodies_; }
   [[nodiscard]] std::uint64_t neighborRebuilds() const { return rebuilds_; }
+  /// OpenMP threads the next step's loops ask for (the configured count, limited by the world's
+  /// size: SimulationConfig::minSpheresPerThread).
+  [[nodiscard]] int threadsPerStep() const { return teamSize(); }
   [[nodiscard]] double skin() const { return skin_; }
 
   /// Sphere-sphere contacts currently touching: calls f(i, j, normalForce, tangentialForceNorm).
@@ -255,10 +263,14 @@ class Simulation {
   double firstHalfStep(double dt);     // kick + drift + spheres; returns max squared displacement
   void forcePass(double halfDt);       // one parallel region: contacts, gather, reduce (+ kick)
   // worksharing stages: called inside forcePass's parallel region
-  void pairForces();
+  // direct: one thread; the pair forces go straight into the spheres' sums (in the gather's
+  // order, so the results are those of any other thread count) instead of per-pair slots
+  void pairForces(bool direct);
+  template <bool kDirect>
+  void pairLoop();
   void wallForces();
   void bondForces();
-  void gatherSpheres();
+  void gatherSpheres(bool direct);
   void reduceBodies(double halfDt);
   void countBrokenBonds();
   void driftBody(BodyIndex b, double dt);
@@ -279,14 +291,11 @@ class Simulation {
   [[nodiscard]] bool pairExcluded(SphereIndex i, SphereIndex j) const;
   [[nodiscard]] double minInertia(BodyIndex b) const;
   /// Threads of the parallel loops: the configured count, but no more than one per
-  /// kMinSpheresPerThread spheres - below that the fork, join and barriers of a step cost more
-  /// than the work they share (the 179-sphere drum ran slower on 2 threads than on 1). Results
-  /// do not depend on it.
+  /// config_.minSpheresPerThread spheres. Results do not depend on it.
   [[nodiscard]] int teamSize() const {
-    return static_cast<int>(std::clamp<std::size_t>(spheres_.size() / kMinSpheresPerThread, 1,
-                                                    static_cast<std::size_t>(config_.threads)));
+    return static_cast<int>(std::clamp<std::size_t>(spheres_.size() / std::max<std::size_t>(config_.minSpheresPerThread, 1), 1,
+                                                    static_cast<std::size_t>(std::max(config_.threads, 1))));
   }
-  static constexpr std::size_t kMinSpheresPerThread = 256;
 
   SimulationConfig config_;
   MaterialTable materials_;

@@ -195,6 +195,7 @@ TEST(Bonds, BondedPelletsIdenticalForOneAndTwoThreads) {
     SimulationConfig c;
     c.timeStep = 2e-6;
     c.threads = threads;
+    c.minSpheresPerThread = 1;  // 120 spheres on both threads
     c.domainMin = Vec3(-0.1, -0.1, -0.05);
     c.domainMax = Vec3(0.1, 0.1, 0.2);
     auto sim = std::make_unique<Simulation>(c);
@@ -215,6 +216,7 @@ TEST(Bonds, BondedPelletsIdenticalForOneAndTwoThreads) {
     return sim;
   };
   auto one = make(1), two = make(2);
+  ASSERT_EQ(two->threadsPerStep(), 2);
   for (int k = 0; k < 3000; ++k) {
     one->step();
     two->step();

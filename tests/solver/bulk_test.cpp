@@ -3,9 +3,11 @@
 // OpenMP threads.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <vector>
 
 #include "solver/simulation.hpp"
 
@@ -52,6 +54,7 @@ struct Box {
     SimulationConfig c;
     c.timeStep = 1e-5;
     c.threads = threads;
+    c.minSpheresPerThread = 1;  // a small world on all its threads (the thread tests)
     c.domainMin = Vec3(-0.01, -0.01, -0.01);
     c.domainMax = Vec3(0.11, 0.11, 0.12);
     return c;
@@ -85,14 +88,27 @@ TEST(Bulk, SettledPackingPutsItsWeightOnTheFloor) {
   }
 }
 
-// The force pass writes per-contact slots and gathers them in a fixed order: 1 and 2 threads
-// give bit-identical states (tolerance: exact) after 1500 steps of a colliding packing.
+// One thread adds the pair forces straight into the spheres' sums, several write per-contact
+// slots and gather them: in the same order, so 1 and 2 threads give bit-identical states
+// (tolerance: exact) after 3000 steps of a colliding packing - 10 x 10 x 4 spheres, neighbours
+// touching from the start, so that the sums have several terms and their order shows.
 TEST(Bulk, OneAndTwoThreadsGiveIdenticalResults) {
-  Box one(1, 6, 3, 0.4), two(2, 6, 3, 0.4);
-  for (int k = 0; k < 1500; ++k) {
+  Box one(1, 10, 4, 0.4), two(2, 10, 4, 0.4);
+  ASSERT_EQ(two.sim.threadsPerStep(), 2);  // really split between two threads
+  int maxContacts = 0;
+  for (int k = 0; k < 3000; ++k) {
     one.sim.step();
     two.sim.step();
+    if (k % 500 == 0) {
+      std::vector<int> perSphere(one.sim.spheres().size(), 0);
+      one.sim.forEachPairContact([&](SphereIndex i, SphereIndex j, double, double) {
+        ++perSphere[i];
+        ++perSphere[j];
+      });
+      maxContacts = std::max(maxContacts, *std::max_element(perSphere.begin(), perSphere.end()));
+    }
   }
+  EXPECT_GE(maxContacts, 3);
   ASSERT_EQ(one.sim.bodies().size(), two.sim.bodies().size());
   int differ = 0;
   for (std::size_t b = 0; b < one.sim.bodies().size(); ++b)

@@ -97,6 +97,7 @@ SimulationConfig mixedBoxConfig(std::uint32_t reorderEvery, int threads = 1) {
   cfg.domainMin = Vec3::Constant(-0.08);
   cfg.domainMax = Vec3::Constant(0.08);
   cfg.threads = threads;
+  cfg.minSpheresPerThread = 1;  // the small box on all its threads
   cfg.reorderEveryRebuilds = reorderEvery;
   return cfg;
 }
@@ -191,6 +192,7 @@ TEST(Reorder, ThreadCountStillChangesNothing) {
   Simulation one(mixedBoxConfig(1, 1)), two(mixedBoxConfig(1, 2));
   buildMixedBox(one);
   buildMixedBox(two);
+  ASSERT_EQ(two.threadsPerStep(), 2);
   for (int s = 0; s < 4000; ++s) {
     one.step();
     two.step();
