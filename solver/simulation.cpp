@@ -5,6 +5,8 @@
 #include <numbers>
 #include <sstream>
 
+#include <omp.h>
+
 namespace pelletdem::solver {
 
 namespace {
@@ -444,15 +446,18 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
 
   // half Verlet list: j > i within r_i + r_j + skin, not excluded; periodic axes wrap the
   // neighbouring cells and take j's image nearest i (at most one is in reach: >= 3 cells).
-  // Cell by cell: an occupied cell looks its (up to) 27 neighbour cells up once for all of its
-  // spheres (a lookup per sphere and cell was most of a rebuild).
+  // One pass over the occupied cells with a half stencil: a cell meets its own later members
+  // and its 13 forward neighbours (offsets after (0,0,0) in z, y, x order), so each pair of
+  // spheres is tested once (two full 27-cell passes, a count and a fill, were most of a
+  // rebuild). Each thread collects its pairs; they are then sorted into each sphere's list by
+  // j, a unique order whatever the discovery order, so any schedule gives the same lists.
   const auto ncells = static_cast<std::ptrdiff_t>(sphereBins_.cells());
-  auto neighbourCells = [&](std::uint32_t u, std::array<std::uint32_t, 27>& out) {
+  auto forwardCells = [&](std::uint32_t u, std::array<std::uint32_t, 13>& out) {
     const auto c = grid_.coordsOfKey(sphereBins_.key(u));
     int count = 0;
-    for (long long dz = -1; dz <= 1; ++dz)
-      for (long long dy = -1; dy <= 1; ++dy)
-        for (long long dx = -1; dx <= 1; ++dx) {
+    for (long long dz = 0; dz <= 1; ++dz)
+      for (long long dy = (dz == 0 ? 0 : -1); dy <= 1; ++dy)
+        for (long long dx = (dz == 0 && dy == 0 ? 1 : -1); dx <= 1; ++dx) {
           std::array<long long, 3> m{c[0] + dx, c[1] + dy, c[2] + dz};
           for (int d = 0; d < 3; ++d)
             if (config_.periodic[d]) m[d] = (m[d] + grid_.dims[d]) % grid_.dims[d];
@@ -462,37 +467,45 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
         }
     return count;
   };
-  // calls emit(i, j, shift) for every pair of a sphere i of cell u
-  auto visitCell = [&](std::uint32_t u, auto&& emit) {
-    std::array<std::uint32_t, 27> near{};
-    const int nn = neighbourCells(u, near);
-    const auto& members = sphereBins_.values();
-    for (std::uint32_t q = sphereBins_.begin(u); q < sphereBins_.end(u); ++q) {
-      const std::uint32_t i = members[q];
-      const Vec3& xi = spheres_.position[i];
-      const double ri = spheres_.radius[i];
-      for (int c = 0; c < nn; ++c)
-        for (std::uint32_t r = sphereBins_.begin(near[c]); r < sphereBins_.end(near[c]); ++r) {
-          const std::uint32_t j = members[r];
-          if (j <= i) continue;
-          const double cut = ri + spheres_.radius[j] + skin_;
-          Vec3 shift = Vec3::Zero();
-          Vec3 d = spheres_.position[j] - xi;
-          if (periodic_)
-            for (int a = 0; a < 3; ++a)
-              if (config_.periodic[a]) {
-                shift[a] = -period_[a] * std::round(d[a] / period_[a]);
-                d[a] += shift[a];
-              }
-          if (d.squaredNorm() < cut * cut && !pairExcluded(static_cast<SphereIndex>(i), j)) emit(i, j, shift);
-        }
-    }
-  };
+  const int team = teamSize();
+  if (foundPairs_.size() < static_cast<std::size_t>(team)) foundPairs_.resize(team);
+  for (int t = 0; t < team; ++t) foundPairs_[t].clear();  // (also those of threads not given)
   std::vector<std::uint32_t> newStart(n + 1, 0);
   const auto sn = static_cast<std::ptrdiff_t>(n);
-#pragma omp parallel for schedule(dynamic, 64) num_threads(teamSize())
-  for (std::ptrdiff_t u = 0; u < ncells; ++u)
-    visitCell(static_cast<std::uint32_t>(u), [&](std::uint32_t i, std::uint32_t, const Vec3&) { ++newStart[i + 1]; });
+#pragma omp parallel num_threads(team)
+  {
+    auto& found = foundPairs_[omp_get_thread_num()];
+    const auto& members = sphereBins_.values();
+    auto test = [&](std::uint32_t a, std::uint32_t b) {
+      const std::uint32_t i = std::min(a, b), j = std::max(a, b);
+      const double cut = spheres_.radius[i] + spheres_.radius[j] + skin_;
+      Vec3 shift = Vec3::Zero();
+      Vec3 d = spheres_.position[j] - spheres_.position[i];
+      if (periodic_)
+        for (int ax = 0; ax < 3; ++ax)
+          if (config_.periodic[ax]) {
+            shift[ax] = -period_[ax] * std::round(d[ax] / period_[ax]);
+            d[ax] += shift[ax];
+          }
+      if (d.squaredNorm() < cut * cut && !pairExcluded(static_cast<SphereIndex>(i), j))
+        found.push_back({i, j, shift});
+    };
+#pragma omp for schedule(dynamic, 64)
+    for (std::ptrdiff_t cu = 0; cu < ncells; ++cu) {
+      const auto u = static_cast<std::uint32_t>(cu);
+      std::array<std::uint32_t, 13> fwd{};
+      const int nf = forwardCells(u, fwd);
+      const std::uint32_t b0 = sphereBins_.begin(u), e0 = sphereBins_.end(u);
+      for (std::uint32_t q = b0; q < e0; ++q) {
+        const std::uint32_t a = members[q];
+        for (std::uint32_t r = q + 1; r < e0; ++r) test(a, members[r]);
+        for (int c = 0; c < nf; ++c)
+          for (std::uint32_t r = sphereBins_.begin(fwd[c]); r < sphereBins_.end(fwd[c]); ++r) test(a, members[r]);
+      }
+    }
+  }
+  for (int t = 0; t < team; ++t)
+    for (const FoundPair& f : foundPairs_[t]) ++newStart[f.i + 1];
   for (std::size_t i = 0; i < n; ++i) newStart[i + 1] += newStart[i];
   const std::size_t np = newStart[n];
   std::vector<std::uint32_t> newJ(np);
@@ -500,22 +513,20 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   std::vector<std::uint8_t> newActive(np, 0);
   std::vector<Vec3> newShift(periodic_ ? np : 0);
   {
-    // fill: each sphere's list sorted by j, with the shifts along (one image per j): insertion
-    // sort in place, the lists are short (no allocation per sphere: rebuilds are frequent in a
-    // fast stream); `fill` is each sphere's write position
+    // each sphere's list sorted by j, with the shifts along (one image per j): insertion sort in
+    // place, the lists are short; `fill` is each sphere's write position
     std::vector<std::uint32_t> fill(newStart.begin(), newStart.end() - 1);
-#pragma omp parallel for schedule(dynamic, 64) num_threads(teamSize())
-    for (std::ptrdiff_t u = 0; u < ncells; ++u)
-      visitCell(static_cast<std::uint32_t>(u), [&](std::uint32_t i, std::uint32_t j, const Vec3& sh) {
-        const std::uint32_t b = newStart[i];
-        std::uint32_t k = fill[i]++;
-        for (; k > b && newJ[k - 1] > j; --k) {
+    for (int t = 0; t < team; ++t)
+      for (const FoundPair& f : foundPairs_[t]) {
+        const std::uint32_t b = newStart[f.i];
+        std::uint32_t k = fill[f.i]++;
+        for (; k > b && newJ[k - 1] > f.j; --k) {
           newJ[k] = newJ[k - 1];
           if (periodic_) newShift[k] = newShift[k - 1];
         }
-        newJ[k] = j;
-        if (periodic_) newShift[k] = sh;
-      });
+        newJ[k] = f.j;
+        if (periodic_) newShift[k] = f.shift;
+      }
   }
 
   // carry the tangential history over (no hashing: short sorted lists, searched at rebuild only)
@@ -608,19 +619,23 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       movingWallBins_[k].forEach(cellKey(rest), test);
     }
   };
-#pragma omp parallel for schedule(dynamic, 256) num_threads(teamSize())
-  for (std::ptrdiff_t i = 0; i < sn; ++i) {
-    std::uint32_t count = 0;
-    wallVisit(static_cast<std::size_t>(i), [&](WallId, std::uint32_t) { ++count; });
-    wallCandStart_[i + 1] = count;
+  // one pass: each thread collects the candidates of its (static, so contiguous and in thread
+  // order) range of spheres; the ranges' lists, concatenated in thread order, are in sphere order
+  if (foundWalls_.size() < static_cast<std::size_t>(team)) foundWalls_.resize(team);
+  for (int t = 0; t < team; ++t) foundWalls_[t].clear();
+#pragma omp parallel num_threads(team)
+  {
+    auto& found = foundWalls_[omp_get_thread_num()];
+#pragma omp for schedule(static)
+    for (std::ptrdiff_t i = 0; i < sn; ++i) {
+      const std::size_t before = found.size();
+      wallVisit(static_cast<std::size_t>(i), [&](WallId wid, std::uint32_t t) { found.emplace_back(wid, t); });
+      wallCandStart_[i + 1] = static_cast<std::uint32_t>(found.size() - before);
+    }
   }
   for (std::size_t i = 0; i < n; ++i) wallCandStart_[i + 1] += wallCandStart_[i];
-  wallCand_.resize(wallCandStart_[n]);
-#pragma omp parallel for schedule(dynamic, 256) num_threads(teamSize())
-  for (std::ptrdiff_t i = 0; i < sn; ++i) {
-    std::uint32_t w = wallCandStart_[i];
-    wallVisit(static_cast<std::size_t>(i), [&](WallId wid, std::uint32_t t) { wallCand_[w++] = {wid, t}; });
-  }
+  wallCand_.clear();
+  for (int t = 0; t < team; ++t) wallCand_.insert(wallCand_.end(), foundWalls_[t].begin(), foundWalls_[t].end());
   // wall slots follow the spheres, in the new layout (the contacts of this step are in
   // wallSlots_; the previous step's are not needed: the force pass swaps before it writes)
   {

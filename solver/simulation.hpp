@@ -326,6 +326,13 @@ class Simulation {
   // broad phase: sparse cell grid (occupied cells only)
   GridGeometry grid_;
   Vec3 gridOrigin_ = Vec3::Constant(1e300);
+  // pairs found by each thread in a neighbour search (kept: no allocation per rebuild)
+  struct FoundPair {
+    std::uint32_t i, j;  // i < j
+    Vec3 shift;          // j's image shift (periodic worlds)
+  };
+  std::vector<std::vector<FoundPair>> foundPairs_;
+  std::vector<std::vector<std::pair<WallId, std::uint32_t>>> foundWalls_;  // wall candidates, the same way
   std::vector<std::uint64_t> sphereCell_;
   KeyedBins<std::uint32_t> sphereBins_;
   KeyedBins<TriangleRef> staticTriBins_;
