@@ -238,10 +238,21 @@ BenchResult runBench(BenchCase c, const BenchOptions& options,
   auto sim = makeBenchWorld(c, options.threads);
   auto runPhase = [&](const char* phase, std::uint64_t steps, double* sphereSum) {
     const std::uint64_t every = std::max<std::uint64_t>(1, steps / 100);
-    for (std::uint64_t s = 1; s <= steps; ++s) {
-      sim->step();
-      if (sphereSum) *sphereSum += static_cast<double>(sim->spheres().size());
-      if (progress && s % every == 0) progress(phase, static_cast<double>(s) / steps);
+    if (c == BenchCase::Stream) {  // spheres arrive every step (a step hook): step by step
+      for (std::uint64_t s = 1; s <= steps; ++s) {
+        sim->step();
+        if (sphereSum) *sphereSum += static_cast<double>(sim->spheres().size());
+        if (progress && s % every == 0) progress(phase, static_cast<double>(s) / steps);
+      }
+      return;
+    }
+    // the drums keep their spheres: whole stretches of steps at a time, as a run does
+    for (std::uint64_t s = 0; s < steps;) {
+      const std::uint64_t n = std::min(every, steps - s);
+      sim->advance(n);
+      s += n;
+      if (sphereSum) *sphereSum += static_cast<double>(sim->spheres().size()) * static_cast<double>(n);
+      if (progress) progress(phase, static_cast<double>(s) / steps);
     }
   };
 
@@ -300,10 +311,10 @@ ScalingResult runScaling(ScalingCase c, std::uint32_t spheres, int threads, std:
     sim.addSphere(x, r, sphere, dense ? Vec3::Zero() : Vec3(uv(rng), uv(rng), uv(rng)));
   }
   using Clock = std::chrono::steady_clock;
-  for (std::uint64_t s = 0; s < prepSteps; ++s) sim.step();
+  sim.advance(prepSteps);
   const std::uint64_t rebuilds0 = sim.neighborRebuilds();
   const auto t0 = Clock::now();
-  for (std::uint64_t s = 0; s < steps; ++s) sim.step();
+  sim.advance(steps);
   ScalingResult res;
   res.caseName = scalingCaseName(c);
   res.spheres = spheres;

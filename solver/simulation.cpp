@@ -1056,7 +1056,11 @@ void Simulation::gatherSpheres(bool direct) {
   const auto n = static_cast<std::ptrdiff_t>(spheres_.size());
   const bool haveBonds = bonds_.size() > 0;
 #pragma omp for schedule(static)
-  for (std::ptrdiff_t i = 0; i < n; ++i) {
+  for (std::ptrdiff_t i = 0; i < n; ++i) gatherSphere(static_cast<std::size_t>(i), direct, haveBonds);
+}
+
+void Simulation::gatherSphere(std::size_t i, bool direct, bool haveBonds) {
+  {
     // pairs as the j side first (revPair_ is in pair order), then i's own: the order in which
     // the direct path (one thread) adds them
     Vec3 f = Vec3::Zero(), t = Vec3::Zero();
@@ -1100,7 +1104,12 @@ void Simulation::reduceBodies(double halfDt) {
   const auto nbod = static_cast<std::ptrdiff_t>(bodies_.size());
   bool bad = false;
 #pragma omp for schedule(static)
-  for (std::ptrdiff_t b = 0; b < nbod; ++b) {
+  for (std::ptrdiff_t b = 0; b < nbod; ++b) bad |= reduceBody(static_cast<std::size_t>(b), halfDt);
+  if (bad) escapeFlag_.store(true, std::memory_order_relaxed);
+}
+
+bool Simulation::reduceBody(std::size_t b, double halfDt) {
+  {
     Vec3 f = bodies_.mass[b] * config_.gravity, t = Vec3::Zero();
     const std::uint32_t first = bodies_.firstSphere[b], count = bodies_.sphereCount[b];
     for (std::uint32_t s = first; s < first + count; ++s) {
@@ -1124,9 +1133,8 @@ void Simulation::reduceBodies(double halfDt) {
       }
     }
     const Vec3& x = bodies_.position[b];
-    if (!x.allFinite() || !bodies_.velocity[b].allFinite() || outsideDomain(x)) bad = true;
+    return !x.allFinite() || !bodies_.velocity[b].allFinite() || outsideDomain(x);
   }
-  if (bad) escapeFlag_.store(true, std::memory_order_relaxed);
 }
 
 void Simulation::forcePass(double halfDt) {
@@ -1171,17 +1179,19 @@ double Simulation::firstHalfStep(double dt) {
   const bool track = !forceRebuild_ && positionAtRebuild_.size() == spheres_.size();
   double maxDisp2 = 0;
 #pragma omp parallel for schedule(static) reduction(max : maxDisp2) num_threads(teamSize())
-  for (std::ptrdiff_t b = 0; b < n; ++b) {
-    bodies_.velocity[b] += 0.5 * dt / bodies_.mass[b] * bodies_.force[b];
-    bodies_.angularMomentum[b] += 0.5 * dt * bodies_.torque[b];
-    driftBody(static_cast<BodyIndex>(b), dt);  // sets the angular velocity and the spheres
-    if (track) {
-      const std::uint32_t first = bodies_.firstSphere[b], count = bodies_.sphereCount[b];
-      for (std::uint32_t s = first; s < first + count; ++s)
-        maxDisp2 = std::max(maxDisp2, (spheres_.position[s] - positionAtRebuild_[s]).squaredNorm());
-    }
-  }
+  for (std::ptrdiff_t b = 0; b < n; ++b) kickAndDrift(static_cast<BodyIndex>(b), dt, track, maxDisp2);
   return track ? maxDisp2 : 1e300;
+}
+
+void Simulation::kickAndDrift(BodyIndex b, double dt, bool track, double& maxDisp2) {
+  bodies_.velocity[b] += 0.5 * dt / bodies_.mass[b] * bodies_.force[b];
+  bodies_.angularMomentum[b] += 0.5 * dt * bodies_.torque[b];
+  driftBody(b, dt);  // sets the angular velocity and the spheres
+  if (track) {
+    const std::uint32_t first = bodies_.firstSphere[b], count = bodies_.sphereCount[b];
+    for (std::uint32_t s = first; s < first + count; ++s)
+      maxDisp2 = std::max(maxDisp2, (spheres_.position[s] - positionAtRebuild_[s]).squaredNorm());
+  }
 }
 
 bool Simulation::wallsMovedTooFar(double maxSphereDisp) const {
@@ -1405,27 +1415,142 @@ void Simulation::applyBodyOrder(const std::vector<BodyIndex>& order) {
   rebuildNeighbors(&sphereNewToOld);  // (which also takes the positions at rebuild anew)
 }
 
-void Simulation::step() {
+void Simulation::takeThreadBudget() {
   if (config_.threadBudget) {
     const int t = config_.threadBudget->load(std::memory_order_relaxed);
     if (t >= 1 && t != config_.threads) config_.threads = t;
   }
+}
+
+void Simulation::rebuildOrReorder() {
+  // every reorderEveryRebuilds-th rebuild renumbers the pellets in space (the grid exists after
+  // the first rebuild); the rebuild counter is checkpointed, so a resumed run reorders at the
+  // same steps
+  const std::uint32_t every = config_.reorderEveryRebuilds;
+  if (!(every > 0 && rebuilds_ > 0 && (rebuilds_ + 1) % every == 0 && reorderBySpace())) rebuildNeighbors(nullptr);
+}
+
+void Simulation::step() {
+  takeThreadBudget();
   prepare();
   const double dt = config_.timeStep;
   const double maxDisp = std::sqrt(firstHalfStep(dt));
   time_ += dt;
   ++stepCount_;
   updateWalls(time_);
-  if (forceRebuild_ || 2 * maxDisp > skin_ || wallsMovedTooFar(maxDisp)) {
-    // every reorderEveryRebuilds-th rebuild renumbers the pellets in space (the grid exists
-    // after the first rebuild); the rebuild counter is checkpointed, so a resumed run reorders
-    // at the same steps
-    const std::uint32_t every = config_.reorderEveryRebuilds;
-    if (!(every > 0 && rebuilds_ > 0 && (rebuilds_ + 1) % every == 0 && reorderBySpace())) rebuildNeighbors(nullptr);
-  }
+  if (forceRebuild_ || 2 * maxDisp > skin_ || wallsMovedTooFar(maxDisp)) rebuildOrReorder();
   forcePass(0.5 * dt);
   if (escapeFlag_.exchange(false, std::memory_order_relaxed)) handleEscapes();
   if (stepHook_) stepHook_(*this);
+}
+
+void Simulation::advance(std::uint64_t n) {
+  prepare();
+  std::uint64_t done = 0;
+  while (done < n) {
+    takeThreadBudget();
+    if (canBatch()) {
+      done += advanceBatch(n - done, 1e300, 1e300, nullptr);
+    } else {
+      step();
+      ++done;
+    }
+  }
+}
+
+std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, double nextSample,
+                                       const std::atomic<bool>* cancel) {
+  // The stages of step() with their data split the same way, but the threads stay in one
+  // region: per step three spin barriers instead of two fork/joins and three OpenMP barriers
+  // (~11 us a step on this machine, a fifth of a small can's step). Thread t drifts, gathers and
+  // reduces its own contiguous range of bodies and their spheres, so the end of one step and
+  // the drift of the next need no barrier between them... except the one that lets every
+  // thread take the same decision (stop, rebuild) from the same shared values.
+  // Who writes what between which barriers (B1 after the drift, B3 after the contacts, B4 at the
+  // step's end): thread 0 alone swaps the wall slots, advances the clock and moves the walls
+  // before B1, samples the stop conditions between B1 and B3, counts broken bonds after B4;
+  // every thread reads those only after the next barrier, before thread 0 can write them again.
+  const double dt = config_.timeStep;
+  const double halfDt = 0.5 * dt;
+  const int team = teamSize();
+  const bool haveBonds = bonds_.size() > 0;
+  if (batchSlots_.size() < static_cast<std::size_t>(team)) batchSlots_.resize(team);
+  SpinBarrier barrier(team);
+  bool midStep = false;   // the last drift asks for a rebuild: the step is finished outside
+  bool stopAfter = false;  // thread 0's stop decision for the current step
+  std::uint64_t steps = 0;
+  const std::size_t nb = bodies_.size(), ns = spheres_.size();
+#pragma omp parallel num_threads(team)
+  {
+    const int nt = omp_get_num_threads(), me = omp_get_thread_num();
+#pragma omp single
+    barrier.reset(nt);  // (fewer threads than asked for: the barrier counts those given)
+    // bodies [lo, hi) with about ns / nt spheres each; their spheres [slo, shi)
+    // (a body's spheres are contiguous and in body order: firstSphere ascends)
+    auto bodyAt = [&](int t) -> std::size_t {
+      if (t <= 0) return 0;
+      if (t >= nt) return nb;
+      const auto target = static_cast<std::uint32_t>(ns * static_cast<std::size_t>(t) / static_cast<std::size_t>(nt));
+      return static_cast<std::size_t>(
+          std::lower_bound(bodies_.firstSphere.begin(), bodies_.firstSphere.end(), target) - bodies_.firstSphere.begin());
+    };
+    const std::size_t lo = bodyAt(me), hi = bodyAt(me + 1);
+    const std::size_t slo = lo < nb ? bodies_.firstSphere[lo] : ns, shi = hi < nb ? bodies_.firstSphere[hi] : ns;
+    const bool direct = nt == 1;
+    ThreadSlot& mine = batchSlots_[me];
+    for (;;) {
+      double md = 0;
+      for (std::size_t b = lo; b < hi; ++b) kickAndDrift(static_cast<BodyIndex>(b), dt, true, md);
+      mine.maxDisp2 = md;
+      if (me == 0) {
+        std::swap(wallSlots_, wallSlotsPrev_);
+        std::swap(wallCount_, wallCountPrev_);
+        time_ += dt;
+        ++stepCount_;
+        updateWalls(time_);
+      }
+      barrier.wait();  // B1: the drift is done
+      double m = 0;
+      for (int t = 0; t < nt; ++t) m = std::max(m, batchSlots_[t].maxDisp2);
+      const double maxDisp = std::sqrt(m);
+      if (forceRebuild_ || 2 * maxDisp > skin_ || wallsMovedTooFar(maxDisp)) {
+        if (me == 0) {  // the force pass outside swaps them itself
+          std::swap(wallSlots_, wallSlotsPrev_);
+          std::swap(wallCount_, wallCountPrev_);
+          midStep = true;
+        }
+        break;
+      }
+      if (me == 0)
+        stopAfter = steps + 1 >= maxSteps || (cancel && cancel->load(std::memory_order_relaxed)) ||
+                    !(time_ < endTime - 0.5 * dt) || time_ >= nextSample - 0.5 * dt;
+      pairForces(direct);
+      wallForces();
+      if (haveBonds) bondForces();
+      barrier.wait();  // B3: every contact is evaluated
+      for (std::size_t i = slo; i < shi; ++i) gatherSphere(i, direct, haveBonds);
+      bool bad = false;
+      for (std::size_t b = lo; b < hi; ++b) bad |= reduceBody(b, halfDt);
+      mine.escaped = bad;
+      barrier.wait();  // B4: the step is done
+      bool escaped = false;
+      for (int t = 0; t < nt; ++t) escaped |= batchSlots_[t].escaped;
+      const bool stop = stopAfter || escaped;
+      if (me == 0) {
+        ++steps;
+        if (haveBonds) countBrokenBonds();
+        if (escaped) escapeFlag_.store(true, std::memory_order_relaxed);
+      }
+      if (stop) break;
+    }
+  }
+  if (midStep) {
+    rebuildOrReorder();
+    forcePass(halfDt);
+    ++steps;
+  }
+  if (escapeFlag_.exchange(false, std::memory_order_relaxed)) handleEscapes();
+  return steps;
 }
 
 RunResult Simulation::run(double endTime, double sampleInterval, StepObserver* observer,
@@ -1447,8 +1572,14 @@ RunResult Simulation::run(double endTime, double sampleInterval, StepObserver* o
       r.cancelled = true;
       break;
     }
-    step();
-    ++r.steps;
+    takeThreadBudget();
+    if (canBatch()) {
+      // up to the step that reaches the next sample (or the end, or a cancel): as many step()s
+      r.steps += advanceBatch(~std::uint64_t{0}, endTime, observer ? nextSample : 1e300, cancel);
+    } else {
+      step();
+      ++r.steps;
+    }
     if (observer && time_ >= nextSample - 0.5 * dt) {
       observer->onSample(*this);
       nextSample = tStart + static_cast<double>(++k) * sampleInterval;

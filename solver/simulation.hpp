@@ -17,6 +17,7 @@
 
 #include "solver/bonds.hpp"
 #include "solver/cell_grid.hpp"
+#include "solver/spin_barrier.hpp"
 #include "solver/clump_template.hpp"
 #include "solver/hertz_mindlin.hpp"
 #include "solver/materials.hpp"
@@ -37,11 +38,12 @@ struct SimulationConfig {
   /// When set, each step takes its thread count from here (>= 1; a service lends idle cores to
   /// a running run). Results do not depend on the thread count, so it may change mid-run.
   const std::atomic<int>* threadBudget = nullptr;
-  /// A step uses no more than one thread per this many spheres (below, the fork, join and
-  /// barriers of a step cost more than the work they share: the 179-sphere drum ran slower on 2
-  /// threads than on 1). Results do not depend on it; tests lower it to run small worlds on
-  /// several threads.
-  std::size_t minSpheresPerThread = 256;
+  /// A step uses no more than one thread per this many spheres: below, what the threads share
+  /// costs more than the work they split (a cache line takes ~0.2 us from core to core on this
+  /// project's machine; measured: a 500-sphere dense box as fast on 2 threads as on 1, 800
+  /// spheres 1.5x faster, the 546-sphere can 0.88x), so worlds under 640 spheres take one
+  /// thread. Results do not depend on it; tests lower it to run small worlds on several threads.
+  std::size_t minSpheresPerThread = 320;
   enum class EscapePolicy { Fail, Remove } escape = EscapePolicy::Fail;
   /// Periodic directions (x, y, z): along them the domain's extent is the period, a pellet that
   /// leaves one side comes back through the other and contacts act across the boundary
@@ -183,6 +185,9 @@ class Simulation {
   // ---- running ----
   /// Advances one time step.
   void step();
+  /// Advances `n` time steps (as n calls of step(), to the bit; faster where no step hook is set:
+  /// the steps between two neighbour-list rebuilds share one parallel region).
+  void advance(std::uint64_t n);
   /// Runs until `endTime` (s), calling `observer->onSample` every `sampleInterval` (s) of simulated
   /// time counted from `sampleOrigin` (s; NaN: the call's start time), i.e. at origin + k x
   /// interval (a run resumed from a checkpoint keeps the clock of the run it continues).
@@ -272,7 +277,23 @@ class Simulation {
   void bondForces();
   void gatherSpheres(bool direct);
   void reduceBodies(double halfDt);
+  // one sphere's / body's share of the stages above (the batch of steps calls them on its
+  // threads' own ranges)
+  void gatherSphere(std::size_t i, bool direct, bool haveBonds);
+  bool reduceBody(std::size_t b, double halfDt);  // true: the body escaped or is not finite
+  void kickAndDrift(BodyIndex b, double dt, bool track, double& maxDisp2);
   void countBrokenBonds();
+  // Steps in one parallel region with spin barriers (no step hook; the displacement since the
+  // last rebuild tracked) until `maxSteps`, `endTime`, the step that reaches `nextSample`, a
+  // cancel, an escape, or a step whose drift asks for a rebuild (finished outside the region).
+  // Returns the steps taken (>= 1); each is the step() of the same state, to the bit.
+  std::uint64_t advanceBatch(std::uint64_t maxSteps, double endTime, double nextSample,
+                             const std::atomic<bool>* cancel);
+  [[nodiscard]] bool canBatch() const {
+    return !stepHook_ && prepared_ && !forceRebuild_ && positionAtRebuild_.size() == spheres_.size();
+  }
+  void takeThreadBudget();  // the thread count of the next step from config_.threadBudget
+  void rebuildOrReorder();  // a due rebuild, every reorderEveryRebuilds-th as a spatial reorder
   void driftBody(BodyIndex b, double dt);
   void updateBodySpheres(BodyIndex b, bool positions);
   void setSpheresFromRotation(BodyIndex b, const Mat3& r, bool positions);
@@ -332,6 +353,11 @@ class Simulation {
     Vec3 shift;          // j's image shift (periodic worlds)
   };
   std::vector<std::vector<FoundPair>> foundPairs_;
+  struct alignas(64) ThreadSlot {  // one cache line per thread: no false sharing in a batch
+    double maxDisp2 = 0;
+    bool escaped = false;
+  };
+  std::vector<ThreadSlot> batchSlots_;
   std::vector<std::vector<std::pair<WallId, std::uint32_t>>> foundWalls_;  // wall candidates, the same way
   std::vector<std::uint64_t> sphereCell_;
   KeyedBins<std::uint32_t> sphereBins_;

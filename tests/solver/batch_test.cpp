@@ -1,0 +1,167 @@
+// Batched stepping (Simulation::advance, and run() between samples): the steps between two
+// neighbour-list rebuilds share one parallel region with spin barriers (issue 7). It must be
+// step() to the bit - rebuilds, reorders, breaking bonds, escapes and samples included - on one
+// thread and on several.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <random>
+#include <vector>
+
+#include "solver/clump_template.hpp"
+#include "solver/observer.hpp"
+#include "solver/simulation.hpp"
+
+using namespace pelletdem::solver;
+
+namespace {
+
+SimulationConfig config(int threads) {
+  SimulationConfig cfg;
+  cfg.timeStep = 1e-5;
+  cfg.domainMin = Vec3::Constant(-0.08);
+  cfg.domainMax = Vec3::Constant(0.08);
+  cfg.threads = threads;
+  cfg.minSpheresPerThread = 1;  // the small box on all its threads
+  cfg.reorderEveryRebuilds = 3;
+  cfg.escape = SimulationConfig::EscapePolicy::Remove;
+  return cfg;
+}
+
+// A rotating box of spheres, 3-sphere clumps and bonded pellets whose bonds break in the
+// shaking, plus two spheres outside the box flying out of the domain (removed on the way).
+void build(Simulation& sim) {
+  const MaterialId m = sim.materials().add({"pellet", 1389, 1e8, 0.1});
+  sim.materials().setInteraction(m, m, {0.3, 0.4, 0.04});
+  TriangleMesh box;
+  const double h = 0.05;
+  box.addQuad({-h, -h, -h}, {h, -h, -h}, {h, h, -h}, {-h, h, -h});
+  box.addQuad({-h, -h, h}, {-h, h, h}, {h, h, h}, {h, -h, h});
+  box.addQuad({-h, -h, -h}, {-h, h, -h}, {-h, h, h}, {-h, -h, h});
+  box.addQuad({h, -h, -h}, {h, -h, h}, {h, h, h}, {h, h, -h});
+  box.addQuad({-h, -h, -h}, {-h, -h, h}, {h, -h, h}, {h, -h, -h});
+  box.addQuad({-h, h, -h}, {h, h, -h}, {h, h, h}, {-h, h, h});
+  WallMotion spin;
+  spin.kind = WallMotion::Kind::Rotation;
+  spin.axis = Vec3::UnitY();
+  spin.angularVelocity = 6.0;
+  sim.addWall("box", box, m, spin);
+  const TemplateId rod = sim.addClumpTemplate(ClumpTemplate::fromSpheres(
+      "rod", {{Vec3(-0.004, 0, 0), 0.003}, {Vec3(0, 0, 0), 0.003}, {Vec3(0.004, 0, 0), 0.003}}, 1389));
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  BondParams bond;
+  bond.radius = 0.002;
+  bond.normalStiffness = bond.shearStiffness = 5e6;
+  bond.criticalNormalStress = bond.criticalShearStress = 1.5e4;  // weak: some break in the shaking
+  int s = 0;
+  for (int i = 0; i < 6; ++i)
+    for (int j = 0; j < 6; ++j)
+      for (int k = 0; k < 5; ++k, ++s) {
+        const Vec3 x(-0.035 + 0.014 * i, -0.035 + 0.014 * j, -0.035 + 0.014 * k);
+        const Vec3 v = 1.5 * Vec3(u(rng), u(rng), u(rng));
+        const Quat q(Eigen::AngleAxisd(3 * u(rng), Vec3(u(rng), u(rng), 1).normalized()));
+        if (s % 3 == 0) sim.addSphere(x, 0.004, m, v);
+        else if (s % 3 == 1) sim.addClump(rod, x, q, m, v);
+        else sim.addBondedPellet(rod, x, q, m, bond, v);
+      }
+  sim.addSphere(Vec3(0.06, 0, 0.06), 0.004, m, Vec3(2, 0, 1));
+  sim.addSphere(Vec3(-0.06, 0.06, -0.06), 0.004, m, Vec3(-1, 3, 0));
+}
+
+void expectSameState(const Simulation& a, const Simulation& b) {
+  ASSERT_EQ(a.stepCount(), b.stepCount());
+  ASSERT_EQ(a.time(), b.time());
+  ASSERT_EQ(a.neighborRebuilds(), b.neighborRebuilds());
+  ASSERT_EQ(a.spheres().size(), b.spheres().size());
+  for (std::size_t i = 0; i < a.spheres().size(); ++i) {
+    ASSERT_EQ(a.spheres().pellet[i], b.spheres().pellet[i]) << "sphere " << i;
+    ASSERT_EQ(a.spheres().position[i], b.spheres().position[i]) << "sphere " << i;
+    ASSERT_EQ(a.spheres().velocity[i], b.spheres().velocity[i]) << "sphere " << i;
+  }
+  for (std::size_t k = 0; k < a.bonds().size(); ++k) ASSERT_EQ(a.bonds().broken[k], b.bonds().broken[k]) << "bond " << k;
+}
+
+std::size_t brokenBonds(const Simulation& sim) {
+  std::size_t n = 0;
+  for (auto x : sim.bonds().broken) n += x;
+  return n;
+}
+
+}  // namespace
+
+// advance(n) against n calls of step(), on 1 and 2 threads: the same state to the bit after
+// 4000 steps with dozens of rebuilds (a third of them reorders), breaking bonds and two escapes.
+TEST(Batch, AdvanceIsStepByStepToTheBit) {
+  for (int threads : {1, 2}) {
+    Simulation stepped(config(threads)), batched(config(threads));
+    build(stepped);
+    build(batched);
+    const std::size_t spheres0 = stepped.spheres().size();
+    ASSERT_EQ(batched.threadsPerStep(), threads);
+    for (int k = 0; k < 4000; ++k) stepped.step();
+    batched.advance(1500);
+    batched.advance(2500);
+    expectSameState(stepped, batched);
+    std::printf("[batch] %d threads: %llu rebuilds, %zu broken bonds, %zu spheres left of %zu\n", threads,
+                static_cast<unsigned long long>(stepped.neighborRebuilds()), brokenBonds(stepped),
+                stepped.spheres().size(), spheres0);
+    EXPECT_GT(stepped.neighborRebuilds(), 20u) << threads << " threads";
+    EXPECT_GT(brokenBonds(stepped), 0u) << threads << " threads";
+    EXPECT_EQ(stepped.spheres().size(), spheres0 - 2) << threads << " threads: the two escapes";
+  }
+}
+
+namespace {
+struct Recorder : StepObserver {
+  std::vector<std::uint64_t> steps;
+  std::vector<Vec3> first;
+  const std::atomic<bool>* unused = nullptr;
+  std::atomic<bool>* cancelAt3 = nullptr;
+  void onSample(const Simulation& s) override {
+    steps.push_back(s.stepCount());
+    first.push_back(s.spheres().position[0]);
+    if (cancelAt3 && steps.size() == 3) cancelAt3->store(true);
+  }
+};
+}  // namespace
+
+// run() between samples goes in batches: its samples fall after the same steps as a loop of
+// step() with the same rule (time >= next sample - dt/2), with the same states, and a cancel
+// raised in a sample stops it before the next step, as before.
+TEST(Batch, RunSamplesAfterTheSameStepsAndStopsOnCancel) {
+  Simulation run(config(2)), manual(config(2));
+  build(run);
+  build(manual);
+  Recorder rec;
+  const RunResult r = run.run(0.03, 0.0025, &rec);
+  EXPECT_FALSE(r.cancelled);
+  std::vector<std::uint64_t> steps;
+  std::vector<Vec3> first;
+  const double dt = 1e-5;
+  std::uint64_t k = 1;
+  std::uint64_t n = 0;
+  while (manual.time() < 0.03 - 0.5 * dt) {
+    manual.step();
+    ++n;
+    if (manual.time() >= k * 0.0025 - 0.5 * dt) {
+      steps.push_back(manual.stepCount());
+      first.push_back(manual.spheres().position[0]);
+      ++k;
+    }
+  }
+  EXPECT_EQ(r.steps, n);
+  ASSERT_EQ(rec.steps, steps);
+  ASSERT_EQ(rec.first, first);
+  expectSameState(manual, run);
+
+  Simulation cancelled(config(2));
+  build(cancelled);
+  std::atomic<bool> cancel{false};
+  Recorder rc;
+  rc.cancelAt3 = &cancel;
+  const RunResult rcr = cancelled.run(0.03, 0.0025, &rc, &cancel);
+  EXPECT_TRUE(rcr.cancelled);
+  ASSERT_EQ(rc.steps.size(), 3u);
+  EXPECT_EQ(cancelled.stepCount(), steps[2]);  // not one step past the third sample
+}
