@@ -41,7 +41,7 @@ lig_name() {  # pelletdem case name -> run-baseline.sh case name
 
 # ---- what ran where ----
 CACHE="$(dirname "$PELLETDEM")/../CMakeCache.txt"
-cache_get() { sed -n "s/^$1:[A-Z]*=//p" "$CACHE" 2>/dev/null | head -1; }
+cache_get() { { sed -n "s/^$1:[A-Z]*=//p" "$CACHE" 2>/dev/null || true; } | head -1; }  # (a binary outside a build folder: unknown)
 NATIVE="$(cache_get PELLETDEM_NATIVE)"; NATIVE="${NATIVE:-unknown}"
 BTYPE="$(cache_get CMAKE_BUILD_TYPE)"; BTYPE="${BTYPE:-unknown}"
 {

@@ -11,18 +11,14 @@
 #include "solver/clump_template.hpp"
 #include "solver/observer.hpp"
 #include "solver/simulation.hpp"
+#include "shaken_box.hpp"
 
 using namespace pelletdem::solver;
 
 namespace {
 
 SimulationConfig config(int threads) {
-  SimulationConfig cfg;
-  cfg.timeStep = 1e-5;
-  cfg.domainMin = Vec3::Constant(-0.08);
-  cfg.domainMax = Vec3::Constant(0.08);
-  cfg.threads = threads;
-  cfg.minSpheresPerThread = 1;  // the small box on all its threads
+  SimulationConfig cfg = test_worlds::shakenBoxConfig(threads);
   cfg.reorderEveryRebuilds = 3;
   cfg.escape = SimulationConfig::EscapePolicy::Remove;
   return cfg;
@@ -31,23 +27,7 @@ SimulationConfig config(int threads) {
 // A rotating box of spheres, 3-sphere clumps and bonded pellets whose bonds break in the
 // shaking, plus two spheres outside the box flying out of the domain (removed on the way).
 void build(Simulation& sim) {
-  const MaterialId m = sim.materials().add({"pellet", 1389, 1e8, 0.1});
-  sim.materials().setInteraction(m, m, {0.3, 0.4, 0.04});
-  TriangleMesh box;
-  const double h = 0.05;
-  box.addQuad({-h, -h, -h}, {h, -h, -h}, {h, h, -h}, {-h, h, -h});
-  box.addQuad({-h, -h, h}, {-h, h, h}, {h, h, h}, {h, -h, h});
-  box.addQuad({-h, -h, -h}, {-h, h, -h}, {-h, h, h}, {-h, -h, h});
-  box.addQuad({h, -h, -h}, {h, -h, h}, {h, h, h}, {h, h, -h});
-  box.addQuad({-h, -h, -h}, {-h, -h, h}, {h, -h, h}, {h, -h, -h});
-  box.addQuad({-h, h, -h}, {h, h, -h}, {h, h, h}, {-h, h, h});
-  WallMotion spin;
-  spin.kind = WallMotion::Kind::Rotation;
-  spin.axis = Vec3::UnitY();
-  spin.angularVelocity = 6.0;
-  sim.addWall("box", box, m, spin);
-  const TemplateId rod = sim.addClumpTemplate(ClumpTemplate::fromSpheres(
-      "rod", {{Vec3(-0.004, 0, 0), 0.003}, {Vec3(0, 0, 0), 0.003}, {Vec3(0.004, 0, 0), 0.003}}, 1389));
+  const auto [m, rod] = test_worlds::addShakenBox(sim, 6.0);
   std::mt19937 rng(5);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   BondParams bond;
@@ -116,7 +96,6 @@ namespace {
 struct Recorder : StepObserver {
   std::vector<std::uint64_t> steps;
   std::vector<Vec3> first;
-  const std::atomic<bool>* unused = nullptr;
   std::atomic<bool>* cancelAt3 = nullptr;
   void onSample(const Simulation& s) override {
     steps.push_back(s.stepCount());

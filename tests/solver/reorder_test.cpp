@@ -13,6 +13,7 @@
 #include "solver/clump_template.hpp"
 #include "solver/pellet_models.hpp"
 #include "solver/simulation.hpp"
+#include "shaken_box.hpp"
 
 using namespace pelletdem::solver;
 
@@ -54,23 +55,7 @@ std::map<SphereId, Vec3> positions(const Simulation& sim) {
 // A box of single spheres, 3-sphere clumps and bonded pellets, dropped in a random order (so
 // that the creation order is far from the spatial one) and shaken by a rotating box.
 void buildMixedBox(Simulation& sim) {
-  const MaterialId m = sim.materials().add({"pellet", 1389, 1e8, 0.1});
-  sim.materials().setInteraction(m, m, {0.3, 0.4, 0.04});
-  TriangleMesh box;
-  const double h = 0.05;
-  box.addQuad({-h, -h, -h}, {h, -h, -h}, {h, h, -h}, {-h, h, -h});
-  box.addQuad({-h, -h, h}, {-h, h, h}, {h, h, h}, {h, -h, h});
-  box.addQuad({-h, -h, -h}, {-h, h, -h}, {-h, h, h}, {-h, -h, h});
-  box.addQuad({h, -h, -h}, {h, -h, h}, {h, h, h}, {h, h, -h});
-  box.addQuad({-h, -h, -h}, {-h, -h, h}, {h, -h, h}, {h, -h, -h});
-  box.addQuad({-h, h, -h}, {h, h, -h}, {h, h, h}, {-h, h, h});
-  WallMotion spin;
-  spin.kind = WallMotion::Kind::Rotation;
-  spin.axis = Vec3::UnitY();
-  spin.angularVelocity = 3.0;
-  sim.addWall("box", box, m, spin);
-  const TemplateId clump = sim.addClumpTemplate(ClumpTemplate::fromSpheres(
-      "rod", {{Vec3(-0.004, 0, 0), 0.003}, {Vec3(0, 0, 0), 0.003}, {Vec3(0.004, 0, 0), 0.003}}, 1389));
+  const auto [m, clump] = test_worlds::addShakenBox(sim, 3.0);
   std::mt19937 rng(11);
   std::vector<Vec3> slots;
   for (int i = 0; i < 6; ++i)
@@ -92,12 +77,7 @@ void buildMixedBox(Simulation& sim) {
 }
 
 SimulationConfig mixedBoxConfig(std::uint32_t reorderEvery, int threads = 1) {
-  SimulationConfig cfg;
-  cfg.timeStep = 1e-5;
-  cfg.domainMin = Vec3::Constant(-0.08);
-  cfg.domainMax = Vec3::Constant(0.08);
-  cfg.threads = threads;
-  cfg.minSpheresPerThread = 1;  // the small box on all its threads
+  SimulationConfig cfg = test_worlds::shakenBoxConfig(threads);
   cfg.reorderEveryRebuilds = reorderEvery;
   return cfg;
 }
