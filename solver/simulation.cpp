@@ -1104,36 +1104,38 @@ void Simulation::reduceBodies(double halfDt) {
   const auto nbod = static_cast<std::ptrdiff_t>(bodies_.size());
   bool bad = false;
 #pragma omp for schedule(static)
-  for (std::ptrdiff_t b = 0; b < nbod; ++b) bad |= reduceBody(static_cast<std::size_t>(b), halfDt);
+  for (std::ptrdiff_t b = 0; b < nbod; ++b) bad |= reduceBody(static_cast<std::size_t>(b), halfDt, true);
   if (bad) escapeFlag_.store(true, std::memory_order_relaxed);
 }
 
-bool Simulation::reduceBody(std::size_t b, double halfDt) {
-  {
-    Vec3 f = bodies_.mass[b] * config_.gravity, t = Vec3::Zero();
-    const std::uint32_t first = bodies_.firstSphere[b], count = bodies_.sphereCount[b];
-    for (std::uint32_t s = first; s < first + count; ++s) {
-      f += spheres_.force[s];
-      t += spheres_.torque[s] + (spheres_.position[s] - bodies_.position[b]).cross(spheres_.force[s]);
-    }
-    bodies_.force[b] = f;
-    bodies_.torque[b] = t;
-    if (halfDt > 0) {  // second half kick, fused: the body's data is hot
-      bodies_.velocity[b] += halfDt / bodies_.mass[b] * f;
-      bodies_.angularMomentum[b] += halfDt * t;
-      const Vec3& inertia = bodies_.principalInertia[b];
-      const Vec3& invI = bodies_.inverseInertia[b];
-      if (inertia.x() == inertia.y() && inertia.y() == inertia.z()) {
-        bodies_.angularVelocity[b] = bodies_.angularMomentum[b] * invI.x();
-        updateBodySpheres(static_cast<BodyIndex>(b), false);
-      } else {
-        const Mat3& r = bodies_.rotation[b];  // the drift's, for both uses
-        bodies_.angularVelocity[b] = r * (invI.asDiagonal() * (r.transpose() * bodies_.angularMomentum[b]));
-        setSpheresFromRotation(static_cast<BodyIndex>(b), r, false);
-      }
-    }
-    const Vec3& x = bodies_.position[b];
-    return !x.allFinite() || !bodies_.velocity[b].allFinite() || outsideDomain(x);
+bool Simulation::reduceBody(std::size_t b, double halfDt, bool refresh) {
+  Vec3 f = bodies_.mass[b] * config_.gravity, t = Vec3::Zero();
+  const std::uint32_t first = bodies_.firstSphere[b], count = bodies_.sphereCount[b];
+  for (std::uint32_t s = first; s < first + count; ++s) {
+    f += spheres_.force[s];
+    t += spheres_.torque[s] + (spheres_.position[s] - bodies_.position[b]).cross(spheres_.force[s]);
+  }
+  bodies_.force[b] = f;
+  bodies_.torque[b] = t;
+  if (halfDt > 0) {  // second half kick, fused: the body's data is hot
+    bodies_.velocity[b] += halfDt / bodies_.mass[b] * f;
+    bodies_.angularMomentum[b] += halfDt * t;
+    if (refresh) refreshVelocities(b);
+  }
+  const Vec3& x = bodies_.position[b];
+  return !x.allFinite() || !bodies_.velocity[b].allFinite() || outsideDomain(x);
+}
+
+void Simulation::refreshVelocities(std::size_t b) {
+  const Vec3& inertia = bodies_.principalInertia[b];
+  const Vec3& invI = bodies_.inverseInertia[b];
+  if (inertia.x() == inertia.y() && inertia.y() == inertia.z()) {
+    bodies_.angularVelocity[b] = bodies_.angularMomentum[b] * invI.x();
+    updateBodySpheres(static_cast<BodyIndex>(b), false);
+  } else {
+    const Mat3& r = bodies_.rotation[b];  // the drift's, for both uses
+    bodies_.angularVelocity[b] = r * (invI.asDiagonal() * (r.transpose() * bodies_.angularMomentum[b]));
+    setSpheresFromRotation(static_cast<BodyIndex>(b), r, false);
   }
 }
 
@@ -1530,12 +1532,17 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       barrier.wait();  // B3: every contact is evaluated
       for (std::size_t i = slo; i < shi; ++i) gatherSphere(i, direct, haveBonds);
       bool bad = false;
-      for (std::size_t b = lo; b < hi; ++b) bad |= reduceBody(b, halfDt);
+      // the kicked angular velocity and sphere velocities serve only who looks between steps:
+      // the next drift sets both afresh, so inside the batch only its last step computes them
+      const bool last = stopAfter;
+      for (std::size_t b = lo; b < hi; ++b) bad |= reduceBody(b, halfDt, last);
       mine.escaped = bad;
       barrier.wait();  // B4: the step is done
       bool escaped = false;
       for (int t = 0; t < nt; ++t) escaped |= batchSlots_[t].escaped;
       const bool stop = stopAfter || escaped;
+      if (escaped && !stopAfter)  // an unplanned last step: its velocities, as step() leaves them
+        for (std::size_t b = lo; b < hi; ++b) refreshVelocities(b);
       if (me == 0) {
         ++steps;
         if (haveBonds) countBrokenBonds();

@@ -280,7 +280,10 @@ class Simulation {
   // one sphere's / body's share of the stages above (the batch of steps calls them on its
   // threads' own ranges)
   void gatherSphere(std::size_t i, bool direct, bool haveBonds);
-  bool reduceBody(std::size_t b, double halfDt);  // true: the body escaped or is not finite
+  // true: the body escaped or is not finite; refresh: the kicked angular velocity and sphere
+  // velocities too (refreshVelocities)
+  bool reduceBody(std::size_t b, double halfDt, bool refresh);
+  void refreshVelocities(std::size_t b);
   void kickAndDrift(BodyIndex b, double dt, bool track, double& maxDisp2);
   void countBrokenBonds();
   // Steps in one parallel region with spin barriers (no step hook; the displacement since the
