@@ -1,5 +1,7 @@
 #include "solver/simulation.hpp"
 
+#include "solver/spin_barrier.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -32,6 +34,13 @@ void refreshWorldNormals(Wall& w) {
     const double len = n.norm();
     w.worldNormals[t] = len > 0 ? Vec3(n / len) : Vec3::Zero();  // zero: the test always passes
   }
+}
+// One empty buffer per thread of a team (cleared all, also those of threads the runtime does
+// not give; kept across rebuilds, so no allocation once they have grown).
+template <class T>
+void clearThreadBuffers(std::vector<std::vector<T>>& buffers, int team) {
+  if (buffers.size() < static_cast<std::size_t>(team)) buffers.resize(team);
+  for (auto& b : buffers) b.clear();
 }
 // Whether p lies at least `reach` from the plane of wall w's triangle t (then no point of the
 // triangle is nearer than `reach`).
@@ -353,8 +362,11 @@ bool Simulation::needsRebuild() const {
 #pragma omp parallel for schedule(static) reduction(max : maxDisp2) num_threads(teamSize())
   for (std::ptrdiff_t i = 0; i < n; ++i)
     maxDisp2 = std::max(maxDisp2, (spheres_.position[i] - positionAtRebuild_[i]).squaredNorm());
-  const double maxDisp = std::sqrt(maxDisp2);
-  return 2 * maxDisp > skin_ || wallsMovedTooFar(maxDisp);
+  return rebuildDue(std::sqrt(maxDisp2));
+}
+
+bool Simulation::rebuildDue(double maxSphereDisp) const {
+  return forceRebuild_ || 2 * maxSphereDisp > skin_ || wallsMovedTooFar(maxSphereDisp);
 }
 
 void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
@@ -468,8 +480,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     return count;
   };
   const int team = teamSize();
-  if (foundPairs_.size() < static_cast<std::size_t>(team)) foundPairs_.resize(team);
-  for (int t = 0; t < team; ++t) foundPairs_[t].clear();  // (also those of threads not given)
+  clearThreadBuffers(foundPairs_, team);
   std::vector<std::uint32_t> newStart(n + 1, 0);
   const auto sn = static_cast<std::ptrdiff_t>(n);
 #pragma omp parallel num_threads(team)
@@ -621,8 +632,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   };
   // one pass: each thread collects the candidates of its (static, so contiguous and in thread
   // order) range of spheres; the ranges' lists, concatenated in thread order, are in sphere order
-  if (foundWalls_.size() < static_cast<std::size_t>(team)) foundWalls_.resize(team);
-  for (int t = 0; t < team; ++t) foundWalls_[t].clear();
+  clearThreadBuffers(foundWalls_, team);
 #pragma omp parallel num_threads(team)
   {
     auto& found = foundWalls_[omp_get_thread_num()];
@@ -1060,44 +1070,42 @@ void Simulation::gatherSpheres(bool direct) {
 }
 
 void Simulation::gatherSphere(std::size_t i, bool direct, bool haveBonds) {
-  {
-    // pairs as the j side first (revPair_ is in pair order), then i's own: the order in which
-    // the direct path (one thread) adds them
-    Vec3 f = Vec3::Zero(), t = Vec3::Zero();
-    if (direct) {
-      f = spheres_.force[i];
-      t = spheres_.torque[i];
-    } else {
-      for (std::uint32_t q = revStart_[i]; q < revStart_[i + 1]; ++q) {
-        const std::uint32_t k = revPair_[q];
-        f -= pairForce_[k];
-        t += pairTorqueJ_[k];
-      }
-      for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k) {
-        f += pairForce_[k];
-        t += pairTorqueI_[k];
-      }
+  // pairs as the j side first (revPair_ is in pair order), then i's own: the order in which
+  // the direct path (one thread) adds them
+  Vec3 f = Vec3::Zero(), t = Vec3::Zero();
+  if (direct) {
+    f = spheres_.force[i];
+    t = spheres_.torque[i];
+  } else {
+    for (std::uint32_t q = revStart_[i]; q < revStart_[i + 1]; ++q) {
+      const std::uint32_t k = revPair_[q];
+      f -= pairForce_[k];
+      t += pairTorqueJ_[k];
     }
-    const WallContact* slots = wallSlots_.data() + wallSlotStart_[i];
-    for (int a = 0; a < wallCount_[i]; ++a) {
-      f += slots[a].force;
-      t += (slots[a].point - spheres_.position[i]).cross(slots[a].force);
-      // rolling resistance against the wall
-      const Wall& wall = walls_[slots[a].wall];
-      const BodyIndex b = spheres_.body[i];
-      const ContactParams& p = materials_.params(spheres_.material[i], wall.material);
-      t += HertzMindlin::rollingTorque(bodies_.angularVelocity[b] - wall.angularVelocity,
-                                       slots[a].normalForce,
-                                       (slots[a].point - spheres_.position[i]).norm(),
-                                       p.rollingFriction, minInertia(b), config_.timeStep);
+    for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k) {
+      f += pairForce_[k];
+      t += pairTorqueI_[k];
     }
-    if (haveBonds && sphereBondStart_[i + 1] > sphereBondStart_[i]) {
-      f += bondSphereForce_[i];
-      t += bondSphereTorque_[i];
-    }
-    spheres_.force[i] = f;
-    spheres_.torque[i] = t;
   }
+  const WallContact* slots = wallSlots_.data() + wallSlotStart_[i];
+  for (int a = 0; a < wallCount_[i]; ++a) {
+    f += slots[a].force;
+    t += (slots[a].point - spheres_.position[i]).cross(slots[a].force);
+    // rolling resistance against the wall
+    const Wall& wall = walls_[slots[a].wall];
+    const BodyIndex b = spheres_.body[i];
+    const ContactParams& p = materials_.params(spheres_.material[i], wall.material);
+    t += HertzMindlin::rollingTorque(bodies_.angularVelocity[b] - wall.angularVelocity,
+                                     slots[a].normalForce,
+                                     (slots[a].point - spheres_.position[i]).norm(),
+                                     p.rollingFriction, minInertia(b), config_.timeStep);
+  }
+  if (haveBonds && sphereBondStart_[i + 1] > sphereBondStart_[i]) {
+    f += bondSphereForce_[i];
+    t += bondSphereTorque_[i];
+  }
+  spheres_.force[i] = f;
+  spheres_.torque[i] = t;
 }
 
 void Simulation::reduceBodies(double halfDt) {
@@ -1440,7 +1448,7 @@ void Simulation::step() {
   time_ += dt;
   ++stepCount_;
   updateWalls(time_);
-  if (forceRebuild_ || 2 * maxDisp > skin_ || wallsMovedTooFar(maxDisp)) rebuildOrReorder();
+  if (rebuildDue(maxDisp)) rebuildOrReorder();
   forcePass(0.5 * dt);
   if (escapeFlag_.exchange(false, std::memory_order_relaxed)) handleEscapes();
   if (stepHook_) stepHook_(*this);
@@ -1515,7 +1523,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       double m = 0;
       for (int t = 0; t < nt; ++t) m = std::max(m, batchSlots_[t].maxDisp2);
       const double maxDisp = std::sqrt(m);
-      if (forceRebuild_ || 2 * maxDisp > skin_ || wallsMovedTooFar(maxDisp)) {
+      if (rebuildDue(maxDisp)) {
         if (me == 0) {  // the force pass outside swaps them itself
           std::swap(wallSlots_, wallSlotsPrev_);
           std::swap(wallCount_, wallCountPrev_);

@@ -17,7 +17,6 @@
 
 #include "solver/bonds.hpp"
 #include "solver/cell_grid.hpp"
-#include "solver/spin_barrier.hpp"
 #include "solver/clump_template.hpp"
 #include "solver/hertz_mindlin.hpp"
 #include "solver/materials.hpp"
@@ -261,6 +260,9 @@ class Simulation {
   void updateWalls(double t);
   void updateSpheresFromBodies();
   bool needsRebuild() const;
+  // whether the neighbour lists must be rebuilt, given the largest sphere displacement since
+  // the last rebuild (m): forced, past half the skin, or with a moving wall's past the skin
+  [[nodiscard]] bool rebuildDue(double maxSphereDisp) const;
   [[nodiscard]] bool wallsMovedTooFar(double maxSphereDisp) const;
   void rebuildNeighbors(const std::vector<std::uint32_t>* newToOld);
   void binTriangles(const std::vector<WallId>& walls, bool restFrame, KeyedBins<TriangleRef>& bins) const;
