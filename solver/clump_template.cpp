@@ -94,11 +94,21 @@ ClumpTemplate ClumpTemplate::fromSpheres(std::string name, const std::vector<Sph
   Eigen::SelfAdjointEigenSolver<Mat3> eig(inertia);
   Mat3 axes = eig.eigenvectors();
   if (axes.determinant() < 0) axes.col(2) *= -1.0;  // proper rotation
-  t.principalInertia = eig.eigenvalues();
-  // A single sphere (or symmetric clump) is isotropic; keep the input frame then.
-  const double spread = (t.principalInertia.maxCoeff() - t.principalInertia.minCoeff()) /
-                        t.principalInertia.maxCoeff();
-  if (spread < 1e-6) axes = Mat3::Identity();
+  t.principalInertia = eig.eigenvalues();  // ascending
+  // Moments closer than the union integration's accuracy (~1e-6 relative; a body with a
+  // three-fold or higher symmetry axis has two exactly equal ones) are made equal, so that such
+  // a body is an exact symmetric top (or isotropic) and the drift turns it in closed form.
+  Vec3& in = t.principalInertia;
+  const double tol = kEqualMomentsTolerance * in.maxCoeff();
+  const double spread = in.maxCoeff() - in.minCoeff();
+  if (spread < tol) {
+    in.setConstant(in.sum() / 3);
+    axes = Mat3::Identity();  // a single sphere (or isotropic clump): keep the input frame
+  } else if (in.y() - in.x() < tol) {
+    in.x() = in.y() = 0.5 * (in.x() + in.y());
+  } else if (in.z() - in.y() < tol) {
+    in.y() = in.z() = 0.5 * (in.y() + in.z());
+  }
   t.principalToInput = Quat(axes).normalized();
   const Mat3 toPrincipal = axes.transpose();
   t.boundingRadius = 0;

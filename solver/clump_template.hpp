@@ -26,12 +26,19 @@ struct UnionProperties {
 /// (x, y) columns (midpoint rule); relative error ~1e-4 at the default resolution.
 UnionProperties integrateUnion(const std::vector<SphereSpec>& spheres, int resolution = 400);
 
+/// Principal moments closer than this fraction of the largest are made equal by
+/// ClumpTemplate::fromSpheres (the grid integration is not more accurate; the 35-sphere pellet's
+/// two transverse moments, equal by its symmetry, come out 1.2e-6 apart).
+inline constexpr double kEqualMomentsTolerance = 1e-5;
+
 struct ClumpTemplate {
   std::string name;
   /// Sphere centres relative to the centre of mass, in the principal frame.
   std::vector<SphereSpec> spheres;
   double mass = 0;                            ///< kg
-  Vec3 principalInertia = Vec3::Zero();       ///< kg m^2, about the principal axes
+  /// kg m^2, about the principal axes, ascending; two (or three) are exactly equal for a
+  /// symmetric top (or an isotropic body), see kEqualMomentsTolerance
+  Vec3 principalInertia = Vec3::Zero();
   double volume = 0;                          ///< m^3 of the union
   /// Rotation from the principal frame to the frame the spheres were given in.
   Quat principalToInput = Quat::Identity();

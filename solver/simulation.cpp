@@ -23,6 +23,37 @@ inline __attribute__((always_inline)) Quat expMap(const Vec3& rotationVector) {
   const double angle = std::sqrt(t2);
   return Quat(Eigen::AngleAxisd(angle, rotationVector / angle));
 }
+// cos(a) and sin(a)/a from a^2: the series below a = 0.1 (truncation < 3e-17), the library beyond.
+inline __attribute__((always_inline)) void cosSinc(double a2, double& c, double& sinc) {
+  if (a2 < 1e-2) {
+    c = 1 + a2 * (-1.0 / 2 + a2 * (1.0 / 24 + a2 * (-1.0 / 720 + a2 * (1.0 / 40320))));
+    sinc = 1 + a2 * (-1.0 / 6 + a2 * (1.0 / 120 + a2 * (-1.0 / 5040 + a2 * (1.0 / 362880))));
+    return;
+  }
+  const double a = std::sqrt(a2);
+  c = std::cos(a);
+  sinc = std::sin(a) / a;
+}
+// A product of unit quaternions is unit to rounding: one Newton step of 1/sqrt renormalises it
+// (no division; the exact one only for a far-off norm, which no step produces).
+inline Quat unitQuat(Quat q) {
+  const double n2 = q.coeffs().squaredNorm();
+  q.coeffs() *= std::abs(n2 - 1.0) < 1e-6 ? 1.5 - 0.5 * n2 : 1 / std::sqrt(n2);
+  return q;
+}
+// The symmetry axis (0, 1 or 2) of a symmetric top, whose principal moments have exactly two
+// equal (ClumpTemplate::fromSpheres makes them so); -1 when all three differ. Isotropic bodies
+// are taken before.
+inline int symmetryAxis(const Vec3& inertia) {
+  if (inertia.y() == inertia.z()) return 0;
+  if (inertia.x() == inertia.z()) return 1;
+  if (inertia.x() == inertia.y()) return 2;
+  return -1;
+}
+// A symmetric top's angular velocity: L / I_perp plus the extra spin about its axis e (world).
+inline Vec3 symmetricTopOmega(const Vec3& L, const Vec3& e, double invPerp, double invAxial) {
+  return invPerp * L + ((invAxial - invPerp) * L.dot(e)) * e;
+}
 // The triangles' unit normals in the wall's current position: a sphere farther from a
 // triangle's plane than its reach cannot touch it (the plane test before the closest point).
 void refreshWorldNormals(Wall& w) {
@@ -1142,7 +1173,10 @@ void Simulation::refreshVelocities(std::size_t b) {
     updateBodySpheres(static_cast<BodyIndex>(b), false);
   } else {
     const Mat3& r = bodies_.rotation[b];  // the drift's, for both uses
-    bodies_.angularVelocity[b] = r * (invI.asDiagonal() * (r.transpose() * bodies_.angularMomentum[b]));
+    const Vec3& L = bodies_.angularMomentum[b];
+    const int k = symmetryAxis(inertia);
+    bodies_.angularVelocity[b] = k >= 0 ? symmetricTopOmega(L, r.col(k), invI[(k + 1) % 3], invI[k])
+                                        : Vec3(r * (invI.asDiagonal() * (r.transpose() * L)));
     setSpheresFromRotation(static_cast<BodyIndex>(b), r, false);
   }
 }
@@ -1230,28 +1264,45 @@ void Simulation::driftBody(BodyIndex b, double dt) {
     updateBodySpheres(b, true);
     return;
   }
-  // Rigid rotation at constant angular momentum: midpoint rule on the orientation so that the
-  // angular velocity seen by the rotation is the one of the half-turned body.
-  // (no division here: the inverse inertia is stored, and the product of two unit quaternions
-  // is unit to rounding, so one Newton step of 1/sqrt renormalises it; divisions' latency was a
-  // third of this function)
+  const Mat3& r0 = bodies_.rotation[b];
+  const Quat q0 = bodies_.orientation[b];
+  if (const int k = symmetryAxis(inertia); k >= 0) {
+    // Torque-free symmetric top in closed form, exact between the kicks (the splitting of
+    // Dullweber, Leimkuhler & McLachlan 1997): the body turns about the fixed L at |L| / I_perp
+    // and about its own axis e at (1/I_a - 1/I_perp) L.e (conserved), R1 = A R0 B with A the
+    // turn about L, B the one about the body's axis k. No square root or division: both
+    // quaternions' halves come from cos(a) and sin(a)/a of a^2.
+    const double invPerp = invI[(k + 1) % 3], invAxial = invI[k];
+    const double h = 0.5 * dt * invPerp;  // A's half angle per unit |L|
+    double c, sinc;
+    cosSinc(h * h * L.squaredNorm(), c, sinc);
+    const Quat turnAboutL(c, sinc * h * L.x(), sinc * h * L.y(), sinc * h * L.z());
+    const double half = 0.5 * dt * (invAxial - invPerp) * L.dot(r0.col(k));  // B's half angle
+    cosSinc(half * half, c, sinc);
+    Quat spin(c, 0, 0, 0);
+    spin.vec()[k] = sinc * half;
+    const Quat q1 = unitQuat(turnAboutL * q0 * spin);
+    bodies_.orientation[b] = q1;
+    const Mat3 r1 = q1.toRotationMatrix();
+    bodies_.rotation[b] = r1;
+    bodies_.angularVelocity[b] = symmetricTopOmega(L, r1.col(k), invPerp, invAxial);
+    setSpheresFromRotation(b, r1, true);
+    return;
+  }
+  // Rigid rotation at constant angular momentum, three different moments: midpoint rule on the
+  // orientation so that the angular velocity seen by the rotation is the one of the half-turned
+  // body (no division here: the inverse inertia is stored; divisions' latency was a third of
+  // this function).
   auto omegaAt = [&](const Mat3& r) { return Vec3(r * (invI.asDiagonal() * (r.transpose() * L))); };
-  auto unit = [](Quat q) {
-    const double n2 = q.coeffs().squaredNorm();
-    q.coeffs() *= std::abs(n2 - 1.0) < 1e-6 ? 1.5 - 0.5 * n2 : 1 / std::sqrt(n2);
-    return q;
-  };
   // The half-turned body to first order, R_h = (I + dt/2 [w0]x) R0 (the explicit midpoint
   // rule's predictor: its O(dt^2) error in w_h keeps the step second order), so that no
   // quaternion, exponential or matrix of the half step is formed:
   // w_h = R_h I^-1 R_h^T L, R_h^T L = R0^T (L - dt/2 w0 x L), R_h u = u + dt/2 w0 x u.
-  const Mat3& r0 = bodies_.rotation[b];
   const double h2 = 0.5 * dt;
   const Vec3 w0 = omegaAt(r0);
   const Vec3 u = r0 * (invI.asDiagonal() * (r0.transpose() * (L - h2 * w0.cross(L))));
   const Vec3 wHalf = u + h2 * w0.cross(u);
-  const Quat q0 = bodies_.orientation[b];
-  const Quat q1 = unit(expMap(dt * wHalf) * q0);
+  const Quat q1 = unitQuat(expMap(dt * wHalf) * q0);
   bodies_.orientation[b] = q1;
   const Mat3 r1 = q1.toRotationMatrix();
   bodies_.rotation[b] = r1;

@@ -62,8 +62,12 @@ TEST(Clumps, FreeRotationConservesAngularMomentumAndEnergy) {
 }
 
 // Torque-free symmetric top (the 3-sphere pellet, I_axis < I_perp): its axis precesses about
-// the fixed angular momentum L at the rate |L| / I_perp (closed form), keeping its angle to L.
-// Tolerance: precession angle within 1e-3 rad after 1 s (about two turns), cone angle 1e-6 rad.
+// the fixed angular momentum L at the rate |L| / I_perp (closed form), keeping its angle to L,
+// and the body spins about its axis at (1/I_axis - 1/I_perp) L.axis. The drift turns a
+// symmetric top in closed form, so after 1 s (10 000 steps, about two and a half turns) the
+// whole orientation matches the closed form to rounding: tolerance 1e-9 rad on the axis and on
+// the orientation (the midpoint rule used for such bodies until session 8 was 1.4e-5 rad off),
+// cone angle 1e-12 rad.
 TEST(Clumps, SymmetricTopPrecessesAtClosedFormRate) {
   const double dt = 1e-4;
   Simulation sim(freeSpace(dt));
@@ -85,6 +89,8 @@ TEST(Clumps, SymmetricTopPrecessesAtClosedFormRate) {
   const Vec3 l = sim.bodies().angularMomentum[b];
   const Vec3 lh = l.normalized();
   const double rate = l.norm() / iPerp;
+  const Quat q0 = sim.bodies().orientation[b];
+  const double spinRate = (1 / in.x() - 1 / iPerp) * l.dot(q0 * Vec3::UnitX());  // body axis x
   const double cone0 = std::acos(a0.dot(lh));
   const int steps = 10000;
   double maxCone = 0;
@@ -93,12 +99,20 @@ TEST(Clumps, SymmetricTopPrecessesAtClosedFormRate) {
     maxCone = std::max(maxCone, std::abs(std::acos(std::clamp(axis().dot(lh), -1.0, 1.0)) - cone0));
   }
   // expected axis: a0 turned about L by rate * t
-  const Vec3 expected = Eigen::AngleAxisd(rate * steps * dt, lh) * a0;
-  const double err = std::acos(std::clamp(axis().dot(expected), -1.0, 1.0));
-  std::printf("[clump] precession: rate %.5f rad/s, %.3f turns, axis error %.3g rad, cone drift %.3g rad\n",
-              rate, rate * steps * dt / (2 * M_PI), err, maxCone);
-  EXPECT_LT(err, 1e-3);
-  EXPECT_LT(maxCone, 1e-6);
+  const double elapsed = steps * dt;
+  const Vec3 expected = Eigen::AngleAxisd(rate * elapsed, lh) * a0;
+  const double err = std::asin(std::min(1.0, axis().cross(expected).norm()));
+  const Quat qExpected = Quat(Eigen::AngleAxisd(rate * elapsed, lh)) * q0 *
+                         Quat(Eigen::AngleAxisd(spinRate * elapsed, Vec3::UnitX()));
+  const double qErr =
+      2 * std::asin(std::min(1.0, (qExpected.conjugate() * sim.bodies().orientation[b]).vec().norm()));
+  std::printf("[clump] precession: rate %.5f rad/s, %.3f turns, spin %.3f rad/s, axis error %.3g rad, "
+              "orientation error %.3g rad, cone drift %.3g rad\n",
+              rate, rate * elapsed / (2 * M_PI), spinRate, err, qErr, maxCone);
+  EXPECT_GT(std::abs(spinRate * elapsed), 1.0);  // the spin is exercised
+  EXPECT_LT(err, 1e-9);
+  EXPECT_LT(qErr, 1e-9);
+  EXPECT_LT(maxCone, 1e-12);
 }
 
 // A 3-sphere pellet ("simple") dropped tilted by 30 deg onto a steel plane settles lying down:
