@@ -24,7 +24,14 @@ inline __attribute__((always_inline)) Quat expMap(const Vec3& rotationVector) {
   return Quat(Eigen::AngleAxisd(angle, rotationVector / angle));
 }
 // cos(a) and sin(a)/a from a^2: the series below a = 0.1 (truncation < 3e-17), the library beyond.
+// A step turns a body by far less than 1e-3 rad: then three terms (truncation < 2e-21) keep the
+// latency chain short.
 inline __attribute__((always_inline)) void cosSinc(double a2, double& c, double& sinc) {
+  if (a2 < 1e-6) {
+    c = 1 + a2 * (-1.0 / 2 + a2 * (1.0 / 24));
+    sinc = 1 + a2 * (-1.0 / 6 + a2 * (1.0 / 120));
+    return;
+  }
   if (a2 < 1e-2) {
     c = 1 + a2 * (-1.0 / 2 + a2 * (1.0 / 24 + a2 * (-1.0 / 720 + a2 * (1.0 / 40320))));
     sinc = 1 + a2 * (-1.0 / 6 + a2 * (1.0 / 120 + a2 * (-1.0 / 5040 + a2 * (1.0 / 362880))));
