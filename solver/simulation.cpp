@@ -782,25 +782,29 @@ void Simulation::pairLoop() {
     std::fill(spheres_.force.begin(), spheres_.force.end(), Vec3::Zero());
     std::fill(spheres_.torque.begin(), spheres_.torque.end(), Vec3::Zero());
   }
-  const double dt = config_.timeStep;
-  const double hdt = historyDt_;  // 0 in the set-up evaluation: history must not advance
   const auto n = static_cast<std::ptrdiff_t>(spheres_.size());
   const bool periodic = periodic_;
+  // Two passes over a chunk of candidates: the first finds the touching pairs (and ends the
+  // contacts that parted), the second evaluates them back to back. Most candidates do not
+  // touch (a can: 1 in 8, a dense drum: 1 in 3), and a mispredicted "touching?" in a single
+  // loop flushed the contact work in flight; back to back, the CPU overlaps one contact's long
+  // latency chain (roots, the spring's rescale) with the next's. The chunk keeps the pairs in
+  // their order: the sums are the same.
+  constexpr int kChunk = 64;
+  TouchingPair touching[kChunk];
+  int nTouching = 0;
   // static: each thread keeps the spheres it integrates and gathers (same partition), so their
   // data stays in its cache; dynamic chunks moved nearly every sphere between cores each step
 #pragma omp for schedule(static) nowait
   for (std::ptrdiff_t i = 0; i < n; ++i) {
     const Vec3 xi = spheres_.position[i];
     const double ri = spheres_.radius[i];
-    const BodyIndex bi = spheres_.body[i];
-    const MaterialId mi = spheres_.material[i];
     for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k) {
       const std::uint32_t j = pairJ_[k];
       Vec3 d = xi - spheres_.position[j];
       if (periodic) d -= pairShift_[k];  // j's image nearest i
-      const double rj = spheres_.radius[j];
       const double dist2 = d.squaredNorm();
-      const double rs = ri + rj;
+      const double rs = ri + spheres_.radius[j];
       if (dist2 >= rs * rs) {
         if (pairActive_[k]) {
           pairActive_[k] = 0;
@@ -812,48 +816,63 @@ void Simulation::pairLoop() {
         }
         continue;
       }
-      const double dist = std::sqrt(dist2);
-      const Vec3 nrm = dist > 0 ? Vec3(d * (1.0 / dist)) : Vec3::UnitZ();  // one division, not three
-      const double overlap = rs - dist;
-      const BodyIndex bj = spheres_.body[j];
-      const Vec3 armI = -nrm * (ri - 0.5 * overlap);
-      const Vec3 armJ = nrm * (rj - 0.5 * overlap);
-      const Vec3& wi = bodies_.angularVelocity[bi];
-      const Vec3& wj = bodies_.angularVelocity[bj];
-      ContactKinematics kin;
-      kin.normal = nrm;
-      kin.overlap = overlap;
-      kin.relVelocity = (spheres_.velocity[i] + wi.cross(armI)) - (spheres_.velocity[j] + wj.cross(armJ));
-      kin.relOmega = wi - wj;
-      kin.effRadius = ri * rj / rs;
-      const double mi_ = bodies_.mass[bi], mj_ = bodies_.mass[bj];
-      kin.effMass = mi_ * mj_ / (mi_ + mj_);
-      const ContactParams& p = materials_.params(mi, spheres_.material[j]);
-      const ContactForce cf = HertzMindlin::evaluate(kin, p, hdt, pairSpring_[k]);
-      const Vec3 f = cf.normalForce * nrm + cf.tangentialForce;
-      const double ii = minInertia(bi), ij = minInertia(bj);
-      const double li = ri - 0.5 * overlap, lj = rj - 0.5 * overlap;  // |armI|, |armJ| (unit normal)
-      const Vec3 tauRoll = HertzMindlin::rollingTorque(kin.relOmega, cf.normalForce, li,
-                                                       p.rollingFriction, ii * ij / (ii + ij), dt);
-      pairActive_[k] = 1;
-      const Vec3 torqueI = armI.cross(f) + tauRoll;
-      const Vec3 torqueJ = armJ.cross(-f) - tauRoll * (li > 0 ? lj / li : 1.0);
-      if constexpr (kDirect) {
-        // (the slots of touching pairs are not kept up to date on this path: only the zeros of
-        // ended contacts matter to the gather, which always rewrites touching pairs)
-        spheres_.force[i] += f;
-        spheres_.torque[i] += torqueI;
-        spheres_.force[j] -= f;
-        spheres_.torque[j] += torqueJ;
-      } else {
-        pairForce_[k] = f;
-        pairTorqueI_[k] = torqueI;
-        pairTorqueJ_[k] = torqueJ;
+      touching[nTouching++] = {d, dist2, static_cast<std::uint32_t>(i), k};
+      if (nTouching == kChunk) {
+        for (int q = 0; q < nTouching; ++q) pairContact<kDirect>(touching[q]);
+        nTouching = 0;
       }
-      pairFn_[k] = cf.normalForce;
-      pairFt_[k] = cf.tangentialMagnitude;
     }
   }
+  for (int q = 0; q < nTouching; ++q) pairContact<kDirect>(touching[q]);
+}
+
+template <bool kDirect>
+inline void Simulation::pairContact(const TouchingPair& c) {
+  const double dt = config_.timeStep;
+  const double hdt = historyDt_;  // 0 in the set-up evaluation: history must not advance
+  const std::uint32_t i = c.i, k = c.k, j = pairJ_[k];
+  const double ri = spheres_.radius[i], rj = spheres_.radius[j], rs = ri + rj;
+  const BodyIndex bi = spheres_.body[i];
+  const double dist = std::sqrt(c.dist2);
+  const Vec3 nrm = dist > 0 ? Vec3(c.d * (1.0 / dist)) : Vec3::UnitZ();  // one division, not three
+  const double overlap = rs - dist;
+  const BodyIndex bj = spheres_.body[j];
+  const Vec3 armI = -nrm * (ri - 0.5 * overlap);
+  const Vec3 armJ = nrm * (rj - 0.5 * overlap);
+  const Vec3& wi = bodies_.angularVelocity[bi];
+  const Vec3& wj = bodies_.angularVelocity[bj];
+  ContactKinematics kin;
+  kin.normal = nrm;
+  kin.overlap = overlap;
+  kin.relVelocity = (spheres_.velocity[i] + wi.cross(armI)) - (spheres_.velocity[j] + wj.cross(armJ));
+  kin.relOmega = wi - wj;
+  kin.effRadius = ri * rj / rs;
+  const double mi_ = bodies_.mass[bi], mj_ = bodies_.mass[bj];
+  kin.effMass = mi_ * mj_ / (mi_ + mj_);
+  const ContactParams& p = materials_.params(spheres_.material[i], spheres_.material[j]);
+  const ContactForce cf = HertzMindlin::evaluate(kin, p, hdt, pairSpring_[k]);
+  const Vec3 f = cf.normalForce * nrm + cf.tangentialForce;
+  const double ii = minInertia(bi), ij = minInertia(bj);
+  const double li = ri - 0.5 * overlap, lj = rj - 0.5 * overlap;  // |armI|, |armJ| (unit normal)
+  const Vec3 tauRoll = HertzMindlin::rollingTorque(kin.relOmega, cf.normalForce, li,
+                                                   p.rollingFriction, ii * ij / (ii + ij), dt);
+  pairActive_[k] = 1;
+  const Vec3 torqueI = armI.cross(f) + tauRoll;
+  const Vec3 torqueJ = armJ.cross(-f) - tauRoll * (li > 0 ? lj / li : 1.0);
+  if constexpr (kDirect) {
+    // (the slots of touching pairs are not kept up to date on this path: only the zeros of
+    // ended contacts matter to the gather, which always rewrites touching pairs)
+    spheres_.force[i] += f;
+    spheres_.torque[i] += torqueI;
+    spheres_.force[j] -= f;
+    spheres_.torque[j] += torqueJ;
+  } else {
+    pairForce_[k] = f;
+    pairTorqueI_[k] = torqueI;
+    pairTorqueJ_[k] = torqueJ;
+  }
+  pairFn_[k] = cf.normalForce;
+  pairFt_[k] = cf.tangentialMagnitude;
 }
 
 void Simulation::wallForces() {

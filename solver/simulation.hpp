@@ -275,6 +275,13 @@ class Simulation {
   void pairForces(bool direct);
   template <bool kDirect>
   void pairLoop();
+  struct TouchingPair {  // a candidate pair found touching by pairLoop's first pass
+    Vec3 d;              ///< x_i - x_j (j's nearest image), m
+    double dist2;        ///< |d|^2, m^2
+    std::uint32_t i, k;  ///< sphere i and the pair's index in i's list
+  };
+  template <bool kDirect>
+  void pairContact(const TouchingPair& c);
   void wallForces();
   void bondForces();
   void gatherSpheres(bool direct);
