@@ -880,6 +880,10 @@ void Simulation::wallForces() {
   const auto n = static_cast<std::ptrdiff_t>(spheres_.size());
 #pragma omp for schedule(static) nowait  // as pairForces
   for (std::ptrdiff_t i = 0; i < n; ++i) {
+    if (wallCandStart_[i] == wallCandStart_[i + 1]) {  // no wall within reach (most spheres)
+      wallCount_[i] = 0;
+      continue;
+    }
     struct Candidate {
       WallId wall;
       std::uint32_t tri;
@@ -1131,6 +1135,8 @@ void Simulation::gatherSphere(std::size_t i, bool direct, bool haveBonds) {
   // the direct path (one thread) adds them
   Vec3 f = Vec3::Zero(), t = Vec3::Zero();
   if (direct) {
+    // the pairs' sums are in place: nothing to add without a wall contact or a bond
+    if (wallCount_[i] == 0 && !(haveBonds && sphereBondStart_[i + 1] > sphereBondStart_[i])) return;
     f = spheres_.force[i];
     t = spheres_.torque[i];
   } else {
@@ -1243,25 +1249,84 @@ void Simulation::updateBodySpheres(BodyIndex b, bool positions) {
 }
 
 double Simulation::firstHalfStep(double dt) {
-  // first half kick + drift + sphere update, fused per body; returns the largest squared sphere
-  // displacement since the last rebuild
-  const auto n = static_cast<std::ptrdiff_t>(bodies_.size());
+  // first half kick + drift + sphere update; returns the largest squared sphere displacement
+  // since the last rebuild
+  const std::size_t n = bodies_.size();
   const bool track = !forceRebuild_ && positionAtRebuild_.size() == spheres_.size();
   double maxDisp2 = 0;
-#pragma omp parallel for schedule(static) reduction(max : maxDisp2) num_threads(teamSize())
-  for (std::ptrdiff_t b = 0; b < n; ++b) kickAndDrift(static_cast<BodyIndex>(b), dt, track, maxDisp2);
+#pragma omp parallel num_threads(teamSize()) reduction(max : maxDisp2)
+  {
+    // the static schedule's contiguous ranges
+    const auto nt = static_cast<std::size_t>(omp_get_num_threads()), me = static_cast<std::size_t>(omp_get_thread_num());
+    const std::size_t chunk = n / nt, extra = n % nt;
+    const std::size_t lo = me * chunk + std::min(me, extra), hi = lo + chunk + (me < extra ? 1 : 0);
+    kickAndDriftBodies(lo, hi, dt, track, maxDisp2);
+  }
   return track ? maxDisp2 : 1e300;
 }
 
-void Simulation::kickAndDrift(BodyIndex b, double dt, bool track, double& maxDisp2) {
-  bodies_.velocity[b] += 0.5 * dt / bodies_.mass[b] * bodies_.force[b];
-  bodies_.angularMomentum[b] += 0.5 * dt * bodies_.torque[b];
-  driftBody(b, dt);  // sets the angular velocity and the spheres
-  if (track) {
-    const std::uint32_t first = bodies_.firstSphere[b], count = bodies_.sphereCount[b];
-    for (std::uint32_t s = first; s < first + count; ++s)
-      maxDisp2 = std::max(maxDisp2, (spheres_.position[s] - positionAtRebuild_[s]).squaredNorm());
+__attribute__((always_inline)) inline int Simulation::symmetricTopAxis(BodyIndex b) const {
+  const Vec3& inertia = bodies_.principalInertia[b];
+  if (inertia.x() == inertia.y() && inertia.y() == inertia.z()) return -1;  // isotropic
+  return symmetryAxis(inertia);
+}
+
+void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, double& maxDisp2) {
+  // Two sweeps (loop fission): a symmetric top's turn (its quaternions) in the first, its
+  // rotation matrix, angular velocity and spheres in the second; other bodies drift whole in the
+  // first. One body's drift is a long chain of dependent operations: in two short loops the CPU
+  // overlaps the chains of several bodies. Each body's arithmetic is that of driftBody. (The
+  // helpers are always inlined: as calls, the two sweeps were slower than one.)
+  for (std::size_t b = lo; b < hi; ++b) {
+    bodies_.velocity[b] += 0.5 * dt / bodies_.mass[b] * bodies_.force[b];
+    bodies_.angularMomentum[b] += 0.5 * dt * bodies_.torque[b];
+    const auto body = static_cast<BodyIndex>(b);
+    if (const int k = symmetricTopAxis(body); k >= 0) {
+      bodies_.position[b] += dt * bodies_.velocity[b];
+      turnSymmetricTop(body, dt, k);
+    } else {
+      driftBody(body, dt);
+    }
   }
+  for (std::size_t b = lo; b < hi; ++b) {
+    const auto body = static_cast<BodyIndex>(b);
+    if (const int k = symmetricTopAxis(body); k >= 0) placeSymmetricTop(body, k);
+    if (track) {
+      const std::uint32_t first = bodies_.firstSphere[b], count = bodies_.sphereCount[b];
+      for (std::uint32_t s = first; s < first + count; ++s)
+        maxDisp2 = std::max(maxDisp2, (spheres_.position[s] - positionAtRebuild_[s]).squaredNorm());
+    }
+  }
+}
+
+__attribute__((always_inline)) inline void Simulation::turnSymmetricTop(BodyIndex b, double dt, int k) {
+  // Torque-free symmetric top in closed form, exact between the kicks (the splitting of
+  // Dullweber, Leimkuhler & McLachlan 1997): the body turns about the fixed L at |L| / I_perp
+  // and about its own axis e at (1/I_a - 1/I_perp) L.e (conserved), R1 = A R0 B with A the
+  // turn about L, B the one about the body's axis k. No square root or division: both
+  // quaternions' halves come from cos(a) and sin(a)/a of a^2. (Reads the rotation matrix of
+  // the start of the drift: placeSymmetricTop renews it.)
+  const Vec3& invI = bodies_.inverseInertia[b];
+  const Vec3& L = bodies_.angularMomentum[b];
+  const double invPerp = invI[(k + 1) % 3], invAxial = invI[k];
+  const double h = 0.5 * dt * invPerp;  // A's half angle per unit |L|
+  double c, sinc;
+  cosSinc(h * h * L.squaredNorm(), c, sinc);
+  const Quat turnAboutL(c, sinc * h * L.x(), sinc * h * L.y(), sinc * h * L.z());
+  const double half = 0.5 * dt * (invAxial - invPerp) * L.dot(bodies_.rotation[b].col(k));  // B's half angle
+  cosSinc(half * half, c, sinc);
+  Quat spin(c, 0, 0, 0);
+  spin.vec()[k] = sinc * half;
+  bodies_.orientation[b] = unitQuat(turnAboutL * bodies_.orientation[b] * spin);
+}
+
+__attribute__((always_inline)) inline void Simulation::placeSymmetricTop(BodyIndex b, int k) {
+  const Vec3& invI = bodies_.inverseInertia[b];
+  const Mat3 r1 = bodies_.orientation[b].toRotationMatrix();
+  bodies_.rotation[b] = r1;
+  bodies_.angularVelocity[b] =
+      symmetricTopOmega(bodies_.angularMomentum[b], r1.col(k), invI[(k + 1) % 3], invI[k]);
+  setSpheresFromRotation(b, r1, true);
 }
 
 bool Simulation::wallsMovedTooFar(double maxSphereDisp) const {
@@ -1290,31 +1355,13 @@ void Simulation::driftBody(BodyIndex b, double dt) {
     updateBodySpheres(b, true);
     return;
   }
-  const Mat3& r0 = bodies_.rotation[b];
-  const Quat q0 = bodies_.orientation[b];
   if (const int k = symmetryAxis(inertia); k >= 0) {
-    // Torque-free symmetric top in closed form, exact between the kicks (the splitting of
-    // Dullweber, Leimkuhler & McLachlan 1997): the body turns about the fixed L at |L| / I_perp
-    // and about its own axis e at (1/I_a - 1/I_perp) L.e (conserved), R1 = A R0 B with A the
-    // turn about L, B the one about the body's axis k. No square root or division: both
-    // quaternions' halves come from cos(a) and sin(a)/a of a^2.
-    const double invPerp = invI[(k + 1) % 3], invAxial = invI[k];
-    const double h = 0.5 * dt * invPerp;  // A's half angle per unit |L|
-    double c, sinc;
-    cosSinc(h * h * L.squaredNorm(), c, sinc);
-    const Quat turnAboutL(c, sinc * h * L.x(), sinc * h * L.y(), sinc * h * L.z());
-    const double half = 0.5 * dt * (invAxial - invPerp) * L.dot(r0.col(k));  // B's half angle
-    cosSinc(half * half, c, sinc);
-    Quat spin(c, 0, 0, 0);
-    spin.vec()[k] = sinc * half;
-    const Quat q1 = unitQuat(turnAboutL * q0 * spin);
-    bodies_.orientation[b] = q1;
-    const Mat3 r1 = q1.toRotationMatrix();
-    bodies_.rotation[b] = r1;
-    bodies_.angularVelocity[b] = symmetricTopOmega(L, r1.col(k), invPerp, invAxial);
-    setSpheresFromRotation(b, r1, true);
+    turnSymmetricTop(b, dt, k);
+    placeSymmetricTop(b, k);
     return;
   }
+  const Mat3& r0 = bodies_.rotation[b];
+  const Quat q0 = bodies_.orientation[b];
   // Rigid rotation at constant angular momentum, three different moments: midpoint rule on the
   // orientation so that the angular velocity seen by the rotation is the one of the half-turned
   // body (no division here: the inverse inertia is stored; divisions' latency was a third of
@@ -1336,7 +1383,7 @@ void Simulation::driftBody(BodyIndex b, double dt) {
   setSpheresFromRotation(b, r1, true);
 }
 
-void Simulation::setSpheresFromRotation(BodyIndex b, const Mat3& r, bool positions) {
+__attribute__((always_inline)) inline void Simulation::setSpheresFromRotation(BodyIndex b, const Mat3& r, bool positions) {
   const std::uint32_t first = bodies_.firstSphere[b], count = bodies_.sphereCount[b];
   for (std::uint32_t s = first; s < first + count; ++s) {
     const Vec3 arm = r * spheres_.localOffset[s];
@@ -1587,7 +1634,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
     ThreadSlot& mine = batchSlots_[me];
     for (;;) {
       double md = 0;
-      for (std::size_t b = lo; b < hi; ++b) kickAndDrift(static_cast<BodyIndex>(b), dt, true, md);
+      kickAndDriftBodies(lo, hi, dt, true, md);
       mine.maxDisp2 = md;
       if (me == 0) {
         std::swap(wallSlots_, wallSlotsPrev_);

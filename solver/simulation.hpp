@@ -293,7 +293,12 @@ class Simulation {
   // velocities too (refreshVelocities)
   bool reduceBody(std::size_t b, double halfDt, bool refresh);
   void refreshVelocities(std::size_t b);
-  void kickAndDrift(BodyIndex b, double dt, bool track, double& maxDisp2);
+  // first half kick and drift of bodies [lo, hi); the largest squared sphere displacement since
+  // the last rebuild into maxDisp2 when `track`
+  void kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, double& maxDisp2);
+  [[nodiscard]] int symmetricTopAxis(BodyIndex b) const;  // its symmetry axis, -1 if none (or isotropic)
+  void turnSymmetricTop(BodyIndex b, double dt, int k);   // the drift's new orientation
+  void placeSymmetricTop(BodyIndex b, int k);             // then its matrix, omega and spheres
   void countBrokenBonds();
   // Steps in one parallel region with spin barriers (no step hook; the displacement since the
   // last rebuild tracked) until `maxSteps`, `endTime`, the step that reaches `nextSample`, a

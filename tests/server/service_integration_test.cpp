@@ -294,14 +294,19 @@ TEST_F(Service, FrictionFromTakesTheFrictionOfAFinishedRun) {
   // the calibration's chosen pair used by reference: a run with mu_s 0.31, mu_r 0.023, then a
   // run that names it
   Daemon d(store_);
+  // not finished yet: refused, naming the field (a run that cannot finish meanwhile: the short
+  // one could, the solver being fast enough, before the second submit arrives)
+  const Result running = cli(d.address(), {"submit", "--file", file("long.json"), "--json"});
+  ASSERT_EQ(running.rc, 0) << running.err;
+  const std::string busy = jsonField(running.out, "run_id");
+  const Result early = cli(d.address(), {"submit", "--file", file("short.json"), "--friction-from", busy});
+  EXPECT_NE(early.err.find("INVALID_ARGUMENT: scenario.friction_from run " + busy + " is"), std::string::npos)
+      << early.err;
+  EXPECT_EQ(cli(d.address(), {"cancel", busy}).rc, 0);
   const Result first = cli(d.address(), {"submit", "--file", file("short.json"), "--mu-s", "0.31", "--mu-r",
                                          "0.023", "--json"});
   ASSERT_EQ(first.rc, 0) << first.err;
   const std::string ref = jsonField(first.out, "run_id");
-  // not finished yet: refused, naming the field
-  const Result early = cli(d.address(), {"submit", "--file", file("short.json"), "--friction-from", ref});
-  EXPECT_NE(early.err.find("INVALID_ARGUMENT: scenario.friction_from run " + ref + " is"), std::string::npos)
-      << early.err;
   waitStatus(d, ref, [](const std::string& j) { return jsonField(j, "state") == "SUCCEEDED"; });
   const Result second = cli(d.address(), {"submit", "--file", file("short.json"), "--friction-from", ref, "--json"});
   ASSERT_EQ(second.rc, 0) << second.err;
