@@ -30,7 +30,7 @@ struct ContactForce {
 struct HertzMindlin {
   /// Evaluates the normal and tangential force and updates the tangential spring `spring`
   /// (history, m). Pre: overlap > 0, |normal| = 1. Post: |Ft| <= mu_s |Fn|.
-  static ContactForce evaluate(const ContactKinematics& k, const ContactParams& p, double dt,
+  __attribute__((always_inline)) static ContactForce evaluate(const ContactKinematics& k, const ContactParams& p, double dt,
                                Vec3& spring) {
     ContactForce out;
     const double sqrtRd = std::sqrt(k.effRadius * k.overlap);
