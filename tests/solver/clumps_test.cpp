@@ -115,6 +115,27 @@ TEST(Clumps, SymmetricTopPrecessesAtClosedFormRate) {
   EXPECT_LT(maxCone, 1e-12);
 }
 
+// Every pellet model's clumps are symmetric tops with two *exactly* equal moments (so that the
+// drift takes the closed form): the 3-sphere pellets come out of the integration equal to
+// ~1e-14, the 35-sphere one 1.2e-6 apart (grid artefact; its six-fold symmetry makes them equal),
+// and fromSpheres makes moments within kEqualMomentsTolerance equal. The axis moment stays
+// distinct (> 10 %).
+TEST(Clumps, EveryPelletModelIsAnExactSymmetricTop) {
+  int clumps = 0;
+  for (const auto& name : pelletModelNames()) {
+    const PelletModel m = makePelletModel(name);
+    for (const auto& v : m.variants) {
+      if (v.spheres.size() < 2) continue;  // the sphere-equivalent: isotropic
+      const ClumpTemplate t = ClumpTemplate::fromSpheres(name, v.spheres, 1389);
+      const Vec3 in = t.principalInertia;
+      EXPECT_EQ(in.y(), in.z()) << name;
+      EXPECT_GT((in.y() - in.x()) / in.y(), 0.1) << name;
+      ++clumps;
+    }
+  }
+  EXPECT_GE(clumps, 5);
+}
+
 // A 3-sphere pellet ("simple") dropped tilted by 30 deg onto a steel plane settles lying down:
 // axis horizontal (|axis . z| < 1e-3), all three spheres on the plane, the wall contact forces
 // summing to the pellet's weight (1 %), the two outer spheres carrying equal loads (1 %), and
