@@ -48,6 +48,9 @@ inline Quat unitQuat(Quat q) {
   q.coeffs() *= std::abs(n2 - 1.0) < 1e-6 ? 1.5 - 0.5 * n2 : 1 / std::sqrt(n2);
   return q;
 }
+// The three principal moments equal: a sphere (or an isotropic clump), its orientation turns
+// by the exponential map and affects no force.
+inline bool isotropic(const Vec3& inertia) { return inertia.x() == inertia.y() && inertia.y() == inertia.z(); }
 // The symmetry axis (0, 1 or 2) of a symmetric top, whose principal moments have exactly two
 // equal (ClumpTemplate::fromSpheres makes them so); -1 when all three differ. Isotropic bodies
 // are taken before.
@@ -1200,7 +1203,7 @@ bool Simulation::reduceBody(std::size_t b, double halfDt, bool refresh) {
 void Simulation::refreshVelocities(std::size_t b) {
   const Vec3& inertia = bodies_.principalInertia[b];
   const Vec3& invI = bodies_.inverseInertia[b];
-  if (inertia.x() == inertia.y() && inertia.y() == inertia.z()) {
+  if (isotropic(inertia)) {
     bodies_.angularVelocity[b] = bodies_.angularMomentum[b] * invI.x();
     updateBodySpheres(static_cast<BodyIndex>(b), false);
   } else {
@@ -1251,24 +1254,30 @@ void Simulation::updateBodySpheres(BodyIndex b, bool positions) {
 double Simulation::firstHalfStep(double dt) {
   // first half kick + drift + sphere update; returns the largest squared sphere displacement
   // since the last rebuild
-  const std::size_t n = bodies_.size();
   const bool track = !forceRebuild_ && positionAtRebuild_.size() == spheres_.size();
   double maxDisp2 = 0;
 #pragma omp parallel num_threads(teamSize()) reduction(max : maxDisp2)
   {
-    // the static schedule's contiguous ranges
-    const auto nt = static_cast<std::size_t>(omp_get_num_threads()), me = static_cast<std::size_t>(omp_get_thread_num());
-    const std::size_t chunk = n / nt, extra = n % nt;
-    const std::size_t lo = me * chunk + std::min(me, extra), hi = lo + chunk + (me < extra ? 1 : 0);
-    kickAndDriftBodies(lo, hi, dt, track, maxDisp2);
+    const int nt = omp_get_num_threads(), me = omp_get_thread_num();
+    kickAndDriftBodies(threadBodyStart(me, nt), threadBodyStart(me + 1, nt), dt, track, maxDisp2);
   }
   return track ? maxDisp2 : 1e300;
 }
 
+std::size_t Simulation::threadBodyStart(int t, int nt) const {
+  // about spheres / nt spheres a thread (a body's spheres are contiguous and in body order:
+  // firstSphere ascends)
+  const std::size_t nb = bodies_.size(), ns = spheres_.size();
+  if (t <= 0) return 0;
+  if (t >= nt) return nb;
+  const auto target = static_cast<std::uint32_t>(ns * static_cast<std::size_t>(t) / static_cast<std::size_t>(nt));
+  return static_cast<std::size_t>(
+      std::lower_bound(bodies_.firstSphere.begin(), bodies_.firstSphere.end(), target) - bodies_.firstSphere.begin());
+}
+
 __attribute__((always_inline)) inline int Simulation::symmetricTopAxis(BodyIndex b) const {
   const Vec3& inertia = bodies_.principalInertia[b];
-  if (inertia.x() == inertia.y() && inertia.y() == inertia.z()) return -1;  // isotropic
-  return symmetryAxis(inertia);
+  return isotropic(inertia) ? -1 : symmetryAxis(inertia);
 }
 
 void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, double& maxDisp2) {
@@ -1340,24 +1349,20 @@ bool Simulation::wallsMovedTooFar(double maxSphereDisp) const {
 }
 
 void Simulation::driftBody(BodyIndex b, double dt) {
+  // Pre: b is not a symmetric top (kickAndDriftBodies turns those itself, in two sweeps).
   // Post: position, orientation, angular velocity (from the angular momentum) and the body's
   // spheres' positions and velocities are those of the end of the drift.
   bodies_.position[b] += dt * bodies_.velocity[b];
   const Vec3& inertia = bodies_.principalInertia[b];
   const Vec3& invI = bodies_.inverseInertia[b];
   const Vec3& L = bodies_.angularMomentum[b];
-  if (inertia.x() == inertia.y() && inertia.y() == inertia.z()) {
+  if (isotropic(inertia)) {
     bodies_.angularVelocity[b] = L * invI.x();
     // isotropic: the orientation only matters for reporting (and offset spheres, if any)
     Quat& q = bodies_.orientation[b];
     q = expMap(dt * bodies_.angularVelocity[b]) * q;
     if (std::abs(q.squaredNorm() - 1.0) > 1e-12) q.normalize();  // rounding drift only
     updateBodySpheres(b, true);
-    return;
-  }
-  if (const int k = symmetryAxis(inertia); k >= 0) {
-    turnSymmetricTop(b, dt, k);
-    placeSymmetricTop(b, k);
     return;
   }
   const Mat3& r0 = bodies_.rotation[b];
@@ -1619,16 +1624,8 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
     const int nt = omp_get_num_threads(), me = omp_get_thread_num();
 #pragma omp single
     barrier.reset(nt);  // (fewer threads than asked for: the barrier counts those given)
-    // bodies [lo, hi) with about ns / nt spheres each; their spheres [slo, shi)
-    // (a body's spheres are contiguous and in body order: firstSphere ascends)
-    auto bodyAt = [&](int t) -> std::size_t {
-      if (t <= 0) return 0;
-      if (t >= nt) return nb;
-      const auto target = static_cast<std::uint32_t>(ns * static_cast<std::size_t>(t) / static_cast<std::size_t>(nt));
-      return static_cast<std::size_t>(
-          std::lower_bound(bodies_.firstSphere.begin(), bodies_.firstSphere.end(), target) - bodies_.firstSphere.begin());
-    };
-    const std::size_t lo = bodyAt(me), hi = bodyAt(me + 1);
+    // bodies [lo, hi) and their spheres [slo, shi)
+    const std::size_t lo = threadBodyStart(me, nt), hi = threadBodyStart(me + 1, nt);
     const std::size_t slo = lo < nb ? bodies_.firstSphere[lo] : ns, shi = hi < nb ? bodies_.firstSphere[hi] : ns;
     const bool direct = nt == 1;
     ThreadSlot& mine = batchSlots_[me];

@@ -296,6 +296,9 @@ class Simulation {
   // first half kick and drift of bodies [lo, hi); the largest squared sphere displacement since
   // the last rebuild into maxDisp2 when `track`
   void kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, double& maxDisp2);
+  // the first body of thread t's range when nt threads split the bodies by sphere count (t = nt:
+  // the end), the same split in step() and the batch
+  [[nodiscard]] std::size_t threadBodyStart(int t, int nt) const;
   [[nodiscard]] int symmetricTopAxis(BodyIndex b) const;  // its symmetry axis, -1 if none (or isotropic)
   void turnSymmetricTop(BodyIndex b, double dt, int k);   // the drift's new orientation
   void placeSymmetricTop(BodyIndex b, int k);             // then its matrix, omega and spheres
