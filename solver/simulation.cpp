@@ -1136,10 +1136,11 @@ void Simulation::gatherSpheres(bool direct) {
 void Simulation::gatherSphere(std::size_t i, bool direct, bool haveBonds) {
   // pairs as the j side first (revPair_ is in pair order), then i's own: the order in which
   // the direct path (one thread) adds them
+  const bool bonded = haveBonds && sphereBondStart_[i + 1] > sphereBondStart_[i];
   Vec3 f = Vec3::Zero(), t = Vec3::Zero();
   if (direct) {
     // the pairs' sums are in place: nothing to add without a wall contact or a bond
-    if (wallCount_[i] == 0 && !(haveBonds && sphereBondStart_[i + 1] > sphereBondStart_[i])) return;
+    if (wallCount_[i] == 0 && !bonded) return;
     f = spheres_.force[i];
     t = spheres_.torque[i];
   } else {
@@ -1166,7 +1167,7 @@ void Simulation::gatherSphere(std::size_t i, bool direct, bool haveBonds) {
                                      (slots[a].point - spheres_.position[i]).norm(),
                                      p.rollingFriction, minInertia(b), config_.timeStep);
   }
-  if (haveBonds && sphereBondStart_[i + 1] > sphereBondStart_[i]) {
+  if (bonded) {
     f += bondSphereForce_[i];
     t += bondSphereTorque_[i];
   }
