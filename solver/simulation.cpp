@@ -626,6 +626,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   pairTorqueJ_.assign(np, Vec3::Zero());
   pairFn_.assign(np, 0.0);
   pairFt_.assign(np, 0.0);
+  threadPairsTeam_ = 0;  // the threads' cross pairs are those of the old lists
   // reverse incidence: pairs in which each sphere is the j side (counting sort, deterministic)
   revStart_.assign(n + 1, 0);
   for (std::size_t k = 0; k < np; ++k) ++revStart_[pairJ_[k] + 1];
@@ -768,24 +769,72 @@ void Simulation::binTriangles(const std::vector<WallId>& walls, bool restFrame, 
   bins.build(binned);
 }
 
-void Simulation::pairForces(bool direct) {
-  if (direct) {
-    pairLoop<true>();
-  } else {
-    pairLoop<false>();
+Simulation::ThreadRange Simulation::threadRange(int me, int nt) const {
+  const std::size_t nb = bodies_.size(), ns = spheres_.size();
+  ThreadRange r{threadBodyStart(me, nt), threadBodyStart(me + 1, nt), 0, 0};
+  r.slo = r.lo < nb ? bodies_.firstSphere[r.lo] : ns;
+  r.shi = r.hi < nb ? bodies_.firstSphere[r.hi] : ns;
+  return r;
+}
+
+void Simulation::buildThreadPairs(ThreadPairs& tp, const ThreadRange& r) const {
+  tp.outI.clear();
+  tp.outK.clear();
+  tp.inS.clear();
+  tp.inK.clear();
+  for (std::size_t i = r.slo; i < r.shi; ++i) {
+    // i's list is sorted by j: the cross pairs are its tail
+    for (std::uint32_t k = pairStart_[i + 1]; k-- > pairStart_[i] && pairJ_[k] >= r.shi;) {
+      tp.outI.push_back(static_cast<std::uint32_t>(i));
+      tp.outK.push_back(k);
+    }
+    // revPair_ is in pair order: the pairs from spheres before the range are its head
+    const std::uint32_t firstOwn = pairStart_[r.slo];
+    for (std::uint32_t q = revStart_[i]; q < revStart_[i + 1] && revPair_[q] < firstOwn; ++q) {
+      tp.inS.push_back(static_cast<std::uint32_t>(i));
+      tp.inK.push_back(revPair_[q]);
+    }
   }
 }
 
-template <bool kDirect>
-void Simulation::pairLoop() {
-  // kDirect (one thread): sphere i's sum receives, in this order, its pairs as the j side (from
-  // the spheres before it, in their order = revPair_'s) and then its own pairs: the gather's
-  // order, so that both paths give the same bits. Walls and bonds are added by the gather.
-  if constexpr (kDirect) {
-    std::fill(spheres_.force.begin(), spheres_.force.end(), Vec3::Zero());
-    std::fill(spheres_.torque.begin(), spheres_.torque.end(), Vec3::Zero());
+void Simulation::crossPairForces(const ThreadPairs& tp) {
+  const bool periodic = periodic_;
+  for (std::size_t q = 0; q < tp.outK.size(); ++q) {
+    const std::uint32_t i = tp.outI[q], k = tp.outK[q], j = pairJ_[k];
+    Vec3 d = spheres_.position[i] - spheres_.position[j];
+    if (periodic) d -= pairShift_[k];
+    const double dist2 = d.squaredNorm();
+    const double rs = spheres_.radius[i] + spheres_.radius[j];
+    if (dist2 >= rs * rs) {
+      if (pairActive_[k]) endPairContact(k);
+      continue;
+    }
+    pairContact<true>({d, dist2, i, k});
   }
-  const auto n = static_cast<std::ptrdiff_t>(spheres_.size());
+}
+
+inline void Simulation::endPairContact(std::uint32_t k) {
+  pairActive_[k] = 0;
+  pairSpring_[k].setZero();  // contact ended: its history ends with it
+  pairForce_[k].setZero();
+  pairTorqueI_[k].setZero();
+  pairTorqueJ_[k].setZero();
+  pairFn_[k] = pairFt_[k] = 0;
+}
+
+void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
+  // Sphere s's sum receives, in this order, the pairs in which it is j (from spheres before it,
+  // in pair order: first those of earlier threads, from their slots) and then its own pairs
+  // (a cross pair's from its slot, in its place): the same order for any thread count.
+  const std::size_t slo = r.slo, shi = r.shi;
+  std::fill(spheres_.force.begin() + slo, spheres_.force.begin() + shi, Vec3::Zero());
+  std::fill(spheres_.torque.begin() + slo, spheres_.torque.begin() + shi, Vec3::Zero());
+  for (std::size_t q = 0; q < tp.inK.size(); ++q) {
+    const std::uint32_t s = tp.inS[q], k = tp.inK[q];
+    if (!pairActive_[k]) continue;
+    spheres_.force[s] -= pairForce_[k];
+    spheres_.torque[s] += pairTorqueJ_[k];
+  }
   const bool periodic = periodic_;
   // Two passes over a chunk of candidates: the first finds the touching pairs (and ends the
   // contacts that parted), the second evaluates them back to back. Most candidates do not
@@ -796,40 +845,43 @@ void Simulation::pairLoop() {
   constexpr int kChunk = 64;
   TouchingPair touching[kChunk];
   int nTouching = 0;
-  // static: each thread keeps the spheres it integrates and gathers (same partition), so their
-  // data stays in its cache; dynamic chunks moved nearly every sphere between cores each step
-#pragma omp for schedule(static) nowait
-  for (std::ptrdiff_t i = 0; i < n; ++i) {
+  auto evaluate = [&] {
+    for (int q = 0; q < nTouching; ++q) {
+      const TouchingPair& c = touching[q];
+      if (c.dist2 < 0) {  // a cross pair, evaluated in phase 1
+        spheres_.force[c.i] += pairForce_[c.k];
+        spheres_.torque[c.i] += pairTorqueI_[c.k];
+      } else {
+        pairContact<false>(c);
+      }
+    }
+    nTouching = 0;
+  };
+  for (std::size_t i = slo; i < shi; ++i) {
     const Vec3 xi = spheres_.position[i];
     const double ri = spheres_.radius[i];
     for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k) {
       const std::uint32_t j = pairJ_[k];
-      Vec3 d = xi - spheres_.position[j];
-      if (periodic) d -= pairShift_[k];  // j's image nearest i
-      const double dist2 = d.squaredNorm();
-      const double rs = ri + spheres_.radius[j];
-      if (dist2 >= rs * rs) {
-        if (pairActive_[k]) {
-          pairActive_[k] = 0;
-          pairSpring_[k].setZero();  // contact ended: its history ends with it
-          pairForce_[k].setZero();
-          pairTorqueI_[k].setZero();
-          pairTorqueJ_[k].setZero();
-          pairFn_[k] = pairFt_[k] = 0;
+      if (j >= shi) {  // a cross pair (the tail of i's list)
+        if (pairActive_[k]) touching[nTouching++] = {Vec3::Zero(), -1.0, static_cast<std::uint32_t>(i), k};
+      } else {
+        Vec3 d = xi - spheres_.position[j];
+        if (periodic) d -= pairShift_[k];  // j's image nearest i
+        const double dist2 = d.squaredNorm();
+        const double rs = ri + spheres_.radius[j];
+        if (dist2 >= rs * rs) {
+          if (pairActive_[k]) endPairContact(k);
+          continue;
         }
-        continue;
+        touching[nTouching++] = {d, dist2, static_cast<std::uint32_t>(i), k};
       }
-      touching[nTouching++] = {d, dist2, static_cast<std::uint32_t>(i), k};
-      if (nTouching == kChunk) {
-        for (int q = 0; q < nTouching; ++q) pairContact<kDirect>(touching[q]);
-        nTouching = 0;
-      }
+      if (nTouching == kChunk) evaluate();
     }
   }
-  for (int q = 0; q < nTouching; ++q) pairContact<kDirect>(touching[q]);
+  evaluate();
 }
 
-template <bool kDirect>
+template <bool kSlot>
 inline void Simulation::pairContact(const TouchingPair& c) {
   const double dt = config_.timeStep;
   const double hdt = historyDt_;  // 0 in the set-up evaluation: history must not advance
@@ -862,27 +914,24 @@ inline void Simulation::pairContact(const TouchingPair& c) {
   pairActive_[k] = 1;
   const Vec3 torqueI = armI.cross(f) + tauRoll;
   const Vec3 torqueJ = armJ.cross(-f) - tauRoll * (li > 0 ? lj / li : 1.0);
-  if constexpr (kDirect) {
-    // (the slots of touching pairs are not kept up to date on this path: only the zeros of
-    // ended contacts matter to the gather, which always rewrites touching pairs)
+  if constexpr (kSlot) {
+    pairForce_[k] = f;
+    pairTorqueI_[k] = torqueI;
+    pairTorqueJ_[k] = torqueJ;
+  } else {
+    // (only cross pairs keep their slots up to date: no one else reads them)
     spheres_.force[i] += f;
     spheres_.torque[i] += torqueI;
     spheres_.force[j] -= f;
     spheres_.torque[j] += torqueJ;
-  } else {
-    pairForce_[k] = f;
-    pairTorqueI_[k] = torqueI;
-    pairTorqueJ_[k] = torqueJ;
   }
   pairFn_[k] = cf.normalForce;
   pairFt_[k] = cf.tangentialMagnitude;
 }
 
-void Simulation::wallForces() {
+void Simulation::wallForces(std::size_t slo, std::size_t shi) {
   const double dt = historyDt_;  // spring increment only; 0 in the set-up evaluation
-  const auto n = static_cast<std::ptrdiff_t>(spheres_.size());
-#pragma omp for schedule(static) nowait  // as pairForces
-  for (std::ptrdiff_t i = 0; i < n; ++i) {
+  for (std::size_t i = slo; i < shi; ++i) {
     if (wallCandStart_[i] == wallCandStart_[i + 1]) {  // no wall within reach (most spheres)
       wallCount_[i] = 0;
       continue;
@@ -1126,34 +1175,11 @@ void Simulation::countBrokenBonds() {
   }
 }
 
-void Simulation::gatherSpheres(bool direct) {
-  const auto n = static_cast<std::ptrdiff_t>(spheres_.size());
-  const bool haveBonds = bonds_.size() > 0;
-#pragma omp for schedule(static)
-  for (std::ptrdiff_t i = 0; i < n; ++i) gatherSphere(static_cast<std::size_t>(i), direct, haveBonds);
-}
-
-void Simulation::gatherSphere(std::size_t i, bool direct, bool haveBonds) {
-  // pairs as the j side first (revPair_ is in pair order), then i's own: the order in which
-  // the direct path (one thread) adds them
+void Simulation::gatherSphere(std::size_t i, bool haveBonds) {
+  // the pairs' sums are in place (ownPairForces): walls, then bonds, are added to them
   const bool bonded = haveBonds && sphereBondStart_[i + 1] > sphereBondStart_[i];
-  Vec3 f = Vec3::Zero(), t = Vec3::Zero();
-  if (direct) {
-    // the pairs' sums are in place: nothing to add without a wall contact or a bond
-    if (wallCount_[i] == 0 && !bonded) return;
-    f = spheres_.force[i];
-    t = spheres_.torque[i];
-  } else {
-    for (std::uint32_t q = revStart_[i]; q < revStart_[i + 1]; ++q) {
-      const std::uint32_t k = revPair_[q];
-      f -= pairForce_[k];
-      t += pairTorqueJ_[k];
-    }
-    for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k) {
-      f += pairForce_[k];
-      t += pairTorqueI_[k];
-    }
-  }
+  if (wallCount_[i] == 0 && !bonded) return;
+  Vec3 f = spheres_.force[i], t = spheres_.torque[i];
   const WallContact* slots = wallSlots_.data() + wallSlotStart_[i];
   for (int a = 0; a < wallCount_[i]; ++a) {
     f += slots[a].force;
@@ -1173,14 +1199,6 @@ void Simulation::gatherSphere(std::size_t i, bool direct, bool haveBonds) {
   }
   spheres_.force[i] = f;
   spheres_.torque[i] = t;
-}
-
-void Simulation::reduceBodies(double halfDt) {
-  const auto nbod = static_cast<std::ptrdiff_t>(bodies_.size());
-  bool bad = false;
-#pragma omp for schedule(static)
-  for (std::ptrdiff_t b = 0; b < nbod; ++b) bad |= reduceBody(static_cast<std::size_t>(b), halfDt, true);
-  if (bad) escapeFlag_.store(true, std::memory_order_relaxed);
 }
 
 bool Simulation::reduceBody(std::size_t b, double halfDt, bool refresh) {
@@ -1217,23 +1235,42 @@ void Simulation::refreshVelocities(std::size_t b) {
   }
 }
 
+void Simulation::forcePhase1(const ThreadRange& r, ThreadPairs& tp, bool buildPairs, bool haveBonds) {
+  if (buildPairs) buildThreadPairs(tp, r);
+  crossPairForces(tp);
+  wallForces(r.slo, r.shi);
+  if (haveBonds) bondForces();
+}
+
+bool Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp, double halfDt, bool refresh,
+                             bool haveBonds) {
+  ownPairForces(r, tp);
+  for (std::size_t i = r.slo; i < r.shi; ++i) gatherSphere(i, haveBonds);
+  bool bad = false;
+  for (std::size_t b = r.lo; b < r.hi; ++b) bad |= reduceBody(b, halfDt, refresh);
+  return bad;
+}
+
 void Simulation::forcePass(double halfDt) {
-  // One parallel region for the whole pass (fork/join and barriers dominate small systems).
-  // Pairs and walls write disjoint per-contact slots (nowait); the gather waits for both.
+  // One parallel region for the whole pass (fork/join and barriers dominate small systems);
+  // the two phases of the force stages with one barrier between them.
   std::swap(wallSlots_, wallSlotsPrev_);
   std::swap(wallCount_, wallCountPrev_);
   const bool haveBonds = bonds_.size() > 0;
   const int team = teamSize();
-  const bool direct = team == 1;
+  if (threadPairs_.size() < static_cast<std::size_t>(team)) threadPairs_.resize(team);
+  const bool buildPairs = threadPairsTeam_ != team;
+  int given = team;
 #pragma omp parallel num_threads(team)
   {
-    pairForces(direct);
-    wallForces();
-    if (haveBonds) bondForces();
+    const int nt = omp_get_num_threads(), me = omp_get_thread_num();
+    if (me == 0) given = nt;  // (fewer threads than asked for: the lists are those of nt)
+    const ThreadRange r = threadRange(me, nt);
+    forcePhase1(r, threadPairs_[me], buildPairs || nt != team, haveBonds);
 #pragma omp barrier
-    gatherSpheres(direct);
-    reduceBodies(halfDt);
+    if (forcePhase2(r, threadPairs_[me], halfDt, true, haveBonds)) escapeFlag_.store(true, std::memory_order_relaxed);
   }
+  threadPairsTeam_ = given;
   if (haveBonds) countBrokenBonds();
 }
 
@@ -1615,24 +1652,28 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
   const int team = teamSize();
   const bool haveBonds = bonds_.size() > 0;
   if (batchSlots_.size() < static_cast<std::size_t>(team)) batchSlots_.resize(team);
+  if (threadPairs_.size() < static_cast<std::size_t>(team)) threadPairs_.resize(team);
+  const bool buildPairs = threadPairsTeam_ != team;
+  int given = team;
   SpinBarrier barrier(team);
   bool midStep = false;   // the last drift asks for a rebuild: the step is finished outside
   bool stopAfter = false;  // thread 0's stop decision for the current step
   std::uint64_t steps = 0;
-  const std::size_t nb = bodies_.size(), ns = spheres_.size();
 #pragma omp parallel num_threads(team)
   {
     const int nt = omp_get_num_threads(), me = omp_get_thread_num();
 #pragma omp single
-    barrier.reset(nt);  // (fewer threads than asked for: the barrier counts those given)
-    // bodies [lo, hi) and their spheres [slo, shi)
-    const std::size_t lo = threadBodyStart(me, nt), hi = threadBodyStart(me + 1, nt);
-    const std::size_t slo = lo < nb ? bodies_.firstSphere[lo] : ns, shi = hi < nb ? bodies_.firstSphere[hi] : ns;
-    const bool direct = nt == 1;
+    {
+      barrier.reset(nt);  // (fewer threads than asked for: the barrier counts those given)
+      given = nt;
+    }
+    const ThreadRange r = threadRange(me, nt);
+    ThreadPairs& tp = threadPairs_[me];
+    bool buildMine = buildPairs || nt != team;  // (the lists are valid until the next rebuild)
     ThreadSlot& mine = batchSlots_[me];
     for (;;) {
       double md = 0;
-      kickAndDriftBodies(lo, hi, dt, true, md);
+      kickAndDriftBodies(r.lo, r.hi, dt, true, md);
       mine.maxDisp2 = md;
       if (me == 0) {
         std::swap(wallSlots_, wallSlotsPrev_);
@@ -1656,23 +1697,19 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       if (me == 0)
         stopAfter = steps + 1 >= maxSteps || (cancel && cancel->load(std::memory_order_relaxed)) ||
                     !(time_ < endTime - 0.5 * dt) || time_ >= nextSample - 0.5 * dt;
-      pairForces(direct);
-      wallForces();
-      if (haveBonds) bondForces();
-      barrier.wait();  // B3: every contact is evaluated
-      for (std::size_t i = slo; i < shi; ++i) gatherSphere(i, direct, haveBonds);
-      bool bad = false;
+      forcePhase1(r, tp, buildMine, haveBonds);
+      buildMine = false;
+      barrier.wait();  // B3: the cross pairs, walls and bonds are evaluated
       // the kicked angular velocity and sphere velocities serve only who looks between steps:
       // the next drift sets both afresh, so inside the batch only its last step computes them
       const bool last = stopAfter;
-      for (std::size_t b = lo; b < hi; ++b) bad |= reduceBody(b, halfDt, last);
-      mine.escaped = bad;
+      mine.escaped = forcePhase2(r, tp, halfDt, last, haveBonds);
       barrier.wait();  // B4: the step is done
       bool escaped = false;
       for (int t = 0; t < nt; ++t) escaped |= batchSlots_[t].escaped;
       const bool stop = stopAfter || escaped;
       if (escaped && !stopAfter)  // an unplanned last step: its velocities, as step() leaves them
-        for (std::size_t b = lo; b < hi; ++b) refreshVelocities(b);
+        for (std::size_t b = r.lo; b < r.hi; ++b) refreshVelocities(b);
       if (me == 0) {
         ++steps;
         if (haveBonds) countBrokenBonds();
@@ -1681,6 +1718,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       if (stop) break;
     }
   }
+  threadPairsTeam_ = given;
   if (midStep) {
     rebuildOrReorder();
     forcePass(halfDt);
@@ -1968,6 +2006,7 @@ void Simulation::loadState(StateReader& in) {
   // The triangle bins are a function of the walls' geometry and the grid: built again at the next
   // rebuild, as they were built in the saved run. The sphere bins are rebuilt at every rebuild.
   staticBinsDirty_ = true;
+  threadPairsTeam_ = 0;  // the threads' cross pairs follow from the loaded lists
   escapeFlag_.store(false);
   if (prepared_) finalizeTables();  // no first force pass: the saved forces are the next kick's
 }

@@ -269,26 +269,46 @@ class Simulation {
   void computeForces();                // rebuild if needed + force pass without a kick
   double firstHalfStep(double dt);     // kick + drift + spheres; returns max squared displacement
   void forcePass(double halfDt);       // one parallel region: contacts, gather, reduce (+ kick)
-  // worksharing stages: called inside forcePass's parallel region
-  // direct: one thread; the pair forces go straight into the spheres' sums (in the gather's
-  // order, so the results are those of any other thread count) instead of per-pair slots
-  void pairForces(bool direct);
-  template <bool kDirect>
-  void pairLoop();
-  struct TouchingPair {  // a candidate pair found touching by pairLoop's first pass
+  // The force stages, each thread on its own range of bodies and their spheres (threadRange),
+  // in two phases with one barrier between them (forcePass, the batch):
+  //  1. the thread's cross pairs (j in a later thread's range) into per-pair slots, its spheres'
+  //     wall contacts, and (worksharing) the bonds;
+  //  2. its spheres' pair sums added directly (cross pairs from the slots, in their place in
+  //     the order), then the gather of walls and bonds, then its bodies' reduction.
+  // Every sphere's sum takes its terms in one order (the pairs in which it is j, in pair order,
+  // then its own, then walls, then bonds) whatever the thread count: results are bit-identical.
+  struct ThreadRange {
+    std::size_t lo, hi;    ///< bodies [lo, hi)
+    std::size_t slo, shi;  ///< their spheres [slo, shi)
+  };
+  [[nodiscard]] ThreadRange threadRange(int me, int nt) const;
+  // a thread's pairs that cross into other threads' ranges, valid until the next rebuild
+  struct ThreadPairs {
+    std::vector<std::uint32_t> outI, outK;  ///< pairs k (of sphere i) whose j is past the range
+    std::vector<std::uint32_t> inS, inK;    ///< pairs k in which sphere s of the range is j, from
+                                            ///< a sphere before the range (s, then k ascending)
+  };
+  void buildThreadPairs(ThreadPairs& tp, const ThreadRange& r) const;
+  void crossPairForces(const ThreadPairs& tp);  // phase 1: into the slots
+  void endPairContact(std::uint32_t k);          // pair k parted: no force, no history
+  void ownPairForces(const ThreadRange& r, const ThreadPairs& tp);  // phase 2: the sums
+  struct TouchingPair {  // a candidate pair found touching by ownPairForces' first pass
     Vec3 d;              ///< x_i - x_j (j's nearest image), m
-    double dist2;        ///< |d|^2, m^2
+    double dist2;        ///< |d|^2, m^2; < 0: a cross pair, its force in the slots
     std::uint32_t i, k;  ///< sphere i and the pair's index in i's list
   };
-  template <bool kDirect>
+  // kSlot: into the pair's slots (a cross pair) instead of the spheres' sums
+  template <bool kSlot>
   void pairContact(const TouchingPair& c);
-  void wallForces();
-  void bondForces();
-  void gatherSpheres(bool direct);
-  void reduceBodies(double halfDt);
+  void wallForces(std::size_t slo, std::size_t shi);
+  void bondForces();  // worksharing (omp for nowait) over the bond groups
+  // phase 1 and phase 2 of thread me of nt (inside a parallel region, a barrier between them);
+  // phase 2 returns whether a body escaped or is not finite
+  void forcePhase1(const ThreadRange& r, ThreadPairs& tp, bool buildPairs, bool haveBonds);
+  bool forcePhase2(const ThreadRange& r, const ThreadPairs& tp, double halfDt, bool refresh, bool haveBonds);
   // one sphere's / body's share of the stages above (the batch of steps calls them on its
   // threads' own ranges)
-  void gatherSphere(std::size_t i, bool direct, bool haveBonds);
+  void gatherSphere(std::size_t i, bool haveBonds);
   // true: the body escaped or is not finite; refresh: the kicked angular velocity and sphere
   // velocities too (refreshVelocities)
   bool reduceBody(std::size_t b, double halfDt, bool refresh);
@@ -397,6 +417,8 @@ class Simulation {
   // nearest i), fixed between rebuilds because positions are wrapped only at a rebuild
   std::vector<Vec3> pairShift_;
   std::vector<std::uint32_t> revStart_, revPair_;  // for each j: the pairs k with pairJ_[k] == j
+  std::vector<ThreadPairs> threadPairs_;  // per thread, for threadPairsTeam_ threads (0: stale)
+  int threadPairsTeam_ = 0;
 
   // wall contacts
   std::vector<std::uint32_t> wallCandStart_;
