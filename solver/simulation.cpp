@@ -797,19 +797,25 @@ void Simulation::buildThreadPairs(ThreadPairs& tp, const ThreadRange& r) const {
   }
 }
 
-void Simulation::crossPairForces(const ThreadPairs& tp) {
+void Simulation::crossPairForces(int me, int nt) {
+  // the me-th share of every thread's cross pairs: a pair writes only its own slots and history,
+  // so any thread may evaluate it, and the phase stays balanced (the last thread has none)
   const bool periodic = periodic_;
-  for (std::size_t q = 0; q < tp.outK.size(); ++q) {
-    const std::uint32_t i = tp.outI[q], k = tp.outK[q], j = pairJ_[k];
-    Vec3 d = spheres_.position[i] - spheres_.position[j];
-    if (periodic) d -= pairShift_[k];
-    const double dist2 = d.squaredNorm();
-    const double rs = spheres_.radius[i] + spheres_.radius[j];
-    if (dist2 >= rs * rs) {
-      if (pairActive_[k]) endPairContact(k);
-      continue;
+  for (int t = 0; t < nt; ++t) {
+    const ThreadPairs& tp = threadPairs_[t];
+    const std::size_t n = tp.outK.size();
+    for (std::size_t q = n * me / nt, qEnd = n * (me + 1) / nt; q < qEnd; ++q) {
+      const std::uint32_t i = tp.outI[q], k = tp.outK[q], j = pairJ_[k];
+      Vec3 d = spheres_.position[i] - spheres_.position[j];
+      if (periodic) d -= pairShift_[k];
+      const double dist2 = d.squaredNorm();
+      const double rs = spheres_.radius[i] + spheres_.radius[j];
+      if (dist2 >= rs * rs) {
+        if (pairActive_[k]) endPairContact(k);
+        continue;
+      }
+      pairContact<true>({d, dist2, i, k});
     }
-    pairContact<true>({d, dist2, i, k});
   }
 }
 
@@ -1235,9 +1241,8 @@ void Simulation::refreshVelocities(std::size_t b) {
   }
 }
 
-void Simulation::forcePhase1(const ThreadRange& r, ThreadPairs& tp, bool buildPairs, bool haveBonds) {
-  if (buildPairs) buildThreadPairs(tp, r);
-  crossPairForces(tp);
+void Simulation::forcePhase1(const ThreadRange& r, int me, int nt, bool haveBonds) {
+  crossPairForces(me, nt);
   wallForces(r.slo, r.shi);
   if (haveBonds) bondForces();
 }
@@ -1266,7 +1271,11 @@ void Simulation::forcePass(double halfDt) {
     const int nt = omp_get_num_threads(), me = omp_get_thread_num();
     if (me == 0) given = nt;  // (fewer threads than asked for: the lists are those of nt)
     const ThreadRange r = threadRange(me, nt);
-    forcePhase1(r, threadPairs_[me], buildPairs || nt != team, haveBonds);
+    if (buildPairs || nt != team) {  // (the same for every thread)
+      buildThreadPairs(threadPairs_[me], r);
+#pragma omp barrier
+    }
+    forcePhase1(r, me, nt, haveBonds);
 #pragma omp barrier
     if (forcePhase2(r, threadPairs_[me], halfDt, true, haveBonds)) escapeFlag_.store(true, std::memory_order_relaxed);
   }
@@ -1697,8 +1706,12 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       if (me == 0)
         stopAfter = steps + 1 >= maxSteps || (cancel && cancel->load(std::memory_order_relaxed)) ||
                     !(time_ < endTime - 0.5 * dt) || time_ >= nextSample - 0.5 * dt;
-      forcePhase1(r, tp, buildMine, haveBonds);
-      buildMine = false;
+      if (buildMine) {  // (the same for every thread)
+        buildThreadPairs(tp, r);
+        barrier.wait();  // every thread's cross pairs are listed
+        buildMine = false;
+      }
+      forcePhase1(r, me, nt, haveBonds);
       barrier.wait();  // B3: the cross pairs, walls and bonds are evaluated
       // the kicked angular velocity and sphere velocities serve only who looks between steps:
       // the next drift sets both afresh, so inside the batch only its last step computes them

@@ -271,8 +271,8 @@ class Simulation {
   void forcePass(double halfDt);       // one parallel region: contacts, gather, reduce (+ kick)
   // The force stages, each thread on its own range of bodies and their spheres (threadRange),
   // in two phases with one barrier between them (forcePass, the batch):
-  //  1. the thread's cross pairs (j in a later thread's range) into per-pair slots, its spheres'
-  //     wall contacts, and (worksharing) the bonds;
+  //  1. a share of the cross pairs (i and j in different threads' ranges) into per-pair slots,
+  //     its spheres' wall contacts, and (worksharing) the bonds;
   //  2. its spheres' pair sums added directly (cross pairs from the slots, in their place in
   //     the order), then the gather of walls and bonds, then its bodies' reduction.
   // Every sphere's sum takes its terms in one order (the pairs in which it is j, in pair order,
@@ -289,7 +289,7 @@ class Simulation {
                                             ///< a sphere before the range (s, then k ascending)
   };
   void buildThreadPairs(ThreadPairs& tp, const ThreadRange& r) const;
-  void crossPairForces(const ThreadPairs& tp);  // phase 1: into the slots
+  void crossPairForces(int me, int nt);          // phase 1: share me of nt, into the slots
   void endPairContact(std::uint32_t k);          // pair k parted: no force, no history
   void ownPairForces(const ThreadRange& r, const ThreadPairs& tp);  // phase 2: the sums
   struct TouchingPair {  // a candidate pair found touching by ownPairForces' first pass
@@ -304,7 +304,8 @@ class Simulation {
   void bondForces();  // worksharing (omp for nowait) over the bond groups
   // phase 1 and phase 2 of thread me of nt (inside a parallel region, a barrier between them);
   // phase 2 returns whether a body escaped or is not finite
-  void forcePhase1(const ThreadRange& r, ThreadPairs& tp, bool buildPairs, bool haveBonds);
+  // (phase 1 needs every thread's cross pairs listed: buildThreadPairs, then a barrier)
+  void forcePhase1(const ThreadRange& r, int me, int nt, bool haveBonds);
   bool forcePhase2(const ThreadRange& r, const ThreadPairs& tp, double halfDt, bool refresh, bool haveBonds);
   // one sphere's / body's share of the stages above (the batch of steps calls them on its
   // threads' own ranges)
