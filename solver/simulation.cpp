@@ -1,8 +1,10 @@
 #include "solver/simulation.hpp"
 
 #include "solver/spin_barrier.hpp"
+#include "solver/thread_balance.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <numbers>
 #include <sstream>
@@ -410,8 +412,30 @@ bool Simulation::rebuildDue(double maxSphereDisp) const {
   return forceRebuild_ || 2 * maxSphereDisp > skin_ || wallsMovedTooFar(maxSphereDisp);
 }
 
+void Simulation::rebalanceThreads() {
+  // (between batches, so no thread's share changes inside one; the threads' pair lists are
+  // built anew after every rebuild)
+  const int nt = busyTeam_;
+  if (nt < 2 || nt != teamSize() || batchSlots_.size() < static_cast<std::size_t>(nt)) {
+    busyTeam_ = 0;  // (the next batch starts its timings afresh)
+    return;
+  }
+  std::vector<double> busy(nt);
+  for (int t = 0; t < nt; ++t) {
+    if (batchSlots_[t].measured < 32) return;  // too few steps yet: go on measuring
+    busy[t] = batchSlots_[t].busySeconds;
+  }
+  busyTeam_ = 0;
+  if (threadSplit_.size() != static_cast<std::size_t>(nt) + 1) {
+    threadSplit_.assign(nt + 1, 0.0);
+    for (int t = 0; t <= nt; ++t) threadSplit_[t] = static_cast<double>(t) / nt;
+  }
+  threadSplit_ = rebalancedSplit(threadSplit_, busy);
+}
+
 void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   ++rebuilds_;
+  rebalanceThreads();
   const std::size_t n = spheres_.size();
   skin_ = config_.skin > 0 ? config_.skin : 0.5 * maxRadius_;  // 0.25 x diameter
   const double cellSize = std::max(2 * maxRadius_ + skin_, 1e-6);
@@ -1317,7 +1341,9 @@ std::size_t Simulation::threadBodyStart(int t, int nt) const {
   const std::size_t nb = bodies_.size(), ns = spheres_.size();
   if (t <= 0) return 0;
   if (t >= nt) return nb;
-  const auto target = static_cast<std::uint32_t>(ns * static_cast<std::size_t>(t) / static_cast<std::size_t>(nt));
+  const auto target = threadSplit_.size() == static_cast<std::size_t>(nt) + 1
+                          ? static_cast<std::uint32_t>(threadSplit_[t] * static_cast<double>(ns))
+                          : static_cast<std::uint32_t>(ns * static_cast<std::size_t>(t) / static_cast<std::size_t>(nt));
   return static_cast<std::size_t>(
       std::lower_bound(bodies_.firstSphere.begin(), bodies_.firstSphere.end(), target) - bodies_.firstSphere.begin());
 }
@@ -1675,12 +1701,22 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
     {
       barrier.reset(nt);  // (fewer threads than asked for: the barrier counts those given)
       given = nt;
+      if (busyTeam_ != nt) {  // the timings of another team (or of a rebalanced split) are void
+        for (ThreadSlot& slot : batchSlots_) slot.busySeconds = 0, slot.measured = 0;
+        busyTeam_ = nt;
+      }
     }
     const ThreadRange r = threadRange(me, nt);
     ThreadPairs& tp = threadPairs_[me];
     bool buildMine = buildPairs || nt != team;  // (the lists are valid until the next rebuild)
     ThreadSlot& mine = batchSlots_[me];
-    for (;;) {
+    using Clock = std::chrono::steady_clock;
+    for (std::uint32_t local = 0;; ++local) {
+      // every kBalanceEvery-th step is timed (drift and force phases, not the waits) for the
+      // load balance (rebalanceThreads)
+      const bool timed = nt > 1 && local % kBalanceEvery == 0;
+      Clock::time_point tA, tB;
+      if (timed) tA = Clock::now();
       double md = 0;
       kickAndDriftBodies(r.lo, r.hi, dt, true, md);
       mine.maxDisp2 = md;
@@ -1691,6 +1727,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
         ++stepCount_;
         updateWalls(time_);
       }
+      if (timed) mine.busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
       barrier.wait();  // B1: the drift is done
       double m = 0;
       for (int t = 0; t < nt; ++t) m = std::max(m, batchSlots_[t].maxDisp2);
@@ -1711,12 +1748,19 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
         barrier.wait();  // every thread's cross pairs are listed
         buildMine = false;
       }
+      if (timed) tA = Clock::now();
       forcePhase1(r, me, nt, haveBonds);
+      if (timed) tB = Clock::now();
       barrier.wait();  // B3: the cross pairs, walls and bonds are evaluated
       // the kicked angular velocity and sphere velocities serve only who looks between steps:
       // the next drift sets both afresh, so inside the batch only its last step computes them
       const bool last = stopAfter;
+      if (timed) tA += Clock::now() - tB;  // (tA to now less the wait: both phases)
       mine.escaped = forcePhase2(r, tp, halfDt, last, haveBonds);
+      if (timed) {
+        mine.busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
+        ++mine.measured;
+      }
       barrier.wait();  // B4: the step is done
       bool escaped = false;
       for (int t = 0; t < nt; ++t) escaped |= batchSlots_[t].escaped;

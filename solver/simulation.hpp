@@ -39,10 +39,11 @@ struct SimulationConfig {
   const std::atomic<int>* threadBudget = nullptr;
   /// A step uses no more than one thread per this many spheres: below, what the threads share
   /// costs more than the work they split (a cache line takes ~0.2 us from core to core on this
-  /// project's machine; measured: a 500-sphere dense box as fast on 2 threads as on 1, 800
-  /// spheres 1.5x faster, the 546-sphere can 0.88x), so worlds under 640 spheres take one
-  /// thread. Results do not depend on it; tests lower it to run small worlds on several threads.
-  std::size_t minSpheresPerThread = 320;
+  /// project's machine, a barrier ~1 us with its wake-up, three a step). Measured with the
+  /// two-phase force pass and the load balance (session 9): the 546-sphere can 1.04-1.08x
+  /// faster on 2 threads than on 1, drum-179 0.8x, so worlds under 512 spheres take one thread.
+  /// Results do not depend on it; tests lower it to run small worlds on several threads.
+  std::size_t minSpheresPerThread = 256;
   enum class EscapePolicy { Fail, Remove } escape = EscapePolicy::Fail;
   /// Periodic directions (x, y, z): along them the domain's extent is the period, a pellet that
   /// leaves one side comes back through the other and contacts act across the boundary
@@ -222,6 +223,10 @@ class Simulation {
   /// OpenMP threads the next step's loops ask for (the configured count, limited by the world's
   /// size: SimulationConfig::minSpheresPerThread).
   [[nodiscard]] int threadsPerStep() const { return teamSize(); }
+  /// The threads' shares of the spheres as ascending fractions (0 ... 1; one more than the
+  /// threads), as the load balance last moved them; empty while they are even. Diagnostic:
+  /// results do not depend on them.
+  [[nodiscard]] const std::vector<double>& threadShares() const { return threadSplit_; }
   [[nodiscard]] double skin() const { return skin_; }
 
   /// Sphere-sphere contacts currently touching: calls f(i, j, normalForce, tangentialForceNorm).
@@ -397,7 +402,15 @@ class Simulation {
   struct alignas(64) ThreadSlot {  // one cache line per thread: no false sharing in a batch
     double maxDisp2 = 0;
     bool escaped = false;
+    double busySeconds = 0;      // drift and force phases of the measured steps since the
+    std::uint32_t measured = 0;  // last rebalance (every kBalanceEvery-th step of a batch)
   };
+  static constexpr std::uint32_t kBalanceEvery = 4;
+  // The threads' shares of the spheres (threadSplit_.size() - 1 threads; other counts share
+  // evenly), moved at each rebuild with the busy times the batch measured for busyTeam_ threads.
+  std::vector<double> threadSplit_;
+  int busyTeam_ = 0;
+  void rebalanceThreads();
   std::vector<ThreadSlot> batchSlots_;
   std::vector<std::vector<std::pair<WallId, std::uint32_t>>> foundWalls_;  // wall candidates, the same way
   std::vector<std::uint64_t> sphereCell_;
