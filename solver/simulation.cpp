@@ -1280,7 +1280,7 @@ bool Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp, double
   return bad;
 }
 
-void Simulation::forcePass(double halfDt) {
+void Simulation::forcePass(double halfDt, bool timed) {
   // One parallel region for the whole pass (fork/join and barriers dominate small systems);
   // the two phases of the force stages with one barrier between them.
   std::swap(wallSlots_, wallSlotsPrev_);
@@ -1290,6 +1290,7 @@ void Simulation::forcePass(double halfDt) {
   if (threadPairs_.size() < static_cast<std::size_t>(team)) threadPairs_.resize(team);
   const bool buildPairs = threadPairsTeam_ != team;
   int given = team;
+  using Clock = std::chrono::steady_clock;
 #pragma omp parallel num_threads(team)
   {
     const int nt = omp_get_num_threads(), me = omp_get_thread_num();
@@ -1299,9 +1300,19 @@ void Simulation::forcePass(double halfDt) {
       buildThreadPairs(threadPairs_[me], r);
 #pragma omp barrier
     }
+    // (the drift of this step started the timings of this team: firstHalfStep)
+    const bool timeMe = timed && busyTeam_ == nt;
+    Clock::time_point tA, tB;
+    if (timeMe) tA = Clock::now();
     forcePhase1(r, me, nt, haveBonds);
+    if (timeMe) tB = Clock::now();
 #pragma omp barrier
+    if (timeMe) tA += Clock::now() - tB;  // both phases, not the wait
     if (forcePhase2(r, threadPairs_[me], halfDt, true, haveBonds)) escapeFlag_.store(true, std::memory_order_relaxed);
+    if (timeMe) {
+      batchSlots_[me].busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
+      ++batchSlots_[me].measured;
+    }
   }
   threadPairsTeam_ = given;
   if (haveBonds) countBrokenBonds();
@@ -1322,15 +1333,28 @@ void Simulation::updateBodySpheres(BodyIndex b, bool positions) {
   setSpheresFromRotation(b, bodies_.orientation[b].toRotationMatrix(), positions);
 }
 
-double Simulation::firstHalfStep(double dt) {
+double Simulation::firstHalfStep(double dt, bool timed) {
   // first half kick + drift + sphere update; returns the largest squared sphere displacement
   // since the last rebuild
   const bool track = !forceRebuild_ && positionAtRebuild_.size() == spheres_.size();
   double maxDisp2 = 0;
-#pragma omp parallel num_threads(teamSize()) reduction(max : maxDisp2)
+  const int team = teamSize();
+  if (batchSlots_.size() < static_cast<std::size_t>(team)) batchSlots_.resize(team);
+  using Clock = std::chrono::steady_clock;
+#pragma omp parallel num_threads(team) reduction(max : maxDisp2)
   {
     const int nt = omp_get_num_threads(), me = omp_get_thread_num();
+    if (timed) {  // (the same for every thread)
+#pragma omp single
+      if (busyTeam_ != nt) {  // the timings of another team (or of a rebalanced split) are void
+        for (ThreadSlot& slot : batchSlots_) slot.busySeconds = 0, slot.measured = 0;
+        busyTeam_ = nt;
+      }
+    }
+    Clock::time_point tA;
+    if (timed) tA = Clock::now();
     kickAndDriftBodies(threadBodyStart(me, nt), threadBodyStart(me + 1, nt), dt, track, maxDisp2);
+    if (timed) batchSlots_[me].busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
   }
   return track ? maxDisp2 : 1e300;
 }
@@ -1646,12 +1670,16 @@ void Simulation::step() {
   takeThreadBudget();
   prepare();
   const double dt = config_.timeStep;
-  const double maxDisp = std::sqrt(firstHalfStep(dt));
+  // every kBalanceEvery-th step is timed for the load balance, as in the batch
+  const bool timed = teamSize() > 1 && stepCount_ % kBalanceEvery == 0;
+  const double maxDisp = std::sqrt(firstHalfStep(dt, timed));
   time_ += dt;
   ++stepCount_;
   updateWalls(time_);
+  // (a rebuild may move the shares: this step's force pass is then not timed)
+  const std::uint64_t rebuildsBefore = rebuilds_;
   if (rebuildDue(maxDisp)) rebuildOrReorder();
-  forcePass(0.5 * dt);
+  forcePass(0.5 * dt, timed && rebuilds_ == rebuildsBefore);
   if (escapeFlag_.exchange(false, std::memory_order_relaxed)) handleEscapes();
   if (stepHook_) stepHook_(*this);
 }

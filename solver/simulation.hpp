@@ -272,8 +272,10 @@ class Simulation {
   void rebuildNeighbors(const std::vector<std::uint32_t>* newToOld);
   void binTriangles(const std::vector<WallId>& walls, bool restFrame, KeyedBins<TriangleRef>& bins) const;
   void computeForces();                // rebuild if needed + force pass without a kick
-  double firstHalfStep(double dt);     // kick + drift + spheres; returns max squared displacement
-  void forcePass(double halfDt);       // one parallel region: contacts, gather, reduce (+ kick)
+  // kick + drift + spheres; returns max squared displacement (timed: for the load balance)
+  double firstHalfStep(double dt, bool timed = false);
+  // one parallel region: contacts, gather, reduce (+ kick); timed: for the load balance
+  void forcePass(double halfDt, bool timed = false);
   // The force stages, each thread on its own range of bodies and their spheres (threadRange),
   // in two phases with one barrier between them (forcePass, the batch):
   //  1. a share of the cross pairs (i and j in different threads' ranges) into per-pair slots,
@@ -403,11 +405,12 @@ class Simulation {
     double maxDisp2 = 0;
     bool escaped = false;
     double busySeconds = 0;      // drift and force phases of the measured steps since the
-    std::uint32_t measured = 0;  // last rebalance (every kBalanceEvery-th step of a batch)
+    std::uint32_t measured = 0;  // last rebalance (every kBalanceEvery-th step)
   };
   static constexpr std::uint32_t kBalanceEvery = 4;
   // The threads' shares of the spheres (threadSplit_.size() - 1 threads; other counts share
-  // evenly), moved at each rebuild with the busy times the batch measured for busyTeam_ threads.
+  // evenly), moved at each rebuild with the busy times that the batch and step() measured for
+  // busyTeam_ threads (drift and both force phases of every kBalanceEvery-th step).
   std::vector<double> threadSplit_;
   int busyTeam_ = 0;
   void rebalanceThreads();

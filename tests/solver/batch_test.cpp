@@ -89,10 +89,11 @@ TEST(Batch, AdvanceIsStepByStepToTheBit) {
     EXPECT_GT(stepped.neighborRebuilds(), 20u) << threads << " threads";
     EXPECT_GT(brokenBonds(stepped), 0u) << threads << " threads";
     EXPECT_EQ(stepped.spheres().size(), spheres0 - 2) << threads << " threads: the two escapes";
-    if (threads == 2) {  // the batch's load balance moved the shares (step() keeps them even)
+    if (threads == 2) {  // the load balance moved the shares of both, each its own way (timings)
       ASSERT_EQ(batched.threadShares().size(), 3u);
+      ASSERT_EQ(stepped.threadShares().size(), 3u);
       EXPECT_NE(batched.threadShares()[1], 0.5);
-      EXPECT_TRUE(stepped.threadShares().empty());
+      EXPECT_NE(stepped.threadShares()[1], 0.5);
     }
   }
 }
