@@ -412,6 +412,13 @@ bool Simulation::rebuildDue(double maxSphereDisp) const {
   return forceRebuild_ || 2 * maxSphereDisp > skin_ || wallsMovedTooFar(maxSphereDisp);
 }
 
+void Simulation::startBusyTimings(int nt) {
+  if (busyTeam_ == nt) return;  // (going on: the same team, the same shares)
+  // the timings of another team, or of the shares before a rebalance, are void
+  for (ThreadSlot& slot : batchSlots_) slot.busySeconds = 0, slot.measured = 0;
+  busyTeam_ = nt;
+}
+
 void Simulation::rebalanceThreads() {
   // (between batches, so no thread's share changes inside one; the threads' pair lists are
   // built anew after every rebuild)
@@ -793,6 +800,11 @@ void Simulation::binTriangles(const std::vector<WallId>& walls, bool restFrame, 
   bins.build(binned);
 }
 
+bool Simulation::threadPairsStale(int team) {
+  if (threadPairs_.size() < static_cast<std::size_t>(team)) threadPairs_.resize(team);
+  return threadPairsTeam_ != team;
+}
+
 Simulation::ThreadRange Simulation::threadRange(int me, int nt) const {
   const std::size_t nb = bodies_.size(), ns = spheres_.size();
   ThreadRange r{threadBodyStart(me, nt), threadBodyStart(me + 1, nt), 0, 0};
@@ -821,26 +833,19 @@ void Simulation::buildThreadPairs(ThreadPairs& tp, const ThreadRange& r) const {
   }
 }
 
-void Simulation::crossPairForces(int me, int nt) {
-  // the me-th share of every thread's cross pairs: a pair writes only its own slots and history,
-  // so any thread may evaluate it, and the phase stays balanced (the last thread has none)
-  const bool periodic = periodic_;
-  for (int t = 0; t < nt; ++t) {
-    const ThreadPairs& tp = threadPairs_[t];
-    const std::size_t n = tp.outK.size();
-    for (std::size_t q = n * me / nt, qEnd = n * (me + 1) / nt; q < qEnd; ++q) {
-      const std::uint32_t i = tp.outI[q], k = tp.outK[q], j = pairJ_[k];
-      Vec3 d = spheres_.position[i] - spheres_.position[j];
-      if (periodic) d -= pairShift_[k];
-      const double dist2 = d.squaredNorm();
-      const double rs = spheres_.radius[i] + spheres_.radius[j];
-      if (dist2 >= rs * rs) {
-        if (pairActive_[k]) endPairContact(k);
-        continue;
-      }
-      pairContact<true>({d, dist2, i, k});
-    }
+__attribute__((always_inline)) inline bool Simulation::findTouching(std::uint32_t i, const Vec3& xi, double ri,
+                                                                 std::uint32_t k, bool periodic, TouchingPair& out) {
+  const std::uint32_t j = pairJ_[k];
+  Vec3 d = xi - spheres_.position[j];
+  if (periodic) d -= pairShift_[k];  // j's image nearest i
+  const double dist2 = d.squaredNorm();
+  const double rs = ri + spheres_.radius[j];
+  if (dist2 >= rs * rs) {
+    if (pairActive_[k]) endPairContact(k);
+    return false;
   }
+  out = {d, dist2, i, k};
+  return true;
 }
 
 inline void Simulation::endPairContact(std::uint32_t k) {
@@ -850,6 +855,21 @@ inline void Simulation::endPairContact(std::uint32_t k) {
   pairTorqueI_[k].setZero();
   pairTorqueJ_[k].setZero();
   pairFn_[k] = pairFt_[k] = 0;
+}
+
+void Simulation::crossPairForces(int me, int nt) {
+  // the me-th share of every thread's cross pairs: a pair writes only its own slots and history,
+  // so any thread may evaluate it, and the phase stays balanced (the last thread has none)
+  const bool periodic = periodic_;
+  for (int t = 0; t < nt; ++t) {
+    const ThreadPairs& tp = threadPairs_[t];
+    const std::size_t n = tp.outK.size();
+    for (std::size_t q = n * me / nt, qEnd = n * (me + 1) / nt; q < qEnd; ++q) {
+      const std::uint32_t i = tp.outI[q];
+      TouchingPair c;
+      if (findTouching(i, spheres_.position[i], spheres_.radius[i], tp.outK[q], periodic, c)) pairContact<true>(c);
+    }
+  }
 }
 
 void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
@@ -895,15 +915,8 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
       if (j >= shi) {  // a cross pair (the tail of i's list)
         if (pairActive_[k]) touching[nTouching++] = {Vec3::Zero(), -1.0, static_cast<std::uint32_t>(i), k};
       } else {
-        Vec3 d = xi - spheres_.position[j];
-        if (periodic) d -= pairShift_[k];  // j's image nearest i
-        const double dist2 = d.squaredNorm();
-        const double rs = ri + spheres_.radius[j];
-        if (dist2 >= rs * rs) {
-          if (pairActive_[k]) endPairContact(k);
-          continue;
-        }
-        touching[nTouching++] = {d, dist2, static_cast<std::uint32_t>(i), k};
+        if (!findTouching(static_cast<std::uint32_t>(i), xi, ri, k, periodic, touching[nTouching])) continue;
+        ++nTouching;
       }
       if (nTouching == kChunk) evaluate();
     }
@@ -1287,8 +1300,7 @@ void Simulation::forcePass(double halfDt, bool timed) {
   std::swap(wallCount_, wallCountPrev_);
   const bool haveBonds = bonds_.size() > 0;
   const int team = teamSize();
-  if (threadPairs_.size() < static_cast<std::size_t>(team)) threadPairs_.resize(team);
-  const bool buildPairs = threadPairsTeam_ != team;
+  const bool buildPairs = threadPairsStale(team);
   int given = team;
   using Clock = std::chrono::steady_clock;
 #pragma omp parallel num_threads(team)
@@ -1346,10 +1358,7 @@ double Simulation::firstHalfStep(double dt, bool timed) {
     const int nt = omp_get_num_threads(), me = omp_get_thread_num();
     if (timed) {  // (the same for every thread)
 #pragma omp single
-      if (busyTeam_ != nt) {  // the timings of another team (or of a rebalanced split) are void
-        for (ThreadSlot& slot : batchSlots_) slot.busySeconds = 0, slot.measured = 0;
-        busyTeam_ = nt;
-      }
+      startBusyTimings(nt);
     }
     Clock::time_point tA;
     if (timed) tA = Clock::now();
@@ -1715,8 +1724,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
   const int team = teamSize();
   const bool haveBonds = bonds_.size() > 0;
   if (batchSlots_.size() < static_cast<std::size_t>(team)) batchSlots_.resize(team);
-  if (threadPairs_.size() < static_cast<std::size_t>(team)) threadPairs_.resize(team);
-  const bool buildPairs = threadPairsTeam_ != team;
+  const bool buildPairs = threadPairsStale(team);
   int given = team;
   SpinBarrier barrier(team);
   bool midStep = false;   // the last drift asks for a rebuild: the step is finished outside
@@ -1729,10 +1737,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
     {
       barrier.reset(nt);  // (fewer threads than asked for: the barrier counts those given)
       given = nt;
-      if (busyTeam_ != nt) {  // the timings of another team (or of a rebalanced split) are void
-        for (ThreadSlot& slot : batchSlots_) slot.busySeconds = 0, slot.measured = 0;
-        busyTeam_ = nt;
-      }
+      startBusyTimings(nt);
     }
     const ThreadRange r = threadRange(me, nt);
     ThreadPairs& tp = threadPairs_[me];

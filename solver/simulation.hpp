@@ -296,6 +296,8 @@ class Simulation {
                                             ///< a sphere before the range (s, then k ascending)
   };
   void buildThreadPairs(ThreadPairs& tp, const ThreadRange& r) const;
+  // sizes the lists for `team` threads; true when they must be built (a rebuild or another team)
+  bool threadPairsStale(int team);
   void crossPairForces(int me, int nt);          // phase 1: share me of nt, into the slots
   void endPairContact(std::uint32_t k);          // pair k parted: no force, no history
   void ownPairForces(const ThreadRange& r, const ThreadPairs& tp);  // phase 2: the sums
@@ -304,6 +306,8 @@ class Simulation {
     double dist2;        ///< |d|^2, m^2; < 0: a cross pair, its force in the slots
     std::uint32_t i, k;  ///< sphere i and the pair's index in i's list
   };
+  // candidate k of sphere i (at xi, radius ri): into `out` if it touches; a parted contact ends
+  bool findTouching(std::uint32_t i, const Vec3& xi, double ri, std::uint32_t k, bool periodic, TouchingPair& out);
   // kSlot: into the pair's slots (a cross pair) instead of the spheres' sums
   template <bool kSlot>
   void pairContact(const TouchingPair& c);
@@ -414,6 +418,7 @@ class Simulation {
   std::vector<double> threadSplit_;
   int busyTeam_ = 0;
   void rebalanceThreads();
+  void startBusyTimings(int nt);  // the slots' timings for nt threads (cleared for another team)
   std::vector<ThreadSlot> batchSlots_;
   std::vector<std::vector<std::pair<WallId, std::uint32_t>>> foundWalls_;  // wall candidates, the same way
   std::vector<std::uint64_t> sphereCell_;
