@@ -471,8 +471,16 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   sphereCell_.resize(n);
   {
     std::vector<std::pair<std::uint64_t, std::uint32_t>> entries(n);
+    // (a pellet is wrapped as a whole, so a sphere may stick out of a periodic side: its cell
+    // is that of its image x + sphereWrap_, a multiple of the period on each axis)
+    if (periodic_) sphereWrap_.resize(n);
     for (std::size_t i = 0; i < n; ++i) {
-      sphereCell_[i] = cellKey(spheres_.position[i]);
+      if (periodic_) {
+        sphereWrap_[i] = periodicShift(spheres_.position[i]);
+        sphereCell_[i] = grid_.key(Vec3(spheres_.position[i] + sphereWrap_[i]));
+      } else {
+        sphereCell_[i] = grid_.key(spheres_.position[i]);
+      }
       entries[i] = {sphereCell_[i], static_cast<std::uint32_t>(i)};
     }
     sphereBins_.build(entries);
@@ -536,18 +544,31 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   // rebuild). Each thread collects its pairs; they are then sorted into each sphere's list by
   // j, a unique order whatever the discovery order, so any schedule gives the same lists.
   const auto ncells = static_cast<std::ptrdiff_t>(sphereBins_.cells());
-  auto forwardCells = [&](std::uint32_t u, std::array<std::uint32_t, 13>& out) {
+  // A neighbour cell reached across a periodic boundary holds images one period away: its
+  // shift (added to x_j - x_i when the sphere of cell u is i) is that of the wrap, the same for
+  // all its spheres. (Positions were wrapped into the domain above and a periodic axis has >= 3
+  // cells, so this is the nearest image: what -P round(d / P) per pair gave, without a division
+  // and a rounding per candidate.)
+  auto forwardCells = [&](std::uint32_t u, std::array<std::uint32_t, 13>& out, std::array<Vec3, 13>& shifts) {
     const auto c = grid_.coordsOfKey(sphereBins_.key(u));
     int count = 0;
     for (long long dz = 0; dz <= 1; ++dz)
       for (long long dy = (dz == 0 ? 0 : -1); dy <= 1; ++dy)
         for (long long dx = (dz == 0 && dy == 0 ? 1 : -1); dx <= 1; ++dx) {
           std::array<long long, 3> m{c[0] + dx, c[1] + dy, c[2] + dz};
+          Vec3 shift = Vec3::Zero();
           for (int d = 0; d < 3; ++d)
-            if (config_.periodic[d]) m[d] = (m[d] + grid_.dims[d]) % grid_.dims[d];
+            if (config_.periodic[d]) {
+              if (m[d] >= grid_.dims[d]) shift[d] = period_[d];
+              else if (m[d] < 0) shift[d] = -period_[d];
+              m[d] = (m[d] + grid_.dims[d]) % grid_.dims[d];
+            }
           if (!grid_.inside(m[0], m[1], m[2])) continue;
           const std::uint32_t v = sphereBins_.find(grid_.key(m[0], m[1], m[2]));
-          if (v != sphereBins_.kEmpty) out[count++] = v;
+          if (v != sphereBins_.kEmpty) {
+            shifts[count] = shift;
+            out[count++] = v;
+          }
         }
     return count;
   };
@@ -559,17 +580,18 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   {
     auto& found = foundPairs_[omp_get_thread_num()];
     const auto& members = sphereBins_.values();
-    auto test = [&](std::uint32_t a, std::uint32_t b) {
+    // a: in cell u, b: in the cell whose shift (from u's side) is cellShift
+    auto test = [&](std::uint32_t a, std::uint32_t b, const Vec3& cellShift) {
       const std::uint32_t i = std::min(a, b), j = std::max(a, b);
       const double cut = spheres_.radius[i] + spheres_.radius[j] + skin_;
-      Vec3 shift = Vec3::Zero();
       Vec3 d = spheres_.position[j] - spheres_.position[i];
-      if (periodic_)
-        for (int ax = 0; ax < 3; ++ax)
-          if (config_.periodic[ax]) {
-            shift[ax] = -period_[ax] * std::round(d[ax] / period_[ax]);
-            d[ax] += shift[ax];
-          }
+      Vec3 shift = Vec3::Zero();
+      if (periodic_) {
+        // the images' cells are cellShift apart; each sphere's own wrap on top (all exact
+        // multiples of the period)
+        shift = (a < b ? cellShift : Vec3(-cellShift)) + sphereWrap_[j] - sphereWrap_[i];
+        d += shift;
+      }
       if (d.squaredNorm() < cut * cut && !pairExcluded(static_cast<SphereIndex>(i), j))
         found.push_back({i, j, shift});
     };
@@ -577,13 +599,16 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     for (std::ptrdiff_t cu = 0; cu < ncells; ++cu) {
       const auto u = static_cast<std::uint32_t>(cu);
       std::array<std::uint32_t, 13> fwd{};
-      const int nf = forwardCells(u, fwd);
+      std::array<Vec3, 13> fwdShift;
+      const int nf = forwardCells(u, fwd, fwdShift);
       const std::uint32_t b0 = sphereBins_.begin(u), e0 = sphereBins_.end(u);
+      const Vec3 noShift = Vec3::Zero();
       for (std::uint32_t q = b0; q < e0; ++q) {
         const std::uint32_t a = members[q];
-        for (std::uint32_t r = q + 1; r < e0; ++r) test(a, members[r]);
+        for (std::uint32_t r = q + 1; r < e0; ++r) test(a, members[r], noShift);
         for (int c = 0; c < nf; ++c)
-          for (std::uint32_t r = sphereBins_.begin(fwd[c]); r < sphereBins_.end(fwd[c]); ++r) test(a, members[r]);
+          for (std::uint32_t r = sphereBins_.begin(fwd[c]); r < sphereBins_.end(fwd[c]); ++r)
+            test(a, members[r], fwdShift[c]);
       }
     }
   }

@@ -405,6 +405,7 @@ class Simulation {
     Vec3 shift;          // j's image shift (periodic worlds)
   };
   std::vector<std::vector<FoundPair>> foundPairs_;
+  std::vector<Vec3> sphereWrap_;  // periodic worlds: the shift of each sphere's image into the domain, at the last rebuild
   struct alignas(64) ThreadSlot {  // one cache line per thread: no false sharing in a batch
     double maxDisp2 = 0;
     bool escaped = false;
