@@ -80,10 +80,10 @@ void refreshWorldNormals(Wall& w) {
 }
 // One empty buffer per thread of a team (cleared all, also those of threads the runtime does
 // not give; kept across rebuilds, so no allocation once they have grown).
-template <class T>
-void clearThreadBuffers(std::vector<std::vector<T>>& buffers, int team) {
+template <class Buffers>
+void clearThreadBuffers(Buffers& buffers, int team) {
   if (buffers.size() < static_cast<std::size_t>(team)) buffers.resize(team);
-  for (auto& b : buffers) b.clear();
+  for (auto& b : buffers) b.items.clear();
 }
 // Whether p lies at least `reach` from the plane of wall w's triangle t (then no point of the
 // triangle is nearer than `reach`).
@@ -400,16 +400,19 @@ bool Simulation::pairExcluded(SphereIndex i, SphereIndex j) const {
 
 bool Simulation::needsRebuild() const {
   if (forceRebuild_) return true;
-  const auto n = static_cast<std::ptrdiff_t>(spheres_.size());
-  double maxDisp2 = 0;
-#pragma omp parallel for schedule(static) reduction(max : maxDisp2) num_threads(teamSize())
-  for (std::ptrdiff_t i = 0; i < n; ++i)
-    maxDisp2 = std::max(maxDisp2, (spheres_.position[i] - positionAtRebuild_[i]).squaredNorm());
-  return rebuildDue(std::sqrt(maxDisp2));
+  if (positionAtRebuild_.size() != spheres_.size()) return true;
+  Displacements moved;  // (before a run: one pass, serial)
+  for (std::size_t i = 0; i < spheres_.size(); ++i) moved.add(spheres_.position[i] - positionAtRebuild_[i]);
+  return rebuildDue(moved);
 }
 
-bool Simulation::rebuildDue(double maxSphereDisp) const {
-  return forceRebuild_ || 2 * maxSphereDisp > skin_ || wallsMovedTooFar(maxSphereDisp);
+bool Simulation::rebuildDue(const Displacements& d) const {
+  // a pair not in the lists was >= r_i + r_j + skin apart: it touches only after a relative
+  // displacement |d_i - d_j| > skin, and |d_i - d_j| <= 2 max |d| and <= |hi - lo|
+  const double maxDisp = std::sqrt(d.max2);
+  // (std::min keeps the first on a NaN: a non-finite sphere is left to the escape check)
+  const double relative = std::min(2 * maxDisp, (d.hi - d.lo).norm());
+  return forceRebuild_ || relative > skin_ || wallsMovedTooFar(maxDisp);
 }
 
 void Simulation::startBusyTimings(int nt) {
@@ -578,7 +581,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   const auto sn = static_cast<std::ptrdiff_t>(n);
 #pragma omp parallel num_threads(team)
   {
-    auto& found = foundPairs_[omp_get_thread_num()];
+    auto& found = foundPairs_[omp_get_thread_num()].items;
     const auto& members = sphereBins_.values();
     // a: in cell u, b: in the cell whose shift (from u's side) is cellShift
     auto test = [&](std::uint32_t a, std::uint32_t b, const Vec3& cellShift) {
@@ -613,7 +616,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     }
   }
   for (int t = 0; t < team; ++t)
-    for (const FoundPair& f : foundPairs_[t]) ++newStart[f.i + 1];
+    for (const FoundPair& f : foundPairs_[t].items) ++newStart[f.i + 1];
   for (std::size_t i = 0; i < n; ++i) newStart[i + 1] += newStart[i];
   const std::size_t np = newStart[n];
   std::vector<std::uint32_t> newJ(np);
@@ -625,7 +628,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     // place, the lists are short; `fill` is each sphere's write position
     std::vector<std::uint32_t> fill(newStart.begin(), newStart.end() - 1);
     for (int t = 0; t < team; ++t)
-      for (const FoundPair& f : foundPairs_[t]) {
+      for (const FoundPair& f : foundPairs_[t].items) {
         const std::uint32_t b = newStart[f.i];
         std::uint32_t k = fill[f.i]++;
         for (; k > b && newJ[k - 1] > f.j; --k) {
@@ -710,7 +713,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   }
   wallCandStart_.assign(n + 1, 0);
   auto wallVisit = [&](std::size_t i, auto&& emit) {
-    const double cut = spheres_.radius[i] + skin_;
+    const double cut = spheres_.radius[i] + wallSkin();
     auto test = [&](const TriangleRef& ref) {
       const Wall& wall = walls_[ref.wall];
       if (beyondPlane(wall, ref.triangle, spheres_.position[i], cut)) return;
@@ -733,7 +736,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   clearThreadBuffers(foundWalls_, team);
 #pragma omp parallel num_threads(team)
   {
-    auto& found = foundWalls_[omp_get_thread_num()];
+    auto& found = foundWalls_[omp_get_thread_num()].items;
 #pragma omp for schedule(static)
     for (std::ptrdiff_t i = 0; i < sn; ++i) {
       const std::size_t before = found.size();
@@ -743,7 +746,8 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   }
   for (std::size_t i = 0; i < n; ++i) wallCandStart_[i + 1] += wallCandStart_[i];
   wallCand_.clear();
-  for (int t = 0; t < team; ++t) wallCand_.insert(wallCand_.end(), foundWalls_[t].begin(), foundWalls_[t].end());
+  for (int t = 0; t < team; ++t)
+    wallCand_.insert(wallCand_.end(), foundWalls_[t].items.begin(), foundWalls_[t].items.end());
   // wall slots follow the spheres, in the new layout (the contacts of this step are in
   // wallSlots_; the previous step's are not needed: the force pass swaps before it writes)
   {
@@ -773,7 +777,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
 
 void Simulation::binTriangles(const std::vector<WallId>& walls, bool restFrame, KeyedBins<TriangleRef>& bins) const {
   std::vector<std::pair<std::uint64_t, TriangleRef>> binned;
-  const double margin = maxRadius_ + skin_;
+  const double margin = maxRadius_ + wallSkin();
   // (+ a cell along a periodic axis: its last cell may be up to twice as long)
   const double reach = margin + 0.5 * std::sqrt(3.0) * grid_.cellSize;
   // along a periodic axis the last cell takes the remainder of the period (1 to 2 cells long):
@@ -1370,15 +1374,15 @@ void Simulation::updateBodySpheres(BodyIndex b, bool positions) {
   setSpheresFromRotation(b, bodies_.orientation[b].toRotationMatrix(), positions);
 }
 
-double Simulation::firstHalfStep(double dt, bool timed) {
-  // first half kick + drift + sphere update; returns the largest squared sphere displacement
-  // since the last rebuild
+Simulation::Displacements Simulation::firstHalfStep(double dt, bool timed) {
+  // first half kick + drift + sphere update; returns the spheres' displacements since the last
+  // rebuild
   const bool track = !forceRebuild_ && positionAtRebuild_.size() == spheres_.size();
-  double maxDisp2 = 0;
   const int team = teamSize();
   if (batchSlots_.size() < static_cast<std::size_t>(team)) batchSlots_.resize(team);
+  int given = 1;
   using Clock = std::chrono::steady_clock;
-#pragma omp parallel num_threads(team) reduction(max : maxDisp2)
+#pragma omp parallel num_threads(team)
   {
     const int nt = omp_get_num_threads(), me = omp_get_thread_num();
     if (timed) {  // (the same for every thread)
@@ -1387,10 +1391,16 @@ double Simulation::firstHalfStep(double dt, bool timed) {
     }
     Clock::time_point tA;
     if (timed) tA = Clock::now();
-    kickAndDriftBodies(threadBodyStart(me, nt), threadBodyStart(me + 1, nt), dt, track, maxDisp2);
+    Displacements moved;
+    kickAndDriftBodies(threadBodyStart(me, nt), threadBodyStart(me + 1, nt), dt, track, moved);
+    batchSlots_[me].moved = moved;
+    if (me == 0) given = nt;
     if (timed) batchSlots_[me].busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
   }
-  return track ? maxDisp2 : 1e300;
+  if (!track) return Displacements::infinite();
+  Displacements all;
+  for (int t = 0; t < given; ++t) all.merge(batchSlots_[t].moved);
+  return all;
 }
 
 std::size_t Simulation::threadBodyStart(int t, int nt) const {
@@ -1411,7 +1421,7 @@ __attribute__((always_inline)) inline int Simulation::symmetricTopAxis(BodyIndex
   return isotropic(inertia) ? -1 : symmetryAxis(inertia);
 }
 
-void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, double& maxDisp2) {
+void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, Displacements& moved) {
   // Two sweeps (loop fission): a symmetric top's turn (its quaternions) in the first, its
   // rotation matrix, angular velocity and spheres in the second; other bodies drift whole in the
   // first. One body's drift is a long chain of dependent operations: in two short loops the CPU
@@ -1434,7 +1444,7 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
     if (track) {
       const std::uint32_t first = bodies_.firstSphere[b], count = bodies_.sphereCount[b];
       for (std::uint32_t s = first; s < first + count; ++s)
-        maxDisp2 = std::max(maxDisp2, (spheres_.position[s] - positionAtRebuild_[s]).squaredNorm());
+        moved.add(spheres_.position[s] - positionAtRebuild_[s]);
     }
   }
 }
@@ -1476,7 +1486,7 @@ bool Simulation::wallsMovedTooFar(double maxSphereDisp) const {
     for (std::size_t v = 0; v < w.worldVertices.size(); ++v)
       wallDisp = std::max(wallDisp, (w.worldVertices[v] - w.verticesAtRebuild[v]).norm());
   }
-  return maxSphereDisp + wallDisp > skin_;
+  return maxSphereDisp + wallDisp > wallSkin();
 }
 
 void Simulation::driftBody(BodyIndex b, double dt) {
@@ -1706,13 +1716,13 @@ void Simulation::step() {
   const double dt = config_.timeStep;
   // every kBalanceEvery-th step is timed for the load balance, as in the batch
   const bool timed = teamSize() > 1 && stepCount_ % kBalanceEvery == 0;
-  const double maxDisp = std::sqrt(firstHalfStep(dt, timed));
+  const Displacements moved = firstHalfStep(dt, timed);
   time_ += dt;
   ++stepCount_;
   updateWalls(time_);
   // (a rebuild may move the shares: this step's force pass is then not timed)
   const std::uint64_t rebuildsBefore = rebuilds_;
-  if (rebuildDue(maxDisp)) rebuildOrReorder();
+  if (rebuildDue(moved)) rebuildOrReorder();
   forcePass(0.5 * dt, timed && rebuilds_ == rebuildsBefore);
   if (escapeFlag_.exchange(false, std::memory_order_relaxed)) handleEscapes();
   if (stepHook_) stepHook_(*this);
@@ -1775,9 +1785,9 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       const bool timed = nt > 1 && local % kBalanceEvery == 0;
       Clock::time_point tA, tB;
       if (timed) tA = Clock::now();
-      double md = 0;
+      Displacements md;
       kickAndDriftBodies(r.lo, r.hi, dt, true, md);
-      mine.maxDisp2 = md;
+      mine.moved = md;
       if (me == 0) {
         std::swap(wallSlots_, wallSlotsPrev_);
         std::swap(wallCount_, wallCountPrev_);
@@ -1787,10 +1797,9 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       }
       if (timed) mine.busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
       barrier.wait();  // B1: the drift is done
-      double m = 0;
-      for (int t = 0; t < nt; ++t) m = std::max(m, batchSlots_[t].maxDisp2);
-      const double maxDisp = std::sqrt(m);
-      if (rebuildDue(maxDisp)) {
+      Displacements moved;
+      for (int t = 0; t < nt; ++t) moved.merge(batchSlots_[t].moved);
+      if (rebuildDue(moved)) {
         if (me == 0) {  // the force pass outside swaps them itself
           std::swap(wallSlots_, wallSlotsPrev_);
           std::swap(wallCount_, wallCountPrev_);

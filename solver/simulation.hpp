@@ -228,6 +228,13 @@ class Simulation {
   /// results do not depend on them.
   [[nodiscard]] const std::vector<double>& threadShares() const { return threadSplit_; }
   [[nodiscard]] double skin() const { return skin_; }
+  /// The wall lists' skin, m: kWallSkinPerSkin x skin(). A pair's list entry must allow both
+  /// spheres' moves (half the skin each), a wall's only the sphere's (and the wall's): with twice
+  /// the skin a sphere may move four times as far before a wall forces a rebuild, and a far
+  /// wall candidate costs one plane test a step. (A stream that moves as a whole then rebuilds
+  /// when its spread reaches the skin, not when its fastest sphere passes half of it.)
+  static constexpr double kWallSkinPerSkin = 2.0;
+  [[nodiscard]] double wallSkin() const { return kWallSkinPerSkin * skin_; }
 
   /// Sphere-sphere contacts currently touching: calls f(i, j, normalForce, tangentialForceNorm).
   template <class F>
@@ -265,15 +272,42 @@ class Simulation {
   void updateWalls(double t);
   void updateSpheresFromBodies();
   bool needsRebuild() const;
-  // whether the neighbour lists must be rebuilt, given the largest sphere displacement since
-  // the last rebuild (m): forced, past half the skin, or with a moving wall's past the skin
-  [[nodiscard]] bool rebuildDue(double maxSphereDisp) const;
+  // The spheres' displacements since the last rebuild: the largest one's square and their
+  // bounding box. (Untracked: `infinite`, a rebuild is due.)
+  struct Displacements {
+    double max2 = 0;
+    Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity());
+    Vec3 hi = Vec3::Constant(-std::numeric_limits<double>::infinity());
+    void add(const Vec3& d) {
+      max2 = std::max(max2, d.squaredNorm());
+      lo = lo.cwiseMin(d);
+      hi = hi.cwiseMax(d);
+    }
+    void merge(const Displacements& o) {
+      max2 = std::max(max2, o.max2);
+      lo = lo.cwiseMin(o.lo);
+      hi = hi.cwiseMax(o.hi);
+    }
+    static Displacements infinite() {
+      Displacements d;
+      d.max2 = std::numeric_limits<double>::infinity();
+      d.lo = -d.lo;
+      d.hi = -d.hi;
+      return d;
+    }
+  };
+  // whether the neighbour lists must be rebuilt: forced; two spheres' relative displacement
+  // possibly past the skin (bounded by the smaller of twice the largest displacement and the
+  // diagonal of the displacements' box: a stream that moves as a whole gets the second); or a
+  // sphere's plus a moving wall's past the skin
+  [[nodiscard]] bool rebuildDue(const Displacements& d) const;
   [[nodiscard]] bool wallsMovedTooFar(double maxSphereDisp) const;
   void rebuildNeighbors(const std::vector<std::uint32_t>* newToOld);
   void binTriangles(const std::vector<WallId>& walls, bool restFrame, KeyedBins<TriangleRef>& bins) const;
   void computeForces();                // rebuild if needed + force pass without a kick
-  // kick + drift + spheres; returns max squared displacement (timed: for the load balance)
-  double firstHalfStep(double dt, bool timed = false);
+  // kick + drift + spheres; returns the displacements since the last rebuild (timed: for the
+  // load balance)
+  Displacements firstHalfStep(double dt, bool timed = false);
   // one parallel region: contacts, gather, reduce (+ kick); timed: for the load balance
   void forcePass(double halfDt, bool timed = false);
   // The force stages, each thread on its own range of bodies and their spheres (threadRange),
@@ -290,7 +324,7 @@ class Simulation {
   };
   [[nodiscard]] ThreadRange threadRange(int me, int nt) const;
   // a thread's pairs that cross into other threads' ranges, valid until the next rebuild
-  struct ThreadPairs {
+  struct alignas(64) ThreadPairs {  // (own cache lines: each thread appends to its own lists)
     std::vector<std::uint32_t> outI, outK;  ///< pairs k (of sphere i) whose j is past the range
     std::vector<std::uint32_t> inS, inK;    ///< pairs k in which sphere s of the range is j, from
                                             ///< a sphere before the range (s, then k ascending)
@@ -325,9 +359,9 @@ class Simulation {
   // velocities too (refreshVelocities)
   bool reduceBody(std::size_t b, double halfDt, bool refresh);
   void refreshVelocities(std::size_t b);
-  // first half kick and drift of bodies [lo, hi); the largest squared sphere displacement since
-  // the last rebuild into maxDisp2 when `track`
-  void kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, double& maxDisp2);
+  // first half kick and drift of bodies [lo, hi); the spheres' displacements since the last
+  // rebuild into `moved` when `track`
+  void kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, Displacements& moved);
   // the first body of thread t's range when nt threads split the bodies by sphere count (t = nt:
   // the end), the same split in step() and the batch
   [[nodiscard]] std::size_t threadBodyStart(int t, int nt) const;
@@ -404,10 +438,17 @@ class Simulation {
     std::uint32_t i, j;  // i < j
     Vec3 shift;          // j's image shift (periodic worlds)
   };
-  std::vector<std::vector<FoundPair>> foundPairs_;
+  // One thread's buffer on cache lines of its own: appends move the vector's end pointer, and
+  // two threads' pointers on one line made that line bounce between the cores (two thirds of
+  // a chute's pair search)
+  template <class T>
+  struct alignas(64) ThreadBuffer {
+    std::vector<T> items;
+  };
+  std::vector<ThreadBuffer<FoundPair>> foundPairs_;
   std::vector<Vec3> sphereWrap_;  // periodic worlds: the shift of each sphere's image into the domain, at the last rebuild
   struct alignas(64) ThreadSlot {  // one cache line per thread: no false sharing in a batch
-    double maxDisp2 = 0;
+    Displacements moved;
     bool escaped = false;
     double busySeconds = 0;      // drift and force phases of the measured steps since the
     std::uint32_t measured = 0;  // last rebalance (every kBalanceEvery-th step)
@@ -421,7 +462,7 @@ class Simulation {
   void rebalanceThreads();
   void startBusyTimings(int nt);  // the slots' timings for nt threads (cleared for another team)
   std::vector<ThreadSlot> batchSlots_;
-  std::vector<std::vector<std::pair<WallId, std::uint32_t>>> foundWalls_;  // wall candidates, the same way
+  std::vector<ThreadBuffer<std::pair<WallId, std::uint32_t>>> foundWalls_;  // wall candidates, the same way
   std::vector<std::uint64_t> sphereCell_;
   KeyedBins<std::uint32_t> sphereBins_;
   KeyedBins<TriangleRef> staticTriBins_;

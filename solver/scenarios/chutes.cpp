@@ -452,6 +452,7 @@ ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObs
   r.summary.extras["feed_time_s"] = feeder->feedTime();
   r.summary.extras["inserted_pellets"] = static_cast<double>(feeder->count());
   r.summary.extras["removed_bodies"] = static_cast<double>(sim.removedBodies());
+  r.summary.extras["neighbor_rebuilds"] = static_cast<double>(sim.neighborRebuilds());
   r.summary.extras["pellets_in_domain_end"] = static_cast<double>(sim.bodies().size());
   r.summary.extras["mass_flow_t_per_h"] = c.massFlowRate;
   r.summary.extras["feeder_saturated"] = feeder->saturated() ? 1.0 : 0.0;

@@ -124,6 +124,7 @@ ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
   result.summary.extras["settle_time_s"] = t0;
   result.summary.extras["rotations"] = (sim.time() - t0) * can.rpm / 60.0;
   result.summary.extras["broken_bonds"] = static_cast<double>(sim.brokenBonds());
+  result.summary.extras["neighbor_rebuilds"] = static_cast<double>(sim.neighborRebuilds());
   return result;
 }
 
