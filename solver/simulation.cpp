@@ -1726,6 +1726,11 @@ void Simulation::step() {
   forcePass(0.5 * dt, timed && rebuilds_ == rebuildsBefore);
   if (escapeFlag_.exchange(false, std::memory_order_relaxed)) handleEscapes();
   if (stepHook_) stepHook_(*this);
+  runTimedHook();
+}
+
+void Simulation::runTimedHook() {
+  if (timedHook_ && time_ >= hookDue_ - 0.5 * config_.timeStep) hookDue_ = timedHook_(*this);
 }
 
 void Simulation::advance(std::uint64_t n) {
@@ -1735,6 +1740,7 @@ void Simulation::advance(std::uint64_t n) {
     takeThreadBudget();
     if (canBatch()) {
       done += advanceBatch(n - done, 1e300, 1e300, nullptr);
+      runTimedHook();
     } else {
       step();
       ++done;
@@ -1809,7 +1815,8 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       }
       if (me == 0)
         stopAfter = steps + 1 >= maxSteps || (cancel && cancel->load(std::memory_order_relaxed)) ||
-                    !(time_ < endTime - 0.5 * dt) || time_ >= nextSample - 0.5 * dt;
+                    !(time_ < endTime - 0.5 * dt) || time_ >= nextSample - 0.5 * dt ||
+                    (timedHook_ && time_ >= hookDue_ - 0.5 * dt);
       if (buildMine) {  // (the same for every thread)
         buildThreadPairs(tp, r);
         barrier.wait();  // every thread's cross pairs are listed
@@ -1875,6 +1882,7 @@ RunResult Simulation::run(double endTime, double sampleInterval, StepObserver* o
     if (canBatch()) {
       // up to the step that reaches the next sample (or the end, or a cancel): as many step()s
       r.steps += advanceBatch(~std::uint64_t{0}, endTime, observer ? nextSample : 1e300, cancel);
+      runTimedHook();
     } else {
       step();
       ++r.steps;

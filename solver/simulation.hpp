@@ -205,8 +205,18 @@ class Simulation {
   /// Replaces the dynamic state with a saved one. Throws CheckpointError when the set-up
   /// differs (materials, templates, walls, time step) or the bytes are not a saved state.
   void loadState(StateReader& in);
-  /// Called after every step (used by scenarios for insertion, door opening, removal).
+  /// Called after every step (used by scenarios for insertion, door opening, removal). A run
+  /// with one goes step by step.
   void setStepHook(std::function<void(Simulation&)> hook) { stepHook_ = std::move(hook); }
+  /// A hook that acts at times of its own: called after every step whose time reaches its due
+  /// time less half a step (the first due time: `firstDue`, s); it returns its next due time
+  /// (+infinity: never again). Between due times the run goes on in batches. Contract: called
+  /// at any other step, it would do nothing (so the run is that of a step hook, to the bit).
+  /// Not saved with the state: set it again after loadState.
+  void setTimedHook(std::function<double(Simulation&)> hook, double firstDue) {
+    timedHook_ = std::move(hook);
+    hookDue_ = firstDue;
+  }
 
   // ---- state ----
   [[nodiscard]] double time() const { return time_; }
@@ -370,8 +380,8 @@ class Simulation {
   void placeSymmetricTop(BodyIndex b, int k);             // then its matrix, omega and spheres
   void countBrokenBonds();
   // Steps in one parallel region with spin barriers (no step hook; the displacement since the
-  // last rebuild tracked) until `maxSteps`, `endTime`, the step that reaches `nextSample`, a
-  // cancel, an escape, or a step whose drift asks for a rebuild (finished outside the region).
+  // last rebuild tracked) until `maxSteps`, `endTime`, the step that reaches `nextSample` or
+  // the timed hook's due time (the caller then runs the hook), a cancel, an escape, or a step whose drift asks for a rebuild (finished outside the region).
   // Returns the steps taken (>= 1); each is the step() of the same state, to the bit.
   std::uint64_t advanceBatch(std::uint64_t maxSteps, double endTime, double nextSample,
                              const std::atomic<bool>* cancel);
@@ -412,6 +422,9 @@ class Simulation {
   BondStore bonds_;
   std::vector<Wall> walls_;
   std::function<void(Simulation&)> stepHook_;
+  std::function<double(Simulation&)> timedHook_;
+  double hookDue_ = std::numeric_limits<double>::infinity();  // s, the timed hook's
+  void runTimedHook();  // after a step: the timed hook, if due
 
   double time_ = 0;
   std::uint64_t stepCount_ = 0;

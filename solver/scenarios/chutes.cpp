@@ -293,8 +293,9 @@ class BeltFeeder {
     slots_ = latticeSlots(lo, hi, 2 * rb, rb + 0.0005);
     variantMass_.assign(sample_.variantMass.size(), 0.0);
   }
-  void operator()(Simulation& sim) {
-    if (sim.time() + 1e-12 < nextTime_) return;
+  /// Inserts the batch that is due, if one is; returns the time the next one is due, s.
+  double operator()(Simulation& sim) {
+    if (sim.time() + 1e-12 < nextTime_) return nextTime_;
     nextTime_ += interval_;
     ++batches_;
     const double target = massRate_ * batches_ * interval_;  // mass due by this batch's end
@@ -308,6 +309,7 @@ class BeltFeeder {
       ++count_;
     }
     if (slot == slots_.size()) saturated_ = true;
+    return nextTime_;
   }
   [[nodiscard]] double insertedMass() const { return inserted_; }
   [[nodiscard]] std::uint64_t count() const { return count_; }
@@ -405,7 +407,9 @@ ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObs
   for (const auto& p : parts) sim.addWall(p.name, p.mesh, p.belt ? belt : wall, p.motion);
   PelletSample sample = registerModel(sim, makePelletModel(spec.pelletModel), pellet, spec.bond);
   auto feeder = std::make_shared<BeltFeeder>(c, sample, seed);
-  sim.setStepHook([feeder](Simulation& s) { (*feeder)(s); });
+  // (a timed hook: between its batches the run goes on in batched steps; the first call, after
+  // the first step, learns the due time - also that of a loaded checkpoint's feeder)
+  sim.setTimedHook([feeder](Simulation& s) { return (*feeder)(s); }, 0.0);
   if (!resume) (*feeder)(sim);  // the first batch at t = 0
 
   ScenarioResult r;
