@@ -473,10 +473,12 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   // spheres into cells: sort by cell key (deterministic; cost independent of empty cells)
   sphereCell_.resize(n);
   {
-    std::vector<std::pair<std::uint64_t, std::uint32_t>> entries(n);
+    auto& entries = cellEntries_;
+    entries.resize(n);
     // (a pellet is wrapped as a whole, so a sphere may stick out of a periodic side: its cell
     // is that of its image x + sphereWrap_, a multiple of the period on each axis)
     if (periodic_) sphereWrap_.resize(n);
+#pragma omp parallel for schedule(static) num_threads(teamSize())
     for (std::size_t i = 0; i < n; ++i) {
       if (periodic_) {
         sphereWrap_[i] = periodicShift(spheres_.position[i]);
@@ -577,7 +579,10 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   };
   const int team = teamSize();
   clearThreadBuffers(foundPairs_, team);
-  std::vector<std::uint32_t> newStart(n + 1, 0);
+  // the new lists are built in the previous rebuild's arrays (kept as scratch: no allocation
+  // once they have grown), then swapped in
+  std::vector<std::uint32_t>& newStart = scratchStart_;
+  newStart.assign(n + 1, 0);
   const auto sn = static_cast<std::ptrdiff_t>(n);
 #pragma omp parallel num_threads(team)
   {
@@ -619,10 +624,16 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     for (const FoundPair& f : foundPairs_[t].items) ++newStart[f.i + 1];
   for (std::size_t i = 0; i < n; ++i) newStart[i + 1] += newStart[i];
   const std::size_t np = newStart[n];
-  std::vector<std::uint32_t> newJ(np);
-  std::vector<Vec3> newSpring(np, Vec3::Zero());
-  std::vector<std::uint8_t> newActive(np, 0);
-  std::vector<Vec3> newShift(periodic_ ? np : 0);
+  // (every element of these is written below: the fill writes j and the shift, the history
+  // pass the spring and the flag)
+  std::vector<std::uint32_t>& newJ = scratchJ_;
+  std::vector<Vec3>& newSpring = scratchSpring_;
+  std::vector<std::uint8_t>& newActive = scratchActive_;
+  std::vector<Vec3>& newShift = scratchShift_;
+  newJ.resize(np);
+  newSpring.resize(np);
+  newActive.resize(np);
+  newShift.resize(periodic_ ? np : 0);
   {
     // each sphere's list sorted by j, with the shifts along (one image per j): insertion sort in
     // place, the lists are short; `fill` is each sphere's write position
@@ -641,8 +652,8 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   }
 
   // carry the tangential history over (no hashing: short sorted lists, searched at rebuild only)
-  if (!pairStart_.empty()) {
-    const std::size_t oldN = pairStart_.size() - 1;
+  {
+    const std::size_t oldN = pairStart_.empty() ? 0 : pairStart_.size() - 1;
     // spheres added since the last rebuild (old index >= oldN) have no history yet
     auto oldIndex = [&](std::uint32_t i) -> std::uint32_t {
       const std::uint32_t o = newToOld ? (*newToOld)[i] : i;
@@ -671,20 +682,25 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
         } else if (findOld(oj, oi, s, a)) {  // stored the other way round before
           newSpring[k] = -s;
           newActive[k] = a;
+        } else {  // a new pair
+          newSpring[k] = Vec3::Zero();
+          newActive[k] = 0;
         }
       }
     }
   }
-  pairStart_ = std::move(newStart);
-  pairJ_ = std::move(newJ);
-  pairShift_ = std::move(newShift);
-  pairSpring_ = std::move(newSpring);
-  pairActive_ = std::move(newActive);
-  pairForce_.assign(np, Vec3::Zero());
-  pairTorqueI_.assign(np, Vec3::Zero());
-  pairTorqueJ_.assign(np, Vec3::Zero());
-  pairFn_.assign(np, 0.0);
-  pairFt_.assign(np, 0.0);
+  pairStart_.swap(newStart);
+  pairJ_.swap(newJ);
+  pairShift_.swap(newShift);
+  pairSpring_.swap(newSpring);
+  pairActive_.swap(newActive);
+  // A pair's slots and forces are read only while it is active, and an active pair's are written
+  // earlier in the same force pass (a cross pair's in phase 1): no need to clear them here.
+  pairForce_.resize(np);
+  pairTorqueI_.resize(np);
+  pairTorqueJ_.resize(np);
+  pairFn_.resize(np);
+  pairFt_.resize(np);
   threadPairsTeam_ = 0;  // the threads' cross pairs are those of the old lists
   // reverse incidence: pairs in which each sphere is the j side (counting sort, deterministic)
   revStart_.assign(n + 1, 0);

@@ -459,6 +459,11 @@ class Simulation {
     std::vector<T> items;
   };
   std::vector<ThreadBuffer<FoundPair>> foundPairs_;
+  // the previous rebuild's list arrays, the next rebuild's to fill
+  std::vector<std::uint32_t> scratchStart_, scratchJ_;
+  std::vector<Vec3> scratchSpring_, scratchShift_;
+  std::vector<std::uint8_t> scratchActive_;
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> cellEntries_;  // (cell key, sphere), scratch
   std::vector<Vec3> sphereWrap_;  // periodic worlds: the shift of each sphere's image into the domain, at the last rebuild
   struct alignas(64) ThreadSlot {  // one cache line per thread: no false sharing in a batch
     Displacements moved;
