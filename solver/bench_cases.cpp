@@ -147,9 +147,16 @@ std::unique_ptr<Simulation> makeStream(const BenchCaseSpec& spec, int threads) {
   const double r = spec.diameter / 2;
   std::mt19937_64 rng(kStreamSeed);
   insertStreamBatch(*sim, sphere, r, rng);  // the batch of step 0
-  sim->setStepHook([material = sphere, r, rng](Simulation& s) mutable {
-    if (s.stepCount() % kStreamInsertEvery == 0) insertStreamBatch(s, material, r, rng);
-  });
+  // a timed hook (due at the next multiple of kStreamInsertEvery steps), so the steps between
+  // two batches run batched, as in a chute
+  const double dt = sim->config().timeStep;
+  sim->setTimedHook(
+      [material = sphere, r, rng, dt](Simulation& s) mutable {
+        if (s.stepCount() % kStreamInsertEvery == 0) insertStreamBatch(s, material, r, rng);
+        const std::uint64_t next = (s.stepCount() / kStreamInsertEvery + 1) * kStreamInsertEvery;
+        return s.time() + static_cast<double>(next - s.stepCount()) * dt;
+      },
+      0.0);
   return sim;
 }
 
