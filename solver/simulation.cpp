@@ -492,7 +492,10 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   }
 
   // bond incidence
-  if (bondIncidenceDirty_) {
+  // (also when spheres were added since: a sphere or clump added to a world with bonds has no
+  // incidence entry and no bond accumulator yet)
+  const bool bondArraysShort = bonds_.size() > 0 && (sphereBondStart_.size() != n + 1 || bondSphereForce_.size() != n);
+  if (bondIncidenceDirty_ || bondArraysShort) {
     sphereBondStart_.assign(n + 1, 0);
     for (std::size_t b = 0; b < bonds_.size(); ++b) {
       ++sphereBondStart_[bonds_.a[b] + 1];
@@ -1496,6 +1499,7 @@ __attribute__((always_inline)) inline void Simulation::placeSymmetricTop(BodyInd
 }
 
 bool Simulation::wallsMovedTooFar(double maxSphereDisp) const {
+  if (walls_.empty()) return false;  // (no wall lists to outgrow)
   double wallDisp = 0;
   for (const auto& w : walls_) {
     if (w.motion.kind == WallMotion::Kind::Fixed) continue;

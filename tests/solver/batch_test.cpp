@@ -150,3 +150,42 @@ TEST(Batch, RunSamplesAfterTheSameStepsAndStopsOnCancel) {
   ASSERT_EQ(rc.steps.size(), 3u);
   EXPECT_EQ(cancelled.stepCount(), steps[2]);  // not one step past the third sample
 }
+
+// A timed hook (Simulation::setTimedHook) is called only at the steps it is due and lets the
+// steps in between run batched; the run equals that of the same action as a step hook (called
+// at every step, acting at the same ones), to the bit, on 1 and 2 threads.
+TEST(Batch, TimedHookEqualsTheStepHookAndLetsTheRunBatch) {
+  constexpr std::uint64_t kEvery = 700;  // steps between two added spheres
+  auto addOne = [](Simulation& s) {
+    const double k = static_cast<double>(s.stepCount() / kEvery);
+    s.addSphere(Vec3(0.07, -0.07 + 0.012 * k, 0.07), 0.004, 0, Vec3(0, 0, -0.5));
+  };
+  for (int threads : {1, 2}) {
+    Simulation stepHooked(config(threads)), timed(config(threads));
+    build(stepHooked);
+    build(timed);
+    std::uint64_t stepCalls = 0, timedCalls = 0;
+    stepHooked.setStepHook([&](Simulation& s) {
+      ++stepCalls;
+      if (s.stepCount() % kEvery == 0) addOne(s);
+    });
+    const double dt = timed.config().timeStep;
+    timed.setTimedHook(
+        [&](Simulation& s) {
+          ++timedCalls;
+          if (s.stepCount() % kEvery == 0) addOne(s);
+          const std::uint64_t next = (s.stepCount() / kEvery + 1) * kEvery;
+          return s.time() + static_cast<double>(next - s.stepCount()) * dt;
+        },
+        0.0);
+    stepHooked.advance(4000);
+    timed.advance(4000);
+    expectSameState(stepHooked, timed);
+    EXPECT_EQ(stepCalls, 4000u);
+    // once after the first step, then at each due step (plus, at most, the steps a rebuild or
+    // an escape ended a batch just before one)
+    EXPECT_GE(timedCalls, 1 + 4000 / kEvery) << threads << " threads";
+    EXPECT_LE(timedCalls, 2 * (1 + 4000 / kEvery)) << threads << " threads";
+    EXPECT_EQ(timed.spheres().size(), stepHooked.spheres().size());
+  }
+}

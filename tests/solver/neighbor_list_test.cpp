@@ -1,0 +1,86 @@
+// The Verlet list's rebuild criterion (Simulation::rebuildDue): a pair outside the list can touch
+// only after a relative displacement of more than the skin, bounded by twice the largest
+// displacement and by the diagonal of the displacements' box. A stream that moves as a whole
+// then needs no rebuild at all, and a stream hitting something at rest still touches it on time.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "solver/simulation.hpp"
+
+using namespace pelletdem::solver;
+
+namespace {
+
+constexpr double kRadius = 0.005;  // m
+constexpr double kDt = 1e-5;       // s
+
+SimulationConfig freeSpace() {
+  SimulationConfig cfg;
+  cfg.timeStep = kDt;
+  cfg.gravity = Vec3::Zero();
+  cfg.domainMin = Vec3::Constant(-1.0);
+  cfg.domainMax = Vec3::Constant(1.0);
+  cfg.threads = 1;
+  return cfg;
+}
+
+MaterialId addGlass(Simulation& sim) {
+  const MaterialId m = sim.materials().add({"glass", 2500, 5e7, 0.25});
+  sim.materials().setInteraction(m, m, {0.5, 0.4, 0.04});
+  return m;
+}
+
+// A 4 x 4 x 4 lattice of spheres 1 mm apart (no contact), all at velocity v, lowest corner at x0.
+void addLattice(Simulation& sim, MaterialId m, const Vec3& x0, const Vec3& v) {
+  const double pitch = 2 * kRadius + 0.001;
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j)
+      for (int k = 0; k < 4; ++k) sim.addSphere(x0 + pitch * Vec3(i, j, k), kRadius, m, v);
+}
+
+}  // namespace
+
+// 64 spheres flying together 18 skins far: the displacements' box stays a point, so the list
+// built at the start serves the whole flight (twice the largest displacement alone asked for a
+// rebuild every ~35 steps here, ~57 in all).
+TEST(NeighborList, AStreamMovingAsAWholeIsNotRebuilt) {
+  Simulation sim(freeSpace());
+  const MaterialId m = addGlass(sim);
+  const Vec3 v(3.0, 0.0, -2.0);  // m/s
+  addLattice(sim, m, Vec3(-0.3, -0.02, 0.2), v);
+  sim.advance(1);
+  const std::uint64_t first = sim.neighborRebuilds();
+  sim.advance(2000);  // 0.02 s: 72 mm, the skin is 2.5 mm
+  const double moved = 2000 * kDt * v.norm();
+  std::printf("[neighbours] moved %.1f mm = %.0f skins, %llu rebuilds after the first\n", 1e3 * moved,
+              moved / sim.skin(), static_cast<unsigned long long>(sim.neighborRebuilds() - first));
+  ASSERT_GT(moved, 10 * sim.skin());
+  EXPECT_EQ(sim.neighborRebuilds(), first);
+  for (std::size_t b = 0; b < sim.bodies().size(); ++b)
+    ASSERT_LT((sim.bodies().velocity[b] - v).norm(), 1e-12) << "body " << b << " touched something";
+}
+
+// The same lattice flying at a sphere at rest: the box grows with the flight, the lists are
+// rebuilt in time, and the first contact comes at the step the free flight predicts.
+TEST(NeighborList, AStreamHittingASphereAtRestTouchesItOnTime) {
+  Simulation sim(freeSpace());
+  const MaterialId m = addGlass(sim);
+  const double v = 4.0;           // m/s along x
+  const double gap = 0.04;        // m between the lattice's front and the target's surfaces
+  const double pitch = 2 * kRadius + 0.001;
+  addLattice(sim, m, Vec3(-3 * pitch - 2 * kRadius - gap, 0, 0), Vec3(v, 0, 0));
+  const BodyIndex target = sim.addSphere(Vec3(0, 0, 0), kRadius, m);
+  const auto expected = static_cast<long long>(std::ceil(gap / (v * kDt)));  // first step with overlap
+  long long firstTouch = -1;
+  for (long long s = 1; s <= expected + 50 && firstTouch < 0; ++s) {
+    sim.step();
+    if (sim.bodies().velocity[target].norm() > 0) firstTouch = s;
+  }
+  std::printf("[neighbours] first contact at step %lld (free flight: %lld), %llu rebuilds\n", firstTouch, expected,
+              static_cast<unsigned long long>(sim.neighborRebuilds()));
+  EXPECT_GT(sim.neighborRebuilds(), 5u);  // 40 mm of flight past a 2.5 mm skin
+  // (the force of the step's overlap acts in that step's second half kick)
+  EXPECT_NEAR(static_cast<double>(firstTouch), static_cast<double>(expected), 1.0);
+}
