@@ -1499,7 +1499,9 @@ __attribute__((always_inline)) inline void Simulation::placeSymmetricTop(BodyInd
 }
 
 bool Simulation::wallsMovedTooFar(double maxSphereDisp) const {
-  if (walls_.empty()) return false;  // (no wall lists to outgrow)
+  // (no wall lists to outgrow; but a periodic world keeps the bound anyway: its pellets are
+  // wrapped back into the box at rebuilds, so they stay within a wall skin of it)
+  if (walls_.empty() && !periodic_) return false;
   double wallDisp = 0;
   for (const auto& w : walls_) {
     if (w.motion.kind == WallMotion::Kind::Fixed) continue;
