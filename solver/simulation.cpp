@@ -897,12 +897,9 @@ __attribute__((always_inline)) inline bool Simulation::findTouching(std::uint32_
 }
 
 inline void Simulation::endPairContact(std::uint32_t k) {
+  // (its slots and forces need no clearing: they are read only while the pair is active)
   pairActive_[k] = 0;
   pairSpring_[k].setZero();  // contact ended: its history ends with it
-  pairForce_[k].setZero();
-  pairTorqueI_[k].setZero();
-  pairTorqueJ_[k].setZero();
-  pairFn_[k] = pairFt_[k] = 0;
 }
 
 void Simulation::crossPairForces(int me, int nt) {

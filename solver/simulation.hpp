@@ -309,7 +309,7 @@ class Simulation {
   // whether the neighbour lists must be rebuilt: forced; two spheres' relative displacement
   // possibly past the skin (bounded by the smaller of twice the largest displacement and the
   // diagonal of the displacements' box: a stream that moves as a whole gets the second); or a
-  // sphere's plus a moving wall's past the skin
+  // sphere's plus a moving wall's past the wall skin (wallsMovedTooFar)
   [[nodiscard]] bool rebuildDue(const Displacements& d) const;
   [[nodiscard]] bool wallsMovedTooFar(double maxSphereDisp) const;
   void rebuildNeighbors(const std::vector<std::uint32_t>* newToOld);
@@ -343,7 +343,7 @@ class Simulation {
   // sizes the lists for `team` threads; true when they must be built (a rebuild or another team)
   bool threadPairsStale(int team);
   void crossPairForces(int me, int nt);          // phase 1: share me of nt, into the slots
-  void endPairContact(std::uint32_t k);          // pair k parted: no force, no history
+  void endPairContact(std::uint32_t k);          // pair k parted: inactive, no history
   void ownPairForces(const ThreadRange& r, const ThreadPairs& tp);  // phase 2: the sums
   struct TouchingPair {  // a candidate pair found touching by ownPairForces' first pass
     Vec3 d;              ///< x_i - x_j (j's nearest image), m
@@ -381,7 +381,8 @@ class Simulation {
   void countBrokenBonds();
   // Steps in one parallel region with spin barriers (no step hook; the displacement since the
   // last rebuild tracked) until `maxSteps`, `endTime`, the step that reaches `nextSample` or
-  // the timed hook's due time (the caller then runs the hook), a cancel, an escape, or a step whose drift asks for a rebuild (finished outside the region).
+  // the timed hook's due time (the caller then runs the hook), a cancel, an escape, or a step
+  // whose drift asks for a rebuild (finished outside the region).
   // Returns the steps taken (>= 1); each is the step() of the same state, to the bit.
   std::uint64_t advanceBatch(std::uint64_t maxSteps, double endTime, double nextSample,
                              const std::atomic<bool>* cancel);
