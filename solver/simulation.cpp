@@ -1289,7 +1289,7 @@ void Simulation::gatherSphere(std::size_t i, bool haveBonds) {
   spheres_.torque[i] = t;
 }
 
-bool Simulation::reduceBody(std::size_t b, double halfDt, bool refresh) {
+std::uint8_t Simulation::reduceBody(std::size_t b, double halfDt, bool refresh) {
   Vec3 f = bodies_.mass[b] * config_.gravity, t = Vec3::Zero();
   const std::uint32_t first = bodies_.firstSphere[b], count = bodies_.sphereCount[b];
   for (std::uint32_t s = first; s < first + count; ++s) {
@@ -1304,7 +1304,8 @@ bool Simulation::reduceBody(std::size_t b, double halfDt, bool refresh) {
     if (refresh) refreshVelocities(b);
   }
   const Vec3& x = bodies_.position[b];
-  return !x.allFinite() || !bodies_.velocity[b].allFinite() || outsideDomain(x);
+  if (!x.allFinite() || !bodies_.velocity[b].allFinite()) return kNotFinite;
+  return outsideDomain(x) ? kEscapedOutside : 0;
 }
 
 void Simulation::refreshVelocities(std::size_t b) {
@@ -1329,13 +1330,13 @@ void Simulation::forcePhase1(const ThreadRange& r, int me, int nt, bool haveBond
   if (haveBonds) bondForces();
 }
 
-bool Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp, double halfDt, bool refresh,
-                             bool haveBonds) {
+std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp, double halfDt, bool refresh,
+                                     bool haveBonds) {
   ownPairForces(r, tp);
   for (std::size_t i = r.slo; i < r.shi; ++i) gatherSphere(i, haveBonds);
-  bool bad = false;
-  for (std::size_t b = r.lo; b < r.hi; ++b) bad |= reduceBody(b, halfDt, refresh);
-  return bad;
+  std::uint8_t bits = 0;
+  for (std::size_t b = r.lo; b < r.hi; ++b) bits |= reduceBody(b, halfDt, refresh);
+  return bits;
 }
 
 void Simulation::forcePass(double halfDt, bool timed) {
@@ -1365,7 +1366,8 @@ void Simulation::forcePass(double halfDt, bool timed) {
     if (timeMe) tB = Clock::now();
 #pragma omp barrier
     if (timeMe) tA += Clock::now() - tB;  // both phases, not the wait
-    if (forcePhase2(r, threadPairs_[me], halfDt, true, haveBonds)) escapeFlag_.store(true, std::memory_order_relaxed);
+    if (escapeStops(forcePhase2(r, threadPairs_[me], halfDt, true, haveBonds)))
+      escapeFlag_.store(true, std::memory_order_relaxed);
     if (timeMe) {
       batchSlots_[me].busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
       ++batchSlots_[me].measured;
@@ -1558,22 +1560,27 @@ __attribute__((always_inline)) inline void Simulation::setSpheresFromRotation(Bo
 }
 
 void Simulation::handleEscapes() {
-  std::vector<BodyIndex> escaped;
+  // (called when a step's escape bits stop the run: a non-finite state, or an escape under Fail;
+  // under Remove, escaped bodies are taken out at the next rebuild: removeEscapedBodies)
   const auto n = bodies_.size();
   for (std::size_t b = 0; b < n; ++b) {
     const Vec3& x = bodies_.position[b];
     if (!x.allFinite() || !bodies_.velocity[b].allFinite())
       throw SimulationError("non-finite state of body " + std::to_string(b) + " at t = " +
                             std::to_string(time_) + " s (time step unstable?)");
-    if (outsideDomain(x))
-      escaped.push_back(static_cast<BodyIndex>(b));
+    if (outsideDomain(x) && config_.escape == SimulationConfig::EscapePolicy::Fail)
+      throw SimulationError("particle escaped: body " + std::to_string(b) + " at " + vecStr(x) +
+                            " m left the domain at t = " + std::to_string(time_) + " s");
   }
-  if (escaped.empty()) return;
-  if (config_.escape == SimulationConfig::EscapePolicy::Fail)
-    throw SimulationError("particle escaped: body " + std::to_string(escaped.front()) + " at " +
-                          vecStr(bodies_.position[escaped.front()]) + " m left the domain at t = " +
-                          std::to_string(time_) + " s");
+}
+
+bool Simulation::removeEscapedBodies() {
+  std::vector<BodyIndex> escaped;
+  for (std::size_t b = 0; b < bodies_.size(); ++b)
+    if (outsideDomain(bodies_.position[b])) escaped.push_back(static_cast<BodyIndex>(b));
+  if (escaped.empty()) return false;
   removeBodies(std::move(escaped));
+  return true;
 }
 
 void Simulation::removeBodies(std::vector<BodyIndex> gone) {
@@ -1725,6 +1732,9 @@ void Simulation::rebuildOrReorder() {
   // every reorderEveryRebuilds-th rebuild renumbers the pellets in space (the grid exists after
   // the first rebuild); the rebuild counter is checkpointed, so a resumed run reorders at the
   // same steps
+  // escaped bodies go first (Remove): the removal renumbers and rebuilds (a due reorder waits
+  // for the next rebuild)
+  if (config_.escape == SimulationConfig::EscapePolicy::Remove && removeEscapedBodies()) return;
   const std::uint32_t every = config_.reorderEveryRebuilds;
   if (!(every > 0 && rebuilds_ > 0 && (rebuilds_ + 1) % every == 0 && reorderBySpace())) rebuildNeighbors(nullptr);
 }
@@ -1855,8 +1865,9 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
         ++mine.measured;
       }
       barrier.wait();  // B4: the step is done
-      bool escaped = false;
-      for (int t = 0; t < nt; ++t) escaped |= batchSlots_[t].escaped;
+      std::uint8_t escapeBits = 0;
+      for (int t = 0; t < nt; ++t) escapeBits |= batchSlots_[t].escaped;
+      const bool escaped = escapeStops(escapeBits);  // (under Remove: at the next rebuild)
       const bool stop = stopAfter || escaped;
       if (escaped && !stopAfter)  // an unplanned last step: its velocities, as step() leaves them
         for (std::size_t b = r.lo; b < r.hi; ++b) refreshVelocities(b);

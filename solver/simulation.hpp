@@ -44,6 +44,10 @@ struct SimulationConfig {
   /// faster on 2 threads than on 1, drum-179 0.8x, so worlds under 512 spheres take one thread.
   /// Results do not depend on it; tests lower it to run small worlds on several threads.
   std::size_t minSpheresPerThread = 256;
+  /// A body that leaves the domain (escapeMin/escapeMax): Fail stops the run with an error;
+  /// Remove takes it out at the next neighbour-list rebuild (it flies on, outside, until then: a
+  /// removal renumbers the spheres and rebuilds the lists, and a chute loses pellets at its belt's
+  /// end every few steps, which had made most of its rebuilds). A non-finite state always fails.
   enum class EscapePolicy { Fail, Remove } escape = EscapePolicy::Fail;
   /// Periodic directions (x, y, z): along them the domain's extent is the period, a pellet that
   /// leaves one side comes back through the other and contacts act across the boundary
@@ -181,6 +185,9 @@ class Simulation {
   /// Removes bodies (their spheres, bonds and contact history). Pellet ids of the remaining
   /// bodies are unchanged.
   void removeBodies(std::vector<BodyIndex> bodies);
+  /// Removes the bodies outside the domain now (policy Remove does it at each rebuild; call
+  /// this before counting the bodies at the end of a run). Returns whether any was removed.
+  bool removeEscapedBodies();
 
   // ---- running ----
   /// Advances one time step.
@@ -358,16 +365,22 @@ class Simulation {
   void wallForces(std::size_t slo, std::size_t shi);
   void bondForces();  // worksharing (omp for nowait) over the bond groups
   // phase 1 and phase 2 of thread me of nt (inside a parallel region, a barrier between them);
-  // phase 2 returns whether a body escaped or is not finite
+  // phase 2 returns kEscapedOutside | kNotFinite bits of its bodies (0: none)
   // (phase 1 needs every thread's cross pairs listed: buildThreadPairs, then a barrier)
   void forcePhase1(const ThreadRange& r, int me, int nt, bool haveBonds);
-  bool forcePhase2(const ThreadRange& r, const ThreadPairs& tp, double halfDt, bool refresh, bool haveBonds);
+  std::uint8_t forcePhase2(const ThreadRange& r, const ThreadPairs& tp, double halfDt, bool refresh, bool haveBonds);
   // one sphere's / body's share of the stages above (the batch of steps calls them on its
   // threads' own ranges)
   void gatherSphere(std::size_t i, bool haveBonds);
-  // true: the body escaped or is not finite; refresh: the kicked angular velocity and sphere
-  // velocities too (refreshVelocities)
-  bool reduceBody(std::size_t b, double halfDt, bool refresh);
+  // kEscapedOutside: the body is outside the domain, kNotFinite: its state is not finite (0:
+  // neither); refresh: the kicked angular velocity and sphere velocities too (refreshVelocities)
+  static constexpr std::uint8_t kEscapedOutside = 1, kNotFinite = 2;
+  std::uint8_t reduceBody(std::size_t b, double halfDt, bool refresh);
+  // whether escape bits stop the run now: a non-finite state, or any escape under Fail (under
+  // Remove an escaped body waits for the next rebuild)
+  [[nodiscard]] bool escapeStops(std::uint8_t bits) const {
+    return (bits & kNotFinite) || (bits && config_.escape == SimulationConfig::EscapePolicy::Fail);
+  }
   void refreshVelocities(std::size_t b);
   // first half kick and drift of bodies [lo, hi); the spheres' displacements since the last
   // rebuild into `moved` when `track`
@@ -468,7 +481,7 @@ class Simulation {
   std::vector<Vec3> sphereWrap_;  // periodic worlds: the shift of each sphere's image into the domain, at the last rebuild
   struct alignas(64) ThreadSlot {  // one cache line per thread: no false sharing in a batch
     Displacements moved;
-    bool escaped = false;
+    std::uint8_t escaped = 0;  // reduceBody's bits
     double busySeconds = 0;      // drift and force phases of the measured steps since the
     std::uint32_t measured = 0;  // last rebalance (every kBalanceEvery-th step)
   };

@@ -125,7 +125,8 @@ SimulationConfig configFor(const ScenarioSpec& spec, const Vec3& lo, const Vec3&
 /// Column height needed for `mass` kg at a loose packing over `area` m^2 (sizes the domain).
 double columnHeight(double mass, double area) { return mass / (450.0 * area) + 0.1; }
 
-void finish(ScenarioResult& r, const Simulation& sim) {
+void finish(ScenarioResult& r, Simulation& sim) {
+  sim.removeEscapedBodies();  // (those that left since the last rebuild: not in the counts)
   r.steps = sim.stepCount();
   auto extras = std::move(r.summary.extras);
   r.summary = summarizeSamples(r.samples, 0.0);

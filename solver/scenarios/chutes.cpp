@@ -443,6 +443,7 @@ ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObs
   }
   const RunResult rr = sim.run(c.duration, spec.outputInterval, &both, cancel, 0.0);
   r.cancelled = rr.cancelled;
+  sim.removeEscapedBodies();  // (those that left since the last rebuild: not in the counts)
   r.steps = sim.stepCount();
   r.pellets = static_cast<std::uint32_t>(feeder->count());
   r.spheres = static_cast<std::uint32_t>(sim.spheres().size());

@@ -84,3 +84,59 @@ TEST(NeighborList, AStreamHittingASphereAtRestTouchesItOnTime) {
   // (the force of the step's overlap acts in that step's second half kick)
   EXPECT_NEAR(static_cast<double>(firstTouch), static_cast<double>(expected), 1.0);
 }
+
+// Bodies leaving the domain under EscapePolicy::Remove: each is taken out at the next rebuild
+// the displacements ask for, not with a rebuild of its own (a chute loses a pellet at its belt's
+// end every few steps: removal rebuilds had been two thirds of a dense chute's rebuilds). Under
+// Fail the first escape stops the run.
+namespace {
+constexpr int kEscapees = 20;
+// the lattice at rest in the middle, and kEscapees spheres at 2 m/s along +x, leaving x = 1 m
+// one every 10 steps (0.2 mm apart in x, on separate y-z positions)
+void addEscapees(Simulation& sim, MaterialId m) {
+  addLattice(sim, m, Vec3(-0.02, -0.02, -0.02), Vec3::Zero());
+  for (int k = 0; k < kEscapees; ++k)
+    sim.addSphere(Vec3(0.99 - 2e-4 * k, -0.5 + 0.05 * (k % 10), 0.3 + 0.05 * (k / 10)), kRadius, m, Vec3(2.0, 0, 0));
+}
+}  // namespace
+
+TEST(NeighborList, EscapedBodiesAreRemovedAtTheNextRebuildWithoutOneOfTheirOwn) {
+  SimulationConfig cfg = freeSpace();
+  cfg.escape = SimulationConfig::EscapePolicy::Remove;
+  Simulation sim(cfg);
+  const MaterialId m = addGlass(sim);
+  addEscapees(sim, m);
+  sim.advance(1);
+  const std::uint64_t first = sim.neighborRebuilds();
+  // the first centre passes x = 1 m at step ~500 (10 mm at 2 m/s): after its step it is still
+  // there, outside, waiting for the next rebuild
+  long long firstOut = -1;
+  for (long long s = 1; s <= 600 && firstOut < 0; ++s) {
+    sim.step();
+    for (std::size_t b = 0; b < sim.bodies().size(); ++b)
+      if (sim.bodies().position[b].x() > 1.0) firstOut = s;
+  }
+  ASSERT_GT(firstOut, 0) << "no escaped body was ever seen outside: removed at once";
+  // all leave within ~200 more steps; the displacements (the lattice at rest, the escapees at
+  // 2 m/s: the box's diagonal passes the 2.5 mm skin every ~125 steps) ask for a rebuild now and
+  // then, and the removals ride on those (one rebuild each would make 20)
+  const std::uint64_t beforeDeparture = sim.neighborRebuilds();
+  sim.advance(400);
+  const std::uint64_t during = sim.neighborRebuilds() - beforeDeparture;
+  std::printf("[escapes] %d escapes, %llu rebuilds while they left, %llu before\n", kEscapees,
+              static_cast<unsigned long long>(during), static_cast<unsigned long long>(beforeDeparture - first));
+  EXPECT_LT(during, static_cast<std::uint64_t>(kEscapees / 2));
+  EXPECT_EQ(sim.removedBodies(), static_cast<std::uint64_t>(kEscapees));
+  EXPECT_EQ(sim.bodies().size(), 64u);
+  for (std::size_t b = 0; b < sim.bodies().size(); ++b) ASSERT_EQ(sim.bodies().velocity[b].norm(), 0.0);
+  EXPECT_FALSE(sim.removeEscapedBodies());  // none left outside
+}
+
+TEST(NeighborList, UnderFailTheFirstEscapeStopsTheRun) {
+  Simulation sim(freeSpace());  // EscapePolicy::Fail
+  const MaterialId m = addGlass(sim);
+  addEscapees(sim, m);
+  EXPECT_THROW(sim.advance(600), SimulationError);
+  EXPECT_GT(sim.time(), 4.9e-3);  // (the first leaves after ~500 steps)
+  EXPECT_LT(sim.time(), 5.2e-3);
+}
