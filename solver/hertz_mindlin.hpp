@@ -24,6 +24,10 @@ struct ContactForce {
   double normalForce = 0;       ///< |Fn| >= 0 (total, clamped: no cohesion), N
   Vec3 tangentialForce = Vec3::Zero();  ///< N, in the tangent plane
   double tangentialMagnitude = 0;       ///< |tangentialForce|, N (known to the kernel: no extra root)
+  /// |tangentialForce|^2, N^2: its root is tangentialMagnitude to the bit (sqrt(fl(x^2)) = x in
+  /// binary floating point), so a caller that reports |Ft| only now and then stores this and
+  /// spares the contact a root (an unused tangentialMagnitude is compiled away)
+  double tangentialSquared = 0;
   bool sliding = false;
 };
 
@@ -68,8 +72,10 @@ struct HertzMindlin {
       spring = (st > 0) ? Vec3(ft * (-1.0 / st)) : Vec3::Zero();
       out.sliding = true;
       out.tangentialMagnitude = limit;
+      out.tangentialSquared = limit * limit;
     } else {
       out.tangentialMagnitude = std::sqrt(ft2);
+      out.tangentialSquared = ft2;
     }
     out.tangentialForce = ft;
     return out;
@@ -80,12 +86,18 @@ struct HertzMindlin {
   /// of inertia resisting it, kg m^2).
   static Vec3 rollingTorque(const Vec3& relOmega, double normalForce, double leverI,
                             double rollingFriction, double inertiaI, double dt) {
+    return rollingTorqueCapped(relOmega, normalForce, leverI, rollingFriction, inertiaI / dt);
+  }
+  /// The same with the cap's rate inertiaI / dt given (kg m^2 / s: a pair's is fixed between
+  /// list rebuilds, so the pair loop keeps it instead of dividing at every contact).
+  __attribute__((always_inline)) static Vec3 rollingTorqueCapped(const Vec3& relOmega, double normalForce,
+                                                                 double leverI, double rollingFriction,
+                                                                 double capRate) {
     // compared squared, so that no root sits on the branch's path; capped, the torque is
-    // -(inertiaI / dt) relOmega and needs no root at all
+    // -capRate relOmega (cap = |w| inertiaI / dt) and needs no root at all
     const double w2 = relOmega.squaredNorm();
     if (!(w2 > 0) || rollingFriction <= 0 || normalForce <= 0) return Vec3::Zero();
     const double mag = rollingFriction * normalForce * leverI;
-    const double capRate = inertiaI / dt;  // cap = |w| inertiaI / dt
     if (mag * mag > w2 * capRate * capRate) return (-capRate) * relOmega;
     return (-mag / std::sqrt(w2)) * relOmega;
   }

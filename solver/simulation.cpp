@@ -334,6 +334,14 @@ void Simulation::setBodyPose(BodyIndex b, const Vec3& position, const Quat& orie
 
 double Simulation::minInertia(BodyIndex b) const { return bodies_.principalInertia[b].minCoeff(); }
 
+Simulation::PairConstants Simulation::pairConstants(std::uint32_t i, std::uint32_t j) const {
+  const double ri = spheres_.radius[i], rj = spheres_.radius[j], rs = ri + rj;
+  const BodyIndex bi = spheres_.body[i], bj = spheres_.body[j];
+  const double mi = bodies_.mass[bi], mj = bodies_.mass[bj];
+  const double ii = minInertia(bi), ij = minInertia(bj);
+  return {ri * rj / rs, mi * mj / (mi + mj), ii * ij / (ii + ij) / config_.timeStep};
+}
+
 void Simulation::updateWalls(double t) {
   for (auto& w : walls_) {
     const double angle = w.motion.angleAt(t);
@@ -633,7 +641,9 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   std::vector<Vec3>& newSpring = scratchSpring_;
   std::vector<std::uint8_t>& newActive = scratchActive_;
   std::vector<Vec3>& newShift = scratchShift_;
+  std::vector<PairConstants>& newConst = scratchConst_;
   newJ.resize(np);
+  newConst.resize(np);
   newSpring.resize(np);
   newActive.resize(np);
   newShift.resize(periodic_ ? np : 0);
@@ -689,6 +699,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
           newSpring[k] = Vec3::Zero();
           newActive[k] = 0;
         }
+        newConst[k] = pairConstants(static_cast<std::uint32_t>(i), newJ[k]);
       }
     }
   }
@@ -697,13 +708,14 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   pairShift_.swap(newShift);
   pairSpring_.swap(newSpring);
   pairActive_.swap(newActive);
+  pairConst_.swap(newConst);
   // A pair's slots and forces are read only while it is active, and an active pair's are written
   // earlier in the same force pass (a cross pair's in phase 1): no need to clear them here.
   pairForce_.resize(np);
   pairTorqueI_.resize(np);
   pairTorqueJ_.resize(np);
   pairFn_.resize(np);
-  pairFt_.resize(np);
+  pairFt2_.resize(np);
   threadPairsTeam_ = 0;  // the threads' cross pairs are those of the old lists
   // reverse incidence: pairs in which each sphere is the j side (counting sort, deterministic)
   revStart_.assign(n + 1, 0);
@@ -971,7 +983,6 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
 
 template <bool kSlot>
 inline void Simulation::pairContact(const TouchingPair& c) {
-  const double dt = config_.timeStep;
   const double hdt = historyDt_;  // 0 in the set-up evaluation: history must not advance
   const std::uint32_t i = c.i, k = c.k, j = pairJ_[k];
   const double ri = spheres_.radius[i], rj = spheres_.radius[j], rs = ri + rj;
@@ -989,19 +1000,19 @@ inline void Simulation::pairContact(const TouchingPair& c) {
   kin.overlap = overlap;
   kin.relVelocity = (spheres_.velocity[i] + wi.cross(armI)) - (spheres_.velocity[j] + wj.cross(armJ));
   kin.relOmega = wi - wj;
-  kin.effRadius = ri * rj / rs;
-  const double mi_ = bodies_.mass[bi], mj_ = bodies_.mass[bj];
-  kin.effMass = mi_ * mj_ / (mi_ + mj_);
+  const PairConstants& pc = pairConst_[k];
+  kin.effRadius = pc.effRadius;
+  kin.effMass = pc.effMass;
   const ContactParams& p = materials_.params(spheres_.material[i], spheres_.material[j]);
   const ContactForce cf = HertzMindlin::evaluate(kin, p, hdt, pairSpring_[k]);
   const Vec3 f = cf.normalForce * nrm + cf.tangentialForce;
-  const double ii = minInertia(bi), ij = minInertia(bj);
   const double li = ri - 0.5 * overlap, lj = rj - 0.5 * overlap;  // |armI|, |armJ| (unit normal)
-  const Vec3 tauRoll = HertzMindlin::rollingTorque(kin.relOmega, cf.normalForce, li,
-                                                   p.rollingFriction, ii * ij / (ii + ij), dt);
+  const Vec3 tauRoll = HertzMindlin::rollingTorqueCapped(kin.relOmega, cf.normalForce, li,
+                                                         p.rollingFriction, pc.rollCapRate);
   pairActive_[k] = 1;
   const Vec3 torqueI = armI.cross(f) + tauRoll;
-  const Vec3 torqueJ = armJ.cross(-f) - tauRoll * (li > 0 ? lj / li : 1.0);
+  // (lj / li is 1 to the bit when the radii are equal: no division then)
+  const Vec3 torqueJ = armJ.cross(-f) - tauRoll * (li > 0 ? (lj == li ? 1.0 : lj / li) : 1.0);
   if constexpr (kSlot) {
     pairForce_[k] = f;
     pairTorqueI_[k] = torqueI;
@@ -1014,7 +1025,7 @@ inline void Simulation::pairContact(const TouchingPair& c) {
     spheres_.torque[j] += torqueJ;
   }
   pairFn_[k] = cf.normalForce;
-  pairFt_[k] = cf.tangentialMagnitude;
+  pairFt2_[k] = cf.tangentialSquared;
 }
 
 void Simulation::wallForces(std::size_t slo, std::size_t shi) {
@@ -2099,7 +2110,7 @@ void Simulation::archiveState(Archive& a, Self& self) {
   a.values(self.pairTorqueI_);
   a.values(self.pairTorqueJ_);
   a.values(self.pairFn_);
-  a.values(self.pairFt_);
+  a.values(self.pairFt2_);
   a.values(self.revStart_);
   a.values(self.revPair_);
   a.section("wall contacts");
@@ -2165,6 +2176,15 @@ void Simulation::loadState(StateReader& in) {
   for (std::size_t b = 0; b < nb; ++b) bodies_.inverseInertia[b] = bodies_.principalInertia[b].cwiseInverse();
   for (MaterialId m : spheres_.material)
     if (m >= materials_.size()) throw CheckpointError("checkpoint names a material this run does not have");
+  // the pairs' constants follow from the lists and the spheres (not saved)
+  // (the lists may be shorter than the spheres: those added since the last rebuild force the next)
+  if (pairStart_.size() > ns + 1 || (!pairStart_.empty() && pairStart_.back() != pairJ_.size()))
+    throw CheckpointError("checkpoint is inconsistent (neighbour lists)");
+  pairConst_.resize(pairJ_.size());
+  for (std::size_t i = 0; i + 1 < pairStart_.size(); ++i)
+    for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k)
+      if (pairJ_[k] < ns) pairConst_[k] = pairConstants(static_cast<std::uint32_t>(i), pairJ_[k]);
+      else throw CheckpointError("checkpoint is inconsistent (neighbour lists)");
   // The triangle bins are a function of the walls' geometry and the grid: built again at the next
   // rebuild, as they were built in the saved run. The sphere bins are rebuilt at every rebuild.
   staticBinsDirty_ = true;

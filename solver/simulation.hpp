@@ -258,7 +258,7 @@ class Simulation {
   void forEachPairContact(F&& f) const {
     for (std::size_t i = 0; i + 1 < pairStart_.size(); ++i)
       for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k)
-        if (pairActive_[k]) f(static_cast<SphereIndex>(i), pairJ_[k], pairFn_[k], pairFt_[k]);
+        if (pairActive_[k]) f(static_cast<SphereIndex>(i), pairJ_[k], pairFn_[k], std::sqrt(pairFt2_[k]));
   }
   /// Wall contacts of sphere i.
   [[nodiscard]] int wallContactCount(SphereIndex i) const {
@@ -508,7 +508,16 @@ class Simulation {
   std::vector<Vec3> pairSpring_;
   std::vector<std::uint8_t> pairActive_;
   std::vector<Vec3> pairForce_, pairTorqueI_, pairTorqueJ_;
-  std::vector<double> pairFn_, pairFt_;
+  std::vector<double> pairFn_, pairFt2_;  // |Fn|, |Ft|^2 (the root when reported: forEachPairContact)
+  // what a pair's contact needs of its two spheres and bodies, fixed between rebuilds (computed
+  // with them, as pairContact computed them: the same bits, without three divisions a contact)
+  struct PairConstants {
+    double effRadius;    // R* = r_i r_j / (r_i + r_j), m
+    double effMass;      // m* = m_i m_j / (m_i + m_j), kg
+    double rollCapRate;  // (I_i I_j / (I_i + I_j)) / dt, kg m^2 / s: the rolling torque's cap
+  };
+  std::vector<PairConstants> pairConst_, scratchConst_;  // (scratch: the rebuild's next lists)
+  [[nodiscard]] PairConstants pairConstants(std::uint32_t i, std::uint32_t j) const;
   // periodic worlds only: the image offset of j for each pair (j's position + shift is the image
   // nearest i), fixed between rebuilds because positions are wrapped only at a rebuild
   std::vector<Vec3> pairShift_;
