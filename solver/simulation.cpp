@@ -496,7 +496,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       }
       entries[i] = {sphereCell_[i], static_cast<std::uint32_t>(i)};
     }
-    sphereBins_.build(entries);
+    sphereBins_.build(entries, teamSize(), &cellEntriesScratch_);
   }
 
   // bond incidence
@@ -589,7 +589,14 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     return count;
   };
   const int team = teamSize();
-  clearThreadBuffers(foundPairs_, team);
+  // Each thread sorts the pairs it finds into team buckets by i (bucket b: i in [n b / team,
+  // n (b + 1) / team)), so that thread b then counts and places bucket b's pairs alone: the
+  // lists are filled in parallel (serial, this was an eighth of a dense chute's rebuild).
+  clearThreadBuffers(foundPairs_, team * team);
+  std::array<std::uint32_t, kMaxFillBuckets + 1> bucketEnd{};
+  const int buckets = std::min(team, kMaxFillBuckets);
+  for (int b = 0; b < buckets; ++b)
+    bucketEnd[b] = static_cast<std::uint32_t>(n * static_cast<std::size_t>(b + 1) / static_cast<std::size_t>(buckets));
   // the new lists are built in the previous rebuild's arrays (kept as scratch: no allocation
   // once they have grown), then swapped in
   std::vector<std::uint32_t>& newStart = scratchStart_;
@@ -597,7 +604,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   const auto sn = static_cast<std::ptrdiff_t>(n);
 #pragma omp parallel num_threads(team)
   {
-    auto& found = foundPairs_[omp_get_thread_num()].items;
+    ThreadBuffer<FoundPair>* found = &foundPairs_[static_cast<std::size_t>(omp_get_thread_num()) * team];
     const auto& members = sphereBins_.values();
     // a: in cell u, b: in the cell whose shift (from u's side) is cellShift
     auto test = [&](std::uint32_t a, std::uint32_t b, const Vec3& cellShift) {
@@ -611,8 +618,11 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
         shift = (a < b ? cellShift : Vec3(-cellShift)) + sphereWrap_[j] - sphereWrap_[i];
         d += shift;
       }
-      if (d.squaredNorm() < cut * cut && !pairExcluded(static_cast<SphereIndex>(i), j))
-        found.push_back({i, j, shift});
+      if (d.squaredNorm() < cut * cut && !pairExcluded(static_cast<SphereIndex>(i), j)) {
+        int bucket = 0;
+        while (i >= bucketEnd[bucket]) ++bucket;
+        found[bucket].items.push_back({i, j, shift});
+      }
     };
 #pragma omp for schedule(dynamic, 64)
     for (std::ptrdiff_t cu = 0; cu < ncells; ++cu) {
@@ -631,8 +641,13 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       }
     }
   }
-  for (int t = 0; t < team; ++t)
-    for (const FoundPair& f : foundPairs_[t].items) ++newStart[f.i + 1];
+  // bucket b's pairs from every thread, in thread order (any order gives the same lists)
+  auto forBucket = [&](int b, auto&& f) {
+    for (int t = 0; t < team; ++t)
+      for (const FoundPair& p : foundPairs_[static_cast<std::size_t>(t) * team + b].items) f(p);
+  };
+#pragma omp parallel for schedule(static, 1) num_threads(team)
+  for (int b = 0; b < buckets; ++b) forBucket(b, [&](const FoundPair& f) { ++newStart[f.i + 1]; });
   for (std::size_t i = 0; i < n; ++i) newStart[i + 1] += newStart[i];
   const std::size_t np = newStart[n];
   // (every element of these is written below: the fill writes j and the shift, the history
@@ -649,10 +664,13 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   newShift.resize(periodic_ ? np : 0);
   {
     // each sphere's list sorted by j, with the shifts along (one image per j): insertion sort in
-    // place, the lists are short; `fill` is each sphere's write position
-    std::vector<std::uint32_t> fill(newStart.begin(), newStart.end() - 1);
-    for (int t = 0; t < team; ++t)
-      for (const FoundPair& f : foundPairs_[t].items) {
+    // place, the lists are short; `fill` is each sphere's write position (a bucket's spheres
+    // are its thread's alone)
+    std::vector<std::uint32_t>& fill = scratchFill_;
+    fill.assign(newStart.begin(), newStart.end() - 1);
+#pragma omp parallel for schedule(static, 1) num_threads(team)
+    for (int bk = 0; bk < buckets; ++bk)
+      forBucket(bk, [&](const FoundPair& f) {
         const std::uint32_t b = newStart[f.i];
         std::uint32_t k = fill[f.i]++;
         for (; k > b && newJ[k - 1] > f.j; --k) {
@@ -661,7 +679,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
         }
         newJ[k] = f.j;
         if (periodic_) newShift[k] = f.shift;
-      }
+      });
   }
 
   // carry the tangential history over (no hashing: short sorted lists, searched at rebuild only)

@@ -472,12 +472,15 @@ class Simulation {
   struct alignas(64) ThreadBuffer {
     std::vector<T> items;
   };
+  // the rebuild's found pairs: thread t's of fill bucket b at [t * team + b] (rebuildNeighbors)
   std::vector<ThreadBuffer<FoundPair>> foundPairs_;
+  static constexpr int kMaxFillBuckets = 64;  // (more threads than this share the buckets)
+  std::vector<std::uint32_t> scratchFill_;
   // the previous rebuild's list arrays, the next rebuild's to fill
   std::vector<std::uint32_t> scratchStart_, scratchJ_;
   std::vector<Vec3> scratchSpring_, scratchShift_;
   std::vector<std::uint8_t> scratchActive_;
-  std::vector<std::pair<std::uint64_t, std::uint32_t>> cellEntries_;  // (cell key, sphere), scratch
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> cellEntries_, cellEntriesScratch_;  // (cell key, sphere), scratch
   std::vector<Vec3> sphereWrap_;  // periodic worlds: the shift of each sphere's image into the domain, at the last rebuild
   struct alignas(64) ThreadSlot {  // one cache line per thread: no false sharing in a batch
     Displacements moved;
