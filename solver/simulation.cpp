@@ -573,11 +573,17 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
         for (long long dx = (dz == 0 && dy == 0 ? 1 : -1); dx <= 1; ++dx) {
           std::array<long long, 3> m{c[0] + dx, c[1] + dy, c[2] + dz};
           Vec3 shift = Vec3::Zero();
+          // (a neighbour is at most one cell past a side: a compare instead of an integer
+          // division per axis and neighbour)
           for (int d = 0; d < 3; ++d)
             if (config_.periodic[d]) {
-              if (m[d] >= grid_.dims[d]) shift[d] = period_[d];
-              else if (m[d] < 0) shift[d] = -period_[d];
-              m[d] = (m[d] + grid_.dims[d]) % grid_.dims[d];
+              if (m[d] >= grid_.dims[d]) {
+                shift[d] = period_[d];
+                m[d] -= grid_.dims[d];
+              } else if (m[d] < 0) {
+                shift[d] = -period_[d];
+                m[d] += grid_.dims[d];
+              }
             }
           if (!grid_.inside(m[0], m[1], m[2])) continue;
           const std::uint32_t v = sphereBins_.find(grid_.key(m[0], m[1], m[2]));
