@@ -1764,12 +1764,12 @@ void Simulation::takeThreadBudget() {
 }
 
 void Simulation::rebuildOrReorder() {
-  // every reorderEveryRebuilds-th rebuild renumbers the pellets in space (the grid exists after
-  // the first rebuild); the rebuild counter is checkpointed, so a resumed run reorders at the
-  // same steps
   // escaped bodies go first (Remove): the removal renumbers and rebuilds (a due reorder waits
   // for the next rebuild)
   if (config_.escape == SimulationConfig::EscapePolicy::Remove && removeEscapedBodies()) return;
+  // every reorderEveryRebuilds-th rebuild renumbers the pellets in space (the grid exists after
+  // the first rebuild); the rebuild counter is checkpointed, so a resumed run reorders at the
+  // same steps
   const std::uint32_t every = config_.reorderEveryRebuilds;
   if (!(every > 0 && rebuilds_ > 0 && (rebuilds_ + 1) % every == 0 && reorderBySpace())) rebuildNeighbors(nullptr);
 }

@@ -394,8 +394,8 @@ class Simulation {
   void countBrokenBonds();
   // Steps in one parallel region with spin barriers (no step hook; the displacement since the
   // last rebuild tracked) until `maxSteps`, `endTime`, the step that reaches `nextSample` or
-  // the timed hook's due time (the caller then runs the hook), a cancel, an escape, or a step
-  // whose drift asks for a rebuild (finished outside the region).
+  // the timed hook's due time (the caller then runs the hook), a cancel, an escape that stops
+  // the run (escapeStops), or a step whose drift asks for a rebuild (finished outside the region).
   // Returns the steps taken (>= 1); each is the step() of the same state, to the bit.
   std::uint64_t advanceBatch(std::uint64_t maxSteps, double endTime, double nextSample,
                              const std::atomic<bool>* cancel);
@@ -553,7 +553,7 @@ class Simulation {
   };
   static constexpr std::uint32_t kBondChunk = 64;
   bool bondIncidenceDirty_ = true;
-  std::atomic<bool> escapeFlag_{false};  // set by the force pass when a body left or went non-finite
+  std::atomic<bool> escapeFlag_{false};  // set by the force pass when an escape stops the run (escapeStops)
 };
 
 }  // namespace pelletdem::solver
