@@ -56,6 +56,38 @@ class KeyedBins {
       parallelSort(entries, team, *scratch);
     else
       std::sort(entries.begin(), entries.end());
+    index(entries);
+  }
+  /// The same bins from entries whose values ascend (entry k's value < entry k + 1's, as when
+  /// entry k is sphere k's): a stable radix sort on the key then gives the order std::sort
+  /// gives, in linear time (11-bit digits, as many as the largest key needs; a comparison sort
+  /// of a chute's spheres was a seventh of its rebuild).
+  void buildFromAscendingValues(std::vector<std::pair<std::uint64_t, Value>>& entries,
+                                std::vector<std::pair<std::uint64_t, Value>>& scratch) {
+    constexpr int kBits = 11;
+    constexpr std::size_t kRadix = std::size_t{1} << kBits;
+    std::uint64_t maxKey = 0;
+    for (const auto& e : entries) maxKey = std::max(maxKey, e.first);
+    scratch.resize(entries.size());
+    Entries* from = &entries;
+    Entries* to = &scratch;
+    for (int shift = 0; shift < 64 && (maxKey >> shift) != 0; shift += kBits) {
+      std::array<std::uint32_t, kRadix> count{};
+      for (const auto& e : *from) ++count[(e.first >> shift) & (kRadix - 1)];
+      std::uint32_t sum = 0;
+      for (auto& c : count) {
+        const std::uint32_t here = c;
+        c = sum;
+        sum += here;
+      }
+      for (const auto& e : *from) (*to)[count[(e.first >> shift) & (kRadix - 1)]++] = e;
+      std::swap(from, to);
+    }
+    if (from != &entries) entries.swap(*from);
+    index(entries);
+  }
+  /// (the bins of entries sorted by (key, value))
+  void index(const std::vector<std::pair<std::uint64_t, Value>>& entries) {
     values_.resize(entries.size());
     keys_.clear();
     starts_.clear();

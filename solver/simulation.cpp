@@ -496,7 +496,17 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       }
       entries[i] = {sphereCell_[i], static_cast<std::uint32_t>(i)};
     }
-    sphereBins_.build(entries, teamSize(), &cellEntriesScratch_);
+    sphereBins_.buildFromAscendingValues(entries, cellEntriesScratch_);
+    // the members' images and radii in cell order: the pair search reads its candidates as a
+    // contiguous stream instead of gathering positions by sphere index
+    const auto& members = sphereBins_.values();
+    cellSpheres_.resize(n);
+#pragma omp parallel for schedule(static) num_threads(teamSize())
+    for (std::size_t q = 0; q < n; ++q) {
+      const std::uint32_t s = members[q];
+      const Vec3 x = periodic_ ? Vec3(spheres_.position[s] + sphereWrap_[s]) : spheres_.position[s];
+      cellSpheres_[q] = {x.x(), x.y(), x.z(), spheres_.radius[s]};
+    }
   }
 
   // bond incidence
@@ -612,22 +622,38 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   {
     ThreadBuffer<FoundPair>* found = &foundPairs_[static_cast<std::size_t>(omp_get_thread_num()) * team];
     const auto& members = sphereBins_.values();
-    // a: in cell u, b: in the cell whose shift (from u's side) is cellShift
-    auto test = [&](std::uint32_t a, std::uint32_t b, const Vec3& cellShift) {
+    const PackedSphere* packed = cellSpheres_.data();
+    // a: in cell u, b: in the cell whose shift (from u's side) is cellShift; both within reach
+    auto keep = [&](std::uint32_t a, std::uint32_t b, const Vec3& cellShift) {
       const std::uint32_t i = std::min(a, b), j = std::max(a, b);
-      const double cut = spheres_.radius[i] + spheres_.radius[j] + skin_;
-      Vec3 d = spheres_.position[j] - spheres_.position[i];
+      if (pairExcluded(static_cast<SphereIndex>(i), j)) return;
       Vec3 shift = Vec3::Zero();
-      if (periodic_) {
-        // the images' cells are cellShift apart; each sphere's own wrap on top (all exact
-        // multiples of the period)
-        shift = (a < b ? cellShift : Vec3(-cellShift)) + sphereWrap_[j] - sphereWrap_[i];
-        d += shift;
-      }
-      if (d.squaredNorm() < cut * cut && !pairExcluded(static_cast<SphereIndex>(i), j)) {
-        int bucket = 0;
-        while (i >= bucketEnd[bucket]) ++bucket;
-        found[bucket].items.push_back({i, j, shift});
+      // the images' cells are cellShift apart; each sphere's own wrap on top (all exact
+      // multiples of the period)
+      if (periodic_) shift = (a < b ? cellShift : Vec3(-cellShift)) + sphereWrap_[j] - sphereWrap_[i];
+      int bucket = 0;
+      while (i >= bucketEnd[bucket]) ++bucket;
+      found[bucket].items.push_back({i, j, shift});
+    };
+    // The candidates of one member against a run of packed cell members: the distance test
+    // without a branch (a hit's slot is kept by advancing the count), then the few hits.
+    // (Mispredicted "within reach?" branches were most of the search: 1 candidate in 4 or 5
+    // is a hit.) The test is on the images' coordinates; a pair at the cut's edge may fall
+    // either side of it by a rounding, which no force can see: it is a skin away from contact.
+    std::uint32_t hits[64];
+    auto scan = [&](std::uint32_t a, const PackedSphere& pa, std::uint32_t lo, std::uint32_t hi, const Vec3& cellShift) {
+      const double ax = pa.x - cellShift.x(), ay = pa.y - cellShift.y(), az = pa.z - cellShift.z();
+      const double reach = pa.r + skin_;
+      for (std::uint32_t r0 = lo; r0 < hi; r0 += 64) {
+        const std::uint32_t r1 = std::min(hi, r0 + 64);
+        int m = 0;
+        for (std::uint32_t r = r0; r < r1; ++r) {
+          const PackedSphere& pb = packed[r];
+          const double dx = pb.x - ax, dy = pb.y - ay, dz = pb.z - az, cut = reach + pb.r;
+          hits[m] = r;
+          m += (dx * dx + dy * dy + dz * dz < cut * cut) ? 1 : 0;
+        }
+        for (int h = 0; h < m; ++h) keep(a, members[hits[h]], cellShift);
       }
     };
 #pragma omp for schedule(dynamic, 64)
@@ -640,10 +666,8 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       const Vec3 noShift = Vec3::Zero();
       for (std::uint32_t q = b0; q < e0; ++q) {
         const std::uint32_t a = members[q];
-        for (std::uint32_t r = q + 1; r < e0; ++r) test(a, members[r], noShift);
-        for (int c = 0; c < nf; ++c)
-          for (std::uint32_t r = sphereBins_.begin(fwd[c]); r < sphereBins_.end(fwd[c]); ++r)
-            test(a, members[r], fwdShift[c]);
+        scan(a, packed[q], q + 1, e0, noShift);
+        for (int c = 0; c < nf; ++c) scan(a, packed[q], sphereBins_.begin(fwd[c]), sphereBins_.end(fwd[c]), fwdShift[c]);
       }
     }
   }

@@ -481,6 +481,10 @@ class Simulation {
   std::vector<Vec3> scratchSpring_, scratchShift_;
   std::vector<std::uint8_t> scratchActive_;
   std::vector<std::pair<std::uint64_t, std::uint32_t>> cellEntries_, cellEntriesScratch_;  // (cell key, sphere), scratch
+  struct PackedSphere {
+    double x, y, z, r;  // a sphere's image position (m) and radius (m)
+  };
+  std::vector<PackedSphere> cellSpheres_;  // the cell bins' members in bin order (rebuildNeighbors)
   std::vector<Vec3> sphereWrap_;  // periodic worlds: the shift of each sphere's image into the domain, at the last rebuild
   struct alignas(64) ThreadSlot {  // one cache line per thread: no false sharing in a batch
     Displacements moved;

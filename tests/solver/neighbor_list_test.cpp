@@ -144,6 +144,34 @@ TEST(NeighborList, UnderFailTheFirstEscapeStopsTheRun) {
   EXPECT_LT(sim.time(), 5.2e-3);
 }
 
+// The radix-sorted bins (entries in ascending value order, as the spheres' are) equal the
+// comparison-sorted ones, for keys of a few bits up to 40 (several digits, empty digits
+// between).
+TEST(NeighborList, CellBinsRadixSortedEqualThoseComparisonSorted) {
+  std::mt19937_64 rng(5);
+  for (std::uint64_t maxKey : {0ull, 1ull, 2047ull, 2048ull, 5000ull, (1ull << 23) + 17, (1ull << 40) - 3}) {
+    std::uniform_int_distribution<std::uint64_t> key(0, maxKey);
+    std::vector<std::pair<std::uint64_t, std::uint32_t>> entries(30000);
+    for (std::uint32_t i = 0; i < entries.size(); ++i) entries[i] = {key(rng), i};
+    if (maxKey > 5000)  // a few equal keys far apart, too
+      for (std::uint32_t i = 0; i < entries.size(); i += 97) entries[i].first = maxKey / 3;
+    KeyedBins<std::uint32_t> sorted, radix;
+    auto e1 = entries, e2 = entries;
+    std::vector<std::pair<std::uint64_t, std::uint32_t>> scratch;
+    sorted.build(e1);
+    radix.buildFromAscendingValues(e2, scratch);
+    ASSERT_EQ(e2, e1) << maxKey;
+    ASSERT_EQ(radix.values(), sorted.values()) << maxKey;
+    ASSERT_EQ(radix.cells(), sorted.cells()) << maxKey;
+    for (std::uint32_t u = 0; u < sorted.cells(); ++u) {
+      ASSERT_EQ(radix.key(u), sorted.key(u));
+      ASSERT_EQ(radix.begin(u), sorted.begin(u));
+      ASSERT_EQ(radix.end(u), sorted.end(u));
+      ASSERT_EQ(radix.find(sorted.key(u)), u);
+    }
+  }
+}
+
 // The cell bins sorted by several threads (chunks, then merges) equal those sorted by one: the
 // (key, sphere) entries are distinct, so their sorted order is unique.
 TEST(NeighborList, CellBinsSortedByThreadsEqualThoseSortedByOne) {
