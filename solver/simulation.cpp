@@ -575,7 +575,9 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   // all its spheres. (Positions were wrapped into the domain above and a periodic axis has >= 3
   // cells, so this is the nearest image: what -P round(d / P) per pair gave, without a division
   // and a rounding per candidate.)
-  auto forwardCells = [&](std::uint32_t u, std::array<std::uint32_t, 13>& out, std::array<Vec3, 13>& shifts) {
+  // (a cell shift's code: 2 bits per axis, 1: +period, 2: -period; see FoundPair)
+  auto forwardCells = [&](std::uint32_t u, std::array<std::uint32_t, 13>& out, std::array<Vec3, 13>& shifts,
+                          std::array<std::uint8_t, 13>& codes) {
     const auto c = grid_.coordsOfKey(sphereBins_.key(u));
     int count = 0;
     for (long long dz = 0; dz <= 1; ++dz)
@@ -583,15 +585,18 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
         for (long long dx = (dz == 0 && dy == 0 ? 1 : -1); dx <= 1; ++dx) {
           std::array<long long, 3> m{c[0] + dx, c[1] + dy, c[2] + dz};
           Vec3 shift = Vec3::Zero();
+          std::uint8_t code = 0;
           // (a neighbour is at most one cell past a side: a compare instead of an integer
           // division per axis and neighbour)
           for (int d = 0; d < 3; ++d)
             if (config_.periodic[d]) {
               if (m[d] >= grid_.dims[d]) {
                 shift[d] = period_[d];
+                code |= static_cast<std::uint8_t>(1u << (2 * d));
                 m[d] -= grid_.dims[d];
               } else if (m[d] < 0) {
                 shift[d] = -period_[d];
+                code |= static_cast<std::uint8_t>(2u << (2 * d));
                 m[d] += grid_.dims[d];
               }
             }
@@ -599,6 +604,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
           const std::uint32_t v = sphereBins_.find(grid_.key(m[0], m[1], m[2]));
           if (v != sphereBins_.kEmpty) {
             shifts[count] = shift;
+            codes[count] = code;
             out[count++] = v;
           }
         }
@@ -624,16 +630,14 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     const auto& members = sphereBins_.values();
     const PackedSphere* packed = cellSpheres_.data();
     // a: in cell u, b: in the cell whose shift (from u's side) is cellShift; both within reach
-    auto keep = [&](std::uint32_t a, std::uint32_t b, const Vec3& cellShift) {
+    auto keep = [&](std::uint32_t a, std::uint32_t b, std::uint8_t cellCode) {
       const std::uint32_t i = std::min(a, b), j = std::max(a, b);
       if (pairExcluded(static_cast<SphereIndex>(i), j)) return;
-      Vec3 shift = Vec3::Zero();
-      // the images' cells are cellShift apart; each sphere's own wrap on top (all exact
-      // multiples of the period)
-      if (periodic_) shift = (a < b ? cellShift : Vec3(-cellShift)) + sphereWrap_[j] - sphereWrap_[i];
+      // (seen from i: the cell shift's sign turns when i is b; + and - swap bits on each axis)
+      if (a > b) cellCode = static_cast<std::uint8_t>(((cellCode & 0x15u) << 1) | ((cellCode >> 1) & 0x15u));
       int bucket = 0;
       while (i >= bucketEnd[bucket]) ++bucket;
-      found[bucket].items.push_back({i, j, shift});
+      found[bucket].items.push_back({i, j, cellCode});
     };
     // The candidates of one member against a run of packed cell members: the distance test
     // without a branch (a hit's slot is kept by advancing the count), then the few hits.
@@ -641,7 +645,8 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     // is a hit.) The test is on the images' coordinates; a pair at the cut's edge may fall
     // either side of it by a rounding, which no force can see: it is a skin away from contact.
     std::uint32_t hits[64];
-    auto scan = [&](std::uint32_t a, const PackedSphere& pa, std::uint32_t lo, std::uint32_t hi, const Vec3& cellShift) {
+    auto scan = [&](std::uint32_t a, const PackedSphere& pa, std::uint32_t lo, std::uint32_t hi, const Vec3& cellShift,
+                    std::uint8_t cellCode) {
       const double ax = pa.x - cellShift.x(), ay = pa.y - cellShift.y(), az = pa.z - cellShift.z();
       const double reach = pa.r + skin_;
       for (std::uint32_t r0 = lo; r0 < hi; r0 += 64) {
@@ -653,7 +658,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
           hits[m] = r;
           m += (dx * dx + dy * dy + dz * dz < cut * cut) ? 1 : 0;
         }
-        for (int h = 0; h < m; ++h) keep(a, members[hits[h]], cellShift);
+        for (int h = 0; h < m; ++h) keep(a, members[hits[h]], cellCode);
       }
     };
 #pragma omp for schedule(dynamic, 64)
@@ -661,13 +666,15 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       const auto u = static_cast<std::uint32_t>(cu);
       std::array<std::uint32_t, 13> fwd{};
       std::array<Vec3, 13> fwdShift;
-      const int nf = forwardCells(u, fwd, fwdShift);
+      std::array<std::uint8_t, 13> fwdCode;
+      const int nf = forwardCells(u, fwd, fwdShift, fwdCode);
       const std::uint32_t b0 = sphereBins_.begin(u), e0 = sphereBins_.end(u);
       const Vec3 noShift = Vec3::Zero();
       for (std::uint32_t q = b0; q < e0; ++q) {
         const std::uint32_t a = members[q];
-        scan(a, packed[q], q + 1, e0, noShift);
-        for (int c = 0; c < nf; ++c) scan(a, packed[q], sphereBins_.begin(fwd[c]), sphereBins_.end(fwd[c]), fwdShift[c]);
+        scan(a, packed[q], q + 1, e0, noShift, 0);
+        for (int c = 0; c < nf; ++c)
+          scan(a, packed[q], sphereBins_.begin(fwd[c]), sphereBins_.end(fwd[c]), fwdShift[c], fwdCode[c]);
       }
     }
   }
@@ -708,7 +715,17 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
           if (periodic_) newShift[k] = newShift[k - 1];
         }
         newJ[k] = f.j;
-        if (periodic_) newShift[k] = f.shift;
+        if (periodic_) {
+          // the images' cells are the code's shift apart; each sphere's own wrap on top (all
+          // exact multiples of the period)
+          Vec3 cellShift = Vec3::Zero();
+          for (int d = 0; d < 3; ++d) {
+            const unsigned bits = (f.cellShift >> (2 * d)) & 3u;
+            if (bits == 1) cellShift[d] = period_[d];
+            else if (bits == 2) cellShift[d] = -period_[d];
+          }
+          newShift[k] = cellShift + sphereWrap_[f.j] - sphereWrap_[f.i];
+        }
       });
   }
 

@@ -461,9 +461,11 @@ class Simulation {
   GridGeometry grid_;
   Vec3 gridOrigin_ = Vec3::Constant(1e300);
   // pairs found by each thread in a neighbour search (kept: no allocation per rebuild)
+  // (12 bytes, not 32 with the shift itself: the count and fill passes stream these)
   struct FoundPair {
-    std::uint32_t i, j;  // i < j
-    Vec3 shift;          // j's image shift (periodic worlds)
+    std::uint32_t i, j;      // i < j
+    std::uint8_t cellShift;  // periodic worlds: the shift from i's cell to j's image cell, 2 bits
+                             // per axis (1: +period, 2: -period); the spheres' wraps add to it
   };
   // One thread's buffer on cache lines of its own: appends move the vector's end pointer, and
   // two threads' pointers on one line made that line bounce between the cores (two thirds of
