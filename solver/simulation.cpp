@@ -774,6 +774,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   pairSpring_.swap(newSpring);
   pairActive_.swap(newActive);
   pairConst_.swap(newConst);
+  markShiftedPairs();
   // A pair's slots and forces are read only while it is active, and an active pair's are written
   // earlier in the same force pass (a cross pair's in phase 1): no need to clear them here.
   pairForce_.resize(np);
@@ -962,7 +963,7 @@ __attribute__((always_inline)) inline bool Simulation::findTouching(std::uint32_
                                                                  std::uint32_t k, bool periodic, TouchingPair& out) {
   const std::uint32_t j = pairJ_[k];
   Vec3 d = xi - spheres_.position[j];
-  if (periodic) d -= pairShift_[k];  // j's image nearest i
+  if (periodic && pairShifted_[k]) d -= pairShift_[k];  // j's image nearest i
   const double dist2 = d.squaredNorm();
   const double rs = ri + spheres_.radius[j];
   if (dist2 >= rs * rs) {
@@ -971,6 +972,14 @@ __attribute__((always_inline)) inline bool Simulation::findTouching(std::uint32_
   }
   out = {d, dist2, i, k};
   return true;
+}
+
+void Simulation::markShiftedPairs() {
+  // (x - 0 = x to the bit: skipping a zero shift changes no result)
+  pairShifted_.resize(pairShift_.size());
+  const auto np = static_cast<std::ptrdiff_t>(pairShift_.size());
+#pragma omp parallel for schedule(static) num_threads(teamSize())
+  for (std::ptrdiff_t k = 0; k < np; ++k) pairShifted_[k] = pairShift_[k].isZero(0) ? 0 : 1;
 }
 
 inline void Simulation::endPairContact(std::uint32_t k) {
@@ -2250,6 +2259,9 @@ void Simulation::loadState(StateReader& in) {
     for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k)
       if (pairJ_[k] < ns) pairConst_[k] = pairConstants(static_cast<std::uint32_t>(i), pairJ_[k]);
       else throw CheckpointError("checkpoint is inconsistent (neighbour lists)");
+  if (!pairShift_.empty() && pairShift_.size() != pairJ_.size())
+    throw CheckpointError("checkpoint is inconsistent (neighbour list shifts)");
+  markShiftedPairs();
   // The triangle bins are a function of the walls' geometry and the grid: built again at the next
   // rebuild, as they were built in the saved run. The sphere bins are rebuilt at every rebuild.
   staticBinsDirty_ = true;

@@ -530,6 +530,10 @@ class Simulation {
   // periodic worlds only: the image offset of j for each pair (j's position + shift is the image
   // nearest i), fixed between rebuilds because positions are wrapped only at a rebuild
   std::vector<Vec3> pairShift_;
+  // periodic worlds: whether pairShift_[k] is not zero (1 byte a pair: the list pass streams
+  // these, and reads a shift, 24 bytes, only for the few pairs across a side)
+  std::vector<std::uint8_t> pairShifted_;
+  void markShiftedPairs();
   std::vector<std::uint32_t> revStart_, revPair_;  // for each j: the pairs k with pairJ_[k] == j
   std::vector<ThreadPairs> threadPairs_;  // per thread, for threadPairsTeam_ threads (0: stale)
   int threadPairsTeam_ = 0;
