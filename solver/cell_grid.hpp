@@ -47,15 +47,8 @@ struct GridGeometry {
 template <class Value>
 class KeyedBins {
  public:
-  /// (team > 1: sorted by `team` OpenMP threads, chunks then merges through `scratch`; the
-  /// entries must then be distinct - (key, value) pairs are, when values are - so that the
-  /// sorted order is unique and the bins do not depend on the thread count.)
-  void build(std::vector<std::pair<std::uint64_t, Value>>& entries, int team = 1,
-             std::vector<std::pair<std::uint64_t, Value>>* scratch = nullptr) {
-    if (team > 1 && scratch && entries.size() >= 4096u * static_cast<std::size_t>(team))
-      parallelSort(entries, team, *scratch);
-    else
-      std::sort(entries.begin(), entries.end());
+  void build(std::vector<std::pair<std::uint64_t, Value>>& entries) {
+    std::sort(entries.begin(), entries.end());
     index(entries);
   }
   /// The same bins from entries whose values ascend (entry k's value < entry k + 1's, as when
@@ -137,26 +130,6 @@ class KeyedBins {
 
  private:
   using Entries = std::vector<std::pair<std::uint64_t, Value>>;
-  static void parallelSort(Entries& entries, int team, Entries& scratch) {
-    const std::size_t n = entries.size();
-    std::vector<std::size_t> cut(static_cast<std::size_t>(team) + 1);
-    for (int k = 0; k <= team; ++k) cut[k] = n * static_cast<std::size_t>(k) / static_cast<std::size_t>(team);
-#pragma omp parallel for schedule(static, 1) num_threads(team)
-    for (int k = 0; k < team; ++k) std::sort(entries.begin() + cut[k], entries.begin() + cut[k + 1]);
-    // merge rounds: runs of `width` chunks pairwise, from one buffer into the other
-    scratch.resize(n);
-    Entries* from = &entries;
-    Entries* to = &scratch;
-    for (int width = 1; width < team; width *= 2) {
-#pragma omp parallel for schedule(static, 1) num_threads(team)
-      for (int k = 0; k < team; k += 2 * width) {
-        const std::size_t lo = cut[k], mid = cut[std::min(k + width, team)], hi = cut[std::min(k + 2 * width, team)];
-        std::merge(from->begin() + lo, from->begin() + mid, from->begin() + mid, from->begin() + hi, to->begin() + lo);
-      }
-      std::swap(from, to);
-    }
-    if (from != &entries) entries.swap(*from);
-  }
   [[nodiscard]] std::size_t hash(std::uint64_t k) const {
     return static_cast<std::size_t>((k * 0x9E3779B97F4A7C15ull) >> 17) & mask_;
   }

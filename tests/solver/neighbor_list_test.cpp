@@ -172,28 +172,3 @@ TEST(NeighborList, CellBinsRadixSortedEqualThoseComparisonSorted) {
   }
 }
 
-// The cell bins sorted by several threads (chunks, then merges) equal those sorted by one: the
-// (key, sphere) entries are distinct, so their sorted order is unique.
-TEST(NeighborList, CellBinsSortedByThreadsEqualThoseSortedByOne) {
-  std::mt19937_64 rng(3);
-  std::uniform_int_distribution<std::uint64_t> key(0, 5000);
-  std::vector<std::pair<std::uint64_t, std::uint32_t>> entries(50000);
-  for (std::uint32_t i = 0; i < entries.size(); ++i) entries[i] = {key(rng), i};
-  KeyedBins<std::uint32_t> one;
-  auto e1 = entries;
-  one.build(e1);
-  for (int team : {2, 3, 4, 7}) {
-    KeyedBins<std::uint32_t> many;
-    auto e = entries;
-    std::vector<std::pair<std::uint64_t, std::uint32_t>> scratch;
-    many.build(e, team, &scratch);
-    ASSERT_EQ(e, e1) << team << " threads";
-    ASSERT_EQ(many.values(), one.values()) << team << " threads";
-    ASSERT_EQ(many.cells(), one.cells());
-    for (std::uint32_t u = 0; u < one.cells(); ++u) {
-      ASSERT_EQ(many.key(u), one.key(u));
-      ASSERT_EQ(many.begin(u), one.begin(u));
-      ASSERT_EQ(many.find(one.key(u)), u);
-    }
-  }
-}
