@@ -4,6 +4,7 @@
 #include <functional>
 #include <cmath>
 #include <memory>
+#include <numeric>
 #include <numbers>
 #include <optional>
 #include <sstream>
@@ -276,21 +277,69 @@ double detectSteadyStart(const std::vector<ForceSample>& samples, double window,
   return tEnd - 0.4 * (tEnd - samples.front().time);
 }
 
+FeederLattice feederLattice(const ChuteSpec& c, double boundingRadius) {
+  FeederLattice out;
+  const double rb = boundingRadius + 0.0005;
+  const double len = 0.3;  // m of belt filled per batch
+  out.interval = len / c.beltSpeed;
+  const Vec3 lo(-c.feedLength + 0.02, -c.beltWidth / 2, c.dropHeight + 0.002);
+  const Vec3 hi(-c.feedLength + 0.02 + len, c.beltWidth / 2, c.dropHeight + 0.002 + 0.6);
+  out.slots = latticeSlots(lo, hi, 2 * rb, rb + 0.0005);
+  while (out.layerSize < out.slots.size() && out.slots[out.layerSize].z() == out.slots[0].z()) ++out.layerSize;
+  return out;
+}
+
+FeedInsertion feedInsertion(const ChuteSpec& c, const PelletModel& model, double density) {
+  FeedInsertion out;
+  double boundingRadius = 0, pelletsPerKg = 0;
+  for (const auto& v : model.variants) {
+    const ClumpTemplate t = ClumpTemplate::fromSpheres(model.name, v.spheres, density);
+    boundingRadius = std::max(boundingRadius, t.boundingRadius);
+    pelletsPerKg += v.massFraction / t.mass;
+  }
+  const FeederLattice lattice = feederLattice(c, boundingRadius);
+  if (lattice.layerSize == 0) return out;
+  out.pelletsPerBatch = c.massFlowRate * 1000.0 / 3600.0 * lattice.interval * pelletsPerKg;
+  out.layers = static_cast<int>(std::ceil(out.pelletsPerBatch / static_cast<double>(lattice.layerSize)));
+  const std::size_t top = std::min(lattice.slots.size(), static_cast<std::size_t>(std::max(out.layers, 1)) * lattice.layerSize) - 1;
+  // (the belt's top is at the drop height; a pellet lying on it has its centre half a
+  // diameter above)
+  out.topHeight = std::max(0.0, lattice.slots[top].z() - (c.dropHeight + 0.5 * model.diameter));
+  out.landingTravel = c.beltSpeed * std::sqrt(2 * out.topHeight / 9.81);
+  double xMax = -1e300;
+  for (std::size_t k = 0; k < lattice.layerSize; ++k) xMax = std::max(xMax, lattice.slots[k].x());
+  // (the slots' x are measured from the feed belt's tail at -feedLength)
+  out.minFeedLength = (xMax + c.feedLength) + out.landingTravel + kFeedSettleLength;
+  return out;
+}
+
+std::string feedLengthMessage(const ChuteSpec& c, const FeedInsertion& ins) {
+  std::ostringstream m;
+  m.precision(4);
+  m << "must be >= " << ins.minFeedLength << " m for mass_flow_rate " << c.massFlowRate << " t/h over belt_width "
+    << c.beltWidth << " m at belt_speed " << c.beltSpeed << " m/s (got " << c.feedLength << "): a batch of "
+    << std::lround(ins.pelletsPerBatch) << " pellets stacks " << ins.layers << " lattice layers, whose top pellets fall "
+    << ins.topHeight << " m and travel " << ins.landingTravel << " m along the belt before they land; on a shorter "
+    << "belt they leave over the head pulley unsettled and the stream arrives in pulses";
+  return m.str();
+}
+
 namespace {
 
 /// Mass-flow insertion onto the feed belt: every `interval` s a batch of pellets on a lattice
 /// over the belt, moving at belt speed; the inserted mass follows rate x time to within one
-/// pellet (a running account), and each length variant keeps its mass share.
+/// pellet (a running account), and each length variant keeps its mass share. Layers fill from
+/// the belt up, each in a random order of its slots: the last, partly filled layer of a batch
+/// covers the batch's length evenly instead of its first part (which modulated the stream's
+/// mass at 1 / interval).
 class BeltFeeder {
  public:
   BeltFeeder(const ChuteSpec& c, PelletSample sample, std::uint64_t seed)
       : spec_(c), sample_(std::move(sample)), rng_(seed), massRate_(c.massFlowRate * 1000.0 / 3600.0) {
-    const double rb = sample_.boundingRadius + 0.0005;
-    const double len = 0.3;  // m of belt filled per batch
-    interval_ = len / c.beltSpeed;
-    const Vec3 lo(-c.feedLength + 0.02, -c.beltWidth / 2, c.dropHeight + 0.002);
-    const Vec3 hi(-c.feedLength + 0.02 + len, c.beltWidth / 2, c.dropHeight + 0.002 + 0.6);
-    slots_ = latticeSlots(lo, hi, 2 * rb, rb + 0.0005);
+    FeederLattice lattice = feederLattice(c, sample_.boundingRadius);
+    interval_ = lattice.interval;
+    slots_ = std::move(lattice.slots);
+    layerSize_ = std::max<std::size_t>(lattice.layerSize, 1);
     variantMass_.assign(sample_.variantMass.size(), 0.0);
   }
   /// Inserts the batch that is due, if one is; returns the time the next one is due, s.
@@ -303,7 +352,15 @@ class BeltFeeder {
     while (slot < slots_.size()) {
       const int v = nextVariant();
       if (inserted_ + sample_.variantMass[v] > target) break;
-      addPellet(sim, sample_, v, slots_[slot++], randomOrientation(rng_), Vec3(spec_.beltSpeed, 0, 0));
+      if (slot % layerSize_ == 0) {  // a new layer: its slots in a random order
+        const std::size_t end = std::min(slots_.size(), slot + layerSize_);
+        order_.resize(end - slot);
+        std::iota(order_.begin(), order_.end(), slot);
+        std::shuffle(order_.begin(), order_.end(), rng_);
+      }
+      const Vec3& at = slots_[order_[slot % layerSize_]];
+      ++slot;
+      addPellet(sim, sample_, v, at, randomOrientation(rng_), Vec3(spec_.beltSpeed, 0, 0));
       inserted_ += sample_.variantMass[v];
       variantMass_[v] += sample_.variantMass[v];
       ++count_;
@@ -363,6 +420,8 @@ class BeltFeeder {
   double massRate_;
   double interval_ = 0.05, nextTime_ = 0;
   std::vector<Vec3> slots_;
+  std::size_t layerSize_ = 1;
+  std::vector<std::size_t> order_;  // the current layer's slots, shuffled
   std::vector<double> variantMass_;
   double inserted_ = 0;
   std::uint64_t count_ = 0;
@@ -514,6 +573,15 @@ ScenarioResult runChute(const ScenarioSpec& spec, RunObserver* out, const std::a
                                  "the belt; chute_type ") + chuteTypeName(c.type) + " needs side walls (periodic_sides false)");
   if (!(c.feedLength >= 0.5 && c.receivingLength >= 1.0))
     throw SetupError("scenario.chute: feed_length must be >= 0.5 m and receiving_length >= 1 m");
+  {
+    double density = 0;
+    for (const auto& m : spec.materials)
+      if (m.name == spec.pelletMaterial) density = m.density;
+    if (density > 0) {
+      const FeedInsertion ins = feedInsertion(c, makePelletModel(spec.pelletModel), density);
+      if (c.feedLength < ins.minFeedLength) throw SetupError("scenario.chute.feed_length " + feedLengthMessage(c, ins));
+    }
+  }
   if (out) out->onPhase("flow");
   ScenarioResult total;
   std::vector<double> normalMeans, tangentialMeans;

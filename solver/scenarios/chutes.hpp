@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "solver/mesh.hpp"
+#include "solver/pellet_models.hpp"
 #include "solver/scenarios/scenario.hpp"
 #include "solver/scenarios/scenario_run.hpp"
 
@@ -46,6 +47,34 @@ TriangleMesh chuteMesh(const ChuteSpec& spec);
 Region chuteRegion(const ChuteSpec& spec);
 /// The chute type by name; throws SetupError listing the allowed names.
 ChuteType chuteTypeFromName(const std::string& name);
+
+/// The feeder's lattice over the feed belt: each batch fills 0.3 m of belt (interval = 0.3 m /
+/// belt speed) with pellets on a cubic lattice of one bounding-sphere diameter, layer by layer
+/// from the belt up (layerSize slots a layer, z-major).
+struct FeederLattice {
+  std::vector<Vec3> slots;  ///< m
+  std::size_t layerSize = 0;
+  double interval = 0;      ///< s between batches
+};
+FeederLattice feederLattice(const ChuteSpec& spec, double boundingRadius);
+
+/// How a rate stacks on the feed belt. A batch's pellets fill layers of the lattice; at a high
+/// rate per metre of belt width the stack is tall (the lattice holds ~10 % solid, the bed on
+/// the belt ~55 %), and its top pellets fall for a while, carried along at belt speed. They must
+/// land, and settle over kFeedSettleLength, before the head pulley, or the stream leaves in
+/// pulses, one per batch (every quantity of a run then oscillates at 1 / interval).
+struct FeedInsertion {
+  int layers = 0;               ///< lattice layers a batch needs
+  double pelletsPerBatch = 0;   ///< mean
+  double topHeight = 0;         ///< m, the top layer's centres above their resting height
+  double landingTravel = 0;     ///< m along the belt while the top layer falls
+  double minFeedLength = 0;     ///< m of feed belt this needs
+};
+inline constexpr double kFeedSettleLength = 0.1;  ///< m of belt between landing and the head
+/// (density: the pellet material's, kg/m^3)
+FeedInsertion feedInsertion(const ChuteSpec& spec, const PelletModel& model, double density);
+/// What a too short feed belt is told (after the field's name): the least length and why.
+std::string feedLengthMessage(const ChuteSpec& spec, const FeedInsertion& insertion);
 
 /// Steady state of a series (documented rule): the first time t at which the means of the
 /// windows [t, t + w] and [t + w, t + 2w] (w = 0.25 s) differ by less than 5 % and stay so for

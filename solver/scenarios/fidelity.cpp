@@ -25,11 +25,11 @@ void applyFidelity(ScenarioSpec& s, Fidelity f) {
       if (quick) {
         // a 0.15 m slice of the belt with periodic sides (side walls for the Tralix, which does
         // not repeat across the belt) at 10 t/h (8 % of the paper's rate per metre of belt
-        // width), short belts, 2.5 s (3.5 s for the 11.2 m Tralix), one replicate
+        // width), short belts (1.0 m feed: the least its batches need is 0.72-0.90 m), 2.5 s (3.5 s for the 11.2 m Tralix), one replicate
         s.chute.beltWidth = 0.15;
         s.chute.periodicSides = chuteRepeatsAcrossBelt(s.chute.type);
         s.chute.massFlowRate = 10.0;
-        s.chute.feedLength = 0.6;
+        s.chute.feedLength = 1.0;  // (each batch lands and settles before the head: feedInsertion)
         s.chute.receivingLength = 2.5;
         s.chute.duration = s.chute.type == ChuteType::Tralix ? 3.5 : 2.5;
         s.chute.replicates = 1;
@@ -64,7 +64,7 @@ std::string fidelityDescription(ScenarioKind kind, Fidelity f) {
       return "quick: 2 s of rotation (1.7 rotations) instead of 30 s; average over the 0.8 s after the first rotation";
     case ScenarioKind::Chute:
       return "quick: 0.15 m belt slice with periodic sides (the Tralix between side walls) at 10 t/h (paper: 1.2 m at 1044 t/h, i.e. 8 % of "
-             "the rate per metre of width: a sparser stream), 0.6 m feed and 2.5 m receiving belt, 2.5 s "
+             "the rate per metre of width: a sparser stream), 1.0 m feed and 2.5 m receiving belt, 2.5 s "
              "(Tralix 3.5 s), one replicate";
     case ScenarioKind::LedgeTest: return "quick: 2.0 s of flow after the door opens (paper preset 2.5 s)";
     case ScenarioKind::LiftingCan:

@@ -165,6 +165,37 @@ TEST(ChuteRun, InsertionRateAndRemovalBalance) {
   EXPECT_GE(r.summary.windowStart, 0.0);
 }
 
+// The feeder stacks a batch in lattice layers; at the paper's rate per metre of belt width the
+// stack is tall and its top must land and settle before the head pulley: the presets' belts
+// are long enough, a dense slice on the quick preset's belt is refused with the least length.
+TEST(ChuteRun, FeedBeltMustLetEachBatchLandBeforeTheHead) {
+  ScenarioSpec spec = defaultScenario(ScenarioKind::Chute);
+  spec.chute.type = ChuteType::Hood;
+  spec.threads = 1;
+  for (Fidelity f : {Fidelity::Quick, Fidelity::Paper})
+    for (const std::string& model : pelletModelNames()) {
+      ScenarioSpec s = spec;
+      applyFidelity(s, f);
+      const FeedInsertion ins = feedInsertion(s.chute, makePelletModel(model), 1389);
+      EXPECT_LT(ins.minFeedLength, s.chute.feedLength) << fidelityName(f) << " " << model;
+      EXPECT_GE(ins.layers, 1);
+    }
+  applyFidelity(spec, Fidelity::Quick);
+  const FeedInsertion sparse = feedInsertion(spec.chute, makePelletModel("simple"), 1389);
+  spec.chute.beltWidth = 0.1;
+  spec.chute.massFlowRate = 87;  // the paper's 1044 t/h per 1.2 m
+  const FeedInsertion dense = feedInsertion(spec.chute, makePelletModel("simple"), 1389);
+  EXPECT_LE(sparse.layers, 2);
+  EXPECT_GE(dense.layers, 10);  // ~8.7 times the mass per metre of width
+  EXPECT_GT(dense.minFeedLength, spec.chute.feedLength);
+  try {
+    runScenario(spec);
+    FAIL() << "a dense slice on a " << spec.chute.feedLength << " m feed belt was accepted";
+  } catch (const SetupError& e) {
+    EXPECT_NE(std::string(e.what()).find("scenario.chute.feed_length must be >= "), std::string::npos) << e.what();
+  }
+}
+
 TEST(SteadyState, DetectsTheStartOfAPlateau) {
   std::vector<ForceSample> s;
   for (int k = 1; k <= 300; ++k) {
