@@ -250,6 +250,11 @@ Region chuteRegion(const ChuteSpec& s) {
   const auto [y0, y1] = acrossBelt(s);
   r.min = Vec3(0.02, helix ? -0.5 : y0, 0.1);
   r.max = Vec3(helix ? 2.2 : 3.2, helix ? 2.1 : y1, s.dropHeight - 0.05);
+  // and as far along the belt as the chute reaches (the sloped face ends at x = 4.4 m: the
+  // stream meets it near 3.25 m, which a region ending at 3.2 m left out)
+  if (!helix)
+    for (const auto& part : chuteParts(s))
+      for (const auto& v : part.mesh.vertices) r.max.x() = std::max(r.max.x(), v.x() + 0.05);
   return r;
 }
 

@@ -36,6 +36,22 @@ TEST(ChuteGeometry, EveryPartIsClosedWithOutwardNormals) {
     }
 }
 
+// The chute region (whose pellets are "in the chute", from just past the head pulley) reaches
+// along the belt as far as the chute does: the sloped face ends at x = 4.4 m, and its stream meets it near 3.25 m.
+TEST(ChuteGeometry, TheChuteRegionSpansEveryDropChute) {
+  for (ChuteType t : kTypes) {
+    if (t == ChuteType::Tralix) continue;  // (its region is the helix's)
+    ChuteSpec c;
+    c.type = t;
+    const Region r = chuteRegion(c);
+    for (const auto& p : chuteParts(c))
+      for (const auto& v : p.mesh.vertices) EXPECT_LE(v.x(), r.max.x()) << chuteTypeName(t) << " / " << p.name;
+  }
+  ChuteSpec sloped;
+  sloped.type = ChuteType::Sloped;
+  EXPECT_GT(chuteRegion(sloped).max.x(), 4.4);
+}
+
 // A chute written as STL and read back is the same closed mesh; it is accepted as a custom chute.
 TEST(ChuteGeometry, UserStlRoundTripsAndBadStlsAreRefused) {
   const auto dir = std::filesystem::temp_directory_path() / "pelletdem_chute_test";
