@@ -575,7 +575,16 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   // all its spheres. (Positions were wrapped into the domain above and a periodic axis has >= 3
   // cells, so this is the nearest image: what -P round(d / P) per pair gave, without a division
   // and a rounding per candidate.)
-  // (a cell shift's code: 2 bits per axis, 1: +period, 2: -period; see FoundPair)
+  // A cell shift's code: 2 bits per axis, 1: +period, 2: -period (see FoundPair); its vector.
+  auto cellShiftOf = [&](std::uint8_t code) {
+    Vec3 shift = Vec3::Zero();
+    for (int d = 0; d < 3; ++d) {
+      const unsigned bits = (code >> (2 * d)) & 3u;
+      if (bits == 1) shift[d] = period_[d];
+      else if (bits == 2) shift[d] = -period_[d];
+    }
+    return shift;
+  };
   auto forwardCells = [&](std::uint32_t u, std::array<std::uint32_t, 13>& out, std::array<Vec3, 13>& shifts,
                           std::array<std::uint8_t, 13>& codes) {
     const auto c = grid_.coordsOfKey(sphereBins_.key(u));
@@ -584,18 +593,15 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       for (long long dy = (dz == 0 ? 0 : -1); dy <= 1; ++dy)
         for (long long dx = (dz == 0 && dy == 0 ? 1 : -1); dx <= 1; ++dx) {
           std::array<long long, 3> m{c[0] + dx, c[1] + dy, c[2] + dz};
-          Vec3 shift = Vec3::Zero();
           std::uint8_t code = 0;
           // (a neighbour is at most one cell past a side: a compare instead of an integer
           // division per axis and neighbour)
           for (int d = 0; d < 3; ++d)
             if (config_.periodic[d]) {
               if (m[d] >= grid_.dims[d]) {
-                shift[d] = period_[d];
                 code |= static_cast<std::uint8_t>(1u << (2 * d));
                 m[d] -= grid_.dims[d];
               } else if (m[d] < 0) {
-                shift[d] = -period_[d];
                 code |= static_cast<std::uint8_t>(2u << (2 * d));
                 m[d] += grid_.dims[d];
               }
@@ -603,7 +609,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
           if (!grid_.inside(m[0], m[1], m[2])) continue;
           const std::uint32_t v = sphereBins_.find(grid_.key(m[0], m[1], m[2]));
           if (v != sphereBins_.kEmpty) {
-            shifts[count] = shift;
+            shifts[count] = cellShiftOf(code);
             codes[count] = code;
             out[count++] = v;
           }
@@ -718,13 +724,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
         if (periodic_) {
           // the images' cells are the code's shift apart; each sphere's own wrap on top (all
           // exact multiples of the period)
-          Vec3 cellShift = Vec3::Zero();
-          for (int d = 0; d < 3; ++d) {
-            const unsigned bits = (f.cellShift >> (2 * d)) & 3u;
-            if (bits == 1) cellShift[d] = period_[d];
-            else if (bits == 2) cellShift[d] = -period_[d];
-          }
-          newShift[k] = cellShift + sphereWrap_[f.j] - sphereWrap_[f.i];
+          newShift[k] = cellShiftOf(f.cellShift) + sphereWrap_[f.j] - sphereWrap_[f.i];
         }
       });
   }

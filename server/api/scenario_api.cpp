@@ -256,12 +256,8 @@ void checkChute(const v1::Chute& c, sc::ChuteSpec& t, sc::ScenarioSpec& s) {
   }
   checkWallMaterial(s, f + "wall_material", c.has_wall_material(), c.wall_material(), t.wallMaterial);
   checkWallMaterial(s, f + "belt_material", c.has_belt_material(), c.belt_material(), t.beltMaterial);
-  // the feeder's batches must land and settle before the head pulley (sc::feedInsertion)
-  for (const auto& m : s.materials)
-    if (m.name == s.pelletMaterial && m.density > 0) {
-      const sc::FeedInsertion ins = sc::feedInsertion(t, solver::makePelletModel(s.pelletModel), m.density);
-      if (t.feedLength < ins.minFeedLength) fail(f + "feed_length", sc::feedLengthMessage(t, ins));
-    }
+  // the feeder's batches must land and settle before the head pulley (t is s.chute)
+  if (const auto problem = sc::feedLengthProblem(s)) fail(f + "feed_length", *problem);
 }
 
 // ---------------------------------------------------------------------------------------------

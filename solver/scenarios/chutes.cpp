@@ -318,7 +318,14 @@ FeedInsertion feedInsertion(const ChuteSpec& c, const PelletModel& model, double
   return out;
 }
 
-std::string feedLengthMessage(const ChuteSpec& c, const FeedInsertion& ins) {
+std::optional<std::string> feedLengthProblem(const ScenarioSpec& spec) {
+  const ChuteSpec& c = spec.chute;
+  double density = 0;
+  for (const auto& mat : spec.materials)
+    if (mat.name == spec.pelletMaterial) density = mat.density;
+  if (!(density > 0)) return std::nullopt;  // (an unknown pellet material is refused on its own)
+  const FeedInsertion ins = feedInsertion(c, makePelletModel(spec.pelletModel), density);
+  if (c.feedLength >= ins.minFeedLength) return std::nullopt;
   std::ostringstream m;
   m.precision(4);
   m << "must be >= " << ins.minFeedLength << " m for mass_flow_rate " << c.massFlowRate << " t/h over belt_width "
@@ -578,15 +585,7 @@ ScenarioResult runChute(const ScenarioSpec& spec, RunObserver* out, const std::a
                                  "the belt; chute_type ") + chuteTypeName(c.type) + " needs side walls (periodic_sides false)");
   if (!(c.feedLength >= 0.5 && c.receivingLength >= 1.0))
     throw SetupError("scenario.chute: feed_length must be >= 0.5 m and receiving_length >= 1 m");
-  {
-    double density = 0;
-    for (const auto& m : spec.materials)
-      if (m.name == spec.pelletMaterial) density = m.density;
-    if (density > 0) {
-      const FeedInsertion ins = feedInsertion(c, makePelletModel(spec.pelletModel), density);
-      if (c.feedLength < ins.minFeedLength) throw SetupError("scenario.chute.feed_length " + feedLengthMessage(c, ins));
-    }
-  }
+  if (const auto problem = feedLengthProblem(spec)) throw SetupError("scenario.chute.feed_length " + *problem);
   if (out) out->onPhase("flow");
   ScenarioResult total;
   std::vector<double> normalMeans, tangentialMeans;

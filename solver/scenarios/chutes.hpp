@@ -3,6 +3,7 @@
 /// as STL), mass-flow insertion onto the feed belt, removal of pellets that leave, per-region
 /// force statistics and steady-state detection.
 #include <atomic>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -73,8 +74,10 @@ struct FeedInsertion {
 inline constexpr double kFeedSettleLength = 0.1;  ///< m of belt between landing and the head
 /// (density: the pellet material's, kg/m^3)
 FeedInsertion feedInsertion(const ChuteSpec& spec, const PelletModel& model, double density);
-/// What a too short feed belt is told (after the field's name): the least length and why.
-std::string feedLengthMessage(const ChuteSpec& spec, const FeedInsertion& insertion);
+/// Whether spec.chute.feed_length is too short for its rate and pellets (feedInsertion with the
+/// pellet material's density): then what the field is told after its name, the least length and
+/// why. The one check of it, at the API boundary and in runChute.
+std::optional<std::string> feedLengthProblem(const ScenarioSpec& spec);
 
 /// Steady state of a series (documented rule): the first time t at which the means of the
 /// windows [t, t + w] and [t + w, t + 2w] (w = 0.25 s) differ by less than 5 % and stay so for
