@@ -6,6 +6,7 @@ add_library(pelletdem_solver
   mesh.cpp
   bonds.cpp
   simulation.cpp
+  pair_contact_batch.cpp
   probe.cpp
   force_statistics.cpp
   scenarios/scenario.cpp
@@ -26,3 +27,8 @@ target_compile_definitions(pelletdem_solver PUBLIC PELLETDEM_VERSION="${PROJECT_
 # sqrt without the errno branch (the solver never reads errno): the bond and contact loops are
 # bound by sqrt/div latency
 target_compile_options(pelletdem_solver PRIVATE -fno-math-errno)
+# the batched contact kernel computes every lane's divisions and roots and then selects: without
+# -fno-trapping-math the compiler may not hoist them out of the selects, and the loop would not
+# be vectorised (no result changes: the IEEE operations are the same, only their exceptions'
+# flags are not kept)
+set_source_files_properties(pair_contact_batch.cpp PROPERTIES COMPILE_OPTIONS -fno-trapping-math)

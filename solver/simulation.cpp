@@ -1,5 +1,7 @@
 #include "solver/simulation.hpp"
 
+#include "solver/pair_contact_batch.hpp"
+
 #include "solver/spin_barrier.hpp"
 #include "solver/thread_balance.hpp"
 
@@ -992,15 +994,33 @@ void Simulation::crossPairForces(int me, int nt) {
   // the me-th share of every thread's cross pairs: a pair writes only its own slots and history,
   // so any thread may evaluate it, and the phase stays balanced (the last thread has none)
   const bool periodic = periodic_;
+  PairContactBatch batch;
+  std::uint32_t pairOf[PairContactBatch::kLanes];
+  int n = 0;
+  auto evaluate = [&] {
+    evaluatePairContacts(batch, n, historyDt_);
+    for (int l = 0; l < n; ++l) {
+      const std::uint32_t k = pairOf[l];
+      keepPairContact(batch, l, k);
+      pairForce_[k] = Vec3(batch.fx[l], batch.fy[l], batch.fz[l]);
+      pairTorqueI_[k] = Vec3(batch.tix[l], batch.tiy[l], batch.tiz[l]);
+      pairTorqueJ_[k] = Vec3(batch.tjx[l], batch.tjy[l], batch.tjz[l]);
+    }
+    n = 0;
+  };
   for (int t = 0; t < nt; ++t) {
     const ThreadPairs& tp = threadPairs_[t];
-    const std::size_t n = tp.outK.size();
-    for (std::size_t q = n * me / nt, qEnd = n * (me + 1) / nt; q < qEnd; ++q) {
+    const std::size_t np = tp.outK.size();
+    for (std::size_t q = np * me / nt, qEnd = np * (me + 1) / nt; q < qEnd; ++q) {
       const std::uint32_t i = tp.outI[q];
       TouchingPair c;
-      if (findTouching(i, spheres_.position[i], spheres_.radius[i], tp.outK[q], periodic, c)) pairContact<true>(c);
+      if (!findTouching(i, spheres_.position[i], spheres_.radius[i], tp.outK[q], periodic, c)) continue;
+      gatherPairContact(batch, n, c);
+      pairOf[n++] = c.k;
+      if (n == PairContactBatch::kLanes) evaluate();
     }
   }
+  evaluate();
 }
 
 void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
@@ -1023,18 +1043,32 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
   // loop flushed the contact work in flight; back to back, the CPU overlaps one contact's long
   // latency chain (roots, the spring's rescale) with the next's. The chunk keeps the pairs in
   // their order: the sums are the same.
-  constexpr int kChunk = 64;
+  constexpr int kChunk = PairContactBatch::kLanes;
   TouchingPair touching[kChunk];
   int nTouching = 0;
+  PairContactBatch batch;
   auto evaluate = [&] {
+    int n = 0;
+    for (int q = 0; q < nTouching; ++q)
+      if (touching[q].dist2 >= 0) gatherPairContact(batch, n++, touching[q]);
+    evaluatePairContacts(batch, n, historyDt_);
+    int l = 0;
     for (int q = 0; q < nTouching; ++q) {
       const TouchingPair& c = touching[q];
       if (c.dist2 < 0) {  // a cross pair, evaluated in phase 1
         spheres_.force[c.i] += pairForce_[c.k];
         spheres_.torque[c.i] += pairTorqueI_[c.k];
-      } else {
-        pairContact<false>(c);
+        continue;
       }
+      // (only cross pairs keep their slots up to date: no one else reads them)
+      keepPairContact(batch, l, c.k);
+      const std::uint32_t j = pairJ_[c.k];
+      const Vec3 f(batch.fx[l], batch.fy[l], batch.fz[l]);
+      spheres_.force[c.i] += f;
+      spheres_.torque[c.i] += Vec3(batch.tix[l], batch.tiy[l], batch.tiz[l]);
+      spheres_.force[j] -= f;
+      spheres_.torque[j] += Vec3(batch.tjx[l], batch.tjy[l], batch.tjz[l]);
+      ++l;
     }
     nTouching = 0;
   };
@@ -1055,51 +1089,52 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
   evaluate();
 }
 
-template <bool kSlot>
-inline void Simulation::pairContact(const TouchingPair& c) {
-  const double hdt = historyDt_;  // 0 in the set-up evaluation: history must not advance
+inline void Simulation::gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c) const {
   const std::uint32_t i = c.i, k = c.k, j = pairJ_[k];
-  const double ri = spheres_.radius[i], rj = spheres_.radius[j], rs = ri + rj;
-  const BodyIndex bi = spheres_.body[i];
-  const double dist = std::sqrt(c.dist2);
-  const Vec3 nrm = dist > 0 ? Vec3(c.d * (1.0 / dist)) : Vec3::UnitZ();  // one division, not three
-  const double overlap = rs - dist;
-  const BodyIndex bj = spheres_.body[j];
-  const Vec3 armI = -nrm * (ri - 0.5 * overlap);
-  const Vec3 armJ = nrm * (rj - 0.5 * overlap);
-  const Vec3& wi = bodies_.angularVelocity[bi];
-  const Vec3& wj = bodies_.angularVelocity[bj];
-  ContactKinematics kin;
-  kin.normal = nrm;
-  kin.overlap = overlap;
-  kin.relVelocity = (spheres_.velocity[i] + wi.cross(armI)) - (spheres_.velocity[j] + wj.cross(armJ));
-  kin.relOmega = wi - wj;
+  b.dx[l] = c.d.x();
+  b.dy[l] = c.d.y();
+  b.dz[l] = c.d.z();
+  b.dist2[l] = c.dist2;
+  b.ri[l] = spheres_.radius[i];
+  b.rj[l] = spheres_.radius[j];
+  const Vec3& vi = spheres_.velocity[i];
+  const Vec3& vj = spheres_.velocity[j];
+  b.vix[l] = vi.x();
+  b.viy[l] = vi.y();
+  b.viz[l] = vi.z();
+  b.vjx[l] = vj.x();
+  b.vjy[l] = vj.y();
+  b.vjz[l] = vj.z();
+  const Vec3& wi = bodies_.angularVelocity[spheres_.body[i]];
+  const Vec3& wj = bodies_.angularVelocity[spheres_.body[j]];
+  b.wix[l] = wi.x();
+  b.wiy[l] = wi.y();
+  b.wiz[l] = wi.z();
+  b.wjx[l] = wj.x();
+  b.wjy[l] = wj.y();
+  b.wjz[l] = wj.z();
+  const Vec3& s = pairSpring_[k];
+  b.sx[l] = s.x();
+  b.sy[l] = s.y();
+  b.sz[l] = s.z();
   const PairConstants& pc = pairConst_[k];
-  kin.effRadius = pc.effRadius;
-  kin.effMass = pc.effMass;
+  b.effRadius[l] = pc.effRadius;
+  b.effMass[l] = pc.effMass;
+  b.rollCapRate[l] = pc.rollCapRate;
   const ContactParams& p = materials_.params(spheres_.material[i], spheres_.material[j]);
-  const ContactForce cf = HertzMindlin::evaluate(kin, p, hdt, pairSpring_[k]);
-  const Vec3 f = cf.normalForce * nrm + cf.tangentialForce;
-  const double li = ri - 0.5 * overlap, lj = rj - 0.5 * overlap;  // |armI|, |armJ| (unit normal)
-  const Vec3 tauRoll = HertzMindlin::rollingTorqueCapped(kin.relOmega, cf.normalForce, li,
-                                                         p.rollingFriction, pc.rollCapRate);
+  b.youngs[l] = p.effectiveYoungs;
+  b.normalDamping[l] = p.normalDamping;
+  b.shear[l] = p.effectiveShear;
+  b.tangentialDamping[l] = p.tangentialDamping;
+  b.staticFriction[l] = p.staticFriction;
+  b.rollingFriction[l] = p.rollingFriction;
+}
+
+inline void Simulation::keepPairContact(const PairContactBatch& b, int l, std::uint32_t k) {
   pairActive_[k] = 1;
-  const Vec3 torqueI = armI.cross(f) + tauRoll;
-  // (lj / li is 1 to the bit when the radii are equal: no division then)
-  const Vec3 torqueJ = armJ.cross(-f) - tauRoll * (li > 0 ? (lj == li ? 1.0 : lj / li) : 1.0);
-  if constexpr (kSlot) {
-    pairForce_[k] = f;
-    pairTorqueI_[k] = torqueI;
-    pairTorqueJ_[k] = torqueJ;
-  } else {
-    // (only cross pairs keep their slots up to date: no one else reads them)
-    spheres_.force[i] += f;
-    spheres_.torque[i] += torqueI;
-    spheres_.force[j] -= f;
-    spheres_.torque[j] += torqueJ;
-  }
-  pairFn_[k] = cf.normalForce;
-  pairFt2_[k] = cf.tangentialSquared;
+  pairSpring_[k] = Vec3(b.sx[l], b.sy[l], b.sz[l]);
+  pairFn_[k] = b.fn[l];
+  pairFt2_[k] = b.ft2[l];
 }
 
 void Simulation::wallForces(std::size_t slo, std::size_t shi) {

@@ -27,6 +27,8 @@
 
 namespace pelletdem::solver {
 
+struct PairContactBatch;
+
 struct SimulationConfig {
   double timeStep = 1.73e-5;               ///< s
   Vec3 gravity = Vec3(0, 0, -9.81);        ///< m/s^2
@@ -359,9 +361,10 @@ class Simulation {
   };
   // candidate k of sphere i (at xi, radius ri): into `out` if it touches; a parted contact ends
   bool findTouching(std::uint32_t i, const Vec3& xi, double ri, std::uint32_t k, bool periodic, TouchingPair& out);
-  // kSlot: into the pair's slots (a cross pair) instead of the spheres' sums
-  template <bool kSlot>
-  void pairContact(const TouchingPair& c);
+  // touching pair c into lane l of a batch (evaluatePairContacts); a lane's history and
+  // reported forces back into pair k
+  void gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c) const;
+  void keepPairContact(const PairContactBatch& b, int l, std::uint32_t k);
   void wallForces(std::size_t slo, std::size_t shi);
   void bondForces();  // worksharing (omp for nowait) over the bond groups
   // phase 1 and phase 2 of thread me of nt (inside a parallel region, a barrier between them);
@@ -519,7 +522,7 @@ class Simulation {
   std::vector<Vec3> pairForce_, pairTorqueI_, pairTorqueJ_;
   std::vector<double> pairFn_, pairFt2_;  // |Fn|, |Ft|^2 (the root when reported: forEachPairContact)
   // what a pair's contact needs of its two spheres and bodies, fixed between rebuilds (computed
-  // with them, as pairContact computed them: the same bits, without three divisions a contact)
+  // with them, as the contact kernel computed them: the same bits, without three divisions a contact)
   struct PairConstants {
     double effRadius;    // R* = r_i r_j / (r_i + r_j), m
     double effMass;      // m* = m_i m_j / (m_i + m_j), kg

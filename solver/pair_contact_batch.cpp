@@ -1,0 +1,143 @@
+#include "solver/pair_contact_batch.hpp"
+
+#include <cmath>
+
+namespace pelletdem::solver {
+
+namespace {
+// (a . b) as Eigen sums a Vector3d's products: (a0 b0 + a1 b1) + a2 b2
+inline double dot3(double ax, double ay, double az, double bx, double by, double bz) {
+  return (ax * bx + ay * by) + az * bz;
+}
+
+// The kernel, lane by lane (every lane independent: `omp simd` may run them side by side).
+__attribute__((always_inline)) inline void evaluateLanes(PairContactBatch& b, int n, double hdt) {
+#pragma omp simd
+  for (int l = 0; l < n; ++l) {
+    // geometry: unit normal j -> i, overlap, arms from the centres to the contact point
+    const double dist = std::sqrt(b.dist2[l]);
+    const bool apart = dist > 0;
+    const double inv = 1.0 / dist;  // one division, not three
+    const double ux = b.dx[l] * inv, uy = b.dy[l] * inv, uz = b.dz[l] * inv;
+    const double nx = apart ? ux : 0.0, ny = apart ? uy : 0.0, nz = apart ? uz : 1.0;
+    const double ri = b.ri[l], rj = b.rj[l];
+    const double overlap = (ri + rj) - dist;
+    const double li = ri - 0.5 * overlap, lj = rj - 0.5 * overlap;  // |armI|, |armJ|
+    const double aix = -nx * li, aiy = -ny * li, aiz = -nz * li;     // armI = -n li
+    const double ajx = nx * lj, ajy = ny * lj, ajz = nz * lj;        // armJ = n lj
+    const double wix = b.wix[l], wiy = b.wiy[l], wiz = b.wiz[l];
+    const double wjx = b.wjx[l], wjy = b.wjy[l], wjz = b.wjz[l];
+    // relative velocity of the contact points: (v_i + w_i x armI) - (v_j + w_j x armJ)
+    const double rvx = (b.vix[l] + (wiy * aiz - wiz * aiy)) - (b.vjx[l] + (wjy * ajz - wjz * ajy));
+    const double rvy = (b.viy[l] + (wiz * aix - wix * aiz)) - (b.vjy[l] + (wjz * ajx - wjx * ajz));
+    const double rvz = (b.viz[l] + (wix * aiy - wiy * aix)) - (b.vjz[l] + (wjx * ajy - wjy * ajx));
+    const double rox = wix - wjx, roy = wiy - wjy, roz = wiz - wjz;
+
+    // normal force: Fn = 4/3 E* sqrt(R*) d^3/2 - c_n v_n, clamped at 0 (HertzMindlin::evaluate)
+    const double sqrtRd = std::sqrt(b.effRadius[l] * overlap);
+    const double fnElastic = (4.0 / 3.0) * b.youngs[l] * sqrtRd * overlap;
+    const double vn = dot3(rvx, rvy, rvz, nx, ny, nz);  // > 0 separating
+    const double dampRoot = std::sqrt(sqrtRd * b.effMass[l]);
+    const double fnRaw = fnElastic - b.normalDamping[l] * dampRoot * vn;
+    const double fn = fnRaw < 0 ? 0.0 : fnRaw;
+
+    // tangential spring: rotated into the tangent plane keeping its length, then advanced
+    double sx = b.sx[l], sy = b.sy[l], sz = b.sz[l];
+    const double len0sq = dot3(sx, sy, sz, sx, sy, sz);
+    const double sn = dot3(sx, sy, sz, nx, ny, nz);
+    const double px = sx - sn * nx, py = sy - sn * ny, pz = sz - sn * nz;
+    const double len1sq = dot3(px, py, pz, px, py, pz);
+    const double rescale = std::sqrt(len0sq / len1sq);
+    const bool rotate = len0sq > 0, scaled = len1sq > 0;
+    const double qx = px * rescale, qy = py * rescale, qz = pz * rescale;
+    sx = rotate ? (scaled ? qx : px) : sx;
+    sy = rotate ? (scaled ? qy : py) : sy;
+    sz = rotate ? (scaled ? qz : pz) : sz;
+    const double vtx = rvx - vn * nx, vty = rvy - vn * ny, vtz = rvz - vn * nz;
+    sx = sx + vtx * hdt;
+    sy = sy + vty * hdt;
+    sz = sz + vtz * hdt;
+    const double st = 8.0 * b.shear[l] * sqrtRd;
+    const double ct = b.tangentialDamping[l] * dampRoot;
+    double ftx = -st * sx - ct * vtx, fty = -st * sy - ct * vty, ftz = -st * sz - ct * vtz;
+    const double limit = b.staticFriction[l] * fn;
+    const double ft2 = dot3(ftx, fty, ftz, ftx, fty, ftz);
+    // gross sliding: the force on the Coulomb limit, the spring carrying exactly that force
+    const bool sliding = ft2 > limit * limit;
+    const double toLimit = limit / std::sqrt(ft2);
+    const double lx = ftx * toLimit, ly = fty * toLimit, lz = ftz * toLimit;
+    ftx = sliding ? lx : ftx;
+    fty = sliding ? ly : fty;
+    ftz = sliding ? lz : ftz;
+    const double invSt = -1.0 / st;
+    const bool stiff = st > 0;
+    const double kx = ftx * invSt, ky = fty * invSt, kz = ftz * invSt;
+    b.sx[l] = sliding ? (stiff ? kx : 0.0) : sx;
+    b.sy[l] = sliding ? (stiff ? ky : 0.0) : sy;
+    b.sz[l] = sliding ? (stiff ? kz : 0.0) : sz;
+    b.ft2[l] = sliding ? limit * limit : ft2;
+    b.fn[l] = fn;
+
+    const double fx = fn * nx + ftx, fy = fn * ny + fty, fz = fn * nz + ftz;
+    b.fx[l] = fx;
+    b.fy[l] = fy;
+    b.fz[l] = fz;
+
+    // rolling friction on i (HertzMindlin::rollingTorqueCapped with lever li)
+    const double w2 = dot3(rox, roy, roz, rox, roy, roz);
+    const double mur = b.rollingFriction[l], cap = b.rollCapRate[l];
+    const double mag = mur * fn * li;
+    // (every operation computed in every lane, then selected: conditional divisions or roots
+    // would be branches, and a branch keeps the loop from being vectorised)
+    const bool capped = mag * mag > w2 * cap * cap;
+    const double free = -mag / std::sqrt(w2);
+    const double coef = capped ? -cap : free;
+    const double cx = coef * rox, cy = coef * roy, cz = coef * roz;
+    // none (the scalar kernel's Vec3::Zero(): +0 in every component) without rotation, rolling
+    // friction or normal force
+    const bool rolls = w2 > 0, resists = mur > 0, pressed = fnRaw > 0;  // (fn > 0 exactly then)
+    const double rlx = rolls ? (resists ? (pressed ? cx : 0.0) : 0.0) : 0.0;
+    const double rly = rolls ? (resists ? (pressed ? cy : 0.0) : 0.0) : 0.0;
+    const double rlz = rolls ? (resists ? (pressed ? cz : 0.0) : 0.0) : 0.0;
+
+    // torques about the centres: armI x f + tau on i, armJ x (-f) - tau lj/li on j
+    b.tix[l] = (aiy * fz - aiz * fy) + rlx;
+    b.tiy[l] = (aiz * fx - aix * fz) + rly;
+    b.tiz[l] = (aix * fy - aiy * fx) + rlz;
+    const double quotient = lj / li;
+    const double ratio = li > 0 ? (lj == li ? 1.0 : quotient) : 1.0;  // 1 to the bit for equal radii
+    const double gx = -fx, gy = -fy, gz = -fz;
+    b.tjx[l] = (ajy * gz - ajz * gy) - rlx * ratio;
+    b.tjy[l] = (ajz * gx - ajx * gz) - rly * ratio;
+    b.tjz[l] = (ajx * gy - ajy * gx) - rlz * ratio;
+  }
+}
+
+#if defined(__x86_64__) && !defined(__AVX2__)
+#define PELLETDEM_AVX2_CLONE 1
+// AVX2 (4 lanes). No FMA: the same roundings as the baseline.
+__attribute__((target("avx2"))) void evaluateLanesAvx2(PairContactBatch& b, int n, double hdt) {
+  evaluateLanes(b, n, hdt);
+}
+#endif
+}  // namespace
+
+void evaluatePairContactsBaseline(PairContactBatch& b, int n, double hdt) { evaluateLanes(b, n, hdt); }
+
+bool pairContactsUseAvx2() {
+#ifdef PELLETDEM_AVX2_CLONE
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  return avx2;
+#else
+  return false;
+#endif
+}
+
+void evaluatePairContacts(PairContactBatch& b, int n, double hdt) {
+#ifdef PELLETDEM_AVX2_CLONE
+  if (pairContactsUseAvx2()) return evaluateLanesAvx2(b, n, hdt);
+#endif
+  evaluateLanes(b, n, hdt);
+}
+
+}  // namespace pelletdem::solver
