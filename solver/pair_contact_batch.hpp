@@ -14,7 +14,7 @@
 namespace pelletdem::solver {
 
 struct PairContactBatch {
-  static constexpr int kLanes = 32;  // ~11 KB: the batch stays in L1
+  static constexpr int kLanes = 16;  // ~5 KB (16 measured ~3 % faster than 32 or 64 on drum-6000)
   // inputs, one entry per contact (lane)
   alignas(64) double dx[kLanes], dy[kLanes], dz[kLanes];  ///< x_i - x_j (j's nearest image), m
   alignas(64) double dist2[kLanes];                       ///< |d|^2 < (r_i + r_j)^2, m^2
