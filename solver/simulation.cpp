@@ -1038,11 +1038,10 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
   }
   const bool periodic = periodic_;
   // Two passes over a chunk of candidates: the first finds the touching pairs (and ends the
-  // contacts that parted), the second evaluates them back to back. Most candidates do not
-  // touch (a can: 1 in 8, a dense drum: 1 in 3), and a mispredicted "touching?" in a single
-  // loop flushed the contact work in flight; back to back, the CPU overlaps one contact's long
-  // latency chain (roots, the spring's rescale) with the next's. The chunk keeps the pairs in
-  // their order: the sums are the same.
+  // contacts that parted), the second evaluates them together, one batch across SIMD lanes
+  // (evaluatePairContacts), and adds their forces in the pairs' order: the sums are the same.
+  // Most candidates do not touch (a can: 1 in 8, a dense drum: 1 in 3): a "touching?" branch
+  // around each contact would keep it out of the batch and be mispredicted.
   constexpr int kChunk = PairContactBatch::kLanes;
   TouchingPair touching[kChunk];
   int nTouching = 0;
