@@ -190,6 +190,7 @@ BodyIndex Simulation::addSphereWithMass(const Vec3& position, double radius, dou
   spheres_.localOffset.push_back(Vec3::Zero());
   spheres_.force.push_back(Vec3::Zero());
   spheres_.torque.push_back(Vec3::Zero());
+  bodies_.motion.push_back(classifyMotion(b));
   nextPellet_ = std::max(nextPellet_, pellet + 1);
   maxRadius_ = std::max(maxRadius_, radius);
   forceRebuild_ = true;
@@ -240,6 +241,7 @@ BodyIndex Simulation::addClump(TemplateId t, const Vec3& position, const Quat& o
     spheres_.torque.push_back(Vec3::Zero());
     maxRadius_ = std::max(maxRadius_, s.radius);
   }
+  bodies_.motion.push_back(classifyMotion(b));
   forceRebuild_ = true;
   return b;
 }
@@ -1071,16 +1073,34 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
     }
     nTouching = 0;
   };
+  // The candidate test without a branch on its outcome (1 in 3 touch in a dense drum: a branch
+  // was mispredicted often): every candidate is written to the next free entry, which a hit
+  // keeps. Only a contact that parted (rare) branches. Local pointers: the stores to `touching`
+  // would otherwise make the compiler reload every member array each candidate.
+  const std::uint32_t* const start = pairStart_.data();
+  const std::uint32_t* const pairJ = pairJ_.data();
+  const Vec3* const position = spheres_.position.data();
+  const double* const radius = spheres_.radius.data();
+  const std::uint8_t* const active = pairActive_.data();
+  const std::uint8_t* const shifted = periodic ? pairShifted_.data() : nullptr;
+  const Vec3* const shift = periodic ? pairShift_.data() : nullptr;
   for (std::size_t i = slo; i < shi; ++i) {
-    const Vec3 xi = spheres_.position[i];
-    const double ri = spheres_.radius[i];
-    for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k) {
-      const std::uint32_t j = pairJ_[k];
+    const Vec3 xi = position[i];
+    const double ri = radius[i];
+    const std::uint32_t kEnd = start[i + 1];
+    for (std::uint32_t k = start[i]; k < kEnd; ++k) {
+      const std::uint32_t j = pairJ[k];
       if (j >= shi) {  // a cross pair (the tail of i's list)
-        if (pairActive_[k]) touching[nTouching++] = {Vec3::Zero(), -1.0, static_cast<std::uint32_t>(i), k};
+        if (active[k]) touching[nTouching++] = {Vec3::Zero(), -1.0, static_cast<std::uint32_t>(i), k};
       } else {
-        if (!findTouching(static_cast<std::uint32_t>(i), xi, ri, k, periodic, touching[nTouching])) continue;
-        ++nTouching;
+        Vec3 d = xi - position[j];
+        if (periodic && shifted[k]) d -= shift[k];  // j's image nearest i
+        const double dist2 = d.squaredNorm();
+        const double rs = ri + radius[j];
+        const bool touches = !(dist2 >= rs * rs);  // (as findTouching: a NaN distance touches)
+        touching[nTouching] = {d, dist2, static_cast<std::uint32_t>(i), k};
+        nTouching += touches;
+        if (active[k] > static_cast<std::uint8_t>(touches)) endPairContact(k);  // parted
       }
       if (nTouching == kChunk) evaluate();
     }
@@ -1452,9 +1472,56 @@ void Simulation::forcePhase1(const ThreadRange& r, int me, int nt, bool haveBond
 std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp, double halfDt, bool refresh,
                                      bool haveBonds) {
   ownPairForces(r, tp);
-  for (std::size_t i = r.slo; i < r.shi; ++i) gatherSphere(i, haveBonds);
+  // each body's spheres' walls and bonds, then the body (one sweep: its data is hot); a point
+  // sphere through local pointers, as in kickAndDriftBodies
+  const std::uint8_t* const motion = bodies_.motion.data();
+  const std::uint32_t* const firstSphere = bodies_.firstSphere.data();
+  const std::uint32_t* const sphereCount = bodies_.sphereCount.data();
+  const Vec3* const sphereF = spheres_.force.data();
+  const Vec3* const sphereT = spheres_.torque.data();
+  Vec3* const sphereV = spheres_.velocity.data();
+  Vec3* const bodyF = bodies_.force.data();
+  Vec3* const bodyT = bodies_.torque.data();
+  Vec3* const bodyV = bodies_.velocity.data();
+  Vec3* const bodyL = bodies_.angularMomentum.data();
+  Vec3* const bodyW = bodies_.angularVelocity.data();
+  const Vec3* const bodyX = bodies_.position.data();
+  const double* const bodyMass = bodies_.mass.data();
+  const Vec3* const invInertia = bodies_.inverseInertia.data();
+  const Vec3 gravity = config_.gravity;
   std::uint8_t bits = 0;
-  for (std::size_t b = r.lo; b < r.hi; ++b) bits |= reduceBody(b, halfDt, refresh);
+  for (std::size_t b = r.lo; b < r.hi; ++b) {
+    const std::uint32_t first = firstSphere[b];
+    if (motion[b] != BodyStore::kPointSphere) {
+      for (std::uint32_t s = first; s < first + sphereCount[b]; ++s) gatherSphere(s, haveBonds);
+      bits |= reduceBody(b, halfDt, refresh);
+      continue;
+    }
+    gatherSphere(first, haveBonds);
+    // reduceBody for one sphere at the centre of mass: its arm is zero, and the torque sum,
+    // begun at +0, is never -0, so t + 0 x f = t to the bit (for a finite force)
+    const Vec3 f = bodyMass[b] * gravity + sphereF[first];
+    const Vec3 t = sphereT[first];
+    bodyF[b] = f;
+    bodyT[b] = t;
+    Vec3 v = bodyV[b];
+    if (halfDt > 0) {
+      v += halfDt / bodyMass[b] * f;
+      bodyV[b] = v;
+      const Vec3 L = bodyL[b] + halfDt * t;
+      bodyL[b] = L;
+      if (refresh) {
+        bodyW[b] = L * invInertia[b].x();
+        sphereV[first] = v;
+      }
+    }
+    const Vec3& x = bodyX[b];
+    if (!(std::isfinite(x.x()) && std::isfinite(x.y()) && std::isfinite(x.z()) && std::isfinite(v.x()) &&
+          std::isfinite(v.y()) && std::isfinite(v.z())))
+      bits |= kNotFinite;
+    else if (outsideDomain(x))
+      bits |= kEscapedOutside;
+  }
   return bits;
 }
 
@@ -1554,8 +1621,8 @@ std::size_t Simulation::threadBodyStart(int t, int nt) const {
 }
 
 __attribute__((always_inline)) inline int Simulation::symmetricTopAxis(BodyIndex b) const {
-  const Vec3& inertia = bodies_.principalInertia[b];
-  return isotropic(inertia) ? -1 : symmetryAxis(inertia);
+  const std::uint8_t m = bodies_.motion[b];
+  return m >= BodyStore::kSymmetricTop ? m - BodyStore::kSymmetricTop : -1;
 }
 
 void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, Displacements& moved) {
@@ -1564,7 +1631,40 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
   // first. One body's drift is a long chain of dependent operations: in two short loops the CPU
   // overlaps the chains of several bodies. Each body's arithmetic is that of driftBody. (The
   // helpers are always inlined: as calls, the two sweeps were slower than one.)
+  // A point sphere (one isotropic sphere at the centre of mass: the drums, equivalent spheres,
+  // the spheres of bonded pellets) is kicked, drifted and tracked in the first sweep through
+  // local pointers (the member vectors' data would be reloaded after every store) and turned in
+  // the second; the same arithmetic as driftBody's isotropic branch and updateBodySpheres.
+  Displacements m = moved;
+  const std::uint8_t* const motion = bodies_.motion.data();
+  Vec3* const bodyX = bodies_.position.data();
+  Vec3* const bodyV = bodies_.velocity.data();
+  Vec3* const bodyL = bodies_.angularMomentum.data();
+  Vec3* const bodyW = bodies_.angularVelocity.data();
+  const Vec3* const bodyF = bodies_.force.data();
+  const Vec3* const bodyT = bodies_.torque.data();
+  const double* const bodyMass = bodies_.mass.data();
+  const Vec3* const invInertia = bodies_.inverseInertia.data();
+  const std::uint32_t* const firstSphere = bodies_.firstSphere.data();
+  Vec3* const sphereX = spheres_.position.data();
+  Vec3* const sphereV = spheres_.velocity.data();
+  const Vec3* const xAtRebuild = positionAtRebuild_.data();
+  const double halfDt = 0.5 * dt;
   for (std::size_t b = lo; b < hi; ++b) {
+    if (motion[b] == BodyStore::kPointSphere) {
+      const Vec3 v = bodyV[b] + 0.5 * dt / bodyMass[b] * bodyF[b];
+      const Vec3 x = bodyX[b] + dt * v;
+      const Vec3 L = bodyL[b] + halfDt * bodyT[b];
+      bodyV[b] = v;
+      bodyX[b] = x;
+      bodyL[b] = L;
+      bodyW[b] = L * invInertia[b].x();
+      const std::uint32_t s = firstSphere[b];
+      sphereX[s] = x;
+      sphereV[s] = v;
+      if (track) m.add(x - xAtRebuild[s]);
+      continue;
+    }
     bodies_.velocity[b] += 0.5 * dt / bodies_.mass[b] * bodies_.force[b];
     bodies_.angularMomentum[b] += 0.5 * dt * bodies_.torque[b];
     const auto body = static_cast<BodyIndex>(b);
@@ -1575,15 +1675,34 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
       driftBody(body, dt);
     }
   }
+  Quat* const orientation = bodies_.orientation.data();
   for (std::size_t b = lo; b < hi; ++b) {
+    if (motion[b] == BodyStore::kPointSphere) {
+      // (reported only: a point sphere's orientation turns no force)
+      Quat& q = orientation[b];
+      q = expMap(dt * bodyW[b]) * q;
+      if (std::abs(q.squaredNorm() - 1.0) > 1e-12) q.normalize();  // rounding drift only
+      continue;
+    }
     const auto body = static_cast<BodyIndex>(b);
     if (const int k = symmetricTopAxis(body); k >= 0) placeSymmetricTop(body, k);
     if (track) {
       const std::uint32_t first = bodies_.firstSphere[b], count = bodies_.sphereCount[b];
       for (std::uint32_t s = first; s < first + count; ++s)
-        moved.add(spheres_.position[s] - positionAtRebuild_[s]);
+        m.add(spheres_.position[s] - positionAtRebuild_[s]);
     }
   }
+  moved = m;
+}
+
+std::uint8_t Simulation::classifyMotion(BodyIndex b) const {
+  const Vec3& inertia = bodies_.principalInertia[b];
+  if (isotropic(inertia))
+    return bodies_.sphereCount[b] == 1 && spheres_.localOffset[bodies_.firstSphere[b]].isZero(0)
+               ? BodyStore::kPointSphere
+               : BodyStore::kIsotropic;
+  const int k = symmetryAxis(inertia);
+  return k >= 0 ? static_cast<std::uint8_t>(BodyStore::kSymmetricTop + k) : std::uint8_t{BodyStore::kGeneral};
 }
 
 __attribute__((always_inline)) inline void Simulation::turnSymmetricTop(BodyIndex b, double dt, int k) {
@@ -1801,6 +1920,7 @@ void Simulation::applyBodyOrder(const std::vector<BodyIndex>& order) {
   gatherInto(bodies_.sphereCount, bodyNewToOld);
   gatherInto(bodies_.force, bodyNewToOld);
   gatherInto(bodies_.torque, bodyNewToOld);
+  gatherInto(bodies_.motion, bodyNewToOld);
   bodies_.firstSphere = std::move(newFirst);
   gatherInto(spheres_.position, sphereNewToOld);
   gatherInto(spheres_.velocity, sphereNewToOld);
@@ -2282,6 +2402,13 @@ void Simulation::loadState(StateReader& in) {
   for (std::size_t b = 0; b < nb; ++b) bodies_.rotation[b] = bodies_.orientation[b].toRotationMatrix();
   bodies_.inverseInertia.resize(nb);
   for (std::size_t b = 0; b < nb; ++b) bodies_.inverseInertia[b] = bodies_.principalInertia[b].cwiseInverse();
+  if (spheres_.localOffset.size() != ns || bodies_.sphereCount.size() != nb)
+    throw CheckpointError("checkpoint is inconsistent (array sizes)");
+  for (std::size_t b = 0; b < nb; ++b)
+    if (bodies_.firstSphere[b] + static_cast<std::size_t>(bodies_.sphereCount[b]) > ns)
+      throw CheckpointError("checkpoint is inconsistent (body spheres)");
+  bodies_.motion.resize(nb);
+  for (std::size_t b = 0; b < nb; ++b) bodies_.motion[b] = classifyMotion(static_cast<BodyIndex>(b));
   for (MaterialId m : spheres_.material)
     if (m >= materials_.size()) throw CheckpointError("checkpoint names a material this run does not have");
   // the pairs' constants follow from the lists and the spheres (not saved)

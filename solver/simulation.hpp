@@ -97,6 +97,11 @@ struct BodyStore {
   std::vector<Vec3> inverseInertia;    ///< 1 / principalInertia, 1/(kg m^2) (the step divides no more)
   std::vector<std::uint32_t> firstSphere, sphereCount;
   std::vector<Vec3> force, torque;     ///< totals this step (gravity included), world
+  /// How the body moves (derived from the inertia and the spheres, like inverseInertia): one
+  /// isotropic sphere at the centre of mass (kPointSphere), other isotropic bodies, symmetric
+  /// tops (kSymmetricTop + the axis 0-2) and bodies of three different moments.
+  enum Motion : std::uint8_t { kGeneral = 0, kPointSphere = 1, kIsotropic = 2, kSymmetricTop = 3 };
+  std::vector<std::uint8_t> motion;
   [[nodiscard]] std::size_t size() const { return position.size(); }
 };
 
@@ -297,7 +302,7 @@ class Simulation {
     double max2 = 0;
     Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity());
     Vec3 hi = Vec3::Constant(-std::numeric_limits<double>::infinity());
-    void add(const Vec3& d) {
+    __attribute__((always_inline)) void add(const Vec3& d) {
       max2 = std::max(max2, d.squaredNorm());
       lo = lo.cwiseMin(d);
       hi = hi.cwiseMax(d);
@@ -392,6 +397,9 @@ class Simulation {
   // the end), the same split in step() and the batch
   [[nodiscard]] std::size_t threadBodyStart(int t, int nt) const;
   [[nodiscard]] int symmetricTopAxis(BodyIndex b) const;  // its symmetry axis, -1 if none (or isotropic)
+  // one isotropic sphere at its centre of mass (its orientation turns no force)
+  [[nodiscard]] bool pointSphere(BodyIndex b) const { return bodies_.motion[b] == BodyStore::kPointSphere; }
+  [[nodiscard]] std::uint8_t classifyMotion(BodyIndex b) const;  // BodyStore::motion of body b
   void turnSymmetricTop(BodyIndex b, double dt, int k);   // the drift's new orientation
   void placeSymmetricTop(BodyIndex b, int k);             // then its matrix, omega and spheres
   void countBrokenBonds();
