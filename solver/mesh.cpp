@@ -211,35 +211,5 @@ Vec3 WallMotion::currentVelocity(double t) const {
   return velocity;
 }
 
-ClosestPoint closestPointOnTriangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c,
-                                    std::uint32_t ia, std::uint32_t ib, std::uint32_t ic) {
-  const Vec3 ab = b - a, ac = c - a, ap = p - a;
-  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
-  if (d1 <= 0 && d2 <= 0) return {a, TriangleFeature::Vertex, ia, ia};
-  const Vec3 bp = p - b;
-  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-  if (d3 >= 0 && d4 <= d3) return {b, TriangleFeature::Vertex, ib, ib};
-  const double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0) {
-    const double v = d1 / (d1 - d3);
-    return {a + v * ab, TriangleFeature::Edge, std::min(ia, ib), std::max(ia, ib)};
-  }
-  const Vec3 cp = p - c;
-  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-  if (d6 >= 0 && d5 <= d6) return {c, TriangleFeature::Vertex, ic, ic};
-  const double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0) {
-    const double w = d2 / (d2 - d6);
-    return {a + w * ac, TriangleFeature::Edge, std::min(ia, ic), std::max(ia, ic)};
-  }
-  const double va = d3 * d6 - d5 * d4;
-  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
-    const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-    return {b + w * (c - b), TriangleFeature::Edge, std::min(ib, ic), std::max(ib, ic)};
-  }
-  const double denom = 1.0 / (va + vb + vc);
-  const double v = vb * denom, w = vc * denom;
-  return {a + ab * v + ac * w, TriangleFeature::Face, kInvalidIndex, kInvalidIndex};
-}
 
 }  // namespace pelletdem::solver

@@ -72,12 +72,14 @@ inline Vec3 symmetricTopOmega(const Vec3& L, const Vec3& e, double invPerp, doub
 // triangle's plane than its reach cannot touch it (the plane test before the closest point).
 void refreshWorldNormals(Wall& w) {
   w.worldNormals.resize(w.mesh.triangles.size());
+  w.worldPlanes.resize(w.mesh.triangles.size());
   for (std::size_t t = 0; t < w.mesh.triangles.size(); ++t) {
     const auto& tri = w.mesh.triangles[t];
     const Vec3 n = (w.worldVertices[tri[1]] - w.worldVertices[tri[0]])
                        .cross(w.worldVertices[tri[2]] - w.worldVertices[tri[0]]);
     const double len = n.norm();
     w.worldNormals[t] = len > 0 ? Vec3(n / len) : Vec3::Zero();  // zero: the test always passes
+    w.worldPlanes[t] = {w.worldVertices[tri[0]], w.worldNormals[t]};
   }
 }
 // One empty buffer per thread of a team (cleared all, also those of threads the runtime does
@@ -90,7 +92,8 @@ void clearThreadBuffers(Buffers& buffers, int team) {
 // Whether p lies at least `reach` from the plane of wall w's triangle t (then no point of the
 // triangle is nearer than `reach`).
 inline bool beyondPlane(const Wall& w, std::uint32_t t, const Vec3& p, double reach) {
-  const double s = (p - w.worldVertices[w.mesh.triangles[t][0]]).dot(w.worldNormals[t]);
+  const Wall::Plane& plane = w.worldPlanes[t];
+  const double s = (p - plane.anchor).dot(plane.normal);
   return s * s >= reach * reach;
 }
 std::string vecStr(const Vec3& v) {
@@ -1497,7 +1500,7 @@ std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp
       bits |= reduceBody(b, halfDt, refresh);
       continue;
     }
-    gatherSphere(first, haveBonds);
+    if (wallCount_[first] != 0 || haveBonds) gatherSphere(first, haveBonds);  // (its test, inline)
     // reduceBody for one sphere at the centre of mass: its arm is zero, and the torque sum,
     // begun at +0, is never -0, so t + 0 x f = t to the bit (for a finite force)
     const Vec3 f = bodyMass[b] * gravity + sphereF[first];

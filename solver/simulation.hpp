@@ -114,6 +114,12 @@ struct Wall {
   // state at the current time
   std::vector<Vec3> worldVertices;
   std::vector<Vec3> worldNormals;  ///< unit, per triangle, from worldVertices (zero if degenerate)
+  /// per triangle: its first vertex and unit normal side by side (the plane test of every wall
+  /// candidate reads these, in one place instead of through the triangle's vertex index)
+  struct Plane {
+    Vec3 anchor, normal;
+  };
+  std::vector<Plane> worldPlanes;
   Mat3 rotation = Mat3::Identity();
   Vec3 translation = Vec3::Zero();
   Vec3 angularVelocity = Vec3::Zero();  ///< rad/s, world
