@@ -52,6 +52,8 @@ inline Quat unitQuat(Quat q) {
   q.coeffs() *= std::abs(n2 - 1.0) < 1e-6 ? 1.5 - 0.5 * n2 : 1 / std::sqrt(n2);
   return q;
 }
+// Every component finite (Eigen's allFinite, as three scalar tests).
+inline bool finite(const Vec3& v) { return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z()); }
 // The three principal moments equal: a sphere (or an isotropic clump), its orientation turns
 // by the exponential map and affects no force.
 inline bool isotropic(const Vec3& inertia) { return inertia.x() == inertia.y() && inertia.y() == inertia.z(); }
@@ -1446,7 +1448,7 @@ std::uint8_t Simulation::reduceBody(std::size_t b, double halfDt, bool refresh) 
     if (refresh) refreshVelocities(b);
   }
   const Vec3& x = bodies_.position[b];
-  if (!x.allFinite() || !bodies_.velocity[b].allFinite()) return kNotFinite;
+  if (!(finite(x) && finite(bodies_.velocity[b]))) return kNotFinite;
   return outsideDomain(x) ? kEscapedOutside : 0;
 }
 
@@ -1519,8 +1521,7 @@ std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp
       }
     }
     const Vec3& x = bodyX[b];
-    if (!(std::isfinite(x.x()) && std::isfinite(x.y()) && std::isfinite(x.z()) && std::isfinite(v.x()) &&
-          std::isfinite(v.y()) && std::isfinite(v.z())))
+    if (!(finite(x) && finite(v)))
       bits |= kNotFinite;
     else if (outsideDomain(x))
       bits |= kEscapedOutside;
@@ -1668,11 +1669,11 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
       if (track) m.add(x - xAtRebuild[s]);
       continue;
     }
-    bodies_.velocity[b] += 0.5 * dt / bodies_.mass[b] * bodies_.force[b];
-    bodies_.angularMomentum[b] += 0.5 * dt * bodies_.torque[b];
+    bodyV[b] += 0.5 * dt / bodyMass[b] * bodyF[b];
+    bodyL[b] += 0.5 * dt * bodyT[b];
     const auto body = static_cast<BodyIndex>(b);
     if (const int k = symmetricTopAxis(body); k >= 0) {
-      bodies_.position[b] += dt * bodies_.velocity[b];
+      bodyX[b] += dt * bodyV[b];
       turnSymmetricTop(body, dt, k);
     } else {
       driftBody(body, dt);

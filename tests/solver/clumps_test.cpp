@@ -180,3 +180,64 @@ TEST(Clumps, ThreeSpherePelletSettlesLyingDownWithItsWeightOnTheWall) {
   EXPECT_NEAR(fOuter[0], fOuter[1], 0.01 * weight);
   EXPECT_LT(sim.bodies().velocity[b].norm(), 1e-3);
 }
+
+// A single sphere is a point sphere (BodyStore::kPointSphere: the kick-drift fast path) and a
+// 3-sphere pellet a symmetric top, side by side in one world with gravity and no contact. The
+// sphere flies the closed-form parabola (leapfrog is exact for a constant force: 1e-10 m and
+// m/s, the rounding of 15 000 steps), its one sphere sits on it to the bit, and its orientation
+// turns at its spin about the spin's fixed axis (the exponential map per step: 1e-9 rad over
+// 100 rad); the pellet falls the same parabola from its own start. The world is renumbered in
+// space at every second list rebuild (the classes follow their bodies), and a checkpoint round
+// trip keeps the classes and goes on to the bit.
+TEST(Clumps, PointSphereFliesAndSpinsInClosedForm) {
+  const double dt = 1e-4;
+  SimulationConfig cfg = freeSpace(dt);
+  cfg.gravity = Vec3(0, 0, -9.81);
+  cfg.domainMin = Vec3::Constant(-5);
+  cfg.domainMax = Vec3::Constant(5);
+  cfg.reorderEveryRebuilds = 2;
+  Simulation sim(cfg);
+  const MaterialId p = pelletMaterial(sim);
+  const TemplateId t =
+      sim.addClumpTemplate(ClumpTemplate::fromSpheres("simple", threeSpherePellet(0.022), 1389));
+  const Vec3 x0(0.5, 0, 1), v0(0.3, -0.2, 5.0), spin(0, 0, 100);  // rad/s about z
+  const Vec3 c0(-0.5, 0, 1);
+  sim.addClump(t, c0, Quat::Identity(), p, v0, Vec3(5, 0, 0));
+  const BodyIndex s = sim.addSphere(x0, 0.006, p, v0, spin);
+  EXPECT_EQ(sim.bodies().motion[s], BodyStore::kPointSphere);
+  EXPECT_GE(sim.bodies().motion[0], BodyStore::kSymmetricTop);
+  auto check = [&](int steps) {
+    const double time = steps * dt;
+    const Vec3 g = cfg.gravity;
+    for (BodyIndex b = 0; b < 2; ++b) {
+      const bool sphere = sim.bodies().motion[b] == BodyStore::kPointSphere;
+      const Vec3 start = sphere ? x0 : c0;
+      const Vec3 expected = start + v0 * time + 0.5 * g * time * time;
+      EXPECT_LT((sim.bodies().position[b] - expected).norm(), 1e-10) << "body " << b << " at " << steps;
+      EXPECT_LT((sim.bodies().velocity[b] - (v0 + g * time)).norm(), 1e-10);
+      if (!sphere) continue;
+      const std::uint32_t first = sim.bodies().firstSphere[b];
+      EXPECT_EQ(sim.spheres().position[first], sim.bodies().position[b]);  // its one sphere, to the bit
+      EXPECT_EQ(sim.spheres().velocity[first], sim.bodies().velocity[b]);
+      EXPECT_LT((sim.bodies().angularVelocity[b] - spin).norm(), 1e-12);
+      const Quat expectedTurn(Eigen::AngleAxisd(spin.norm() * time, spin.normalized()));
+      EXPECT_LT(sim.bodies().orientation[b].angularDistance(expectedTurn), 1e-9) << steps;
+    }
+  };
+  sim.advance(10000);  // 1 s, 100 rad of spin
+  check(10000);
+  StateWriter w;
+  sim.saveState(w);
+  const std::string saved = w.take();
+  Simulation resumed(cfg);
+  const MaterialId p2 = pelletMaterial(resumed);
+  ASSERT_EQ(p2, p);
+  resumed.addClumpTemplate(ClumpTemplate::fromSpheres("simple", threeSpherePellet(0.022), 1389));
+  StateReader r(saved);
+  resumed.loadState(r);
+  for (BodyIndex b = 0; b < 2; ++b) EXPECT_EQ(resumed.bodies().motion[b], sim.bodies().motion[b]);
+  resumed.advance(5000);
+  sim.advance(5000);
+  check(15000);
+  for (BodyIndex b = 0; b < 2; ++b) EXPECT_EQ(resumed.bodies().position[b], sim.bodies().position[b]);
+}
