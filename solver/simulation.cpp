@@ -1684,7 +1684,7 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
     if (motion[b] == BodyStore::kPointSphere) {
       // (reported only: a point sphere's orientation turns no force)
       Quat& q = orientation[b];
-      q = expMap(dt * bodyW[b]) * q;
+      q = quatProduct(expMap(dt * bodyW[b]), q);
       if (std::abs(q.squaredNorm() - 1.0) > 1e-12) q.normalize();  // rounding drift only
       continue;
     }
@@ -1727,7 +1727,7 @@ __attribute__((always_inline)) inline void Simulation::turnSymmetricTop(BodyInde
   cosSinc(half * half, c, sinc);
   Quat spin(c, 0, 0, 0);
   spin.vec()[k] = sinc * half;
-  bodies_.orientation[b] = unitQuat(turnAboutL * bodies_.orientation[b] * spin);
+  bodies_.orientation[b] = unitQuat(quatProduct(quatProduct(turnAboutL, bodies_.orientation[b]), spin));
 }
 
 __attribute__((always_inline)) inline void Simulation::placeSymmetricTop(BodyIndex b, int k) {
@@ -1764,7 +1764,7 @@ void Simulation::driftBody(BodyIndex b, double dt) {
     bodies_.angularVelocity[b] = L * invI.x();
     // isotropic: the orientation only matters for reporting (and offset spheres, if any)
     Quat& q = bodies_.orientation[b];
-    q = expMap(dt * bodies_.angularVelocity[b]) * q;
+    q = quatProduct(expMap(dt * bodies_.angularVelocity[b]), q);
     if (std::abs(q.squaredNorm() - 1.0) > 1e-12) q.normalize();  // rounding drift only
     updateBodySpheres(b, true);
     return;
@@ -1784,7 +1784,7 @@ void Simulation::driftBody(BodyIndex b, double dt) {
   const Vec3 w0 = omegaAt(r0);
   const Vec3 u = r0 * (invI.asDiagonal() * (r0.transpose() * (L - h2 * w0.cross(L))));
   const Vec3 wHalf = u + h2 * w0.cross(u);
-  const Quat q1 = unitQuat(expMap(dt * wHalf) * q0);
+  const Quat q1 = unitQuat(quatProduct(expMap(dt * wHalf), q0));
   bodies_.orientation[b] = q1;
   const Mat3 r1 = q1.toRotationMatrix();
   bodies_.rotation[b] = r1;
