@@ -52,8 +52,11 @@ inline Quat unitQuat(Quat q) {
   q.coeffs() *= std::abs(n2 - 1.0) < 1e-6 ? 1.5 - 0.5 * n2 : 1 / std::sqrt(n2);
   return q;
 }
-// Every component finite (Eigen's allFinite, as three scalar tests).
-inline bool finite(const Vec3& v) { return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z()); }
+// An isotropic body's orientation after a drift at angular velocity w (the exponential map).
+inline __attribute__((always_inline)) void turnIsotropic(Quat& q, const Vec3& w, double dt) {
+  q = quatProduct(expMap(dt * w), q);
+  if (std::abs(q.squaredNorm() - 1.0) > 1e-12) q.normalize();  // rounding drift only
+}
 // The three principal moments equal: a sphere (or an isotropic clump), its orientation turns
 // by the exponential map and affects no force.
 inline bool isotropic(const Vec3& inertia) { return inertia.x() == inertia.y() && inertia.y() == inertia.z(); }
@@ -968,19 +971,23 @@ void Simulation::buildThreadPairs(ThreadPairs& tp, const ThreadRange& r) const {
   }
 }
 
-__attribute__((always_inline)) inline bool Simulation::findTouching(std::uint32_t i, const Vec3& xi, double ri,
-                                                                 std::uint32_t k, bool periodic, TouchingPair& out) {
-  const std::uint32_t j = pairJ_[k];
-  Vec3 d = xi - spheres_.position[j];
-  if (periodic && pairShifted_[k]) d -= pairShift_[k];  // j's image nearest i
+Simulation::CandidateArrays Simulation::candidateArrays() const {
+  return {pairJ_.data(), spheres_.position.data(), spheres_.radius.data(), pairActive_.data(),
+          periodic_ ? pairShifted_.data() : nullptr, periodic_ ? pairShift_.data() : nullptr};
+}
+
+__attribute__((always_inline)) inline bool Simulation::findTouching(const CandidateArrays& a, std::uint32_t i,
+                                                                 const Vec3& xi, double ri, std::uint32_t k,
+                                                                 TouchingPair& out) {
+  const std::uint32_t j = a.pairJ[k];
+  Vec3 d = xi - a.position[j];
+  if (a.shifted && a.shifted[k]) d -= a.shift[k];  // j's image nearest i
   const double dist2 = d.squaredNorm();
-  const double rs = ri + spheres_.radius[j];
-  if (dist2 >= rs * rs) {
-    if (pairActive_[k]) endPairContact(k);
-    return false;
-  }
+  const double rs = ri + a.radius[j];
+  const bool touches = !(dist2 >= rs * rs);  // (a NaN distance touches: the state check catches it)
   out = {d, dist2, i, k};
-  return true;
+  if (a.active[k] > static_cast<std::uint8_t>(touches)) endPairContact(k);  // parted
+  return touches;
 }
 
 void Simulation::markShiftedPairs() {
@@ -1000,7 +1007,7 @@ inline void Simulation::endPairContact(std::uint32_t k) {
 void Simulation::crossPairForces(int me, int nt) {
   // the me-th share of every thread's cross pairs: a pair writes only its own slots and history,
   // so any thread may evaluate it, and the phase stays balanced (the last thread has none)
-  const bool periodic = periodic_;
+  const CandidateArrays cand = candidateArrays();
   PairContactBatch batch;
   std::uint32_t pairOf[PairContactBatch::kLanes];
   int n = 0;
@@ -1021,7 +1028,7 @@ void Simulation::crossPairForces(int me, int nt) {
     for (std::size_t q = np * me / nt, qEnd = np * (me + 1) / nt; q < qEnd; ++q) {
       const std::uint32_t i = tp.outI[q];
       TouchingPair c;
-      if (!findTouching(i, spheres_.position[i], spheres_.radius[i], tp.outK[q], periodic, c)) continue;
+      if (!findTouching(cand, i, cand.position[i], cand.radius[i], tp.outK[q], c)) continue;
       gatherPairContact(batch, n, c);
       pairOf[n++] = c.k;
       if (n == PairContactBatch::kLanes) evaluate();
@@ -1043,7 +1050,6 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
     spheres_.force[s] -= pairForce_[k];
     spheres_.torque[s] += pairTorqueJ_[k];
   }
-  const bool periodic = periodic_;
   // Two passes over a chunk of candidates: the first finds the touching pairs (and ends the
   // contacts that parted), the second evaluates them together, one batch across SIMD lanes
   // (evaluatePairContacts), and adds their forces in the pairs' order: the sums are the same.
@@ -1078,34 +1084,19 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
     }
     nTouching = 0;
   };
-  // The candidate test without a branch on its outcome (1 in 3 touch in a dense drum: a branch
-  // was mispredicted often): every candidate is written to the next free entry, which a hit
-  // keeps. Only a contact that parted (rare) branches. Local pointers: the stores to `touching`
-  // would otherwise make the compiler reload every member array each candidate.
+  // The candidate test has no branch on its outcome (1 in 3 touch in a dense drum: a branch was
+  // mispredicted often): every candidate is written to the next free entry, which a hit keeps.
+  const CandidateArrays cand = candidateArrays();
   const std::uint32_t* const start = pairStart_.data();
-  const std::uint32_t* const pairJ = pairJ_.data();
-  const Vec3* const position = spheres_.position.data();
-  const double* const radius = spheres_.radius.data();
-  const std::uint8_t* const active = pairActive_.data();
-  const std::uint8_t* const shifted = periodic ? pairShifted_.data() : nullptr;
-  const Vec3* const shift = periodic ? pairShift_.data() : nullptr;
   for (std::size_t i = slo; i < shi; ++i) {
-    const Vec3 xi = position[i];
-    const double ri = radius[i];
+    const Vec3 xi = cand.position[i];
+    const double ri = cand.radius[i];
     const std::uint32_t kEnd = start[i + 1];
     for (std::uint32_t k = start[i]; k < kEnd; ++k) {
-      const std::uint32_t j = pairJ[k];
-      if (j >= shi) {  // a cross pair (the tail of i's list)
-        if (active[k]) touching[nTouching++] = {Vec3::Zero(), -1.0, static_cast<std::uint32_t>(i), k};
+      if (cand.pairJ[k] >= shi) {  // a cross pair (the tail of i's list)
+        if (cand.active[k]) touching[nTouching++] = {Vec3::Zero(), -1.0, static_cast<std::uint32_t>(i), k};
       } else {
-        Vec3 d = xi - position[j];
-        if (periodic && shifted[k]) d -= shift[k];  // j's image nearest i
-        const double dist2 = d.squaredNorm();
-        const double rs = ri + radius[j];
-        const bool touches = !(dist2 >= rs * rs);  // (as findTouching: a NaN distance touches)
-        touching[nTouching] = {d, dist2, static_cast<std::uint32_t>(i), k};
-        nTouching += touches;
-        if (active[k] > static_cast<std::uint8_t>(touches)) endPairContact(k);  // parted
+        nTouching += findTouching(cand, static_cast<std::uint32_t>(i), xi, ri, k, touching[nTouching]);
       }
       if (nTouching == kChunk) evaluate();
     }
@@ -1407,10 +1398,13 @@ void Simulation::countBrokenBonds() {
   }
 }
 
-void Simulation::gatherSphere(std::size_t i, bool haveBonds) {
+inline void Simulation::gatherSphere(std::size_t i, bool haveBonds) {
   // the pairs' sums are in place (ownPairForces): walls, then bonds, are added to them
   const bool bonded = haveBonds && sphereBondStart_[i + 1] > sphereBondStart_[i];
-  if (wallCount_[i] == 0 && !bonded) return;
+  if (wallCount_[i] != 0 || bonded) gatherSphereContacts(i, bonded);
+}
+
+void Simulation::gatherSphereContacts(std::size_t i, bool bonded) {
   Vec3 f = spheres_.force[i], t = spheres_.torque[i];
   const WallContact* slots = wallSlots_.data() + wallSlotStart_[i];
   for (int a = 0; a < wallCount_[i]; ++a) {
@@ -1447,21 +1441,19 @@ std::uint8_t Simulation::reduceBody(std::size_t b, double halfDt, bool refresh) 
     bodies_.angularMomentum[b] += halfDt * t;
     if (refresh) refreshVelocities(b);
   }
-  const Vec3& x = bodies_.position[b];
-  if (!(finite(x) && finite(bodies_.velocity[b]))) return kNotFinite;
-  return outsideDomain(x) ? kEscapedOutside : 0;
+  return stateBits(bodies_.position[b], bodies_.velocity[b]);
 }
 
 void Simulation::refreshVelocities(std::size_t b) {
-  const Vec3& inertia = bodies_.principalInertia[b];
   const Vec3& invI = bodies_.inverseInertia[b];
-  if (isotropic(inertia)) {
+  const auto body = static_cast<BodyIndex>(b);
+  if (isotropicMotion(body)) {
     bodies_.angularVelocity[b] = bodies_.angularMomentum[b] * invI.x();
     updateBodySpheres(static_cast<BodyIndex>(b), false);
   } else {
     const Mat3& r = bodies_.rotation[b];  // the drift's, for both uses
     const Vec3& L = bodies_.angularMomentum[b];
-    const int k = symmetryAxis(inertia);
+    const int k = symmetricTopAxis(body);
     bodies_.angularVelocity[b] = k >= 0 ? symmetricTopOmega(L, r.col(k), invI[(k + 1) % 3], invI[k])
                                         : Vec3(r * (invI.asDiagonal() * (r.transpose() * L)));
     setSpheresFromRotation(static_cast<BodyIndex>(b), r, false);
@@ -1474,57 +1466,47 @@ void Simulation::forcePhase1(const ThreadRange& r, int me, int nt, bool haveBond
   if (haveBonds) bondForces();
 }
 
+Simulation::BodyArrays Simulation::bodyArrays() {
+  return {bodies_.motion.data(),          bodies_.firstSphere.data(),     bodies_.sphereCount.data(),
+          bodies_.position.data(),        bodies_.velocity.data(),        bodies_.angularMomentum.data(),
+          bodies_.angularVelocity.data(), bodies_.force.data(),           bodies_.torque.data(),
+          bodies_.mass.data(),            bodies_.inverseInertia.data(),  spheres_.position.data(),
+          spheres_.velocity.data(),       spheres_.force.data(),          spheres_.torque.data()};
+}
+
 std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp, double halfDt, bool refresh,
                                      bool haveBonds) {
   ownPairForces(r, tp);
-  // each body's spheres' walls and bonds, then the body (one sweep: its data is hot); a point
-  // sphere through local pointers, as in kickAndDriftBodies
-  const std::uint8_t* const motion = bodies_.motion.data();
-  const std::uint32_t* const firstSphere = bodies_.firstSphere.data();
-  const std::uint32_t* const sphereCount = bodies_.sphereCount.data();
-  const Vec3* const sphereF = spheres_.force.data();
-  const Vec3* const sphereT = spheres_.torque.data();
-  Vec3* const sphereV = spheres_.velocity.data();
-  Vec3* const bodyF = bodies_.force.data();
-  Vec3* const bodyT = bodies_.torque.data();
-  Vec3* const bodyV = bodies_.velocity.data();
-  Vec3* const bodyL = bodies_.angularMomentum.data();
-  Vec3* const bodyW = bodies_.angularVelocity.data();
-  const Vec3* const bodyX = bodies_.position.data();
-  const double* const bodyMass = bodies_.mass.data();
-  const Vec3* const invInertia = bodies_.inverseInertia.data();
+  // each body's spheres' walls and bonds, then the body (one sweep: its data is hot)
+  const BodyArrays a = bodyArrays();
   const Vec3 gravity = config_.gravity;
   std::uint8_t bits = 0;
   for (std::size_t b = r.lo; b < r.hi; ++b) {
-    const std::uint32_t first = firstSphere[b];
-    if (motion[b] != BodyStore::kPointSphere) {
-      for (std::uint32_t s = first; s < first + sphereCount[b]; ++s) gatherSphere(s, haveBonds);
+    const std::uint32_t first = a.firstSphere[b];
+    if (a.motion[b] != BodyStore::kPointSphere) {
+      for (std::uint32_t s = first; s < first + a.sphereCount[b]; ++s) gatherSphere(s, haveBonds);
       bits |= reduceBody(b, halfDt, refresh);
       continue;
     }
-    if (wallCount_[first] != 0 || haveBonds) gatherSphere(first, haveBonds);  // (its test, inline)
+    gatherSphere(first, haveBonds);
     // reduceBody for one sphere at the centre of mass: its arm is zero, and the torque sum,
     // begun at +0, is never -0, so t + 0 x f = t to the bit (for a finite force)
-    const Vec3 f = bodyMass[b] * gravity + sphereF[first];
-    const Vec3 t = sphereT[first];
-    bodyF[b] = f;
-    bodyT[b] = t;
-    Vec3 v = bodyV[b];
+    const Vec3 f = a.mass[b] * gravity + a.sphereF[first];
+    const Vec3 t = a.sphereT[first];
+    a.f[b] = f;
+    a.t[b] = t;
+    Vec3 v = a.v[b];
     if (halfDt > 0) {
-      v += halfDt / bodyMass[b] * f;
-      bodyV[b] = v;
-      const Vec3 L = bodyL[b] + halfDt * t;
-      bodyL[b] = L;
+      v += halfDt / a.mass[b] * f;
+      a.v[b] = v;
+      const Vec3 L = a.L[b] + halfDt * t;
+      a.L[b] = L;
       if (refresh) {
-        bodyW[b] = L * invInertia[b].x();
-        sphereV[first] = v;
+        a.w[b] = L * a.invInertia[b].x();
+        a.sphereV[first] = v;
       }
     }
-    const Vec3& x = bodyX[b];
-    if (!(finite(x) && finite(v)))
-      bits |= kNotFinite;
-    else if (outsideDomain(x))
-      bits |= kEscapedOutside;
+    bits |= stateBits(a.x[b], v);
   }
   return bits;
 }
@@ -1636,44 +1618,32 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
   // overlaps the chains of several bodies. Each body's arithmetic is that of driftBody. (The
   // helpers are always inlined: as calls, the two sweeps were slower than one.)
   // A point sphere (one isotropic sphere at the centre of mass: the drums, equivalent spheres,
-  // the spheres of bonded pellets) is kicked, drifted and tracked in the first sweep through
-  // local pointers (the member vectors' data would be reloaded after every store) and turned in
-  // the second; the same arithmetic as driftBody's isotropic branch and updateBodySpheres.
+  // the spheres of bonded pellets) is kicked, drifted and tracked in the first sweep and turned
+  // in the second; the same arithmetic as driftBody's isotropic branch and updateBodySpheres.
+  const BodyArrays a = bodyArrays();
   Displacements m = moved;
-  const std::uint8_t* const motion = bodies_.motion.data();
-  Vec3* const bodyX = bodies_.position.data();
-  Vec3* const bodyV = bodies_.velocity.data();
-  Vec3* const bodyL = bodies_.angularMomentum.data();
-  Vec3* const bodyW = bodies_.angularVelocity.data();
-  const Vec3* const bodyF = bodies_.force.data();
-  const Vec3* const bodyT = bodies_.torque.data();
-  const double* const bodyMass = bodies_.mass.data();
-  const Vec3* const invInertia = bodies_.inverseInertia.data();
-  const std::uint32_t* const firstSphere = bodies_.firstSphere.data();
-  Vec3* const sphereX = spheres_.position.data();
-  Vec3* const sphereV = spheres_.velocity.data();
   const Vec3* const xAtRebuild = positionAtRebuild_.data();
   const double halfDt = 0.5 * dt;
   for (std::size_t b = lo; b < hi; ++b) {
-    if (motion[b] == BodyStore::kPointSphere) {
-      const Vec3 v = bodyV[b] + 0.5 * dt / bodyMass[b] * bodyF[b];
-      const Vec3 x = bodyX[b] + dt * v;
-      const Vec3 L = bodyL[b] + halfDt * bodyT[b];
-      bodyV[b] = v;
-      bodyX[b] = x;
-      bodyL[b] = L;
-      bodyW[b] = L * invInertia[b].x();
-      const std::uint32_t s = firstSphere[b];
-      sphereX[s] = x;
-      sphereV[s] = v;
+    if (a.motion[b] == BodyStore::kPointSphere) {
+      const Vec3 v = a.v[b] + 0.5 * dt / a.mass[b] * a.f[b];
+      const Vec3 x = a.x[b] + dt * v;
+      const Vec3 L = a.L[b] + halfDt * a.t[b];
+      a.v[b] = v;
+      a.x[b] = x;
+      a.L[b] = L;
+      a.w[b] = L * a.invInertia[b].x();
+      const std::uint32_t s = a.firstSphere[b];
+      a.sphereX[s] = x;
+      a.sphereV[s] = v;
       if (track) m.add(x - xAtRebuild[s]);
       continue;
     }
-    bodyV[b] += 0.5 * dt / bodyMass[b] * bodyF[b];
-    bodyL[b] += 0.5 * dt * bodyT[b];
+    a.v[b] += 0.5 * dt / a.mass[b] * a.f[b];
+    a.L[b] += 0.5 * dt * a.t[b];
     const auto body = static_cast<BodyIndex>(b);
     if (const int k = symmetricTopAxis(body); k >= 0) {
-      bodyX[b] += dt * bodyV[b];
+      a.x[b] += dt * a.v[b];
       turnSymmetricTop(body, dt, k);
     } else {
       driftBody(body, dt);
@@ -1681,11 +1651,8 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
   }
   Quat* const orientation = bodies_.orientation.data();
   for (std::size_t b = lo; b < hi; ++b) {
-    if (motion[b] == BodyStore::kPointSphere) {
-      // (reported only: a point sphere's orientation turns no force)
-      Quat& q = orientation[b];
-      q = quatProduct(expMap(dt * bodyW[b]), q);
-      if (std::abs(q.squaredNorm() - 1.0) > 1e-12) q.normalize();  // rounding drift only
+    if (a.motion[b] == BodyStore::kPointSphere) {
+      turnIsotropic(orientation[b], a.w[b], dt);  // (reported only: it turns no force)
       continue;
     }
     const auto body = static_cast<BodyIndex>(b);
@@ -1757,15 +1724,12 @@ void Simulation::driftBody(BodyIndex b, double dt) {
   // Post: position, orientation, angular velocity (from the angular momentum) and the body's
   // spheres' positions and velocities are those of the end of the drift.
   bodies_.position[b] += dt * bodies_.velocity[b];
-  const Vec3& inertia = bodies_.principalInertia[b];
   const Vec3& invI = bodies_.inverseInertia[b];
   const Vec3& L = bodies_.angularMomentum[b];
-  if (isotropic(inertia)) {
+  if (isotropicMotion(b)) {
     bodies_.angularVelocity[b] = L * invI.x();
     // isotropic: the orientation only matters for reporting (and offset spheres, if any)
-    Quat& q = bodies_.orientation[b];
-    q = quatProduct(expMap(dt * bodies_.angularVelocity[b]), q);
-    if (std::abs(q.squaredNorm() - 1.0) > 1e-12) q.normalize();  // rounding drift only
+    turnIsotropic(bodies_.orientation[b], bodies_.angularVelocity[b], dt);
     updateBodySpheres(b, true);
     return;
   }
@@ -2399,15 +2363,14 @@ void Simulation::loadState(StateReader& in) {
   const std::size_t ns = spheres_.size(), nb = bodies_.size();
   // (positionAtRebuild_ may be shorter: spheres added since the last rebuild force the next one)
   if (spheres_.velocity.size() != ns || spheres_.body.size() != ns || spheres_.radius.size() != ns ||
-      bodies_.mass.size() != nb || bodies_.firstSphere.size() != nb || bodies_.orientation.size() != nb)
+      spheres_.localOffset.size() != ns || bodies_.mass.size() != nb || bodies_.firstSphere.size() != nb ||
+      bodies_.sphereCount.size() != nb || bodies_.orientation.size() != nb)
     throw CheckpointError("checkpoint is inconsistent (array sizes)");
   // the rotation matrices follow from the orientations, as the drift computes them
   bodies_.rotation.resize(nb);
   for (std::size_t b = 0; b < nb; ++b) bodies_.rotation[b] = bodies_.orientation[b].toRotationMatrix();
   bodies_.inverseInertia.resize(nb);
   for (std::size_t b = 0; b < nb; ++b) bodies_.inverseInertia[b] = bodies_.principalInertia[b].cwiseInverse();
-  if (spheres_.localOffset.size() != ns || bodies_.sphereCount.size() != nb)
-    throw CheckpointError("checkpoint is inconsistent (array sizes)");
   for (std::size_t b = 0; b < nb; ++b)
     if (bodies_.firstSphere[b] + static_cast<std::size_t>(bodies_.sphereCount[b]) > ns)
       throw CheckpointError("checkpoint is inconsistent (body spheres)");

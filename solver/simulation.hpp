@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <array>
 #include <atomic>
+#include <cmath>
 #include <functional>
 #include <limits>
 #include <optional>
@@ -370,8 +371,21 @@ class Simulation {
     double dist2;        ///< |d|^2, m^2; < 0: a cross pair, its force in the slots
     std::uint32_t i, k;  ///< sphere i and the pair's index in i's list
   };
-  // candidate k of sphere i (at xi, radius ri): into `out` if it touches; a parted contact ends
-  bool findTouching(std::uint32_t i, const Vec3& xi, double ri, std::uint32_t k, bool periodic, TouchingPair& out);
+  // The arrays the candidate test reads, as local pointers: through the members, every store
+  // in the loop (a parted contact's end, the chunk's entries) made the compiler reload them.
+  struct CandidateArrays {
+    const std::uint32_t* pairJ;
+    const Vec3* position;
+    const double* radius;
+    const std::uint8_t* active;
+    const std::uint8_t* shifted;  ///< null unless periodic
+    const Vec3* shift;            ///< null unless periodic
+  };
+  [[nodiscard]] CandidateArrays candidateArrays() const;
+  // candidate k of sphere i (at xi, radius ri), written to `out` whatever the outcome (the caller
+  // keeps it on a hit: no branch on the outcome); a contact that parted ends; true if it touches
+  bool findTouching(const CandidateArrays& a, std::uint32_t i, const Vec3& xi, double ri, std::uint32_t k,
+                    TouchingPair& out);
   // touching pair c into lane l of a batch (evaluatePairContacts); a lane's history and
   // reported forces back into pair k
   void gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c) const;
@@ -385,11 +399,19 @@ class Simulation {
   std::uint8_t forcePhase2(const ThreadRange& r, const ThreadPairs& tp, double halfDt, bool refresh, bool haveBonds);
   // one sphere's / body's share of the stages above (the batch of steps calls them on its
   // threads' own ranges)
-  void gatherSphere(std::size_t i, bool haveBonds);
+  void gatherSphere(std::size_t i, bool haveBonds);          // (inline: most spheres have none)
+  void gatherSphereContacts(std::size_t i, bool bonded);  // its walls' and bonds' part
   // kEscapedOutside: the body is outside the domain, kNotFinite: its state is not finite (0:
   // neither); refresh: the kicked angular velocity and sphere velocities too (refreshVelocities)
   static constexpr std::uint8_t kEscapedOutside = 1, kNotFinite = 2;
   std::uint8_t reduceBody(std::size_t b, double halfDt, bool refresh);
+  // those bits of a body at x moving at v (every component finite: Eigen's allFinite, in scalar tests)
+  [[nodiscard]] std::uint8_t stateBits(const Vec3& x, const Vec3& v) const {
+    if (!(std::isfinite(x.x()) && std::isfinite(x.y()) && std::isfinite(x.z()) && std::isfinite(v.x()) &&
+          std::isfinite(v.y()) && std::isfinite(v.z())))
+      return kNotFinite;
+    return outsideDomain(x) ? kEscapedOutside : 0;
+  }
   // whether escape bits stop the run now: a non-finite state, or any escape under Fail (under
   // Remove an escaped body waits for the next rebuild)
   [[nodiscard]] bool escapeStops(std::uint8_t bits) const {
@@ -404,7 +426,21 @@ class Simulation {
   [[nodiscard]] std::size_t threadBodyStart(int t, int nt) const;
   [[nodiscard]] int symmetricTopAxis(BodyIndex b) const;  // its symmetry axis, -1 if none (or isotropic)
   // one isotropic sphere at its centre of mass (its orientation turns no force)
-  [[nodiscard]] bool pointSphere(BodyIndex b) const { return bodies_.motion[b] == BodyStore::kPointSphere; }
+  // The arrays the per-body sweeps (kickAndDriftBodies, forcePhase2) read and write, as local
+  // pointers: through the members, every store made the compiler reload them.
+  struct BodyArrays {
+    const std::uint8_t* motion;
+    const std::uint32_t *firstSphere, *sphereCount;
+    Vec3 *x, *v, *L, *w, *f, *t;  // bodies: position, velocity, angular momentum and velocity, totals
+    const double* mass;
+    const Vec3* invInertia;
+    Vec3 *sphereX, *sphereV;
+    const Vec3 *sphereF, *sphereT;
+  };
+  [[nodiscard]] BodyArrays bodyArrays();
+  [[nodiscard]] bool isotropicMotion(BodyIndex b) const {  // a point sphere or another isotropic body
+    return bodies_.motion[b] == BodyStore::kPointSphere || bodies_.motion[b] == BodyStore::kIsotropic;
+  }
   [[nodiscard]] std::uint8_t classifyMotion(BodyIndex b) const;  // BodyStore::motion of body b
   void turnSymmetricTop(BodyIndex b, double dt, int k);   // the drift's new orientation
   void placeSymmetricTop(BodyIndex b, int k);             // then its matrix, omega and spheres
