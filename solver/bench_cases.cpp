@@ -90,6 +90,7 @@ std::unique_ptr<Simulation> makeDrum(const BenchCaseSpec& spec, int threads) {
   cfg.domainMax = Vec3(0.22, 0.07, 0.22);
   cfg.skin = spec.skin;
   cfg.threads = threads;
+  cfg.pointSphereOrientations = false;  // as LIGGGHTS' spheres: no orientation (none is reported)
   cfg.escape = SimulationConfig::EscapePolicy::Fail;
   cfg.reorderEveryRebuilds = kReorderEveryRebuilds;  // as scenario worlds (LIGGGHTS sorts too)
   auto sim = std::make_unique<Simulation>(cfg);
@@ -127,6 +128,7 @@ std::unique_ptr<Simulation> makeStream(const BenchCaseSpec& spec, int threads) {
   cfg.domainMax = Vec3(0.31, 0.16, 1.0);
   cfg.skin = spec.skin;
   cfg.threads = threads;
+  cfg.pointSphereOrientations = false;  // as LIGGGHTS' spheres: no orientation (none is reported)
   cfg.escape = SimulationConfig::EscapePolicy::Remove;  // LIGGGHTS: thermo_modify lost ignore
   cfg.reorderEveryRebuilds = kReorderEveryRebuilds;
   auto sim = std::make_unique<Simulation>(cfg);
@@ -299,6 +301,7 @@ ScalingResult runScaling(ScalingCase c, std::uint32_t spheres, int threads, std:
   cfg.domainMax = half + Vec3::Constant(0.01);
   cfg.skin = drum.skin;
   cfg.threads = threads;
+  cfg.pointSphereOrientations = false;  // as LIGGGHTS' spheres: no orientation (none is reported)
   cfg.escape = SimulationConfig::EscapePolicy::Fail;
   Simulation sim(cfg);
   const auto [sphere, steel] = addBenchMaterials(sim);

@@ -10,7 +10,92 @@ inline double dot3(double ax, double ay, double az, double bx, double by, double
   return (ax * bx + ay * by) + az * bz;
 }
 
-// The kernel, lane by lane (every lane independent: `omp simd` may run them side by side).
+// Hertz-Mindlin for one lane (HertzMindlin::evaluate's operations in its order): the normal
+// force, the tangential spring rotated into the tangent plane and advanced, the tangential force
+// on the Coulomb limit when sliding. Every branch a select, for `omp simd`.
+struct LaneForce {
+  double fnRaw, fn;          // before and after the clamp at 0, N
+  double ftx, fty, ftz;      // tangential force, N
+  double ft2;                // |Ft|^2 as the scalar kernel reports it, N^2
+  double limit;              // mu_s |Fn|, N
+  bool sliding;
+  double sx, sy, sz;         // the spring after the step, m
+};
+__attribute__((always_inline)) inline LaneForce hertzMindlinLane(double nx, double ny, double nz, double overlap,
+                                                                 double rvx, double rvy, double rvz, double sx,
+                                                                 double sy, double sz, double effRadius,
+                                                                 double effMass, double youngs, double normalDamping,
+                                                                 double shear, double tangentialDamping,
+                                                                 double staticFriction, double hdt) {
+  LaneForce o;
+  // normal force: Fn = 4/3 E* sqrt(R*) d^3/2 - c_n v_n, clamped at 0
+  const double sqrtRd = std::sqrt(effRadius * overlap);
+  const double fnElastic = (4.0 / 3.0) * youngs * sqrtRd * overlap;
+  const double vn = dot3(rvx, rvy, rvz, nx, ny, nz);  // > 0 separating
+  const double dampRoot = std::sqrt(sqrtRd * effMass);
+  o.fnRaw = fnElastic - normalDamping * dampRoot * vn;
+  o.fn = o.fnRaw < 0 ? 0.0 : o.fnRaw;
+
+  // tangential spring: rotated into the tangent plane keeping its length, then advanced
+  const double len0sq = dot3(sx, sy, sz, sx, sy, sz);
+  const double sn = dot3(sx, sy, sz, nx, ny, nz);
+  const double px = sx - sn * nx, py = sy - sn * ny, pz = sz - sn * nz;
+  const double len1sq = dot3(px, py, pz, px, py, pz);
+  const double rescale = std::sqrt(len0sq / len1sq);
+  const bool rotate = len0sq > 0, scaled = len1sq > 0;
+  const double qx = px * rescale, qy = py * rescale, qz = pz * rescale;
+  sx = rotate ? (scaled ? qx : px) : sx;
+  sy = rotate ? (scaled ? qy : py) : sy;
+  sz = rotate ? (scaled ? qz : pz) : sz;
+  const double vtx = rvx - vn * nx, vty = rvy - vn * ny, vtz = rvz - vn * nz;
+  sx = sx + vtx * hdt;
+  sy = sy + vty * hdt;
+  sz = sz + vtz * hdt;
+  const double st = 8.0 * shear * sqrtRd;
+  const double ct = tangentialDamping * dampRoot;
+  double ftx = -st * sx - ct * vtx, fty = -st * sy - ct * vty, ftz = -st * sz - ct * vtz;
+  const double limit = staticFriction * o.fn;
+  const double ft2 = dot3(ftx, fty, ftz, ftx, fty, ftz);
+  // gross sliding: the force on the Coulomb limit, the spring carrying exactly that force
+  const bool sliding = ft2 > limit * limit;
+  const double toLimit = limit / std::sqrt(ft2);
+  const double lx = ftx * toLimit, ly = fty * toLimit, lz = ftz * toLimit;
+  o.ftx = sliding ? lx : ftx;
+  o.fty = sliding ? ly : fty;
+  o.ftz = sliding ? lz : ftz;
+  const double invSt = -1.0 / st;
+  const bool stiff = st > 0;
+  const double kx = o.ftx * invSt, ky = o.fty * invSt, kz = o.ftz * invSt;
+  o.sx = sliding ? (stiff ? kx : 0.0) : sx;
+  o.sy = sliding ? (stiff ? ky : 0.0) : sy;
+  o.sz = sliding ? (stiff ? kz : 0.0) : sz;
+  o.ft2 = sliding ? limit * limit : ft2;
+  o.limit = limit;
+  o.sliding = sliding;
+  return o;
+}
+
+// Rolling friction on i (HertzMindlin::rollingTorqueCapped with lever `lever`): none (the
+// scalar kernel's Vec3::Zero(): +0 in every component) without rotation, rolling friction or
+// normal force. Every operation is computed in every lane, then selected: conditional divisions
+// or roots would be branches, and a branch keeps the loop from being vectorised.
+struct LaneVector {
+  double x, y, z;
+};
+__attribute__((always_inline)) inline LaneVector rollingLane(double rox, double roy, double roz, double fnRaw,
+                                                             double fn, double lever, double mur, double cap) {
+  const double w2 = dot3(rox, roy, roz, rox, roy, roz);
+  const double mag = mur * fn * lever;
+  const bool capped = mag * mag > w2 * cap * cap;
+  const double free = -mag / std::sqrt(w2);
+  const double coef = capped ? -cap : free;
+  const double cx = coef * rox, cy = coef * roy, cz = coef * roz;
+  const bool rolls = w2 > 0, resists = mur > 0, pressed = fnRaw > 0;  // (fn > 0 exactly then)
+  return {rolls ? (resists ? (pressed ? cx : 0.0) : 0.0) : 0.0, rolls ? (resists ? (pressed ? cy : 0.0) : 0.0) : 0.0,
+          rolls ? (resists ? (pressed ? cz : 0.0) : 0.0) : 0.0};
+}
+
+// The pair kernel, lane by lane (every lane independent: `omp simd` may run them side by side).
 __attribute__((always_inline)) inline void evaluateLanes(PairContactBatch& b, int n, double hdt) {
 #pragma omp simd
   for (int l = 0; l < n; ++l) {
@@ -33,83 +118,60 @@ __attribute__((always_inline)) inline void evaluateLanes(PairContactBatch& b, in
     const double rvz = (b.viz[l] + (wix * aiy - wiy * aix)) - (b.vjz[l] + (wjx * ajy - wjy * ajx));
     const double rox = wix - wjx, roy = wiy - wjy, roz = wiz - wjz;
 
-    // normal force: Fn = 4/3 E* sqrt(R*) d^3/2 - c_n v_n, clamped at 0 (HertzMindlin::evaluate)
-    const double sqrtRd = std::sqrt(b.effRadius[l] * overlap);
-    const double fnElastic = (4.0 / 3.0) * b.youngs[l] * sqrtRd * overlap;
-    const double vn = dot3(rvx, rvy, rvz, nx, ny, nz);  // > 0 separating
-    const double dampRoot = std::sqrt(sqrtRd * b.effMass[l]);
-    const double fnRaw = fnElastic - b.normalDamping[l] * dampRoot * vn;
-    const double fn = fnRaw < 0 ? 0.0 : fnRaw;
-
-    // tangential spring: rotated into the tangent plane keeping its length, then advanced
-    double sx = b.sx[l], sy = b.sy[l], sz = b.sz[l];
-    const double len0sq = dot3(sx, sy, sz, sx, sy, sz);
-    const double sn = dot3(sx, sy, sz, nx, ny, nz);
-    const double px = sx - sn * nx, py = sy - sn * ny, pz = sz - sn * nz;
-    const double len1sq = dot3(px, py, pz, px, py, pz);
-    const double rescale = std::sqrt(len0sq / len1sq);
-    const bool rotate = len0sq > 0, scaled = len1sq > 0;
-    const double qx = px * rescale, qy = py * rescale, qz = pz * rescale;
-    sx = rotate ? (scaled ? qx : px) : sx;
-    sy = rotate ? (scaled ? qy : py) : sy;
-    sz = rotate ? (scaled ? qz : pz) : sz;
-    const double vtx = rvx - vn * nx, vty = rvy - vn * ny, vtz = rvz - vn * nz;
-    sx = sx + vtx * hdt;
-    sy = sy + vty * hdt;
-    sz = sz + vtz * hdt;
-    const double st = 8.0 * b.shear[l] * sqrtRd;
-    const double ct = b.tangentialDamping[l] * dampRoot;
-    double ftx = -st * sx - ct * vtx, fty = -st * sy - ct * vty, ftz = -st * sz - ct * vtz;
-    const double limit = b.staticFriction[l] * fn;
-    const double ft2 = dot3(ftx, fty, ftz, ftx, fty, ftz);
-    // gross sliding: the force on the Coulomb limit, the spring carrying exactly that force
-    const bool sliding = ft2 > limit * limit;
-    const double toLimit = limit / std::sqrt(ft2);
-    const double lx = ftx * toLimit, ly = fty * toLimit, lz = ftz * toLimit;
-    ftx = sliding ? lx : ftx;
-    fty = sliding ? ly : fty;
-    ftz = sliding ? lz : ftz;
-    const double invSt = -1.0 / st;
-    const bool stiff = st > 0;
-    const double kx = ftx * invSt, ky = fty * invSt, kz = ftz * invSt;
-    b.sx[l] = sliding ? (stiff ? kx : 0.0) : sx;
-    b.sy[l] = sliding ? (stiff ? ky : 0.0) : sy;
-    b.sz[l] = sliding ? (stiff ? kz : 0.0) : sz;
-    b.ft2[l] = sliding ? limit * limit : ft2;
-    b.fn[l] = fn;
-
-    const double fx = fn * nx + ftx, fy = fn * ny + fty, fz = fn * nz + ftz;
+    const LaneForce c = hertzMindlinLane(nx, ny, nz, overlap, rvx, rvy, rvz, b.sx[l], b.sy[l], b.sz[l],
+                                         b.effRadius[l], b.effMass[l], b.youngs[l], b.normalDamping[l], b.shear[l],
+                                         b.tangentialDamping[l], b.staticFriction[l], hdt);
+    b.sx[l] = c.sx;
+    b.sy[l] = c.sy;
+    b.sz[l] = c.sz;
+    b.ft2[l] = c.ft2;
+    b.fn[l] = c.fn;
+    const double fx = c.fn * nx + c.ftx, fy = c.fn * ny + c.fty, fz = c.fn * nz + c.ftz;
     b.fx[l] = fx;
     b.fy[l] = fy;
     b.fz[l] = fz;
 
-    // rolling friction on i (HertzMindlin::rollingTorqueCapped with lever li)
-    const double w2 = dot3(rox, roy, roz, rox, roy, roz);
-    const double mur = b.rollingFriction[l], cap = b.rollCapRate[l];
-    const double mag = mur * fn * li;
-    // (every operation computed in every lane, then selected: conditional divisions or roots
-    // would be branches, and a branch keeps the loop from being vectorised)
-    const bool capped = mag * mag > w2 * cap * cap;
-    const double free = -mag / std::sqrt(w2);
-    const double coef = capped ? -cap : free;
-    const double cx = coef * rox, cy = coef * roy, cz = coef * roz;
-    // none (the scalar kernel's Vec3::Zero(): +0 in every component) without rotation, rolling
-    // friction or normal force
-    const bool rolls = w2 > 0, resists = mur > 0, pressed = fnRaw > 0;  // (fn > 0 exactly then)
-    const double rlx = rolls ? (resists ? (pressed ? cx : 0.0) : 0.0) : 0.0;
-    const double rly = rolls ? (resists ? (pressed ? cy : 0.0) : 0.0) : 0.0;
-    const double rlz = rolls ? (resists ? (pressed ? cz : 0.0) : 0.0) : 0.0;
-
+    const LaneVector rl = rollingLane(rox, roy, roz, c.fnRaw, c.fn, li, b.rollingFriction[l], b.rollCapRate[l]);
     // torques about the centres: armI x f + tau on i, armJ x (-f) - tau lj/li on j
-    b.tix[l] = (aiy * fz - aiz * fy) + rlx;
-    b.tiy[l] = (aiz * fx - aix * fz) + rly;
-    b.tiz[l] = (aix * fy - aiy * fx) + rlz;
+    b.tix[l] = (aiy * fz - aiz * fy) + rl.x;
+    b.tiy[l] = (aiz * fx - aix * fz) + rl.y;
+    b.tiz[l] = (aix * fy - aiy * fx) + rl.z;
     const double quotient = lj / li;
     const double ratio = li > 0 ? (lj == li ? 1.0 : quotient) : 1.0;  // 1 to the bit for equal radii
     const double gx = -fx, gy = -fy, gz = -fz;
-    b.tjx[l] = (ajy * gz - ajz * gy) - rlx * ratio;
-    b.tjy[l] = (ajz * gx - ajx * gz) - rly * ratio;
-    b.tjz[l] = (ajx * gy - ajy * gx) - rlz * ratio;
+    b.tjx[l] = (ajy * gz - ajz * gy) - rl.x * ratio;
+    b.tjy[l] = (ajz * gx - ajx * gz) - rl.y * ratio;
+    b.tjz[l] = (ajx * gy - ajy * gx) - rl.z * ratio;
+  }
+}
+
+// The wall kernel, lane by lane.
+__attribute__((always_inline)) inline void evaluateWallLanes(WallContactBatch& b, int n, double hdt, double timeStep) {
+#pragma omp simd
+  for (int l = 0; l < n; ++l) {
+    const double nx = b.nx[l], ny = b.ny[l], nz = b.nz[l];
+    const LaneForce c = hertzMindlinLane(nx, ny, nz, b.overlap[l], b.rvx[l], b.rvy[l], b.rvz[l], b.sx[l], b.sy[l],
+                                         b.sz[l], b.effRadius[l], b.effMass[l], b.youngs[l], b.normalDamping[l],
+                                         b.shear[l], b.tangentialDamping[l], b.staticFriction[l], hdt);
+    b.sx[l] = c.sx;
+    b.sy[l] = c.sy;
+    b.sz[l] = c.sz;
+    b.fn[l] = c.fn;
+    b.ft[l] = c.sliding ? c.limit : std::sqrt(c.ft2);
+    const double fx = c.fn * nx + c.ftx, fy = c.fn * ny + c.fty, fz = c.fn * nz + c.ftz;
+    b.fx[l] = fx;
+    b.fy[l] = fy;
+    b.fz[l] = fz;
+    const double lx = b.lx[l], ly = b.ly[l], lz = b.lz[l];
+    b.tx[l] = ly * fz - lz * fy;
+    b.ty[l] = lz * fx - lx * fz;
+    b.tz[l] = lx * fy - ly * fx;
+    const double lever = std::sqrt(dot3(lx, ly, lz, lx, ly, lz));
+    const LaneVector rl = rollingLane(b.rox[l], b.roy[l], b.roz[l], c.fnRaw, c.fn, lever, b.rollingFriction[l],
+                                      b.rollInertia[l] / timeStep);
+    b.rx[l] = rl.x;
+    b.ry[l] = rl.y;
+    b.rz[l] = rl.z;
   }
 }
 
@@ -118,6 +180,9 @@ __attribute__((always_inline)) inline void evaluateLanes(PairContactBatch& b, in
 // AVX2 (4 lanes). No FMA: the same roundings as the baseline.
 __attribute__((target("avx2"))) void evaluateLanesAvx2(PairContactBatch& b, int n, double hdt) {
   evaluateLanes(b, n, hdt);
+}
+__attribute__((target("avx2"))) void evaluateWallLanesAvx2(WallContactBatch& b, int n, double hdt, double timeStep) {
+  evaluateWallLanes(b, n, hdt, timeStep);
 }
 #endif
 }  // namespace
@@ -138,6 +203,17 @@ void evaluatePairContacts(PairContactBatch& b, int n, double hdt) {
   if (pairContactsUseAvx2()) return evaluateLanesAvx2(b, n, hdt);
 #endif
   evaluateLanes(b, n, hdt);
+}
+
+void evaluateWallContactsBaseline(WallContactBatch& b, int n, double hdt, double timeStep) {
+  evaluateWallLanes(b, n, hdt, timeStep);
+}
+
+void evaluateWallContacts(WallContactBatch& b, int n, double hdt, double timeStep) {
+#ifdef PELLETDEM_AVX2_CLONE
+  if (pairContactsUseAvx2()) return evaluateWallLanesAvx2(b, n, hdt, timeStep);
+#endif
+  evaluateWallLanes(b, n, hdt, timeStep);
 }
 
 }  // namespace pelletdem::solver

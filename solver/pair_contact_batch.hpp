@@ -1,5 +1,6 @@
 #pragma once
-/// Sphere-sphere Hertz-Mindlin contacts evaluated a batch at a time, across contacts (SIMD lanes).
+/// Sphere-sphere and sphere-wall Hertz-Mindlin contacts evaluated a batch at a time, across
+/// contacts (SIMD lanes).
 ///
 /// The same contact law as HertzMindlin::evaluate + HertzMindlin::rollingTorqueCapped and the
 /// same arms and torques as a pair contact needs them (PHYSICS.md sections 2 and 3), written lane
@@ -45,5 +46,37 @@ void evaluatePairContacts(PairContactBatch& b, int n, double historyDt);
 void evaluatePairContactsBaseline(PairContactBatch& b, int n, double historyDt);
 /// Whether evaluatePairContacts takes the AVX2 path on this CPU.
 bool pairContactsUseAvx2();
+
+/// Sphere-wall contacts, a batch at a time: HertzMindlin::evaluate, the force on the sphere
+/// (fn n + Ft), its moment about the centre and HertzMindlin::rollingTorque against the wall,
+/// lane by lane as the scalar code evaluates one contact (Simulation::wallForces works out the
+/// geometry, the contact's side and history, and the relative velocity; tests/solver:
+/// WallContactBatch.MatchesTheScalarKernelBitForBit).
+struct WallContactBatch {
+  static constexpr int kLanes = 16;
+  alignas(64) double nx[kLanes], ny[kLanes], nz[kLanes];     ///< unit normal wall -> sphere
+  alignas(64) double overlap[kLanes];                        ///< > 0, m
+  alignas(64) double rvx[kLanes], rvy[kLanes], rvz[kLanes];  ///< sphere's contact point minus the wall's, m/s
+  alignas(64) double rox[kLanes], roy[kLanes], roz[kLanes];  ///< body's angular velocity minus the wall's, rad/s
+  alignas(64) double lx[kLanes], ly[kLanes], lz[kLanes];     ///< contact point minus the sphere's centre, m
+  alignas(64) double sx[kLanes], sy[kLanes], sz[kLanes];     ///< tangential spring (history), m: in and out
+  alignas(64) double effRadius[kLanes], effMass[kLanes];     ///< the sphere's radius (m) and body mass (kg)
+  alignas(64) double rollInertia[kLanes];                    ///< inertia resisting rolling, kg m^2
+  alignas(64) double youngs[kLanes], normalDamping[kLanes], shear[kLanes], tangentialDamping[kLanes];
+  alignas(64) double staticFriction[kLanes], rollingFriction[kLanes];
+  // outputs
+  alignas(64) double fx[kLanes], fy[kLanes], fz[kLanes];     ///< force on the sphere, N
+  alignas(64) double tx[kLanes], ty[kLanes], tz[kLanes];     ///< its moment (l x f) about the centre, N m
+  alignas(64) double rx[kLanes], ry[kLanes], rz[kLanes];     ///< rolling-friction torque, N m
+  alignas(64) double fn[kLanes];                             ///< |Fn| >= 0, N
+  alignas(64) double ft[kLanes];                             ///< |Ft|, N
+  std::uint32_t slot[kLanes];                                ///< the caller's, untouched
+};
+
+/// Evaluates lanes [0, n) of `b` with the history advancing over `historyDt` s (0: the set-up
+/// evaluation) and the rolling torque capped for a time step of `timeStep` s. Pre: each lane
+/// overlaps. AVX2 where the CPU has it, as evaluatePairContacts.
+void evaluateWallContacts(WallContactBatch& b, int n, double historyDt, double timeStep);
+void evaluateWallContactsBaseline(WallContactBatch& b, int n, double historyDt, double timeStep);
 
 }  // namespace pelletdem::solver

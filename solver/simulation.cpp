@@ -877,6 +877,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     wallCount_ = std::move(count);
     wallSlotsPrev_.assign(wallSlots_.size(), WallContact{});
     wallCountPrev_.assign(n, 0);
+    wallTorques_.resize(wallSlots_.size());
   }
 
   positionAtRebuild_ = spheres_.position;
@@ -1154,6 +1155,24 @@ inline void Simulation::keepPairContact(const PairContactBatch& b, int l, std::u
 
 void Simulation::wallForces(std::size_t slo, std::size_t shi) {
   const double dt = historyDt_;  // spring increment only; 0 in the set-up evaluation
+  // The contacts are found sphere by sphere and evaluated in batches (SIMD lanes); each one's
+  // force and torques go to its slot, summed into the sphere in gatherSphereContacts.
+  WallContactBatch batch;
+  int nb = 0;
+  auto flush = [&] {
+    evaluateWallContacts(batch, nb, dt, config_.timeStep);
+    for (int l = 0; l < nb; ++l) {
+      WallContact& s = wallSlots_[batch.slot[l]];
+      s.spring = Vec3(batch.sx[l], batch.sy[l], batch.sz[l]);
+      s.force = Vec3(batch.fx[l], batch.fy[l], batch.fz[l]);
+      s.normalForce = batch.fn[l];
+      s.tangentialForce = batch.ft[l];
+      WallContactTorques& m = wallTorques_[batch.slot[l]];
+      m.moment = Vec3(batch.tx[l], batch.ty[l], batch.tz[l]);
+      m.rolling = Vec3(batch.rx[l], batch.ry[l], batch.rz[l]);
+    }
+    nb = 0;
+  };
   for (std::size_t i = slo; i < shi; ++i) {
     if (wallCandStart_[i] == wallCandStart_[i + 1]) {  // no wall within reach (most spheres)
       wallCount_[i] = 0;
@@ -1217,8 +1236,9 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi) {
     const BodyIndex bi = spheres_.body[i];
     const Vec3& wi = bodies_.angularVelocity[bi];
     const double mass = bodies_.mass[bi];
-    WallContact* slots = wallSlots_.data() + wallSlotStart_[i];
-    const WallContact* prev = wallSlotsPrev_.data() + wallSlotStart_[i];
+    const std::uint32_t slot0 = wallSlotStart_[i];
+    WallContact* slots = wallSlots_.data() + slot0;
+    const WallContact* prev = wallSlotsPrev_.data() + slot0;
     const int nPrev = wallCountPrev_[i];
     for (int a = 0; a < na; ++a) {
       const Candidate& cd = cand[accepted[a]];
@@ -1258,22 +1278,34 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi) {
         belt -= belt.dot(nrm) * nrm;
         wallVel += belt;
       }
-      ContactKinematics kin;
-      kin.normal = nrm;
-      kin.overlap = overlap;
-      kin.relVelocity = spheres_.velocity[i] + wi.cross(arm) - wallVel;
-      kin.relOmega = wi - wall.angularVelocity;
-      kin.effRadius = ri;
-      kin.effMass = mass;
-      const ContactParams& p = materials_.params(spheres_.material[i], wall.material);
-      const ContactForce cf = HertzMindlin::evaluate(kin, p, dt, s.spring);
-      s.force = cf.normalForce * nrm + cf.tangentialForce;
       s.point = point;
-      s.normalForce = cf.normalForce;
-      s.tangentialForce = cf.tangentialMagnitude;
+      // the Hertz-Mindlin evaluation, the moments and the rolling torque: in batches
+      const Vec3 rv = spheres_.velocity[i] + wi.cross(arm) - wallVel;
+      const Vec3 ro = wi - wall.angularVelocity;
+      const Vec3 lever = point - xi;  // (not arm: the point was rounded)
+      const ContactParams& p = materials_.params(spheres_.material[i], wall.material);
+      const int l = nb;
+      batch.nx[l] = nrm.x(), batch.ny[l] = nrm.y(), batch.nz[l] = nrm.z();
+      batch.overlap[l] = overlap;
+      batch.rvx[l] = rv.x(), batch.rvy[l] = rv.y(), batch.rvz[l] = rv.z();
+      batch.rox[l] = ro.x(), batch.roy[l] = ro.y(), batch.roz[l] = ro.z();
+      batch.lx[l] = lever.x(), batch.ly[l] = lever.y(), batch.lz[l] = lever.z();
+      batch.sx[l] = s.spring.x(), batch.sy[l] = s.spring.y(), batch.sz[l] = s.spring.z();
+      batch.effRadius[l] = ri;
+      batch.effMass[l] = mass;
+      batch.rollInertia[l] = minInertia(bi);
+      batch.youngs[l] = p.effectiveYoungs;
+      batch.normalDamping[l] = p.normalDamping;
+      batch.shear[l] = p.effectiveShear;
+      batch.tangentialDamping[l] = p.tangentialDamping;
+      batch.staticFriction[l] = p.staticFriction;
+      batch.rollingFriction[l] = p.rollingFriction;
+      batch.slot[l] = slot0 + static_cast<std::uint32_t>(a);
+      if (++nb == WallContactBatch::kLanes) flush();
     }
     wallCount_[i] = static_cast<std::uint8_t>(na);
   }
+  flush();
 }
 
 void Simulation::bondForces() {
@@ -1406,18 +1438,12 @@ inline void Simulation::gatherSphere(std::size_t i, bool haveBonds) {
 
 void Simulation::gatherSphereContacts(std::size_t i, bool bonded) {
   Vec3 f = spheres_.force[i], t = spheres_.torque[i];
-  const WallContact* slots = wallSlots_.data() + wallSlotStart_[i];
+  const std::uint32_t slot0 = wallSlotStart_[i];
   for (int a = 0; a < wallCount_[i]; ++a) {
-    f += slots[a].force;
-    t += (slots[a].point - spheres_.position[i]).cross(slots[a].force);
-    // rolling resistance against the wall
-    const Wall& wall = walls_[slots[a].wall];
-    const BodyIndex b = spheres_.body[i];
-    const ContactParams& p = materials_.params(spheres_.material[i], wall.material);
-    t += HertzMindlin::rollingTorque(bodies_.angularVelocity[b] - wall.angularVelocity,
-                                     slots[a].normalForce,
-                                     (slots[a].point - spheres_.position[i]).norm(),
-                                     p.rollingFriction, minInertia(b), config_.timeStep);
+    f += wallSlots_[slot0 + a].force;
+    const WallContactTorques& m = wallTorques_[slot0 + a];
+    t += m.moment;
+    t += m.rolling;  // rolling resistance against the wall
   }
   if (bonded) {
     f += bondSphereForce_[i];
@@ -1650,9 +1676,10 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
     }
   }
   Quat* const orientation = bodies_.orientation.data();
+  const bool turnPointSpheres = config_.pointSphereOrientations;
   for (std::size_t b = lo; b < hi; ++b) {
     if (a.motion[b] == BodyStore::kPointSphere) {
-      turnIsotropic(orientation[b], a.w[b], dt);  // (reported only: it turns no force)
+      if (turnPointSpheres) turnIsotropic(orientation[b], a.w[b], dt);  // (reported only: it turns no force)
       continue;
     }
     const auto body = static_cast<BodyIndex>(b);
@@ -2390,6 +2417,7 @@ void Simulation::loadState(StateReader& in) {
   if (!pairShift_.empty() && pairShift_.size() != pairJ_.size())
     throw CheckpointError("checkpoint is inconsistent (neighbour list shifts)");
   markShiftedPairs();
+  wallTorques_.resize(wallSlots_.size());  // (each force pass writes them before it reads them)
   // The triangle bins are a function of the walls' geometry and the grid: built again at the next
   // rebuild, as they were built in the saved run. The sphere bins are rebuilt at every rebuild.
   staticBinsDirty_ = true;

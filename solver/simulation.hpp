@@ -64,6 +64,12 @@ struct SimulationConfig {
   /// close in memory (LIGGGHTS' atom sort); 0: never. Body and sphere indices change then
   /// (pellet ids do not), as after removeBodies: only for callers that track pellets by id.
   std::uint32_t reorderEveryRebuilds = 0;
+  /// Whether a point sphere's orientation (one isotropic sphere at its body's centre of mass:
+  /// drum spheres, equivalent spheres, the spheres of bonded pellets) is integrated. No force,
+  /// torque or sphere position depends on it: it is only reported (particle snapshots), so a run
+  /// that writes none leaves it at its initial value and spares ~10-15 % of a sphere drum's step
+  /// (LIGGGHTS' spheres have no orientation at all). Multi-sphere bodies always turn.
+  bool pointSphereOrientations = true;
 };
 /// The reorder interval the scenarios and the bench cases use (a reorder costs about a rebuild;
 /// LIGGGHTS sorts its atoms every 1000 steps by default).
@@ -599,6 +605,13 @@ class Simulation {
   // rebuild, so that spheres away from the walls cost no slot (was 6 x 2 x 120 bytes each)
   std::vector<std::uint32_t> wallSlotStart_{0};
   std::vector<WallContact> wallSlots_, wallSlotsPrev_;
+  // each wall slot's torques on its sphere, written by wallForces for gatherSphereContacts (the
+  // same force pass: not saved)
+  struct WallContactTorques {
+    Vec3 moment;   ///< (contact point - centre) x force, N m
+    Vec3 rolling;  ///< rolling friction, N m
+  };
+  std::vector<WallContactTorques> wallTorques_;
   std::vector<std::uint8_t> wallCount_, wallCountPrev_;
 
   // bonds incident to each sphere (CSR over bond indices)

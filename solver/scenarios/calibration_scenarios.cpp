@@ -116,6 +116,7 @@ SimulationConfig configFor(const ScenarioSpec& spec, const Vec3& lo, const Vec3&
   cfg.threads = spec.threads;
   cfg.threadBudget = spec.threadBudget;
   cfg.reorderEveryRebuilds = kReorderEveryRebuilds;
+  cfg.pointSphereOrientations = spec.snapshotInterval > 0;  // only snapshots report them
   cfg.domainMin = lo;
   cfg.domainMax = hi;
   cfg.escape = SimulationConfig::EscapePolicy::Remove;  // spilled pellets leave the domain

@@ -38,6 +38,7 @@ ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
   cfg.threads = spec.threads;
   cfg.threadBudget = spec.threadBudget;
   cfg.reorderEveryRebuilds = kReorderEveryRebuilds;
+  cfg.pointSphereOrientations = spec.snapshotInterval > 0;  // only snapshots report them
   const double reach = 0.5 * std::sqrt(can.width * can.width + can.height * can.height) + 0.02;
   cfg.domainMin = Vec3(-reach, -can.depth / 2 - 0.02, -reach);
   cfg.domainMax = Vec3(reach, can.depth / 2 + 0.02, reach);

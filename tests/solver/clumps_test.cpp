@@ -241,3 +241,48 @@ TEST(Clumps, PointSphereFliesAndSpinsInClosedForm) {
   check(15000);
   for (BodyIndex b = 0; b < 2; ++b) EXPECT_EQ(resumed.bodies().position[b], sim.bodies().position[b]);
 }
+
+// SimulationConfig::pointSphereOrientations: a point sphere's orientation is only reported. With
+// it off, 24 spheres and a 3-sphere clump bouncing and rolling on a tilted floor (wall and pair
+// contacts, rolling friction) move exactly as with it on - every position, velocity, angular
+// velocity and the clump's orientation to the bit - while the spheres' orientations stay at the
+// identity; with it on they have turned.
+TEST(Clumps, PointSphereOrientationIsOnlyReported) {
+  auto world = [](bool orientations) {
+    SimulationConfig cfg = freeSpace(2e-5);
+    cfg.gravity = Vec3(0, 0, -9.81);
+    cfg.pointSphereOrientations = orientations;
+    auto sim = std::make_unique<Simulation>(cfg);
+    const MaterialId p = pelletMaterial(*sim);
+    TriangleMesh floor;
+    floor.addQuad(Vec3(-0.15, -0.15, -0.02), Vec3(0.15, -0.15, 0.02), Vec3(0.15, 0.15, 0.02),
+                  Vec3(-0.15, 0.15, -0.02));
+    sim->addWall("floor", floor, p);
+    const TemplateId t =
+        sim->addClumpTemplate(ClumpTemplate::fromSpheres("simple", threeSpherePellet(0.022), 1389));
+    sim->addClump(t, Vec3(0, 0, 0.05), Quat::Identity(), p, Vec3(0.1, 0, 0), Vec3(0, 3, 0));
+    for (int i = 0; i < 24; ++i)
+      sim->addSphere(Vec3(0.02 * (i % 6) - 0.05, 0.03 * (i / 6) - 0.045, 0.03 + 0.004 * (i % 3)), 0.006, p,
+                     Vec3(0.2 * std::sin(i), 0.1 * std::cos(i), -0.3), Vec3(10 * std::cos(i), 5, 0));
+    return sim;
+  };
+  auto on = world(true), off = world(false);
+  on->advance(5000);
+  off->advance(5000);
+  const BodyStore &a = on->bodies(), &b = off->bodies();
+  ASSERT_EQ(a.size(), b.size());
+  int turned = 0;
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    EXPECT_EQ(a.position[k], b.position[k]) << k;
+    EXPECT_EQ(a.velocity[k], b.velocity[k]) << k;
+    EXPECT_EQ(a.angularVelocity[k], b.angularVelocity[k]) << k;
+    if (a.motion[k] != BodyStore::kPointSphere) {
+      EXPECT_EQ(a.orientation[k].coeffs(), b.orientation[k].coeffs()) << k;
+      continue;
+    }
+    EXPECT_EQ(b.orientation[k].coeffs(), Quat::Identity().coeffs()) << k;
+    if (a.orientation[k].angularDistance(Quat::Identity()) > 0.1) ++turned;
+  }
+  EXPECT_GT(turned, 12);  // the spheres on the floor rolled
+  EXPECT_EQ(on->spheres().force, off->spheres().force);
+}

@@ -159,3 +159,103 @@ TEST(PairContactBatch, BaselinePathMatchesTheScalarKernelBitForBit) {
   checkPath(&evaluatePairContactsBaseline, 0.0);
   std::printf("evaluatePairContacts takes the %s path on this CPU\n", pairContactsUseAvx2() ? "AVX2" : "baseline");
 }
+
+// The sphere-wall batch (WallContactBatch) against the scalar code Simulation::wallForces and
+// gatherSphereContacts ran per contact before it: HertzMindlin::evaluate, the force fn n + Ft,
+// its moment about the centre, and HertzMindlin::rollingTorque with the lever |point - centre|.
+namespace {
+
+struct WallLane {
+  Vec3 normal, relVelocity, relOmega, lever, spring;
+  double overlap, radius, mass, inertia;
+  ContactParams p;
+};
+
+std::vector<WallLane> wallLanes(std::size_t count) {
+  std::vector<WallLane> out;
+  for (const Lane& c : lanes(count)) {
+    WallLane w;
+    const double dist = std::sqrt(c.d.squaredNorm());
+    w.normal = dist > 0 ? Vec3(c.d / dist) : Vec3::UnitZ();
+    w.radius = c.ri;
+    w.overlap = (c.ri + c.rj) - dist;  // up to 2 % of the radii
+    const Vec3 arm = -w.normal * (w.radius - 0.5 * w.overlap);
+    const Vec3 centre = c.vj * 0.1;  // anywhere: the point is rounded as the simulation rounds it
+    w.lever = (centre + arm) - centre;
+    w.relVelocity = c.vi + c.wi.cross(arm) - c.vj;
+    w.relOmega = c.wi - c.wj;
+    w.spring = c.spring;
+    w.mass = c.effMass;
+    w.inertia = c.rollCapRate * 1.73e-5;  // capped and free rolling, as the pair lanes
+    w.p = c.p;
+    out.push_back(w);
+  }
+  return out;
+}
+
+void checkWallPath(void (*kernel)(WallContactBatch&, int, double, double), double hdt) {
+  const double timeStep = 1.73e-5;
+  const std::vector<WallLane> all = wallLanes(3 * WallContactBatch::kLanes + 7);
+  WallContactBatch b;
+  std::size_t q = 0;
+  int sliding = 0, capped = 0, clamped = 0;
+  while (q < all.size()) {
+    const int n = static_cast<int>(std::min<std::size_t>(WallContactBatch::kLanes, all.size() - q));
+    for (int l = 0; l < n; ++l) {
+      const WallLane& c = all[q + l];
+      b.nx[l] = c.normal.x(), b.ny[l] = c.normal.y(), b.nz[l] = c.normal.z();
+      b.overlap[l] = c.overlap;
+      b.rvx[l] = c.relVelocity.x(), b.rvy[l] = c.relVelocity.y(), b.rvz[l] = c.relVelocity.z();
+      b.rox[l] = c.relOmega.x(), b.roy[l] = c.relOmega.y(), b.roz[l] = c.relOmega.z();
+      b.lx[l] = c.lever.x(), b.ly[l] = c.lever.y(), b.lz[l] = c.lever.z();
+      b.sx[l] = c.spring.x(), b.sy[l] = c.spring.y(), b.sz[l] = c.spring.z();
+      b.effRadius[l] = c.radius, b.effMass[l] = c.mass, b.rollInertia[l] = c.inertia;
+      b.youngs[l] = c.p.effectiveYoungs, b.normalDamping[l] = c.p.normalDamping;
+      b.shear[l] = c.p.effectiveShear, b.tangentialDamping[l] = c.p.tangentialDamping;
+      b.staticFriction[l] = c.p.staticFriction, b.rollingFriction[l] = c.p.rollingFriction;
+    }
+    kernel(b, n, hdt, timeStep);
+    for (int l = 0; l < n; ++l) {
+      const WallLane& c = all[q + l];
+      ContactKinematics kin;
+      kin.normal = c.normal;
+      kin.overlap = c.overlap;
+      kin.relVelocity = c.relVelocity;
+      kin.relOmega = c.relOmega;
+      kin.effRadius = c.radius;
+      kin.effMass = c.mass;
+      Vec3 spring = c.spring;
+      const ContactForce cf = HertzMindlin::evaluate(kin, c.p, hdt, spring);
+      const Vec3 f = cf.normalForce * c.normal + cf.tangentialForce;
+      const Vec3 moment = c.lever.cross(f);
+      const Vec3 rolling = HertzMindlin::rollingTorque(c.relOmega, cf.normalForce, c.lever.norm(),
+                                                       c.p.rollingFriction, c.inertia, timeStep);
+      const double got[] = {b.fx[l], b.fy[l], b.fz[l], b.tx[l], b.ty[l], b.tz[l], b.rx[l], b.ry[l],
+                            b.rz[l], b.sx[l], b.sy[l], b.sz[l], b.fn[l], b.ft[l]};
+      const double want[] = {f.x(), f.y(), f.z(), moment.x(), moment.y(), moment.z(), rolling.x(), rolling.y(),
+                             rolling.z(), spring.x(), spring.y(), spring.z(), cf.normalForce, cf.tangentialMagnitude};
+      const char* names[] = {"fx", "fy", "fz", "tx", "ty", "tz", "rx", "ry", "rz", "sx", "sy", "sz", "fn", "ft"};
+      for (int k = 0; k < 14; ++k)
+        EXPECT_EQ(bits(got[k]), bits(want[k])) << "lane " << q + l << " " << names[k] << ": " << got[k] << " vs " << want[k];
+      if (cf.sliding && cf.normalForce > 0) ++sliding;
+      if (cf.normalForce == 0) ++clamped;
+      if (rolling.squaredNorm() > 0 && rolling == (-c.inertia / timeStep) * c.relOmega) ++capped;
+    }
+    q += static_cast<std::size_t>(n);
+  }
+  EXPECT_GT(sliding, 5);
+  EXPECT_GT(clamped, 0);
+  EXPECT_GT(capped, 3);
+}
+
+}  // namespace
+
+TEST(WallContactBatch, MatchesTheScalarKernelBitForBit) {
+  checkWallPath(&evaluateWallContacts, 1e-5);
+  checkWallPath(&evaluateWallContacts, 0.0);
+}
+
+TEST(WallContactBatch, BaselinePathMatchesTheScalarKernelBitForBit) {
+  checkWallPath(&evaluateWallContactsBaseline, 1e-5);
+  checkWallPath(&evaluateWallContactsBaseline, 0.0);
+}
