@@ -786,6 +786,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   pairSpring_.swap(newSpring);
   pairActive_.swap(newActive);
   pairConst_.swap(newConst);
+  findPairMaterial();
   markShiftedPairs();
   // A pair's slots and forces are read only while it is active, and an active pair's are written
   // earlier in the same force pass (a cross pair's in phase 1): no need to clear them here.
@@ -1010,6 +1011,7 @@ void Simulation::crossPairForces(int me, int nt) {
   // so any thread may evaluate it, and the phase stays balanced (the last thread has none)
   const CandidateArrays cand = candidateArrays();
   PairContactBatch batch;
+  const bool withParams = pairParamsPerContact(batch);
   std::uint32_t pairOf[PairContactBatch::kLanes];
   int n = 0;
   auto evaluate = [&] {
@@ -1030,7 +1032,7 @@ void Simulation::crossPairForces(int me, int nt) {
       const std::uint32_t i = tp.outI[q];
       TouchingPair c;
       if (!findTouching(cand, i, cand.position[i], cand.radius[i], tp.outK[q], c)) continue;
-      gatherPairContact(batch, n, c);
+      gatherPairContact(batch, n, c, withParams);
       pairOf[n++] = c.k;
       if (n == PairContactBatch::kLanes) evaluate();
     }
@@ -1060,10 +1062,11 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
   TouchingPair touching[kChunk];
   int nTouching = 0;
   PairContactBatch batch;
+  const bool withParams = pairParamsPerContact(batch);
   auto evaluate = [&] {
     int n = 0;
     for (int q = 0; q < nTouching; ++q)
-      if (touching[q].dist2 >= 0) gatherPairContact(batch, n++, touching[q]);
+      if (touching[q].dist2 >= 0) gatherPairContact(batch, n++, touching[q], withParams);
     evaluatePairContacts(batch, n, historyDt_);
     int l = 0;
     for (int q = 0; q < nTouching; ++q) {
@@ -1105,7 +1108,28 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
   evaluate();
 }
 
-inline void Simulation::gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c) const {
+void Simulation::findPairMaterial() {
+  const std::size_t n = spheres_.material.size();
+  pairMaterial_ = n > 0 ? spheres_.material[0] : kMixedMaterials;
+  for (std::size_t i = 1; i < n && pairMaterial_ != kMixedMaterials; ++i)
+    if (spheres_.material[i] != pairMaterial_) pairMaterial_ = kMixedMaterials;
+}
+
+bool Simulation::pairParamsPerContact(PairContactBatch& b) const {
+  if (pairMaterial_ == kMixedMaterials) return true;
+  const ContactParams& p = materials_.params(pairMaterial_, pairMaterial_);
+  for (int l = 0; l < PairContactBatch::kLanes; ++l) {
+    b.youngs[l] = p.effectiveYoungs;
+    b.normalDamping[l] = p.normalDamping;
+    b.shear[l] = p.effectiveShear;
+    b.tangentialDamping[l] = p.tangentialDamping;
+    b.staticFriction[l] = p.staticFriction;
+    b.rollingFriction[l] = p.rollingFriction;
+  }
+  return false;
+}
+
+inline void Simulation::gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c, bool withParams) const {
   const std::uint32_t i = c.i, k = c.k, j = pairJ_[k];
   b.dx[l] = c.d.x();
   b.dy[l] = c.d.y();
@@ -1137,6 +1161,7 @@ inline void Simulation::gatherPairContact(PairContactBatch& b, int l, const Touc
   b.effRadius[l] = pc.effRadius;
   b.effMass[l] = pc.effMass;
   b.rollCapRate[l] = pc.rollCapRate;
+  if (!withParams) return;
   const ContactParams& p = materials_.params(spheres_.material[i], spheres_.material[j]);
   b.youngs[l] = p.effectiveYoungs;
   b.normalDamping[l] = p.normalDamping;
@@ -2405,6 +2430,7 @@ void Simulation::loadState(StateReader& in) {
   for (std::size_t b = 0; b < nb; ++b) bodies_.motion[b] = classifyMotion(static_cast<BodyIndex>(b));
   for (MaterialId m : spheres_.material)
     if (m >= materials_.size()) throw CheckpointError("checkpoint names a material this run does not have");
+  findPairMaterial();
   // the pairs' constants follow from the lists and the spheres (not saved)
   // (the lists may be shorter than the spheres: those added since the last rebuild force the next)
   if (pairStart_.size() > ns + 1 || (!pairStart_.empty() && pairStart_.back() != pairJ_.size()))

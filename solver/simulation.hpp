@@ -394,7 +394,12 @@ class Simulation {
                     TouchingPair& out);
   // touching pair c into lane l of a batch (evaluatePairContacts); a lane's history and
   // reported forces back into pair k
-  void gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c) const;
+  // (`withParams` false: the batch's material parameters are already in every lane)
+  void gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c, bool withParams) const;
+  // When every sphere has one material (checked at each rebuild), its pair parameters into every
+  // lane of `b` once, and false: the gather then skips them; true otherwise
+  bool pairParamsPerContact(PairContactBatch& b) const;
+  void findPairMaterial();  // pairMaterial_ from the spheres
   void keepPairContact(const PairContactBatch& b, int l, std::uint32_t k);
   void wallForces(std::size_t slo, std::size_t shi);
   void bondForces();  // worksharing (omp for nowait) over the bond groups
@@ -575,6 +580,8 @@ class Simulation {
   std::vector<std::uint32_t> pairStart_, pairJ_;
   std::vector<Vec3> pairSpring_;
   std::vector<std::uint8_t> pairActive_;
+  static constexpr MaterialId kMixedMaterials = 0xffff;
+  MaterialId pairMaterial_ = kMixedMaterials;  // every sphere's material at the last rebuild, or kMixedMaterials
   std::vector<Vec3> pairForce_, pairTorqueI_, pairTorqueJ_;
   std::vector<double> pairFn_, pairFt2_;  // |Fn|, |Ft|^2 (the root when reported: forEachPairContact)
   // what a pair's contact needs of its two spheres and bodies, fixed between rebuilds (computed
