@@ -12,6 +12,8 @@
 /// in its own order: the sums are then the same for any batch size.
 #include <cstdint>
 
+#include "solver/materials.hpp"
+
 namespace pelletdem::solver {
 
 struct PairContactBatch {
@@ -46,6 +48,17 @@ void evaluatePairContacts(PairContactBatch& b, int n, double historyDt);
 void evaluatePairContactsBaseline(PairContactBatch& b, int n, double historyDt);
 /// Whether evaluatePairContacts takes the AVX2 path on this CPU.
 bool pairContactsUseAvx2();
+
+/// The material pair's parameters into lane `l` of either batch.
+template <class Batch>
+inline void putContactParams(Batch& b, int l, const ContactParams& p) {
+  b.youngs[l] = p.effectiveYoungs;
+  b.normalDamping[l] = p.normalDamping;
+  b.shear[l] = p.effectiveShear;
+  b.tangentialDamping[l] = p.tangentialDamping;
+  b.staticFriction[l] = p.staticFriction;
+  b.rollingFriction[l] = p.rollingFriction;
+}
 
 /// Sphere-wall contacts, a batch at a time: HertzMindlin::evaluate, the force on the sphere
 /// (fn n + Ft), its moment about the centre and HertzMindlin::rollingTorque against the wall,

@@ -1118,14 +1118,7 @@ void Simulation::findPairMaterial() {
 bool Simulation::pairParamsPerContact(PairContactBatch& b) const {
   if (pairMaterial_ == kMixedMaterials) return true;
   const ContactParams& p = materials_.params(pairMaterial_, pairMaterial_);
-  for (int l = 0; l < PairContactBatch::kLanes; ++l) {
-    b.youngs[l] = p.effectiveYoungs;
-    b.normalDamping[l] = p.normalDamping;
-    b.shear[l] = p.effectiveShear;
-    b.tangentialDamping[l] = p.tangentialDamping;
-    b.staticFriction[l] = p.staticFriction;
-    b.rollingFriction[l] = p.rollingFriction;
-  }
+  for (int l = 0; l < PairContactBatch::kLanes; ++l) putContactParams(b, l, p);
   return false;
 }
 
@@ -1162,13 +1155,7 @@ inline void Simulation::gatherPairContact(PairContactBatch& b, int l, const Touc
   b.effMass[l] = pc.effMass;
   b.rollCapRate[l] = pc.rollCapRate;
   if (!withParams) return;
-  const ContactParams& p = materials_.params(spheres_.material[i], spheres_.material[j]);
-  b.youngs[l] = p.effectiveYoungs;
-  b.normalDamping[l] = p.normalDamping;
-  b.shear[l] = p.effectiveShear;
-  b.tangentialDamping[l] = p.tangentialDamping;
-  b.staticFriction[l] = p.staticFriction;
-  b.rollingFriction[l] = p.rollingFriction;
+  putContactParams(b, l, materials_.params(spheres_.material[i], spheres_.material[j]));
 }
 
 inline void Simulation::keepPairContact(const PairContactBatch& b, int l, std::uint32_t k) {
@@ -1319,12 +1306,7 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi) {
       batch.effRadius[l] = ri;
       batch.effMass[l] = mass;
       batch.rollInertia[l] = minInertia(bi);
-      batch.youngs[l] = p.effectiveYoungs;
-      batch.normalDamping[l] = p.normalDamping;
-      batch.shear[l] = p.effectiveShear;
-      batch.tangentialDamping[l] = p.tangentialDamping;
-      batch.staticFriction[l] = p.staticFriction;
-      batch.rollingFriction[l] = p.rollingFriction;
+      putContactParams(batch, l, p);
       batch.slot[l] = slot0 + static_cast<std::uint32_t>(a);
       if (++nb == WallContactBatch::kLanes) flush();
     }

@@ -67,9 +67,7 @@ void put(PairContactBatch& b, int l, const Lane& c) {
   b.wjx[l] = c.wj.x(), b.wjy[l] = c.wj.y(), b.wjz[l] = c.wj.z();
   b.sx[l] = c.spring.x(), b.sy[l] = c.spring.y(), b.sz[l] = c.spring.z();
   b.effRadius[l] = c.effRadius, b.effMass[l] = c.effMass, b.rollCapRate[l] = c.rollCapRate;
-  b.youngs[l] = c.p.effectiveYoungs, b.normalDamping[l] = c.p.normalDamping;
-  b.shear[l] = c.p.effectiveShear, b.tangentialDamping[l] = c.p.tangentialDamping;
-  b.staticFriction[l] = c.p.staticFriction, b.rollingFriction[l] = c.p.rollingFriction;
+  putContactParams(b, l, c.p);
 }
 
 std::uint64_t bits(double x) { return std::bit_cast<std::uint64_t>(x); }
@@ -210,9 +208,7 @@ void checkWallPath(void (*kernel)(WallContactBatch&, int, double, double), doubl
       b.lx[l] = c.lever.x(), b.ly[l] = c.lever.y(), b.lz[l] = c.lever.z();
       b.sx[l] = c.spring.x(), b.sy[l] = c.spring.y(), b.sz[l] = c.spring.z();
       b.effRadius[l] = c.radius, b.effMass[l] = c.mass, b.rollInertia[l] = c.inertia;
-      b.youngs[l] = c.p.effectiveYoungs, b.normalDamping[l] = c.p.normalDamping;
-      b.shear[l] = c.p.effectiveShear, b.tangentialDamping[l] = c.p.tangentialDamping;
-      b.staticFriction[l] = c.p.staticFriction, b.rollingFriction[l] = c.p.rollingFriction;
+      putContactParams(b, l, c.p);
     }
     kernel(b, n, hdt, timeStep);
     for (int l = 0; l < n; ++l) {
