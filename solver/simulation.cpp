@@ -73,18 +73,17 @@ inline int symmetryAxis(const Vec3& inertia) {
 inline Vec3 symmetricTopOmega(const Vec3& L, const Vec3& e, double invPerp, double invAxial) {
   return invPerp * L + ((invAxial - invPerp) * L.dot(e)) * e;
 }
-// The triangles' unit normals in the wall's current position: a sphere farther from a
-// triangle's plane than its reach cannot touch it (the plane test before the closest point).
-void refreshWorldNormals(Wall& w) {
-  w.worldNormals.resize(w.mesh.triangles.size());
+// The triangles' planes in the wall's current position: a sphere farther from a triangle's
+// plane than its reach cannot touch it (the plane test before the closest point).
+void refreshWorldPlanes(Wall& w) {
   w.worldPlanes.resize(w.mesh.triangles.size());
   for (std::size_t t = 0; t < w.mesh.triangles.size(); ++t) {
     const auto& tri = w.mesh.triangles[t];
     const Vec3 n = (w.worldVertices[tri[1]] - w.worldVertices[tri[0]])
                        .cross(w.worldVertices[tri[2]] - w.worldVertices[tri[0]]);
     const double len = n.norm();
-    w.worldNormals[t] = len > 0 ? Vec3(n / len) : Vec3::Zero();  // zero: the test always passes
-    w.worldPlanes[t] = {w.worldVertices[tri[0]], w.worldNormals[t]};
+    // (a zero normal: the plane test always passes)
+    w.worldPlanes[t] = {w.worldVertices[tri[0]], len > 0 ? Vec3(n / len) : Vec3::Zero()};
   }
 }
 // One empty buffer per thread of a team (cleared all, also those of threads the runtime does
@@ -304,7 +303,7 @@ WallId Simulation::addWall(std::string name, TriangleMesh mesh, MaterialId mater
   w.motion = motion;
   w.worldVertices = w.mesh.vertices;
   w.verticesAtRebuild = w.mesh.vertices;
-  refreshWorldNormals(w);
+  refreshWorldPlanes(w);
   walls_.push_back(std::move(w));
   updateWalls(time_);
   forceRebuild_ = true;
@@ -365,7 +364,7 @@ void Simulation::updateWalls(double t) {
     for (std::size_t v = 0; v < w.mesh.vertices.size(); ++v)
       w.worldVertices[v] =
           w.rotation * (w.mesh.vertices[v] - w.motion.origin) + w.motion.origin + w.translation;
-    refreshWorldNormals(w);
+    refreshWorldPlanes(w);
   }
 }
 
@@ -1255,7 +1254,7 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi) {
     for (int a = 0; a < na; ++a) {
       const Candidate& cd = cand[accepted[a]];
       const Wall& wall = walls_[cd.wall];
-      Vec3 nrm = cd.dist > 0 ? Vec3((xi - cd.cp.point) / cd.dist) : wall.worldNormals[cd.tri];
+      Vec3 nrm = cd.dist > 0 ? Vec3((xi - cd.cp.point) / cd.dist) : wall.worldPlanes[cd.tri].normal;
       double overlap = ri - cd.dist;
       // A centre that crossed the triangle's plane while in contact (a deep overlap in a violent
       // impact) keeps the side it came from: the wall pushes it back instead of through.
@@ -1659,7 +1658,7 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
   const double halfDt = 0.5 * dt;
   for (std::size_t b = lo; b < hi; ++b) {
     if (a.motion[b] == BodyStore::kPointSphere) {
-      const Vec3 v = a.v[b] + 0.5 * dt / a.mass[b] * a.f[b];
+      const Vec3 v = a.v[b] + halfDt / a.mass[b] * a.f[b];
       const Vec3 x = a.x[b] + dt * v;
       const Vec3 L = a.L[b] + halfDt * a.t[b];
       a.v[b] = v;
@@ -1672,8 +1671,8 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
       if (track) m.add(x - xAtRebuild[s]);
       continue;
     }
-    a.v[b] += 0.5 * dt / a.mass[b] * a.f[b];
-    a.L[b] += 0.5 * dt * a.t[b];
+    a.v[b] += halfDt / a.mass[b] * a.f[b];
+    a.L[b] += halfDt * a.t[b];
     const auto body = static_cast<BodyIndex>(b);
     if (const int k = symmetricTopAxis(body); k >= 0) {
       a.x[b] += dt * a.v[b];
@@ -2393,7 +2392,7 @@ void Simulation::loadState(StateReader& in) {
   for (const Wall& w : walls_)
     if (w.worldVertices.size() != w.mesh.vertices.size() || w.verticesAtRebuild.size() != w.mesh.vertices.size())
       throw CheckpointError("checkpoint does not match this run: wall '" + w.name + "' vertices");
-  for (Wall& w : walls_) refreshWorldNormals(w);
+  for (Wall& w : walls_) refreshWorldPlanes(w);
   const std::size_t ns = spheres_.size(), nb = bodies_.size();
   // (positionAtRebuild_ may be shorter: spheres added since the last rebuild force the next one)
   if (spheres_.velocity.size() != ns || spheres_.body.size() != ns || spheres_.radius.size() != ns ||

@@ -120,9 +120,9 @@ struct Wall {
   WallMotion motion;
   // state at the current time
   std::vector<Vec3> worldVertices;
-  std::vector<Vec3> worldNormals;  ///< unit, per triangle, from worldVertices (zero if degenerate)
-  /// per triangle: its first vertex and unit normal side by side (the plane test of every wall
-  /// candidate reads these, in one place instead of through the triangle's vertex index)
+  /// per triangle, from worldVertices: its first vertex and unit normal (zero if degenerate) side
+  /// by side (the plane test of every wall candidate reads these, in one place instead of through
+  /// the triangle's vertex index)
   struct Plane {
     Vec3 anchor, normal;
   };
