@@ -1,6 +1,8 @@
 #include "solver/simulation.hpp"
 
+#include "solver/body_drift_batch.hpp"
 #include "solver/pair_contact_batch.hpp"
+#include "solver/rigid_rotation.hpp"
 
 #include "solver/spin_barrier.hpp"
 #include "solver/thread_balance.hpp"
@@ -27,31 +29,6 @@ inline __attribute__((always_inline)) Quat expMap(const Vec3& rotationVector) {
   const double angle = std::sqrt(t2);
   return Quat(Eigen::AngleAxisd(angle, rotationVector / angle));
 }
-// cos(a) and sin(a)/a from a^2: the series below a = 0.1 (truncation < 3e-17), the library beyond.
-// A step turns a body by far less than 1e-3 rad: then three terms (truncation < 2e-21) keep the
-// latency chain short.
-inline __attribute__((always_inline)) void cosSinc(double a2, double& c, double& sinc) {
-  if (a2 < 1e-6) {
-    c = 1 + a2 * (-1.0 / 2 + a2 * (1.0 / 24));
-    sinc = 1 + a2 * (-1.0 / 6 + a2 * (1.0 / 120));
-    return;
-  }
-  if (a2 < 1e-2) {
-    c = 1 + a2 * (-1.0 / 2 + a2 * (1.0 / 24 + a2 * (-1.0 / 720 + a2 * (1.0 / 40320))));
-    sinc = 1 + a2 * (-1.0 / 6 + a2 * (1.0 / 120 + a2 * (-1.0 / 5040 + a2 * (1.0 / 362880))));
-    return;
-  }
-  const double a = std::sqrt(a2);
-  c = std::cos(a);
-  sinc = std::sin(a) / a;
-}
-// A product of unit quaternions is unit to rounding: one Newton step of 1/sqrt renormalises it
-// (no division; the exact one only for a far-off norm, which no step produces).
-inline Quat unitQuat(Quat q) {
-  const double n2 = q.coeffs().squaredNorm();
-  q.coeffs() *= std::abs(n2 - 1.0) < 1e-6 ? 1.5 - 0.5 * n2 : 1 / std::sqrt(n2);
-  return q;
-}
 // An isotropic body's orientation after a drift at angular velocity w (the exponential map).
 inline __attribute__((always_inline)) void turnIsotropic(Quat& q, const Vec3& w, double dt) {
   q = quatProduct(expMap(dt * w), q);
@@ -68,10 +45,6 @@ inline int symmetryAxis(const Vec3& inertia) {
   if (inertia.x() == inertia.z()) return 1;
   if (inertia.x() == inertia.y()) return 2;
   return -1;
-}
-// A symmetric top's angular velocity: L / I_perp plus the extra spin about its axis e (world).
-inline Vec3 symmetricTopOmega(const Vec3& L, const Vec3& e, double invPerp, double invAxial) {
-  return invPerp * L + ((invAxial - invPerp) * L.dot(e)) * e;
 }
 // The triangles' planes in the wall's current position: a sphere farther from a triangle's
 // plane than its reach cannot touch it (the plane test before the closest point).
@@ -1644,18 +1617,69 @@ __attribute__((always_inline)) inline int Simulation::symmetricTopAxis(BodyIndex
 }
 
 void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, Displacements& moved) {
-  // Two sweeps (loop fission): a symmetric top's turn (its quaternions) in the first, its
-  // rotation matrix, angular velocity and spheres in the second; other bodies drift whole in the
-  // first. One body's drift is a long chain of dependent operations: in two short loops the CPU
-  // overlaps the chains of several bodies. Each body's arithmetic is that of driftBody. (The
-  // helpers are always inlined: as calls, the two sweeps were slower than one.)
+  // Symmetric tops (the pellets' clumps) are kicked and turned a batch at a time across SIMD
+  // lanes (SymmetricTopBatch: the arithmetic of turnSymmetricTop and placeSymmetricTop, lane by
+  // lane), then their spheres placed; a lane that turned too far for the series takes the scalar
+  // path. Other bodies drift whole here (driftBody).
   // A point sphere (one isotropic sphere at the centre of mass: the drums, equivalent spheres,
   // the spheres of bonded pellets) is kicked, drifted and tracked in the first sweep and turned
-  // in the second; the same arithmetic as driftBody's isotropic branch and updateBodySpheres.
+  // in a second (only when snapshots report its orientation); the same arithmetic as driftBody's
+  // isotropic branch and updateBodySpheres.
   const BodyArrays a = bodyArrays();
   Displacements m = moved;
   const Vec3* const xAtRebuild = positionAtRebuild_.data();
   const double halfDt = 0.5 * dt;
+  auto trackSpheres = [&](std::size_t b) {
+    if (!track) return;
+    const std::uint32_t first = a.firstSphere[b], count = a.sphereCount[b];
+    for (std::uint32_t s = first; s < first + count; ++s) m.add(a.sphereX[s] - xAtRebuild[s]);
+  };
+  SymmetricTopBatch batch;
+  BodyIndex lanes[SymmetricTopBatch::kLanes];
+  int n = 0;
+  const Vec3* const localOffset = spheres_.localOffset.data();
+  Quat* const orientation = bodies_.orientation.data();
+  Mat3* const rotation = bodies_.rotation.data();
+  auto driftBatch = [&] {
+    driftSymmetricTops(batch, n, dt, track);
+    for (int l = 0; l < n; ++l) {
+      const BodyIndex b = lanes[l];
+      const int k = static_cast<int>(batch.axis[l]);
+      if (batch.fallback[l] != 0) {
+        a.v[b] += halfDt / a.mass[b] * a.f[b];
+        a.L[b] += halfDt * a.t[b];
+        a.x[b] += dt * a.v[b];
+        turnSymmetricTop(b, dt, k);
+        placeSymmetricTop(b, k);
+        trackSpheres(b);
+        continue;
+      }
+      a.v[b] = Vec3(batch.vx[l], batch.vy[l], batch.vz[l]);
+      a.L[b] = Vec3(batch.Lx[l], batch.Ly[l], batch.Lz[l]);
+      a.x[b] = Vec3(batch.px[l], batch.py[l], batch.pz[l]);
+      orientation[b] = Quat(batch.qw[l], batch.qx[l], batch.qy[l], batch.qz[l]);
+      double* const rd = rotation[b].data();
+      for (int e = 0; e < 9; ++e) rd[e] = batch.r[e][l];
+      a.w[b] = Vec3(batch.wx[l], batch.wy[l], batch.wz[l]);
+      const int count = static_cast<int>(batch.sphereCount[l]);
+      if (count == 0) {  // more spheres than a lane places
+        setSpheresFromRotation(b, rotation[b], true);
+        trackSpheres(b);
+        continue;
+      }
+      const std::uint32_t first = a.firstSphere[b];
+      for (int j = 0; j < count; ++j) {
+        a.sphereX[first + j] = Vec3(batch.sx[j][l], batch.sy[j][l], batch.sz[j][l]);
+        a.sphereV[first + j] = Vec3(batch.svx[j][l], batch.svy[j][l], batch.svz[j][l]);
+      }
+      if (track) {
+        m.max2 = std::max(m.max2, batch.dMax2[l]);
+        m.lo = m.lo.cwiseMin(Vec3(batch.dLoX[l], batch.dLoY[l], batch.dLoZ[l]));
+        m.hi = m.hi.cwiseMax(Vec3(batch.dHiX[l], batch.dHiY[l], batch.dHiZ[l]));
+      }
+    }
+    n = 0;
+  };
   for (std::size_t b = lo; b < hi; ++b) {
     if (a.motion[b] == BodyStore::kPointSphere) {
       const Vec3 v = a.v[b] + halfDt / a.mass[b] * a.f[b];
@@ -1671,30 +1695,48 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
       if (track) m.add(x - xAtRebuild[s]);
       continue;
     }
-    a.v[b] += halfDt / a.mass[b] * a.f[b];
-    a.L[b] += halfDt * a.t[b];
     const auto body = static_cast<BodyIndex>(b);
     if (const int k = symmetricTopAxis(body); k >= 0) {
-      a.x[b] += dt * a.v[b];
-      turnSymmetricTop(body, dt, k);
-    } else {
-      driftBody(body, dt);
-    }
-  }
-  Quat* const orientation = bodies_.orientation.data();
-  const bool turnPointSpheres = config_.pointSphereOrientations;
-  for (std::size_t b = lo; b < hi; ++b) {
-    if (a.motion[b] == BodyStore::kPointSphere) {
-      if (turnPointSpheres) turnIsotropic(orientation[b], a.w[b], dt);  // (reported only: it turns no force)
+      const Vec3& invI = a.invInertia[b];
+      const Vec3 &f = a.f[b], &t = a.t[b], &v = a.v[b], &L = a.L[b], &x = a.x[b];
+      const Quat& q = orientation[b];
+      const auto e = rotation[b].col(k);
+      batch.mass[n] = a.mass[b];
+      batch.fx[n] = f.x(), batch.fy[n] = f.y(), batch.fz[n] = f.z();
+      batch.tx[n] = t.x(), batch.ty[n] = t.y(), batch.tz[n] = t.z();
+      batch.vx[n] = v.x(), batch.vy[n] = v.y(), batch.vz[n] = v.z();
+      batch.Lx[n] = L.x(), batch.Ly[n] = L.y(), batch.Lz[n] = L.z();
+      batch.px[n] = x.x(), batch.py[n] = x.y(), batch.pz[n] = x.z();
+      batch.qw[n] = q.w(), batch.qx[n] = q.x(), batch.qy[n] = q.y(), batch.qz[n] = q.z();
+      batch.ex[n] = e.x(), batch.ey[n] = e.y(), batch.ez[n] = e.z();
+      batch.invPerp[n] = invI[(k + 1) % 3];
+      batch.invAxial[n] = invI[k];
+      batch.axis[n] = k;
+      const std::uint32_t count = a.sphereCount[b], first = a.firstSphere[b];
+      const bool inLane = count <= SymmetricTopBatch::kSpheres;
+      batch.sphereCount[n] = inLane ? count : 0;
+      for (std::uint32_t j = 0; j < SymmetricTopBatch::kSpheres; ++j) {
+        const bool real = inLane && j < count;
+        const Vec3 o = real ? localOffset[first + j] : Vec3::Zero();
+        batch.ox[j][n] = o.x(), batch.oy[j][n] = o.y(), batch.oz[j][n] = o.z();
+        if (!track) continue;
+        const Vec3 x0 = real ? xAtRebuild[first + j] : Vec3::Zero();
+        batch.x0x[j][n] = x0.x(), batch.x0y[j][n] = x0.y(), batch.x0z[j][n] = x0.z();
+      }
+      lanes[n] = body;
+      if (++n == SymmetricTopBatch::kLanes) driftBatch();
       continue;
     }
-    const auto body = static_cast<BodyIndex>(b);
-    if (const int k = symmetricTopAxis(body); k >= 0) placeSymmetricTop(body, k);
-    if (track) {
-      const std::uint32_t first = bodies_.firstSphere[b], count = bodies_.sphereCount[b];
-      for (std::uint32_t s = first; s < first + count; ++s)
-        m.add(spheres_.position[s] - positionAtRebuild_[s]);
-    }
+    a.v[b] += halfDt / a.mass[b] * a.f[b];
+    a.L[b] += halfDt * a.t[b];
+    driftBody(body, dt);
+    trackSpheres(b);
+  }
+  driftBatch();
+  if (config_.pointSphereOrientations) {
+    for (std::size_t b = lo; b < hi; ++b)
+      if (a.motion[b] == BodyStore::kPointSphere)
+        turnIsotropic(orientation[b], a.w[b], dt);  // (reported only: it turns no force)
   }
   moved = m;
 }
@@ -1710,24 +1752,10 @@ std::uint8_t Simulation::classifyMotion(BodyIndex b) const {
 }
 
 __attribute__((always_inline)) inline void Simulation::turnSymmetricTop(BodyIndex b, double dt, int k) {
-  // Torque-free symmetric top in closed form, exact between the kicks (the splitting of
-  // Dullweber, Leimkuhler & McLachlan 1997): the body turns about the fixed L at |L| / I_perp
-  // and about its own axis e at (1/I_a - 1/I_perp) L.e (conserved), R1 = A R0 B with A the
-  // turn about L, B the one about the body's axis k. No square root or division: both
-  // quaternions' halves come from cos(a) and sin(a)/a of a^2. (Reads the rotation matrix of
-  // the start of the drift: placeSymmetricTop renews it.)
+  // (reads the rotation matrix of the start of the drift: placeSymmetricTop renews it)
   const Vec3& invI = bodies_.inverseInertia[b];
-  const Vec3& L = bodies_.angularMomentum[b];
-  const double invPerp = invI[(k + 1) % 3], invAxial = invI[k];
-  const double h = 0.5 * dt * invPerp;  // A's half angle per unit |L|
-  double c, sinc;
-  cosSinc(h * h * L.squaredNorm(), c, sinc);
-  const Quat turnAboutL(c, sinc * h * L.x(), sinc * h * L.y(), sinc * h * L.z());
-  const double half = 0.5 * dt * (invAxial - invPerp) * L.dot(bodies_.rotation[b].col(k));  // B's half angle
-  cosSinc(half * half, c, sinc);
-  Quat spin(c, 0, 0, 0);
-  spin.vec()[k] = sinc * half;
-  bodies_.orientation[b] = unitQuat(quatProduct(quatProduct(turnAboutL, bodies_.orientation[b]), spin));
+  bodies_.orientation[b] = turnedSymmetricTop(bodies_.orientation[b], bodies_.angularMomentum[b],
+                                              bodies_.rotation[b].col(k), invI[(k + 1) % 3], invI[k], k, dt);
 }
 
 __attribute__((always_inline)) inline void Simulation::placeSymmetricTop(BodyIndex b, int k) {
@@ -1753,7 +1781,7 @@ bool Simulation::wallsMovedTooFar(double maxSphereDisp) const {
 }
 
 void Simulation::driftBody(BodyIndex b, double dt) {
-  // Pre: b is not a symmetric top (kickAndDriftBodies turns those itself, in two sweeps).
+  // Pre: b is not a symmetric top (kickAndDriftBodies turns those a batch at a time).
   // Post: position, orientation, angular velocity (from the angular momentum) and the body's
   // spheres' positions and velocities are those of the end of the drift.
   bodies_.position[b] += dt * bodies_.velocity[b];

@@ -1,0 +1,54 @@
+#pragma once
+/// Symmetric tops' half kick and drift a batch at a time, across bodies (SIMD lanes).
+///
+/// A symmetric top (two equal principal moments: the 3-sphere and 35-sphere pellets) turns in
+/// closed form between the kicks (Simulation::turnSymmetricTop, docs/physics.md); every lane
+/// performs the scalar code's operations in the scalar code's order (Eigen's order where the
+/// scalar code uses Eigen), with every branch a select and no fused multiply-adds, so its results
+/// are the scalar path's to the bit (tests/solver: SymmetricTopBatch.*). The caller gathers the
+/// bodies and scatters the results, and places the spheres itself.
+namespace pelletdem::solver {
+
+struct SymmetricTopBatch {
+  static constexpr int kLanes = 16;
+  // inputs; v, L, x and q are outputs as well (after the kick and the drift)
+  alignas(64) double mass[kLanes];                              ///< kg
+  alignas(64) double fx[kLanes], fy[kLanes], fz[kLanes];        ///< total force, N
+  alignas(64) double tx[kLanes], ty[kLanes], tz[kLanes];        ///< total torque, N m
+  alignas(64) double vx[kLanes], vy[kLanes], vz[kLanes];        ///< velocity, m/s
+  alignas(64) double Lx[kLanes], Ly[kLanes], Lz[kLanes];        ///< angular momentum, kg m^2/s
+  alignas(64) double px[kLanes], py[kLanes], pz[kLanes];        ///< position, m
+  alignas(64) double qw[kLanes], qx[kLanes], qy[kLanes], qz[kLanes];  ///< orientation
+  alignas(64) double ex[kLanes], ey[kLanes], ez[kLanes];        ///< the symmetry axis (world) at the start
+  alignas(64) double invPerp[kLanes], invAxial[kLanes];         ///< 1 / I_perp, 1 / I_axial, 1/(kg m^2)
+  alignas(64) double axis[kLanes];                              ///< the body axis k: 0, 1 or 2
+  /// A body of up to kSpheres spheres has them placed in its lane (sphereCount: how many; 0: the
+  /// caller places them): the local offsets in, their positions and velocities out, and, when
+  /// tracked, their displacements since the rebuild folded into the lane's largest |d|^2 and
+  /// box of d (Simulation::Displacements).
+  static constexpr int kSpheres = 3;
+  alignas(64) double sphereCount[kLanes];
+  alignas(64) double ox[kSpheres][kLanes], oy[kSpheres][kLanes], oz[kSpheres][kLanes];  ///< body frame, m
+  alignas(64) double x0x[kSpheres][kLanes], x0y[kSpheres][kLanes], x0z[kSpheres][kLanes];  ///< at the rebuild, m
+  // outputs
+  alignas(64) double sx[kSpheres][kLanes], sy[kSpheres][kLanes], sz[kSpheres][kLanes];     ///< sphere positions, m
+  alignas(64) double svx[kSpheres][kLanes], svy[kSpheres][kLanes], svz[kSpheres][kLanes];  ///< their velocities, m/s
+  alignas(64) double dMax2[kLanes];                                                       ///< m^2
+  alignas(64) double dLoX[kLanes], dLoY[kLanes], dLoZ[kLanes], dHiX[kLanes], dHiY[kLanes], dHiZ[kLanes];  ///< m
+  alignas(64) double r[9][kLanes];                              ///< the new rotation, column-major
+  alignas(64) double wx[kLanes], wy[kLanes], wz[kLanes];        ///< the new angular velocity, rad/s
+  /// nonzero: the lane turned by 0.1 rad or more in a step (or is not finite): its outputs are
+  /// not to be used, the scalar path (library cos and sin) takes the body instead
+  alignas(64) double fallback[kLanes];
+};
+
+/// Lanes [0, n) of `b`: v += dt/2 f/m, L += dt/2 t, x += dt v, then the closed-form turn over
+/// dt (the quaternion renormalised), the rotation matrix and the angular velocity of the end of
+/// the drift, and the spheres of the lanes with sphereCount > 0 (tracked: their displacements
+/// since the rebuild, x0; untracked, x0 is not read and dMax2 ... dHiZ are not written).
+/// AVX2 where the CPU has it (as evaluatePairContacts), else the baseline.
+void driftSymmetricTops(SymmetricTopBatch& b, int n, double dt, bool track);
+/// The baseline code path whatever the CPU (tests: both paths give the same bits).
+void driftSymmetricTopsBaseline(SymmetricTopBatch& b, int n, double dt, bool track);
+
+}  // namespace pelletdem::solver
