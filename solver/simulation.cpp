@@ -2036,13 +2036,57 @@ void Simulation::advance(std::uint64_t n) {
   while (done < n) {
     takeThreadBudget();
     if (canBatch()) {
-      done += advanceBatch(n - done, 1e300, 1e300, nullptr);
+      done += advanceBatchTrialled(n - done, 1e300, 1e300, nullptr);
       runTimedHook();
     } else {
       step();
       ++done;
     }
   }
+}
+
+std::uint64_t Simulation::advanceBatchTrialled(std::uint64_t maxSteps, double endTime, double nextSample,
+                                               const std::atomic<bool>* cancel) {
+  const std::uint64_t limit = beginTeamTrial(maxSteps);
+  const auto start = std::chrono::steady_clock::now();
+  const std::uint64_t steps = advanceBatch(limit, endTime, nextSample, cancel);
+  endTeamTrial(steps, std::chrono::steady_clock::now() - start);
+  return steps;
+}
+
+std::uint64_t Simulation::beginTeamTrial(std::uint64_t maxSteps) {
+  TeamTrial& t = teamTrial_;
+  const int full = fullTeam();
+  if (!teamTrialApplies(full)) {
+    t.trying = 0;  // (a trial cut short by a grown world starts afresh when it applies again)
+    return maxSteps;
+  }
+  if (t.trying == 0 && std::chrono::steady_clock::now() >= t.next) {
+    t.round = 0;
+    t.trying = full;
+    t.seconds[0] = t.seconds[1] = 0;
+    t.steps[0] = t.steps[1] = 0;
+  }
+  return std::min(maxSteps, kTeamTrialBatchSteps);  // (batch ends change no result)
+}
+
+void Simulation::endTeamTrial(std::uint64_t steps, std::chrono::steady_clock::duration took) {
+  TeamTrial& t = teamTrial_;
+  if (t.trying == 0) return;
+  t.seconds[t.round] += std::chrono::duration<double>(took).count();
+  t.steps[t.round] += steps;
+  if (t.seconds[t.round] < kTeamTrialSeconds || t.steps[t.round] < kTeamTrialSteps) return;
+  if (t.round == 0) {
+    t.round = 1;
+    t.trying = 1;
+    return;
+  }
+  // steps per second: one thread only when it is faster
+  const bool one = static_cast<double>(t.steps[1]) * t.seconds[0] > static_cast<double>(t.steps[0]) * t.seconds[1];
+  t.chosen = one ? 1 : 0;  // (0: the full team, whatever it is then)
+  t.trying = 0;
+  t.next = std::chrono::steady_clock::now() +
+           std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(kTeamTrialEvery));
 }
 
 std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, double nextSample,
@@ -2179,7 +2223,7 @@ RunResult Simulation::run(double endTime, double sampleInterval, StepObserver* o
     takeThreadBudget();
     if (canBatch()) {
       // up to the step that reaches the next sample (or the end, or a cancel): as many step()s
-      r.steps += advanceBatch(~std::uint64_t{0}, endTime, observer ? nextSample : 1e300, cancel);
+      r.steps += advanceBatchTrialled(~std::uint64_t{0}, endTime, observer ? nextSample : 1e300, cancel);
       runTimedHook();
     } else {
       step();

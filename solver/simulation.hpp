@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <array>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -47,6 +48,13 @@ struct SimulationConfig {
   /// faster on 2 threads than on 1, drum-179 0.8x, so worlds under 512 spheres take one thread.
   /// Results do not depend on it; tests lower it to run small worlds on several threads.
   std::size_t minSpheresPerThread = 256;
+  /// A small world that may run on several threads (under kTeamTrialSpheresPerThread spheres a
+  /// thread) times its batched steps now and then on the full team and on one thread, and runs
+  /// on the faster until the next trial: what the threads share costs a different amount on
+  /// every machine and every minute (the 546-sphere can ran 1.19-1.23x faster on 2 threads than
+  /// on 1 in session 9, 0.89x in session 16 on a host whose core 0 was 1.28x slower). Results do
+  /// not depend on it (the thread count never changes a result); off: always the full team.
+  bool trialTeams = true;
   /// A body that leaves the domain (escapeMin/escapeMax): Fail stops the run with an error;
   /// Remove takes it out at the next neighbour-list rebuild (it flies on, outside, until then: a
   /// removal renumbers the spheres and rebuilds the lists, and a chute loses pellets at its belt's
@@ -487,10 +495,41 @@ class Simulation {
   [[nodiscard]] double minInertia(BodyIndex b) const;
   /// Threads of the parallel loops: the configured count, but no more than one per
   /// config_.minSpheresPerThread spheres. Results do not depend on it.
-  [[nodiscard]] int teamSize() const {
+  [[nodiscard]] int fullTeam() const {
     return static_cast<int>(std::clamp<std::size_t>(spheres_.size() / std::max<std::size_t>(config_.minSpheresPerThread, 1), 1,
                                                     static_cast<std::size_t>(std::max(config_.threads, 1))));
   }
+  /// fullTeam, or the team a trial runs or chose (SimulationConfig::trialTeams; fixed within a
+  /// batch: the trial moves on only between batches)
+  [[nodiscard]] int teamSize() const {
+    const int full = fullTeam();
+    if (!teamTrialApplies(full)) return full;
+    const int t = teamTrial_.trying > 0 ? teamTrial_.trying : teamTrial_.chosen;
+    return t > 0 ? std::min(t, full) : full;
+  }
+  [[nodiscard]] bool teamTrialApplies(int full) const {
+    return config_.trialTeams && full > 1 && spheres_.size() < kTeamTrialSpheresPerThread * static_cast<std::size_t>(full);
+  }
+  // The team trials: the batches' wall time on the full team (round 0), then on one thread
+  // (round 1), each for at least kTeamTrialSeconds and kTeamTrialSteps; the faster runs until the
+  // next trial, kTeamTrialEvery later. beginTeamTrial before a batch returns the most steps it
+  // may take (a batch ends there, so that the trial moves on); endTeamTrial after it.
+  static constexpr std::size_t kTeamTrialSpheresPerThread = 2048;
+  static constexpr double kTeamTrialSeconds = 0.1, kTeamTrialEvery = 10.0;
+  static constexpr std::uint64_t kTeamTrialSteps = 64, kTeamTrialBatchSteps = 512;
+  struct TeamTrial {
+    int chosen = 0;  ///< the last trial's choice: 1, or 0 for the full team
+    int trying = 0;  ///< the team under trial (0: none running)
+    int round = 0;
+    double seconds[2] = {0, 0};
+    std::uint64_t steps[2] = {0, 0};
+    std::chrono::steady_clock::time_point next{};  ///< when the next trial starts
+  } teamTrial_;
+  std::uint64_t beginTeamTrial(std::uint64_t maxSteps);
+  void endTeamTrial(std::uint64_t steps, std::chrono::steady_clock::duration took);
+  /// advanceBatch inside the trials (beginTeamTrial, endTeamTrial)
+  std::uint64_t advanceBatchTrialled(std::uint64_t maxSteps, double endTime, double nextSample,
+                                     const std::atomic<bool>* cancel);
 
   SimulationConfig config_;
   MaterialTable materials_;

@@ -4,6 +4,7 @@
 // thread and on several.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cstdio>
 #include <random>
 #include <vector>
@@ -188,4 +189,27 @@ TEST(Batch, TimedHookEqualsTheStepHookAndLetsTheRunBatch) {
     EXPECT_LE(timedCalls, 2 * (1 + 4000 / kEvery)) << threads << " threads";
     EXPECT_EQ(timed.spheres().size(), stepHooked.spheres().size());
   }
+}
+
+// The team trials (SimulationConfig::trialTeams) run a small world now on both threads, now on
+// one, between batches, and keep the faster: the state after 4000 steps is the one of a run on
+// two threads throughout, to the bit, whichever team each batch had.
+TEST(Batch, TeamTrialsChangeNoResult) {
+  SimulationConfig trialled = config(2);
+  trialled.trialTeams = true;
+  Simulation fixed(config(2)), tried(trialled);
+  build(fixed);
+  build(tried);
+  bool sawOne = false, sawTwo = false;
+  const auto start = std::chrono::steady_clock::now();
+  // at least the first trial's two rounds (0.1 s of steps each, in batches of up to 512)
+  while (tried.stepCount() < 4000 || (!(sawOne && sawTwo) && std::chrono::steady_clock::now() - start < std::chrono::seconds(20))) {
+    tried.advance(50);
+    sawOne = sawOne || tried.threadsPerStep() == 1;
+    sawTwo = sawTwo || tried.threadsPerStep() == 2;
+  }
+  EXPECT_TRUE(sawOne && sawTwo) << "the trial ran both teams";
+  fixed.advance(tried.stepCount());
+  ASSERT_EQ(fixed.threadsPerStep(), 2);
+  expectSameState(fixed, tried);
 }

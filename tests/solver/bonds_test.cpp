@@ -196,6 +196,7 @@ TEST(Bonds, BondedPelletsIdenticalForOneAndTwoThreads) {
     c.timeStep = 2e-6;
     c.threads = threads;
     c.minSpheresPerThread = 1;  // 120 spheres on both threads
+    c.trialTeams = false;
     c.domainMin = Vec3(-0.1, -0.1, -0.05);
     c.domainMax = Vec3(0.1, 0.1, 0.2);
     auto sim = std::make_unique<Simulation>(c);

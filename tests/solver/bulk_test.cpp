@@ -55,6 +55,7 @@ struct Box {
     c.timeStep = 1e-5;
     c.threads = threads;
     c.minSpheresPerThread = 1;  // a small world on all its threads (the thread tests)
+    c.trialTeams = false;
     c.domainMin = Vec3(-0.01, -0.01, -0.01);
     c.domainMax = Vec3(0.11, 0.11, 0.12);
     return c;

@@ -47,6 +47,7 @@ SimulationConfig config(const ScenarioSpec& spec, int threads) {
   SimulationConfig cfg;
   cfg.timeStep = spec.timeStep;
   cfg.threads = threads;
+  cfg.trialTeams = false;  // (the configured team throughout)
   cfg.domainMin = Vec3(-0.3, -0.1, -0.3);
   cfg.domainMax = Vec3(0.3, 0.1, 0.3);
   return cfg;

@@ -14,6 +14,7 @@ inline SimulationConfig shakenBoxConfig(int threads) {
   cfg.domainMax = Vec3::Constant(0.08);
   cfg.threads = threads;
   cfg.minSpheresPerThread = 1;  // the small box on all its threads
+  cfg.trialTeams = false;       // (and never on fewer: the team trials have their own test)
   return cfg;
 }
 
