@@ -52,7 +52,7 @@ struct SimulationConfig {
   /// thread) times its batched steps now and then on the full team and on one thread, and runs
   /// on the faster until the next trial: what the threads share costs a different amount on
   /// every machine and every minute (the 546-sphere can ran 1.19-1.23x faster on 2 threads than
-  /// on 1 in session 9, 0.89x in session 16 on a host whose core 0 was 1.28x slower). Results do
+  /// on 1 in session 9, 0.89x in session 16 on a host whose core 0 ran 1.2x slower). Results do
   /// not depend on it (the thread count never changes a result); off: always the full team.
   bool trialTeams = true;
   /// A body that leaves the domain (escapeMin/escapeMax): Fail stops the run with an error;
