@@ -1,6 +1,7 @@
 #include "solver/body_drift_batch.hpp"
 
 #include "solver/pair_contact_batch.hpp"  // pairContactsUseAvx2
+#include "solver/rigid_rotation.hpp"       // the scalar path's series and product
 
 #include <cmath>
 #include <limits>
@@ -8,14 +9,13 @@
 namespace pelletdem::solver {
 
 namespace {
-// cosSinc's series (simulation.cpp) by select: three terms below a^2 = 1e-6, five below 1e-2;
+// cosSinc's series (rigid_rotation.hpp) by select: three terms below a^2 = 1e-6, five below 1e-2;
 // beyond, the lane falls back to the scalar path.
 __attribute__((always_inline)) inline void cosSincLane(double a2, double& c, double& sinc, bool& beyond) {
   const bool small = a2 < 1e-6;
-  const double c3 = 1 + a2 * (-1.0 / 2 + a2 * (1.0 / 24));
-  const double s3 = 1 + a2 * (-1.0 / 6 + a2 * (1.0 / 120));
-  const double c5 = 1 + a2 * (-1.0 / 2 + a2 * (1.0 / 24 + a2 * (-1.0 / 720 + a2 * (1.0 / 40320))));
-  const double s5 = 1 + a2 * (-1.0 / 6 + a2 * (1.0 / 120 + a2 * (-1.0 / 5040 + a2 * (1.0 / 362880))));
+  double c3, s3, c5, s5;
+  cosSincSeries3(a2, c3, s3);
+  cosSincSeries5(a2, c5, s5);
   c = small ? c3 : c5;
   sinc = small ? s3 : s5;
   beyond = beyond || !(a2 < 1e-2);
@@ -52,17 +52,10 @@ __attribute__((always_inline)) inline void driftLanesOf(SymmetricTopBatch& b, in
     cosSincLane(half * half, c, sinc, beyond);
     const double k = b.axis[l], spinPart = sinc * half;
     const double cw = c, cx = k == 0 ? spinPart : 0.0, cy = k == 1 ? spinPart : 0.0, cz = k == 2 ? spinPart : 0.0;
-    // (A q0) as quatProduct does it
-    const double bw = b.qw[l], bx = b.qx[l], by = b.qy[l], bz = b.qz[l];
-    const double pw = (aw * bw - ay * by) - (az * bz + ax * bx);
-    const double px = (aw * bx + ay * bz) - (az * by - ax * bw);
-    const double py = (aw * by + ay * bw) + (az * bx - ax * bz);
-    const double pz = (aw * bz - ay * bx) + (az * bw + ax * by);
-    // (A q0) B
-    double qw = (pw * cw - py * cy) - (pz * cz + px * cx);
-    double qx = (pw * cx + py * cz) - (pz * cy - px * cw);
-    double qy = (pw * cy + py * cw) + (pz * cx - px * cz);
-    double qz = (pw * cz - py * cx) + (pz * cw + px * cy);
+    // (A q0) B, as quatProduct does it
+    const QuatCoeffs p = hamiltonProduct({aw, ax, ay, az}, {b.qw[l], b.qx[l], b.qy[l], b.qz[l]});
+    const QuatCoeffs r = hamiltonProduct(p, {cw, cx, cy, cz});
+    double qw = r.w, qx = r.x, qy = r.y, qz = r.z;
     // unitQuat: Eigen's squared norm of the coefficients (x, y, z, w) in two SSE2 pairs
     const double n2 = (qx * qx + qz * qz) + (qy * qy + qw * qw);
     const double scale = std::abs(n2 - 1.0) < 1e-6 ? 1.5 - 0.5 * n2 : 1 / std::sqrt(n2);

@@ -11,17 +11,18 @@ namespace pelletdem::solver {
 // cos(a) and sin(a)/a from a^2: the series below a = 0.1 (truncation < 3e-17), the library beyond.
 // A step turns a body by far less than 1e-3 rad: then three terms (truncation < 2e-21) keep the
 // latency chain short.
+// (the two series on their own: SymmetricTopBatch's lanes evaluate both and select)
+__attribute__((always_inline)) inline void cosSincSeries3(double a2, double& c, double& sinc) {
+  c = 1 + a2 * (-1.0 / 2 + a2 * (1.0 / 24));
+  sinc = 1 + a2 * (-1.0 / 6 + a2 * (1.0 / 120));
+}
+__attribute__((always_inline)) inline void cosSincSeries5(double a2, double& c, double& sinc) {
+  c = 1 + a2 * (-1.0 / 2 + a2 * (1.0 / 24 + a2 * (-1.0 / 720 + a2 * (1.0 / 40320))));
+  sinc = 1 + a2 * (-1.0 / 6 + a2 * (1.0 / 120 + a2 * (-1.0 / 5040 + a2 * (1.0 / 362880))));
+}
 __attribute__((always_inline)) inline void cosSinc(double a2, double& c, double& sinc) {
-  if (a2 < 1e-6) {
-    c = 1 + a2 * (-1.0 / 2 + a2 * (1.0 / 24));
-    sinc = 1 + a2 * (-1.0 / 6 + a2 * (1.0 / 120));
-    return;
-  }
-  if (a2 < 1e-2) {
-    c = 1 + a2 * (-1.0 / 2 + a2 * (1.0 / 24 + a2 * (-1.0 / 720 + a2 * (1.0 / 40320))));
-    sinc = 1 + a2 * (-1.0 / 6 + a2 * (1.0 / 120 + a2 * (-1.0 / 5040 + a2 * (1.0 / 362880))));
-    return;
-  }
+  if (a2 < 1e-6) return cosSincSeries3(a2, c, sinc);
+  if (a2 < 1e-2) return cosSincSeries5(a2, c, sinc);
   const double a = std::sqrt(a2);
   c = std::cos(a);
   sinc = std::sin(a) / a;

@@ -1616,6 +1616,36 @@ __attribute__((always_inline)) inline int Simulation::symmetricTopAxis(BodyIndex
   return m >= BodyStore::kSymmetricTop ? m - BodyStore::kSymmetricTop : -1;
 }
 
+inline void Simulation::putSymmetricTop(SymmetricTopBatch& batch, int n, BodyIndex b, int k, bool track) const {
+  const Vec3& invI = bodies_.inverseInertia[b];
+  const Vec3 &f = bodies_.force[b], &t = bodies_.torque[b], &v = bodies_.velocity[b];
+  const Vec3 &L = bodies_.angularMomentum[b], &x = bodies_.position[b];
+  const Quat& q = bodies_.orientation[b];
+  const auto e = bodies_.rotation[b].col(k);
+  batch.mass[n] = bodies_.mass[b];
+  batch.fx[n] = f.x(), batch.fy[n] = f.y(), batch.fz[n] = f.z();
+  batch.tx[n] = t.x(), batch.ty[n] = t.y(), batch.tz[n] = t.z();
+  batch.vx[n] = v.x(), batch.vy[n] = v.y(), batch.vz[n] = v.z();
+  batch.Lx[n] = L.x(), batch.Ly[n] = L.y(), batch.Lz[n] = L.z();
+  batch.px[n] = x.x(), batch.py[n] = x.y(), batch.pz[n] = x.z();
+  batch.qw[n] = q.w(), batch.qx[n] = q.x(), batch.qy[n] = q.y(), batch.qz[n] = q.z();
+  batch.ex[n] = e.x(), batch.ey[n] = e.y(), batch.ez[n] = e.z();
+  batch.invPerp[n] = invI[(k + 1) % 3];
+  batch.invAxial[n] = invI[k];
+  batch.axis[n] = k;
+  const std::uint32_t count = bodies_.sphereCount[b], first = bodies_.firstSphere[b];
+  const bool inLane = count <= SymmetricTopBatch::kSpheres;
+  batch.sphereCount[n] = inLane ? count : 0;
+  for (std::uint32_t j = 0; j < SymmetricTopBatch::kSpheres; ++j) {
+    const bool real = inLane && j < count;
+    const Vec3 o = real ? spheres_.localOffset[first + j] : Vec3::Zero();
+    batch.ox[j][n] = o.x(), batch.oy[j][n] = o.y(), batch.oz[j][n] = o.z();
+    if (!track) continue;
+    const Vec3 x0 = real ? positionAtRebuild_[first + j] : Vec3::Zero();
+    batch.x0x[j][n] = x0.x(), batch.x0y[j][n] = x0.y(), batch.x0z[j][n] = x0.z();
+  }
+}
+
 void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, Displacements& moved) {
   // Symmetric tops (the pellets' clumps) are kicked and turned a batch at a time across SIMD
   // lanes (SymmetricTopBatch: the arithmetic of turnSymmetricTop and placeSymmetricTop, lane by
@@ -1629,6 +1659,10 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
   Displacements m = moved;
   const Vec3* const xAtRebuild = positionAtRebuild_.data();
   const double halfDt = 0.5 * dt;
+  auto halfKick = [&](std::size_t b) {
+    a.v[b] += halfDt / a.mass[b] * a.f[b];
+    a.L[b] += halfDt * a.t[b];
+  };
   auto trackSpheres = [&](std::size_t b) {
     if (!track) return;
     const std::uint32_t first = a.firstSphere[b], count = a.sphereCount[b];
@@ -1637,7 +1671,6 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
   SymmetricTopBatch batch;
   BodyIndex lanes[SymmetricTopBatch::kLanes];
   int n = 0;
-  const Vec3* const localOffset = spheres_.localOffset.data();
   Quat* const orientation = bodies_.orientation.data();
   Mat3* const rotation = bodies_.rotation.data();
   auto driftBatch = [&] {
@@ -1646,8 +1679,7 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
       const BodyIndex b = lanes[l];
       const int k = static_cast<int>(batch.axis[l]);
       if (batch.fallback[l] != 0) {
-        a.v[b] += halfDt / a.mass[b] * a.f[b];
-        a.L[b] += halfDt * a.t[b];
+        halfKick(b);
         a.x[b] += dt * a.v[b];
         turnSymmetricTop(b, dt, k);
         placeSymmetricTop(b, k);
@@ -1697,38 +1729,12 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
     }
     const auto body = static_cast<BodyIndex>(b);
     if (const int k = symmetricTopAxis(body); k >= 0) {
-      const Vec3& invI = a.invInertia[b];
-      const Vec3 &f = a.f[b], &t = a.t[b], &v = a.v[b], &L = a.L[b], &x = a.x[b];
-      const Quat& q = orientation[b];
-      const auto e = rotation[b].col(k);
-      batch.mass[n] = a.mass[b];
-      batch.fx[n] = f.x(), batch.fy[n] = f.y(), batch.fz[n] = f.z();
-      batch.tx[n] = t.x(), batch.ty[n] = t.y(), batch.tz[n] = t.z();
-      batch.vx[n] = v.x(), batch.vy[n] = v.y(), batch.vz[n] = v.z();
-      batch.Lx[n] = L.x(), batch.Ly[n] = L.y(), batch.Lz[n] = L.z();
-      batch.px[n] = x.x(), batch.py[n] = x.y(), batch.pz[n] = x.z();
-      batch.qw[n] = q.w(), batch.qx[n] = q.x(), batch.qy[n] = q.y(), batch.qz[n] = q.z();
-      batch.ex[n] = e.x(), batch.ey[n] = e.y(), batch.ez[n] = e.z();
-      batch.invPerp[n] = invI[(k + 1) % 3];
-      batch.invAxial[n] = invI[k];
-      batch.axis[n] = k;
-      const std::uint32_t count = a.sphereCount[b], first = a.firstSphere[b];
-      const bool inLane = count <= SymmetricTopBatch::kSpheres;
-      batch.sphereCount[n] = inLane ? count : 0;
-      for (std::uint32_t j = 0; j < SymmetricTopBatch::kSpheres; ++j) {
-        const bool real = inLane && j < count;
-        const Vec3 o = real ? localOffset[first + j] : Vec3::Zero();
-        batch.ox[j][n] = o.x(), batch.oy[j][n] = o.y(), batch.oz[j][n] = o.z();
-        if (!track) continue;
-        const Vec3 x0 = real ? xAtRebuild[first + j] : Vec3::Zero();
-        batch.x0x[j][n] = x0.x(), batch.x0y[j][n] = x0.y(), batch.x0z[j][n] = x0.z();
-      }
+      putSymmetricTop(batch, n, body, k, track);
       lanes[n] = body;
       if (++n == SymmetricTopBatch::kLanes) driftBatch();
       continue;
     }
-    a.v[b] += halfDt / a.mass[b] * a.f[b];
-    a.L[b] += halfDt * a.t[b];
+    halfKick(b);
     driftBody(body, dt);
     trackSpheres(b);
   }
@@ -2062,7 +2068,6 @@ std::uint64_t Simulation::beginTeamTrial(std::uint64_t maxSteps) {
     return maxSteps;
   }
   if (t.trying == 0 && std::chrono::steady_clock::now() >= t.next) {
-    t.round = 0;
     t.trying = full;
     t.seconds[0] = t.seconds[1] = 0;
     t.steps[0] = t.steps[1] = 0;
@@ -2073,11 +2078,11 @@ std::uint64_t Simulation::beginTeamTrial(std::uint64_t maxSteps) {
 void Simulation::endTeamTrial(std::uint64_t steps, std::chrono::steady_clock::duration took) {
   TeamTrial& t = teamTrial_;
   if (t.trying == 0) return;
-  t.seconds[t.round] += std::chrono::duration<double>(took).count();
-  t.steps[t.round] += steps;
-  if (t.seconds[t.round] < kTeamTrialSeconds || t.steps[t.round] < kTeamTrialSteps) return;
-  if (t.round == 0) {
-    t.round = 1;
+  const int round = t.trying == 1 ? 1 : 0;  // (the full team has two threads or more)
+  t.seconds[round] += std::chrono::duration<double>(took).count();
+  t.steps[round] += steps;
+  if (t.seconds[round] < kTeamTrialSeconds || t.steps[round] < kTeamTrialSteps) return;
+  if (round == 0) {
     t.trying = 1;
     return;
   }

@@ -30,6 +30,7 @@
 namespace pelletdem::solver {
 
 struct PairContactBatch;
+struct SymmetricTopBatch;
 
 struct SimulationConfig {
   double timeStep = 1.73e-5;               ///< s
@@ -461,6 +462,9 @@ class Simulation {
     return bodies_.motion[b] == BodyStore::kPointSphere || bodies_.motion[b] == BodyStore::kIsotropic;
   }
   [[nodiscard]] std::uint8_t classifyMotion(BodyIndex b) const;  // BodyStore::motion of body b
+  // body b (a symmetric top about axis k) into lane n of the drift's batch (its spheres' rest
+  // positions only when tracked)
+  void putSymmetricTop(SymmetricTopBatch& batch, int n, BodyIndex b, int k, bool track) const;
   void turnSymmetricTop(BodyIndex b, double dt, int k);   // the drift's new orientation
   void placeSymmetricTop(BodyIndex b, int k);             // then its matrix, omega and spheres
   void countBrokenBonds();
@@ -519,9 +523,8 @@ class Simulation {
   static constexpr std::uint64_t kTeamTrialSteps = 64, kTeamTrialBatchSteps = 512;
   struct TeamTrial {
     int chosen = 0;  ///< the last trial's choice: 1, or 0 for the full team
-    int trying = 0;  ///< the team under trial (0: none running)
-    int round = 0;
-    double seconds[2] = {0, 0};
+    int trying = 0;  ///< the team under trial (0: none running; 1: the second round)
+    double seconds[2] = {0, 0};      ///< per round: the full team, one thread
     std::uint64_t steps[2] = {0, 0};
     std::chrono::steady_clock::time_point next{};  ///< when the next trial starts
   } teamTrial_;

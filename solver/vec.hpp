@@ -24,12 +24,18 @@ inline constexpr std::uint32_t kInvalidIndex = 0xffffffffu;
 /// drift's loops. Its operations are those of Eigen's SSE2 kernel for doubles
 /// (Geometry/arch/Geometry_SIMD.h: two products summed, then the swapped pair added or
 /// subtracted), so the result is Eigen's to the bit (tests/solver/vec_test.cpp).
+/// The same product on plain coefficients (w, x, y, z), for code without Eigen types (the SIMD
+/// lanes of SymmetricTopBatch): one formula for both.
+struct QuatCoeffs {
+  double w, x, y, z;
+};
+__attribute__((always_inline)) inline QuatCoeffs hamiltonProduct(const QuatCoeffs& a, const QuatCoeffs& b) {
+  return {(a.w * b.w - a.y * b.y) - (a.z * b.z + a.x * b.x), (a.w * b.x + a.y * b.z) - (a.z * b.y - a.x * b.w),
+          (a.w * b.y + a.y * b.w) + (a.z * b.x - a.x * b.z), (a.w * b.z - a.y * b.x) + (a.z * b.w + a.x * b.y)};
+}
 __attribute__((always_inline)) inline Quat quatProduct(const Quat& a, const Quat& b) {
-  const double ax = a.x(), ay = a.y(), az = a.z(), aw = a.w();
-  const double bx = b.x(), by = b.y(), bz = b.z(), bw = b.w();
-  return Quat((aw * bw - ay * by) - (az * bz + ax * bx),  // (Quat's constructor: w, x, y, z)
-              (aw * bx + ay * bz) - (az * by - ax * bw), (aw * by + ay * bw) + (az * bx - ax * bz),
-              (aw * bz - ay * bx) + (az * bw + ax * by));
+  const QuatCoeffs p = hamiltonProduct({a.w(), a.x(), a.y(), a.z()}, {b.w(), b.x(), b.y(), b.z()});
+  return Quat(p.w, p.x, p.y, p.z);  // (Quat's constructor: w, x, y, z)
 }
 
 /// Thrown for invalid set-up (bad parameter, inconsistent world). The message names the field.
