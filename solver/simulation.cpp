@@ -46,17 +46,17 @@ inline int symmetryAxis(const Vec3& inertia) {
   if (inertia.x() == inertia.y()) return 2;
   return -1;
 }
-// The triangles' planes in the wall's current position: a sphere farther from a triangle's
-// plane than its reach cannot touch it (the plane test before the closest point).
+// The triangles in the wall's current position with their planes: a sphere farther from a
+// triangle's plane than its reach cannot touch it (the plane test before the closest point).
 void refreshWorldPlanes(Wall& w) {
-  w.worldPlanes.resize(w.mesh.triangles.size());
+  w.worldTriangles.resize(w.mesh.triangles.size());
   for (std::size_t t = 0; t < w.mesh.triangles.size(); ++t) {
     const auto& tri = w.mesh.triangles[t];
-    const Vec3 n = (w.worldVertices[tri[1]] - w.worldVertices[tri[0]])
-                       .cross(w.worldVertices[tri[2]] - w.worldVertices[tri[0]]);
+    const Vec3 &a = w.worldVertices[tri[0]], &b = w.worldVertices[tri[1]], &c = w.worldVertices[tri[2]];
+    const Vec3 n = (b - a).cross(c - a);
     const double len = n.norm();
     // (a zero normal: the plane test always passes)
-    w.worldPlanes[t] = {w.worldVertices[tri[0]], len > 0 ? Vec3(n / len) : Vec3::Zero()};
+    w.worldTriangles[t] = {a, b, c, len > 0 ? Vec3(n / len) : Vec3::Zero(), tri[0], tri[1], tri[2]};
   }
 }
 // One empty buffer per thread of a team (cleared all, also those of threads the runtime does
@@ -68,9 +68,8 @@ void clearThreadBuffers(Buffers& buffers, int team) {
 }
 // Whether p lies at least `reach` from the plane of wall w's triangle t (then no point of the
 // triangle is nearer than `reach`).
-inline bool beyondPlane(const Wall& w, std::uint32_t t, const Vec3& p, double reach) {
-  const Wall::Plane& plane = w.worldPlanes[t];
-  const double s = (p - plane.anchor).dot(plane.normal);
+inline bool beyondPlane(const Wall::WorldTriangle& tri, const Vec3& p, double reach) {
+  const double s = (p - tri.a).dot(tri.normal);
   return s * s >= reach * reach;
 }
 std::string vecStr(const Vec3& v) {
@@ -797,12 +796,9 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   auto wallVisit = [&](std::size_t i, auto&& emit) {
     const double cut = spheres_.radius[i] + wallSkin();
     auto test = [&](const TriangleRef& ref) {
-      const Wall& wall = walls_[ref.wall];
-      if (beyondPlane(wall, ref.triangle, spheres_.position[i], cut)) return;
-      const auto& tri = wall.mesh.triangles[ref.triangle];
-      const ClosestPoint cp = closestPointOnTriangle(
-          spheres_.position[i], wall.worldVertices[tri[0]], wall.worldVertices[tri[1]],
-          wall.worldVertices[tri[2]], 0, 1, 2);
+      const Wall::WorldTriangle& tri = walls_[ref.wall].worldTriangles[ref.triangle];
+      if (beyondPlane(tri, spheres_.position[i], cut)) return;
+      const ClosestPoint cp = closestPointOnTriangle(spheres_.position[i], tri.a, tri.b, tri.c, 0, 1, 2);
       if ((cp.point - spheres_.position[i]).squaredNorm() < cut * cut) emit(ref.wall, ref.triangle);
     };
     staticTriBins_.forEach(sphereCell_[i], test);
@@ -1175,18 +1171,19 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi) {
     const double ri = spheres_.radius[i];
     for (std::uint32_t k = wallCandStart_[i]; k < wallCandStart_[i + 1] && nc < kMaxCandidates; ++k) {
       const auto [w, t] = wallCand_[k];
-      const Wall& wall = walls_[w];
-      if (beyondPlane(wall, t, xi, ri)) continue;
-      const auto& tri = wall.mesh.triangles[t];
-      const ClosestPoint cp =
-          closestPointOnTriangle(xi, wall.worldVertices[tri[0]], wall.worldVertices[tri[1]],
-                                 wall.worldVertices[tri[2]], tri[0], tri[1], tri[2]);
+      const Wall::WorldTriangle& tri = walls_[w].worldTriangles[t];
+      if (beyondPlane(tri, xi, ri)) continue;
+      const ClosestPoint cp = closestPointOnTriangle(xi, tri.a, tri.b, tri.c, tri.ia, tri.ib, tri.ic);
       const double d2 = (xi - cp.point).squaredNorm();
       if (d2 < ri * ri) cand[nc++] = {w, t, cp, std::sqrt(d2)};
     }
     // One contact per touching surface: faces first; an edge or vertex contact is dropped when a
     // face already accepted on the same wall shares its vertex (a sphere over a shared edge of
     // coplanar triangles, or near it, gets one contact), and duplicates of one edge/vertex merge.
+    if (nc == 0) {  // (most spheres with candidates near a plane: none touches)
+      wallCount_[i] = 0;
+      continue;
+    }
     int accepted[kMaxWallContacts];
     int na = 0;
     const auto cap = static_cast<int>(wallSlotStart_[i + 1] - wallSlotStart_[i]);  // <= kMaxWallContacts
@@ -1194,7 +1191,8 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi) {
       const auto& t = walls_[face.wall].mesh.triangles[face.tri];
       return t[0] == v || t[1] == v || t[2] == v;
     };
-    for (int pass = 0; pass < 3; ++pass) {
+    if (nc == 1) accepted[na++] = 0;  // (the passes accept a lone candidate: cap >= 1)
+    for (int pass = 0; pass < 3 && nc > 1; ++pass) {
       const auto feature = static_cast<TriangleFeature>(pass);
       for (int c = 0; c < nc && na < cap; ++c) {
         const Candidate& cd = cand[c];
@@ -1227,7 +1225,7 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi) {
     for (int a = 0; a < na; ++a) {
       const Candidate& cd = cand[accepted[a]];
       const Wall& wall = walls_[cd.wall];
-      Vec3 nrm = cd.dist > 0 ? Vec3((xi - cd.cp.point) / cd.dist) : wall.worldPlanes[cd.tri].normal;
+      Vec3 nrm = cd.dist > 0 ? Vec3((xi - cd.cp.point) / cd.dist) : wall.worldTriangles[cd.tri].normal;
       double overlap = ri - cd.dist;
       // A centre that crossed the triangle's plane while in contact (a deep overlap in a violent
       // impact) keeps the side it came from: the wall pushes it back instead of through.

@@ -129,13 +129,15 @@ struct Wall {
   WallMotion motion;
   // state at the current time
   std::vector<Vec3> worldVertices;
-  /// per triangle, from worldVertices: its first vertex and unit normal (zero if degenerate) side
-  /// by side (the plane test of every wall candidate reads these, in one place instead of through
-  /// the triangle's vertex index)
-  struct Plane {
-    Vec3 anchor, normal;
+  /// per triangle, from worldVertices: its corners, their mesh indices and its unit normal (zero
+  /// if degenerate) side by side: the plane test and the closest point of every wall candidate
+  /// read one record instead of the triangle's indices, then three vertices through them
+  struct WorldTriangle {
+    Vec3 a, b, c;  ///< corners, m (a: the plane's anchor)
+    Vec3 normal;
+    std::uint32_t ia, ib, ic;  ///< mesh vertex indices of a, b, c
   };
-  std::vector<Plane> worldPlanes;
+  std::vector<WorldTriangle> worldTriangles;
   Mat3 rotation = Mat3::Identity();
   Vec3 translation = Vec3::Zero();
   Vec3 angularVelocity = Vec3::Zero();  ///< rad/s, world
