@@ -43,12 +43,13 @@ struct SimulationConfig {
   /// a running run). Results do not depend on the thread count, so it may change mid-run.
   const std::atomic<int>* threadBudget = nullptr;
   /// A step uses no more than one thread per this many spheres: below, what the threads share
-  /// costs more than the work they split (a cache line takes ~0.2 us from core to core on this
-  /// project's machine, a barrier ~1 us with its wake-up, three a step). Measured with the
-  /// two-phase force pass and the load balance (session 9): the 546-sphere can 1.04-1.08x
-  /// faster on 2 threads than on 1, drum-179 0.8x, so worlds under 512 spheres take one thread.
+  /// costs more than the work they split (a spin barrier takes ~0.4 us on this project's
+  /// machine, three a step; a step of 128 spheres ~9 us on one thread). Between this floor and
+  /// kTeamTrialSpheresPerThread the team trials below decide at run time: drum-179 ran 0.95-1.0 s
+  /// on 2 threads against 1.23 s on one on a quiet host (session 17), 0.83x in session 16, so a
+  /// fixed limit (256 until session 17) was wrong on one host or the other.
   /// Results do not depend on it; tests lower it to run small worlds on several threads.
-  std::size_t minSpheresPerThread = 256;
+  std::size_t minSpheresPerThread = 64;
   /// A small world that may run on several threads (under kTeamTrialSpheresPerThread spheres a
   /// thread) times its batched steps now and then on the full team and on one thread, and runs
   /// on the faster until the next trial: what the threads share costs a different amount on
