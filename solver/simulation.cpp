@@ -759,6 +759,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   pairConst_.swap(newConst);
   findPairMaterial();
   markShiftedPairs();
+  fillPairOwners();
   // A pair's slots and forces are read only while it is active, and an active pair's are written
   // earlier in the same force pass (a cross pair's in phase 1): no need to clear them here.
   pairForce_.resize(np);
@@ -826,6 +827,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   wallCand_.clear();
   for (int t = 0; t < team; ++t)
     wallCand_.insert(wallCand_.end(), foundWalls_[t].items.begin(), foundWalls_[t].items.end());
+  fillWallCandOwners();
   // wall slots follow the spheres, in the new layout (the contacts of this step are in
   // wallSlots_; the previous step's are not needed: the force pass swaps before it writes)
   {
@@ -910,6 +912,7 @@ void Simulation::binTriangles(const std::vector<WallId>& walls, bool restFrame, 
 
 bool Simulation::threadPairsStale(int team) {
   if (threadPairs_.size() < static_cast<std::size_t>(team)) threadPairs_.resize(team);
+  if (wallWork_.size() < static_cast<std::size_t>(team)) wallWork_.resize(team);  // (kept: no allocation a step)
   return threadPairsTeam_ != team;
 }
 
@@ -966,6 +969,21 @@ void Simulation::markShiftedPairs() {
   const auto np = static_cast<std::ptrdiff_t>(pairShift_.size());
 #pragma omp parallel for schedule(static) num_threads(teamSize())
   for (std::ptrdiff_t k = 0; k < np; ++k) pairShifted_[k] = pairShift_[k].isZero(0) ? 0 : 1;
+}
+
+void Simulation::fillWallCandOwners() {
+  wallCandOwner_.resize(wallCand_.size());
+  for (std::size_t i = 0; i + 1 < wallCandStart_.size(); ++i)
+    std::fill(wallCandOwner_.begin() + wallCandStart_[i], wallCandOwner_.begin() + wallCandStart_[i + 1],
+              static_cast<std::uint32_t>(i));
+}
+
+void Simulation::fillPairOwners() {
+  pairOwner_.resize(pairJ_.size());
+  const auto n = static_cast<std::ptrdiff_t>(pairStart_.empty() ? 0 : pairStart_.size() - 1);
+#pragma omp parallel for schedule(static) num_threads(teamSize())
+  for (std::ptrdiff_t i = 0; i < n; ++i)
+    std::fill(pairOwner_.begin() + pairStart_[i], pairOwner_.begin() + pairStart_[i + 1], static_cast<std::uint32_t>(i));
 }
 
 inline void Simulation::endPairContact(std::uint32_t k) {
@@ -1058,20 +1076,18 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
   };
   // The candidate test has no branch on its outcome (1 in 3 touch in a dense drum: a branch was
   // mispredicted often): every candidate is written to the next free entry, which a hit keeps.
+  // The candidates of the range in one flat loop, in the lists' order (i, then its list): each
+  // one's i from pairOwner_.
   const CandidateArrays cand = candidateArrays();
-  const std::uint32_t* const start = pairStart_.data();
-  for (std::size_t i = slo; i < shi; ++i) {
-    const Vec3 xi = cand.position[i];
-    const double ri = cand.radius[i];
-    const std::uint32_t kEnd = start[i + 1];
-    for (std::uint32_t k = start[i]; k < kEnd; ++k) {
-      if (cand.pairJ[k] >= shi) {  // a cross pair (the tail of i's list)
-        if (cand.active[k]) touching[nTouching++] = {Vec3::Zero(), -1.0, static_cast<std::uint32_t>(i), k};
-      } else {
-        nTouching += findTouching(cand, static_cast<std::uint32_t>(i), xi, ri, k, touching[nTouching]);
-      }
-      if (nTouching == kChunk) evaluate();
+  const std::uint32_t* const owner = pairOwner_.data();
+  for (std::uint32_t k = pairStart_[slo], kEnd = pairStart_[shi]; k < kEnd; ++k) {
+    const std::uint32_t i = owner[k];
+    if (cand.pairJ[k] >= shi) {  // a cross pair (the tail of i's list)
+      if (cand.active[k]) touching[nTouching++] = {Vec3::Zero(), -1.0, i, k};
+    } else {
+      nTouching += findTouching(cand, i, cand.position[i], cand.radius[i], k, touching[nTouching]);
     }
+    if (nTouching == kChunk) evaluate();
   }
   evaluate();
 }
@@ -1133,10 +1149,15 @@ inline void Simulation::keepPairContact(const PairContactBatch& b, int l, std::u
   pairFt2_[k] = b.ft2[l];
 }
 
-void Simulation::wallForces(std::size_t slo, std::size_t shi) {
+void Simulation::wallForces(std::size_t slo, std::size_t shi, WallWork& work) {
   const double dt = historyDt_;  // spring increment only; 0 in the set-up evaluation
-  // The contacts are found sphere by sphere and evaluated in batches (SIMD lanes); each one's
-  // force and torques go to its slot, summed into the sphere in gatherSphereContacts.
+  // The contacts are found in two flat passes over the range's candidates (each one's sphere from
+  // wallCandOwner_), the plane test, then the closest points of those within reach, each keeping
+  // its hits in the next free entry whatever the outcome: no branch on an outcome that a sphere's
+  // place or the box's rotation makes unpredictable (about one mispredicted branch in three
+  // candidates before, two thirds of the drum's). Then, sphere by sphere, one contact per
+  // surface, evaluated in batches (SIMD lanes); each one's force and torques go to its slot,
+  // summed into the sphere by addWallContacts in phase 2 (the spheres touched: work.touched).
   WallContactBatch batch;
   int nb = 0;
   auto flush = [&] {
@@ -1153,37 +1174,58 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi) {
     }
     nb = 0;
   };
-  for (std::size_t i = slo; i < shi; ++i) {
-    if (wallCandStart_[i] == wallCandStart_[i + 1]) {  // no wall within reach (most spheres)
-      wallCount_[i] = 0;
-      continue;
-    }
+  std::fill(wallCount_.begin() + static_cast<std::ptrdiff_t>(slo), wallCount_.begin() + static_cast<std::ptrdiff_t>(shi), 0);
+  work.touched.clear();
+  const std::uint32_t k0 = wallCandStart_[slo], k1 = wallCandStart_[shi];
+  const std::uint32_t* const owner = wallCandOwner_.data();
+  const Vec3* const position = spheres_.position.data();
+  const double* const radius = spheres_.radius.data();
+  // (resize: the range's candidates change only at a rebuild)
+  work.withinReach.resize(k1 - k0);
+  std::uint32_t* const reach = work.withinReach.data();
+  std::size_t nr = 0;
+  for (std::uint32_t k = k0; k < k1; ++k) {
+    const auto [w, t] = wallCand_[k];
+    const std::uint32_t i = owner[k];
+    reach[nr] = k;
+    nr += !beyondPlane(walls_[w].worldTriangles[t], position[i], radius[i]);
+  }
+  work.touching.resize(nr);
+  WallWork::Touch* const touch = work.touching.data();
+  std::size_t nt = 0;
+  for (std::size_t q = 0; q < nr; ++q) {
+    const std::uint32_t k = reach[q], i = owner[k];
+    const auto [w, t] = wallCand_[k];
+    const Wall::WorldTriangle& tri = walls_[w].worldTriangles[t];
+    const Vec3 xi = position[i];
+    const ClosestPoint cp = closestPointOnTriangle(xi, tri.a, tri.b, tri.c, tri.ia, tri.ib, tri.ic);
+    const double d2 = (xi - cp.point).squaredNorm();
+    const double ri = radius[i];
+    touch[nt] = {cp, d2, k};
+    nt += d2 < ri * ri;
+  }
+  for (std::size_t q = 0; q < nt;) {
+    const std::uint32_t i = owner[touch[q].k];
     struct Candidate {
       WallId wall;
       std::uint32_t tri;
       ClosestPoint cp;
       double dist;
     };
+    // (at most the first kMaxCandidates touching, in the list's order)
     constexpr int kMaxCandidates = 32;
     Candidate cand[kMaxCandidates];
     int nc = 0;
-    const Vec3 xi = spheres_.position[i];
-    const double ri = spheres_.radius[i];
-    for (std::uint32_t k = wallCandStart_[i]; k < wallCandStart_[i + 1] && nc < kMaxCandidates; ++k) {
-      const auto [w, t] = wallCand_[k];
-      const Wall::WorldTriangle& tri = walls_[w].worldTriangles[t];
-      if (beyondPlane(tri, xi, ri)) continue;
-      const ClosestPoint cp = closestPointOnTriangle(xi, tri.a, tri.b, tri.c, tri.ia, tri.ib, tri.ic);
-      const double d2 = (xi - cp.point).squaredNorm();
-      if (d2 < ri * ri) cand[nc++] = {w, t, cp, std::sqrt(d2)};
+    for (; q < nt && owner[touch[q].k] == i; ++q) {
+      if (nc == kMaxCandidates) continue;
+      const auto [w, t] = wallCand_[touch[q].k];
+      cand[nc++] = {w, t, touch[q].cp, std::sqrt(touch[q].d2)};
     }
+    const Vec3 xi = position[i];
+    const double ri = radius[i];
     // One contact per touching surface: faces first; an edge or vertex contact is dropped when a
     // face already accepted on the same wall shares its vertex (a sphere over a shared edge of
     // coplanar triangles, or near it, gets one contact), and duplicates of one edge/vertex merge.
-    if (nc == 0) {  // (most spheres with candidates near a plane: none touches)
-      wallCount_[i] = 0;
-      continue;
-    }
     int accepted[kMaxWallContacts];
     int na = 0;
     const auto cap = static_cast<int>(wallSlotStart_[i + 1] - wallSlotStart_[i]);  // <= kMaxWallContacts
@@ -1281,8 +1323,26 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi) {
       if (++nb == WallContactBatch::kLanes) flush();
     }
     wallCount_[i] = static_cast<std::uint8_t>(na);
+    work.touched.push_back(i);
   }
   flush();
+}
+
+void Simulation::addWallContacts(const WallWork& work) {
+  // after the pairs' sums (ownPairForces) and before the bonds' (gatherSphere): the order of
+  // the terms in every sphere's sums is that of one sweep
+  for (const std::uint32_t i : work.touched) {
+    Vec3 f = spheres_.force[i], t = spheres_.torque[i];
+    const std::uint32_t slot0 = wallSlotStart_[i];
+    for (int a = 0; a < wallCount_[i]; ++a) {
+      f += wallSlots_[slot0 + a].force;
+      const WallContactTorques& m = wallTorques_[slot0 + a];
+      t += m.moment;
+      t += m.rolling;  // rolling resistance against the wall
+    }
+    spheres_.force[i] = f;
+    spheres_.torque[i] = t;
+  }
 }
 
 void Simulation::bondForces() {
@@ -1408,26 +1468,11 @@ void Simulation::countBrokenBonds() {
 }
 
 inline void Simulation::gatherSphere(std::size_t i, bool haveBonds) {
-  // the pairs' sums are in place (ownPairForces): walls, then bonds, are added to them
-  const bool bonded = haveBonds && sphereBondStart_[i + 1] > sphereBondStart_[i];
-  if (wallCount_[i] != 0 || bonded) gatherSphereContacts(i, bonded);
-}
-
-void Simulation::gatherSphereContacts(std::size_t i, bool bonded) {
-  Vec3 f = spheres_.force[i], t = spheres_.torque[i];
-  const std::uint32_t slot0 = wallSlotStart_[i];
-  for (int a = 0; a < wallCount_[i]; ++a) {
-    f += wallSlots_[slot0 + a].force;
-    const WallContactTorques& m = wallTorques_[slot0 + a];
-    t += m.moment;
-    t += m.rolling;  // rolling resistance against the wall
-  }
-  if (bonded) {
-    f += bondSphereForce_[i];
-    t += bondSphereTorque_[i];
-  }
-  spheres_.force[i] = f;
-  spheres_.torque[i] = t;
+  // the pairs' and the walls' sums are in place (ownPairForces, addWallContacts): the bonds' are
+  // added to them
+  if (!haveBonds || sphereBondStart_[i + 1] == sphereBondStart_[i]) return;
+  spheres_.force[i] += bondSphereForce_[i];
+  spheres_.torque[i] += bondSphereTorque_[i];
 }
 
 std::uint8_t Simulation::reduceBody(std::size_t b, double halfDt, bool refresh) {
@@ -1465,7 +1510,7 @@ void Simulation::refreshVelocities(std::size_t b) {
 
 void Simulation::forcePhase1(const ThreadRange& r, int me, int nt, bool haveBonds) {
   crossPairForces(me, nt);
-  wallForces(r.slo, r.shi);
+  wallForces(r.slo, r.shi, wallWork_[me]);
   if (haveBonds) bondForces();
 }
 
@@ -1477,10 +1522,11 @@ Simulation::BodyArrays Simulation::bodyArrays() {
           spheres_.velocity.data(),       spheres_.force.data(),          spheres_.torque.data()};
 }
 
-std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp, double halfDt, bool refresh,
-                                     bool haveBonds) {
+std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp, const WallWork& walls,
+                                     double halfDt, bool refresh, bool haveBonds) {
   ownPairForces(r, tp);
-  // each body's spheres' walls and bonds, then the body (one sweep: its data is hot)
+  addWallContacts(walls);
+  // each body's spheres' bonds, then the body (one sweep: its data is hot)
   const BodyArrays a = bodyArrays();
   const Vec3 gravity = config_.gravity;
   std::uint8_t bits = 0;
@@ -1541,7 +1587,7 @@ void Simulation::forcePass(double halfDt, bool timed) {
     if (timeMe) tB = Clock::now();
 #pragma omp barrier
     if (timeMe) tA += Clock::now() - tB;  // both phases, not the wait
-    if (escapeStops(forcePhase2(r, threadPairs_[me], halfDt, true, haveBonds)))
+    if (escapeStops(forcePhase2(r, threadPairs_[me], wallWork_[me], halfDt, true, haveBonds)))
       escapeFlag_.store(true, std::memory_order_relaxed);
     if (timeMe) {
       batchSlots_[me].busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
@@ -2174,7 +2220,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       // the next drift sets both afresh, so inside the batch only its last step computes them
       const bool last = stopAfter;
       if (timed) tA += Clock::now() - tB;  // (tA to now less the wait: both phases)
-      mine.escaped = forcePhase2(r, tp, halfDt, last, haveBonds);
+      mine.escaped = forcePhase2(r, tp, wallWork_[me], halfDt, last, haveBonds);
       if (timed) {
         mine.busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
         ++mine.measured;
@@ -2496,9 +2542,13 @@ void Simulation::loadState(StateReader& in) {
     for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k)
       if (pairJ_[k] < ns) pairConst_[k] = pairConstants(static_cast<std::uint32_t>(i), pairJ_[k]);
       else throw CheckpointError("checkpoint is inconsistent (neighbour lists)");
+  fillPairOwners();
   if (!pairShift_.empty() && pairShift_.size() != pairJ_.size())
     throw CheckpointError("checkpoint is inconsistent (neighbour list shifts)");
   markShiftedPairs();
+  if (wallCandStart_.empty() ? !wallCand_.empty() : wallCandStart_.back() != wallCand_.size())
+    throw CheckpointError("checkpoint is inconsistent (wall candidate lists)");
+  fillWallCandOwners();
   wallTorques_.resize(wallSlots_.size());  // (each force pass writes them before it reads them)
   // The triangle bins are a function of the walls' geometry and the grid: built again at the next
   // rebuild, as they were built in the saved run. The sphere bins are rebuilt at every rebuild.

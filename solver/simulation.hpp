@@ -413,17 +413,31 @@ class Simulation {
   bool pairParamsPerContact(PairContactBatch& b) const;
   void findPairMaterial();  // pairMaterial_ from the spheres
   void keepPairContact(const PairContactBatch& b, int l, std::uint32_t k);
-  void wallForces(std::size_t slo, std::size_t shi);
+  // One thread's wall-contact search (wallForces): the candidates within reach of their plane,
+  // those touching, and the spheres given contacts (kept across steps: no allocation a step)
+  struct alignas(64) WallWork {
+    struct Touch {
+      ClosestPoint cp;
+      double d2;        ///< |x_i - cp|^2, m^2
+      std::uint32_t k;  ///< the candidate (wallCand_)
+    };
+    std::vector<std::uint32_t> withinReach;
+    std::vector<Touch> touching;
+    std::vector<std::uint32_t> touched;  ///< spheres, ascending
+  };
+  std::vector<WallWork> wallWork_;  // one per thread
+  void wallForces(std::size_t slo, std::size_t shi, WallWork& work);  // phase 1, into the slots
+  void addWallContacts(const WallWork& work);  // phase 2: the slots into the touched spheres' sums
   void bondForces();  // worksharing (omp for nowait) over the bond groups
   // phase 1 and phase 2 of thread me of nt (inside a parallel region, a barrier between them);
   // phase 2 returns kEscapedOutside | kNotFinite bits of its bodies (0: none)
   // (phase 1 needs every thread's cross pairs listed: buildThreadPairs, then a barrier)
   void forcePhase1(const ThreadRange& r, int me, int nt, bool haveBonds);
-  std::uint8_t forcePhase2(const ThreadRange& r, const ThreadPairs& tp, double halfDt, bool refresh, bool haveBonds);
+  std::uint8_t forcePhase2(const ThreadRange& r, const ThreadPairs& tp, const WallWork& walls, double halfDt,
+                           bool refresh, bool haveBonds);
   // one sphere's / body's share of the stages above (the batch of steps calls them on its
   // threads' own ranges)
-  void gatherSphere(std::size_t i, bool haveBonds);          // (inline: most spheres have none)
-  void gatherSphereContacts(std::size_t i, bool bonded);  // its walls' and bonds' part
+  void gatherSphere(std::size_t i, bool haveBonds);  // its bonds' part (inline: most spheres have none)
   // kEscapedOutside: the body is outside the domain, kNotFinite: its state is not finite (0:
   // neither); refresh: the kicked angular velocity and sphere velocities too (refreshVelocities)
   static constexpr std::uint8_t kEscapedOutside = 1, kNotFinite = 2;
@@ -623,6 +637,11 @@ class Simulation {
 
   // sphere-sphere contacts: half Verlet list in CSR form + history + per-contact outputs
   std::vector<std::uint32_t> pairStart_, pairJ_;
+  // each pair's i (derived from pairStart_ at a rebuild or a load): ownPairForces walks the
+  // candidates in one flat loop, without an inner loop per sphere whose exit (after 2-3
+  // candidates) is mispredicted at nearly every sphere
+  std::vector<std::uint32_t> pairOwner_;
+  void fillPairOwners();
   std::vector<Vec3> pairSpring_;
   std::vector<std::uint8_t> pairActive_;
   static constexpr MaterialId kMixedMaterials = 0xffff;
@@ -652,12 +671,14 @@ class Simulation {
   // wall contacts
   std::vector<std::uint32_t> wallCandStart_;
   std::vector<std::pair<WallId, std::uint32_t>> wallCand_;
+  std::vector<std::uint32_t> wallCandOwner_;  // each candidate's sphere (from wallCandStart_; not saved)
+  void fillWallCandOwners();
   // wall contacts (this step's and the last step's), CSR by sphere: a sphere has slots only for
   // as many contacts as it has candidate triangles (at most kMaxWallContacts), laid out at each
   // rebuild, so that spheres away from the walls cost no slot (was 6 x 2 x 120 bytes each)
   std::vector<std::uint32_t> wallSlotStart_{0};
   std::vector<WallContact> wallSlots_, wallSlotsPrev_;
-  // each wall slot's torques on its sphere, written by wallForces for gatherSphereContacts (the
+  // each wall slot's torques on its sphere, written by wallForces for addWallContacts (the
   // same force pass: not saved)
   struct WallContactTorques {
     Vec3 moment;   ///< (contact point - centre) x force, N m
