@@ -277,6 +277,7 @@ WallId Simulation::addWall(std::string name, TriangleMesh mesh, MaterialId mater
   w.verticesAtRebuild = w.mesh.vertices;
   refreshWorldPlanes(w);
   walls_.push_back(std::move(w));
+  ++wallsVersion_;  // (the threads' views of the walls are void: the vector may have moved)
   updateWalls(time_);
   forceRebuild_ = true;
   staticBinsDirty_ = true;
@@ -291,6 +292,8 @@ void Simulation::setWallMotion(WallId w, const WallMotion& motion) {
     throw SetupError("wall '" + wall.name + "' rotation axis must be non-zero");
   if (an > 0) m.axis /= an;
   wall.motion = m;
+  ++wallsVersion_;
+  retrialTeams();
   updateWalls(time_);
   staticBinsDirty_ = true;  // the wall may have changed between fixed and moving
   forceRebuild_ = true;
@@ -325,19 +328,47 @@ Simulation::PairConstants Simulation::pairConstants(std::uint32_t i, std::uint32
   return {ri * rj / rs, mi * mj / (mi + mj), ii * ij / (ii + ij) / config_.timeStep};
 }
 
+namespace {
+// Wall w in its place at time t. A value that does not change is not written again: a write
+// takes the line from every other core that reads it (a fixed wall's every step).
+void placeWall(Wall& w, double t) {
+  auto put = [](auto& field, const auto& value) {
+    if (field != value) field = value;
+  };
+  const double angle = w.motion.angleAt(t);
+  put(w.rotation, (angle != 0) ? Mat3(Eigen::AngleAxisd(angle, w.motion.axis)) : Mat3::Identity());
+  put(w.translation, w.motion.displacementAt(t));
+  put(w.angularVelocity, Vec3(w.motion.currentAngularSpeed(t) * w.motion.axis));
+  put(w.velocity, w.motion.currentVelocity(t));
+  if (w.motion.kind == WallMotion::Kind::Fixed) return;
+  for (std::size_t v = 0; v < w.mesh.vertices.size(); ++v)
+    w.worldVertices[v] = w.rotation * (w.mesh.vertices[v] - w.motion.origin) + w.motion.origin + w.translation;
+  refreshWorldPlanes(w);
+}
+}  // namespace
+
 void Simulation::updateWalls(double t) {
-  for (auto& w : walls_) {
-    const double angle = w.motion.angleAt(t);
-    w.rotation = (angle != 0) ? Mat3(Eigen::AngleAxisd(angle, w.motion.axis)) : Mat3::Identity();
-    w.translation = w.motion.displacementAt(t);
-    w.angularVelocity = w.motion.currentAngularSpeed(t) * w.motion.axis;
-    w.velocity = w.motion.currentVelocity(t);
-    if (w.motion.kind == WallMotion::Kind::Fixed) continue;
-    for (std::size_t v = 0; v < w.mesh.vertices.size(); ++v)
-      w.worldVertices[v] =
-          w.rotation * (w.mesh.vertices[v] - w.motion.origin) + w.motion.origin + w.translation;
-    refreshWorldPlanes(w);
+  for (auto& w : walls_) placeWall(w, t);
+}
+
+void Simulation::placeWallView(WallWork& work, int me, double t) {
+  if (work.viewVersion != wallsVersion_ || work.view.size() != walls_.size()) {
+    work.mirror.clear();
+    work.view.assign(walls_.size(), nullptr);
+    std::size_t moving = 0;
+    for (const Wall& w : walls_) moving += w.motion.kind != WallMotion::Kind::Fixed;
+    work.mirror.reserve(me != 0 ? moving : 0);  // (no reallocation below: the views stay valid)
+    for (std::size_t w = 0; w < walls_.size(); ++w) {
+      if (me != 0 && walls_[w].motion.kind != WallMotion::Kind::Fixed) {
+        work.mirror.push_back(walls_[w]);  // (copied by the thread that reads it: its cache)
+        work.view[w] = &work.mirror.back();
+      } else {
+        work.view[w] = &walls_[w];
+      }
+    }
+    work.viewVersion = wallsVersion_;
   }
+  for (Wall& m : work.mirror) placeWall(m, t);
 }
 
 void Simulation::updateSpheresFromBodies() {
@@ -397,13 +428,13 @@ bool Simulation::needsRebuild() const {
   return rebuildDue(moved);
 }
 
-bool Simulation::rebuildDue(const Displacements& d) const {
+bool Simulation::rebuildDue(const Displacements& d, const WallWork* view) const {
   // a pair not in the lists was >= r_i + r_j + skin apart: it touches only after a relative
   // displacement |d_i - d_j| > skin, and |d_i - d_j| <= 2 max |d| and <= |hi - lo|
   const double maxDisp = std::sqrt(d.max2);
   // (std::min keeps the first on a NaN: a non-finite sphere is left to the escape check)
   const double relative = std::min(2 * maxDisp, (d.hi - d.lo).norm());
-  return forceRebuild_ || relative > skin_ || wallsMovedTooFar(maxDisp);
+  return forceRebuild_ || relative > skin_ || wallsMovedTooFar(maxDisp, view);
 }
 
 void Simulation::startBusyTimings(int nt) {
@@ -1180,6 +1211,7 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi, WallWork& work) {
   const std::uint32_t* const owner = wallCandOwner_.data();
   const Vec3* const position = spheres_.position.data();
   const double* const radius = spheres_.radius.data();
+  const Wall* const* const view = work.view.data();  // (placeWallView: this thread's)
   // (resize: the range's candidates change only at a rebuild)
   work.withinReach.resize(k1 - k0);
   std::uint32_t* const reach = work.withinReach.data();
@@ -1188,7 +1220,7 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi, WallWork& work) {
     const auto [w, t] = wallCand_[k];
     const std::uint32_t i = owner[k];
     reach[nr] = k;
-    nr += !beyondPlane(walls_[w].worldTriangles[t], position[i], radius[i]);
+    nr += !beyondPlane(view[w]->worldTriangles[t], position[i], radius[i]);
   }
   work.touching.resize(nr);
   WallWork::Touch* const touch = work.touching.data();
@@ -1196,7 +1228,7 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi, WallWork& work) {
   for (std::size_t q = 0; q < nr; ++q) {
     const std::uint32_t k = reach[q], i = owner[k];
     const auto [w, t] = wallCand_[k];
-    const Wall::WorldTriangle& tri = walls_[w].worldTriangles[t];
+    const Wall::WorldTriangle& tri = view[w]->worldTriangles[t];
     const Vec3 xi = position[i];
     const ClosestPoint cp = closestPointOnTriangle(xi, tri.a, tri.b, tri.c, tri.ia, tri.ib, tri.ic);
     const double d2 = (xi - cp.point).squaredNorm();
@@ -1266,7 +1298,7 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi, WallWork& work) {
     const int nPrev = wallCountPrev_[i];
     for (int a = 0; a < na; ++a) {
       const Candidate& cd = cand[accepted[a]];
-      const Wall& wall = walls_[cd.wall];
+      const Wall& wall = *view[cd.wall];
       Vec3 nrm = cd.dist > 0 ? Vec3((xi - cd.cp.point) / cd.dist) : wall.worldTriangles[cd.tri].normal;
       double overlap = ri - cd.dist;
       // A centre that crossed the triangle's plane while in contact (a deep overlap in a violent
@@ -1575,6 +1607,7 @@ void Simulation::forcePass(double halfDt, bool timed) {
     const int nt = omp_get_num_threads(), me = omp_get_thread_num();
     if (me == 0) given = nt;  // (fewer threads than asked for: the lists are those of nt)
     const ThreadRange r = threadRange(me, nt);
+    placeWallView(wallWork_[me], me, time_);  // (nothing writes the walls in this region)
     if (buildPairs || nt != team) {  // (the same for every thread)
       buildThreadPairs(threadPairs_[me], r);
 #pragma omp barrier
@@ -1817,15 +1850,17 @@ __attribute__((always_inline)) inline void Simulation::placeSymmetricTop(BodyInd
   setSpheresFromRotation(b, r1, true);
 }
 
-bool Simulation::wallsMovedTooFar(double maxSphereDisp) const {
+bool Simulation::wallsMovedTooFar(double maxSphereDisp, const WallWork* view) const {
   // (no wall lists to outgrow; but a periodic world keeps the bound anyway: its pellets are
   // wrapped back into the box at rebuilds, so they stay within a wall skin of it)
   if (walls_.empty() && !periodic_) return false;
   double wallDisp = 0;
-  for (const auto& w : walls_) {
+  for (std::size_t k = 0; k < walls_.size(); ++k) {
+    const Wall& w = walls_[k];  // (its vertices at the rebuild: read only between rebuilds)
     if (w.motion.kind == WallMotion::Kind::Fixed) continue;
-    for (std::size_t v = 0; v < w.worldVertices.size(); ++v)
-      wallDisp = std::max(wallDisp, (w.worldVertices[v] - w.verticesAtRebuild[v]).norm());
+    const std::vector<Vec3>& now = view ? view->view[k]->worldVertices : w.worldVertices;
+    for (std::size_t v = 0; v < now.size(); ++v)
+      wallDisp = std::max(wallDisp, (now[v] - w.verticesAtRebuild[v]).norm());
   }
   return maxSphereDisp + wallDisp > wallSkin();
 }
@@ -2158,6 +2193,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
   const bool buildPairs = threadPairsStale(team);
   int given = team;
   SpinBarrier barrier(team);
+  const double startTime = time_;  // (read before thread 0 writes it in the first step)
   bool midStep = false;   // the last drift asks for a rebuild: the step is finished outside
   bool stopAfter = false;  // thread 0's stop decision for the current step
   std::uint64_t steps = 0;
@@ -2174,6 +2210,14 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
     ThreadPairs& tp = threadPairs_[me];
     bool buildMine = buildPairs || nt != team;  // (the lists are valid until the next rebuild)
     ThreadSlot& mine = batchSlots_[me];
+    // Each thread places its own copies of the moving walls every step (placeWallView), at its
+    // own copy of the clock: time_ += dt on every thread gives thread 0's time to the bit. (A
+    // moving wall's triangles, rewritten by one core and read by the other every step, cost a
+    // 179-sphere drum on 2 threads half its speed.)
+    WallWork& walls = wallWork_[me];
+    double myTime = startTime;
+    placeWallView(walls, me, myTime);
+    barrier.wait();  // (thread 0 places walls_ in the first step: every copy is taken)
     using Clock = std::chrono::steady_clock;
     for (std::uint32_t local = 0;; ++local) {
       // every kBalanceEvery-th step is timed (drift and force phases, not the waits) for the
@@ -2184,18 +2228,21 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       Displacements md;
       kickAndDriftBodies(r.lo, r.hi, dt, true, md);
       mine.moved = md;
+      myTime += dt;
       if (me == 0) {
         std::swap(wallSlots_, wallSlotsPrev_);
         std::swap(wallCount_, wallCountPrev_);
-        time_ += dt;
+        time_ = myTime;
         ++stepCount_;
         updateWalls(time_);
+      } else {
+        placeWallView(walls, me, myTime);
       }
       if (timed) mine.busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
       barrier.wait();  // B1: the drift is done
       Displacements moved;
       for (int t = 0; t < nt; ++t) moved.merge(batchSlots_[t].moved);
-      if (rebuildDue(moved)) {
+      if (rebuildDue(moved, &walls)) {
         if (me == 0) {  // the force pass outside swaps them itself
           std::swap(wallSlots_, wallSlotsPrev_);
           std::swap(wallCount_, wallCountPrev_);
@@ -2514,6 +2561,7 @@ void Simulation::loadState(StateReader& in) {
     if (w.worldVertices.size() != w.mesh.vertices.size() || w.verticesAtRebuild.size() != w.mesh.vertices.size())
       throw CheckpointError("checkpoint does not match this run: wall '" + w.name + "' vertices");
   for (Wall& w : walls_) refreshWorldPlanes(w);
+  ++wallsVersion_;
   const std::size_t ns = spheres_.size(), nb = bodies_.size();
   // (positionAtRebuild_ may be shorter: spheres added since the last rebuild force the next one)
   if (spheres_.velocity.size() != ns || spheres_.body.size() != ns || spheres_.radius.size() != ns ||

@@ -349,8 +349,10 @@ class Simulation {
   // possibly past the skin (bounded by the smaller of twice the largest displacement and the
   // diagonal of the displacements' box: a stream that moves as a whole gets the second); or a
   // sphere's plus a moving wall's past the wall skin (wallsMovedTooFar)
-  [[nodiscard]] bool rebuildDue(const Displacements& d) const;
-  [[nodiscard]] bool wallsMovedTooFar(double maxSphereDisp) const;
+  // (`view`: a thread's walls in a batch, placeWallView; null: walls_)
+  struct WallWork;
+  [[nodiscard]] bool rebuildDue(const Displacements& d, const WallWork* view = nullptr) const;
+  [[nodiscard]] bool wallsMovedTooFar(double maxSphereDisp, const WallWork* view = nullptr) const;
   void rebuildNeighbors(const std::vector<std::uint32_t>* newToOld);
   void binTriangles(const std::vector<WallId>& walls, bool restFrame, KeyedBins<TriangleRef>& bins) const;
   void computeForces();                // rebuild if needed + force pass without a kick
@@ -424,7 +426,15 @@ class Simulation {
     std::vector<std::uint32_t> withinReach;
     std::vector<Touch> touching;
     std::vector<std::uint32_t> touched;  ///< spheres, ascending
+    // every wall as this thread reads it in a step: thread 0 walls_ (updateWalls places them),
+    // another thread walls_ for the fixed walls and its own copies of the moving ones
+    std::vector<Wall> mirror;
+    std::vector<const Wall*> view;
+    std::uint64_t viewVersion = ~std::uint64_t{0};  ///< wallsVersion_ of the views
   };
+  // this thread's views of the walls, placed at time t (copied afresh after a change of walls)
+  void placeWallView(WallWork& work, int me, double t);
+  std::uint64_t wallsVersion_ = 0;  // bumped by every change of walls_ but their motion in time
   std::vector<WallWork> wallWork_;  // one per thread
   void wallForces(std::size_t slo, std::size_t shi, WallWork& work);  // phase 1, into the slots
   void addWallContacts(const WallWork& work);  // phase 2: the slots into the touched spheres' sums
@@ -545,6 +555,12 @@ class Simulation {
     std::uint64_t steps[2] = {0, 0};
     std::chrono::steady_clock::time_point next{};  ///< when the next trial starts
   } teamTrial_;
+  // a trial at the next batch: the work of a step changed (a wall set moving or stopped: the
+  // drums' and cans' segments start so), so the last choice is stale (between batches only)
+  void retrialTeams() {
+    teamTrial_.trying = 0;
+    teamTrial_.next = {};
+  }
   std::uint64_t beginTeamTrial(std::uint64_t maxSteps);
   void endTeamTrial(std::uint64_t steps, std::chrono::steady_clock::duration took);
   /// advanceBatch inside the trials (beginTeamTrial, endTeamTrial)
