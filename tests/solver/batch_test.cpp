@@ -213,3 +213,38 @@ TEST(Batch, TeamTrialsChangeNoResult) {
   ASSERT_EQ(fixed.threadsPerStep(), 2);
   expectSameState(fixed, tried);
 }
+
+// A wall set moving or stopped voids the last trial's choice (the work of a step changed): the
+// next batch starts a trial, so the team not chosen runs again within a trial's rounds (0.1 s
+// each), not at the next timed trial 10 s later.
+TEST(Batch, AChangeOfWallMotionStartsATeamTrial) {
+  SimulationConfig trialled = config(2);
+  trialled.trialTeams = true;
+  Simulation sim(trialled);
+  build(sim);
+  using Clock = std::chrono::steady_clock;
+  // the first trial: both teams run, then one runs on alone for 0.3 s (longer than a round)
+  bool sawOne = false, sawTwo = false;
+  int team = 0;
+  Clock::time_point since = Clock::now();
+  const auto start = Clock::now();
+  while (Clock::now() - start < std::chrono::seconds(20)) {
+    sim.advance(20);
+    const int t = sim.threadsPerStep();
+    sawOne = sawOne || t == 1;
+    sawTwo = sawTwo || t == 2;
+    if (t != team) team = t, since = Clock::now();
+    if (sawOne && sawTwo && Clock::now() - since > std::chrono::milliseconds(300)) break;
+  }
+  ASSERT_TRUE(sawOne && sawTwo) << "the first trial ran both teams";
+  const int chosen = sim.threadsPerStep();
+  WallMotion still;  // the box stops
+  sim.setWallMotion(0, still);
+  bool sawOther = false;
+  const auto after = Clock::now();
+  while (!sawOther && Clock::now() - after < std::chrono::seconds(2)) {
+    sim.advance(20);
+    sawOther = sim.threadsPerStep() != chosen;
+  }
+  EXPECT_TRUE(sawOther) << "a trial after the change ran the team not chosen (" << chosen << ")";
+}
