@@ -2211,9 +2211,9 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
     bool buildMine = buildPairs || nt != team;  // (the lists are valid until the next rebuild)
     ThreadSlot& mine = batchSlots_[me];
     // Each thread places its own copies of the moving walls every step (placeWallView), at its
-    // own copy of the clock: time_ += dt on every thread gives thread 0's time to the bit. (A
-    // moving wall's triangles, rewritten by one core and read by the other every step, cost a
-    // 179-sphere drum on 2 threads half its speed.)
+    // own copy of the clock: time_ += dt on every thread gives thread 0's time to the bit, so
+    // that a moving wall's triangles, rewritten every step, never cross from one core to the
+    // other (drum-179 on 2 threads: 0.80 / 0.87 s against 0.89 / 0.89 s without, session 17).
     WallWork& walls = wallWork_[me];
     double myTime = startTime;
     placeWallView(walls, me, myTime);
