@@ -352,7 +352,7 @@ void Simulation::updateWalls(double t) {
 }
 
 void Simulation::placeWallView(WallWork& work, int me, double t) {
-  if (work.viewVersion != wallsVersion_ || work.view.size() != walls_.size()) {
+  if (work.viewVersion != wallsVersion_) {
     work.mirror.clear();
     work.view.assign(walls_.size(), nullptr);
     std::size_t moving = 0;
@@ -790,7 +790,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   pairConst_.swap(newConst);
   findPairMaterial();
   markShiftedPairs();
-  fillPairOwners();
+  fillOwners(pairStart_, pairJ_.size(), pairOwner_);
   // A pair's slots and forces are read only while it is active, and an active pair's are written
   // earlier in the same force pass (a cross pair's in phase 1): no need to clear them here.
   pairForce_.resize(np);
@@ -858,7 +858,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   wallCand_.clear();
   for (int t = 0; t < team; ++t)
     wallCand_.insert(wallCand_.end(), foundWalls_[t].items.begin(), foundWalls_[t].items.end());
-  fillWallCandOwners();
+  fillOwners(wallCandStart_, wallCand_.size(), wallCandOwner_);
   // wall slots follow the spheres, in the new layout (the contacts of this step are in
   // wallSlots_; the previous step's are not needed: the force pass swaps before it writes)
   {
@@ -1002,19 +1002,13 @@ void Simulation::markShiftedPairs() {
   for (std::ptrdiff_t k = 0; k < np; ++k) pairShifted_[k] = pairShift_[k].isZero(0) ? 0 : 1;
 }
 
-void Simulation::fillWallCandOwners() {
-  wallCandOwner_.resize(wallCand_.size());
-  for (std::size_t i = 0; i + 1 < wallCandStart_.size(); ++i)
-    std::fill(wallCandOwner_.begin() + wallCandStart_[i], wallCandOwner_.begin() + wallCandStart_[i + 1],
-              static_cast<std::uint32_t>(i));
-}
-
-void Simulation::fillPairOwners() {
-  pairOwner_.resize(pairJ_.size());
-  const auto n = static_cast<std::ptrdiff_t>(pairStart_.empty() ? 0 : pairStart_.size() - 1);
+void Simulation::fillOwners(const std::vector<std::uint32_t>& start, std::size_t entries,
+                            std::vector<std::uint32_t>& owner) const {
+  owner.resize(entries);
+  const auto n = static_cast<std::ptrdiff_t>(start.empty() ? 0 : start.size() - 1);
 #pragma omp parallel for schedule(static) num_threads(teamSize())
   for (std::ptrdiff_t i = 0; i < n; ++i)
-    std::fill(pairOwner_.begin() + pairStart_[i], pairOwner_.begin() + pairStart_[i + 1], static_cast<std::uint32_t>(i));
+    std::fill(owner.begin() + start[i], owner.begin() + start[i + 1], static_cast<std::uint32_t>(i));
 }
 
 inline void Simulation::endPairContact(std::uint32_t k) {
@@ -2267,7 +2261,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       // the next drift sets both afresh, so inside the batch only its last step computes them
       const bool last = stopAfter;
       if (timed) tA += Clock::now() - tB;  // (tA to now less the wait: both phases)
-      mine.escaped = forcePhase2(r, tp, wallWork_[me], halfDt, last, haveBonds);
+      mine.escaped = forcePhase2(r, tp, walls, halfDt, last, haveBonds);
       if (timed) {
         mine.busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
         ++mine.measured;
@@ -2590,13 +2584,13 @@ void Simulation::loadState(StateReader& in) {
     for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k)
       if (pairJ_[k] < ns) pairConst_[k] = pairConstants(static_cast<std::uint32_t>(i), pairJ_[k]);
       else throw CheckpointError("checkpoint is inconsistent (neighbour lists)");
-  fillPairOwners();
+  fillOwners(pairStart_, pairJ_.size(), pairOwner_);
   if (!pairShift_.empty() && pairShift_.size() != pairJ_.size())
     throw CheckpointError("checkpoint is inconsistent (neighbour list shifts)");
   markShiftedPairs();
   if (wallCandStart_.empty() ? !wallCand_.empty() : wallCandStart_.back() != wallCand_.size())
     throw CheckpointError("checkpoint is inconsistent (wall candidate lists)");
-  fillWallCandOwners();
+  fillOwners(wallCandStart_, wallCand_.size(), wallCandOwner_);
   wallTorques_.resize(wallSlots_.size());  // (each force pass writes them before it reads them)
   // The triangle bins are a function of the walls' geometry and the grid: built again at the next
   // rebuild, as they were built in the saved run. The sphere bins are rebuilt at every rebuild.

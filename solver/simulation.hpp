@@ -657,7 +657,8 @@ class Simulation {
   // candidates in one flat loop, without an inner loop per sphere whose exit (after 2-3
   // candidates) is mispredicted at nearly every sphere
   std::vector<std::uint32_t> pairOwner_;
-  void fillPairOwners();
+  // owner[k] = i for every entry k of row i of a CSR list (`start`, `entries` in all)
+  void fillOwners(const std::vector<std::uint32_t>& start, std::size_t entries, std::vector<std::uint32_t>& owner) const;
   std::vector<Vec3> pairSpring_;
   std::vector<std::uint8_t> pairActive_;
   static constexpr MaterialId kMixedMaterials = 0xffff;
@@ -688,7 +689,6 @@ class Simulation {
   std::vector<std::uint32_t> wallCandStart_;
   std::vector<std::pair<WallId, std::uint32_t>> wallCand_;
   std::vector<std::uint32_t> wallCandOwner_;  // each candidate's sphere (from wallCandStart_; not saved)
-  void fillWallCandOwners();
   // wall contacts (this step's and the last step's), CSR by sphere: a sphere has slots only for
   // as many contacts as it has candidate triangles (at most kMaxWallContacts), laid out at each
   // rebuild, so that spheres away from the walls cost no slot (was 6 x 2 x 120 bytes each)
