@@ -122,6 +122,10 @@ class KeyedBins {
   // occupied cells in ascending key order: cell u holds values()[begin(u), end(u))
   [[nodiscard]] std::size_t cells() const { return keys_.size(); }
   [[nodiscard]] std::uint64_t key(std::uint32_t u) const { return keys_[u]; }
+  /// The first occupied cell whose key is not below `key` (cells() if none).
+  [[nodiscard]] std::uint32_t lowerBound(std::uint64_t key) const {
+    return static_cast<std::uint32_t>(std::lower_bound(keys_.begin(), keys_.end(), key) - keys_.begin());
+  }
   [[nodiscard]] std::uint32_t begin(std::uint32_t u) const { return starts_[u]; }
   [[nodiscard]] std::uint32_t end(std::uint32_t u) const { return starts_[u + 1]; }
   [[nodiscard]] const std::vector<Value>& values() const { return values_; }

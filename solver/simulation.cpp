@@ -576,60 +576,9 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     bondIncidenceDirty_ = false;
   }
 
-  // half Verlet list: j > i within r_i + r_j + skin, not excluded; periodic axes wrap the
-  // neighbouring cells and take j's image nearest i (at most one is in reach: >= 3 cells).
-  // One pass over the occupied cells with a half stencil: a cell meets its own later members
-  // and its 13 forward neighbours (offsets after (0,0,0) in z, y, x order), so each pair of
-  // spheres is tested once (two full 27-cell passes, a count and a fill, were most of a
-  // rebuild). Each thread collects its pairs; they are then sorted into each sphere's list by
-  // j, a unique order whatever the discovery order, so any schedule gives the same lists.
-  const auto ncells = static_cast<std::ptrdiff_t>(sphereBins_.cells());
-  // A neighbour cell reached across a periodic boundary holds images one period away: its
-  // shift (added to x_j - x_i when the sphere of cell u is i) is that of the wrap, the same for
-  // all its spheres. (Positions were wrapped into the domain above and a periodic axis has >= 3
-  // cells, so this is the nearest image: what -P round(d / P) per pair gave, without a division
-  // and a rounding per candidate.)
-  // A cell shift's code: 2 bits per axis, 1: +period, 2: -period (see FoundPair); its vector.
-  auto cellShiftOf = [&](std::uint8_t code) {
-    Vec3 shift = Vec3::Zero();
-    for (int d = 0; d < 3; ++d) {
-      const unsigned bits = (code >> (2 * d)) & 3u;
-      if (bits == 1) shift[d] = period_[d];
-      else if (bits == 2) shift[d] = -period_[d];
-    }
-    return shift;
-  };
-  auto forwardCells = [&](std::uint32_t u, std::array<std::uint32_t, 13>& out, std::array<Vec3, 13>& shifts,
-                          std::array<std::uint8_t, 13>& codes) {
-    const auto c = grid_.coordsOfKey(sphereBins_.key(u));
-    int count = 0;
-    for (long long dz = 0; dz <= 1; ++dz)
-      for (long long dy = (dz == 0 ? 0 : -1); dy <= 1; ++dy)
-        for (long long dx = (dz == 0 && dy == 0 ? 1 : -1); dx <= 1; ++dx) {
-          std::array<long long, 3> m{c[0] + dx, c[1] + dy, c[2] + dz};
-          std::uint8_t code = 0;
-          // (a neighbour is at most one cell past a side: a compare instead of an integer
-          // division per axis and neighbour)
-          for (int d = 0; d < 3; ++d)
-            if (config_.periodic[d]) {
-              if (m[d] >= grid_.dims[d]) {
-                code |= static_cast<std::uint8_t>(1u << (2 * d));
-                m[d] -= grid_.dims[d];
-              } else if (m[d] < 0) {
-                code |= static_cast<std::uint8_t>(2u << (2 * d));
-                m[d] += grid_.dims[d];
-              }
-            }
-          if (!grid_.inside(m[0], m[1], m[2])) continue;
-          const std::uint32_t v = sphereBins_.find(grid_.key(m[0], m[1], m[2]));
-          if (v != sphereBins_.kEmpty) {
-            shifts[count] = cellShiftOf(code);
-            codes[count] = code;
-            out[count++] = v;
-          }
-        }
-    return count;
-  };
+  // half Verlet list: j > i within r_i + r_j + skin, not excluded (searchCandidatePairs); each
+  // thread collects its pairs, then they are sorted into each sphere's list by j, a unique
+  // order whatever the discovery order, so any schedule gives the same lists.
   const int team = teamSize();
   // Each thread sorts the pairs it finds into team buckets by i (bucket b: i in [n b / team,
   // n (b + 1) / team)), so that thread b then counts and places bucket b's pairs alone: the
@@ -644,60 +593,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   std::vector<std::uint32_t>& newStart = scratchStart_;
   newStart.assign(n + 1, 0);
   const auto sn = static_cast<std::ptrdiff_t>(n);
-#pragma omp parallel num_threads(team)
-  {
-    ThreadBuffer<FoundPair>* found = &foundPairs_[static_cast<std::size_t>(omp_get_thread_num()) * team];
-    const auto& members = sphereBins_.values();
-    const PackedSphere* packed = cellSpheres_.data();
-    // a: in cell u, b: in the cell whose shift (from u's side) is cellShift; both within reach
-    auto keep = [&](std::uint32_t a, std::uint32_t b, std::uint8_t cellCode) {
-      const std::uint32_t i = std::min(a, b), j = std::max(a, b);
-      if (pairExcluded(static_cast<SphereIndex>(i), j)) return;
-      // (seen from i: the cell shift's sign turns when i is b; + and - swap bits on each axis)
-      if (a > b) cellCode = static_cast<std::uint8_t>(((cellCode & 0x15u) << 1) | ((cellCode >> 1) & 0x15u));
-      int bucket = 0;
-      while (i >= bucketEnd[bucket]) ++bucket;
-      found[bucket].items.push_back({i, j, cellCode});
-    };
-    // The candidates of one member against a run of packed cell members: the distance test
-    // without a branch (a hit's slot is kept by advancing the count), then the few hits.
-    // (Mispredicted "within reach?" branches were most of the search: 1 candidate in 4 or 5
-    // is a hit.) The test is on the images' coordinates; a pair at the cut's edge may fall
-    // either side of it by a rounding, which no force can see: it is a skin away from contact.
-    std::uint32_t hits[64];
-    auto scan = [&](std::uint32_t a, const PackedSphere& pa, std::uint32_t lo, std::uint32_t hi, const Vec3& cellShift,
-                    std::uint8_t cellCode) {
-      const double ax = pa.x - cellShift.x(), ay = pa.y - cellShift.y(), az = pa.z - cellShift.z();
-      const double reach = pa.r + skin_;
-      for (std::uint32_t r0 = lo; r0 < hi; r0 += 64) {
-        const std::uint32_t r1 = std::min(hi, r0 + 64);
-        int m = 0;
-        for (std::uint32_t r = r0; r < r1; ++r) {
-          const PackedSphere& pb = packed[r];
-          const double dx = pb.x - ax, dy = pb.y - ay, dz = pb.z - az, cut = reach + pb.r;
-          hits[m] = r;
-          m += (dx * dx + dy * dy + dz * dz < cut * cut) ? 1 : 0;
-        }
-        for (int h = 0; h < m; ++h) keep(a, members[hits[h]], cellCode);
-      }
-    };
-#pragma omp for schedule(dynamic, 64)
-    for (std::ptrdiff_t cu = 0; cu < ncells; ++cu) {
-      const auto u = static_cast<std::uint32_t>(cu);
-      std::array<std::uint32_t, 13> fwd{};
-      std::array<Vec3, 13> fwdShift;
-      std::array<std::uint8_t, 13> fwdCode;
-      const int nf = forwardCells(u, fwd, fwdShift, fwdCode);
-      const std::uint32_t b0 = sphereBins_.begin(u), e0 = sphereBins_.end(u);
-      const Vec3 noShift = Vec3::Zero();
-      for (std::uint32_t q = b0; q < e0; ++q) {
-        const std::uint32_t a = members[q];
-        scan(a, packed[q], q + 1, e0, noShift, 0);
-        for (int c = 0; c < nf; ++c)
-          scan(a, packed[q], sphereBins_.begin(fwd[c]), sphereBins_.end(fwd[c]), fwdShift[c], fwdCode[c]);
-      }
-    }
-  }
+  searchCandidatePairs(team, bucketEnd.data());
   // bucket b's pairs from every thread, in thread order (any order gives the same lists)
   auto forBucket = [&](int b, auto&& f) {
     for (int t = 0; t < team; ++t)
@@ -738,7 +634,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
         if (periodic_) {
           // the images' cells are the code's shift apart; each sphere's own wrap on top (all
           // exact multiples of the period)
-          newShift[k] = cellShiftOf(f.cellShift) + sphereWrap_[f.j] - sphereWrap_[f.i];
+          newShift[k] = cellShiftVector(f.cellShift) + sphereWrap_[f.j] - sphereWrap_[f.i];
         }
       });
   }
@@ -885,6 +781,165 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   positionAtRebuild_ = spheres_.position;
   for (auto& w : walls_) w.verticesAtRebuild = w.worldVertices;
   forceRebuild_ = false;
+}
+
+Vec3 Simulation::cellShiftVector(std::uint8_t code) const {
+  Vec3 shift = Vec3::Zero();
+  for (int d = 0; d < 3; ++d) {
+    const unsigned bits = (code >> (2 * d)) & 3u;
+    if (bits == 1) shift[d] = period_[d];
+    else if (bits == 2) shift[d] = -period_[d];
+  }
+  return shift;
+}
+
+void Simulation::searchCandidatePairs(int team, const std::uint32_t* bucketEnd) {
+  // One pass over the occupied cells with a half stencil: a cell meets its own later members
+  // and its 13 forward neighbours (offsets after (0,0,0) in z, y, x order), so each pair of
+  // spheres is tested once (two full 27-cell passes, a count and a fill, were most of a
+  // rebuild). The 13 lie in five rows along x: x + 1 in the cell's own row, x - 1 .. x + 1 in
+  // the rows (y + 1, z) and (y - 1 .. y + 1, z + 1). Bins are in key order, x fastest, so a
+  // row's occupied cells are consecutive bins and their members one run of the packed array:
+  // each row is found by a cursor that only moves forward as the cell does (not by three hash
+  // lookups), and the runs are copied into one candidate list per cell, which each member scans
+  // in one loop (one loop exit per member, not one per neighbour cell: those of runs of 2-3
+  // candidates were mispredicted; with the 13 lookups a cell they were most of a chute's search).
+  // A neighbour cell reached across a periodic boundary holds images one period away: its
+  // shift (added to x_j - x_i when the sphere of cell u is i) is that of the wrap, the same for
+  // all its spheres. (Positions were wrapped into the domain before and a periodic axis has >= 3
+  // cells, so this is the nearest image.) A wrapped cell is found by its key's hash.
+  if (stencil_.size() < static_cast<std::size_t>(team)) stencil_.resize(team);
+  const auto ncells = static_cast<std::uint32_t>(sphereBins_.cells());
+#pragma omp parallel num_threads(team)
+  {
+    const int me = omp_get_thread_num();
+    ThreadBuffer<FoundPair>* found = &foundPairs_[static_cast<std::size_t>(me) * team];
+    StencilCandidates& w = stencil_[me];
+    const std::uint32_t* const members = sphereBins_.values().data();
+    const PackedSphere* const packed = cellSpheres_.data();
+    const long long nx = grid_.dims[0], ny = grid_.dims[1], nz = grid_.dims[2];
+    const bool px = config_.periodic[0], py = config_.periodic[1], pz = config_.periodic[2];
+    // a: in cell u, b: in the cell whose shift (from u's side) is cellCode; both within reach
+    auto keep = [&](std::uint32_t a, std::uint32_t b, std::uint8_t cellCode) {
+      const std::uint32_t i = std::min(a, b), j = std::max(a, b);
+      if (pairExcluded(static_cast<SphereIndex>(i), j)) return;
+      // (seen from i: the cell shift's sign turns when i is b; + and - swap bits on each axis)
+      if (a > b) cellCode = static_cast<std::uint8_t>(((cellCode & 0x15u) << 1) | ((cellCode >> 1) & 0x15u));
+      int bucket = 0;
+      while (i >= bucketEnd[bucket]) ++bucket;
+      found[bucket].items.push_back({i, j, cellCode});
+    };
+    auto append = [&](std::uint32_t lo, std::uint32_t hi, std::uint8_t code) {
+      if (lo >= hi) return;
+      const std::uint32_t len = hi - lo;
+      w.reserve(w.n + len);
+      PackedSphere* const to = w.packed.data() + w.n;
+      std::uint32_t* const sphereTo = w.sphere.data() + w.n;
+      std::uint8_t* const codeTo = w.code.data() + w.n;
+      for (std::uint32_t q = 0; q < len; ++q) {
+        to[q] = packed[lo + q];
+        sphereTo[q] = members[lo + q];
+        codeTo[q] = code;
+      }
+      if (periodic_) {
+        const Vec3 shift = code != 0 ? cellShiftVector(code) : Vec3::Zero();
+        Vec3* const shiftTo = w.shift.data() + w.n;
+        for (std::uint32_t q = 0; q < len; ++q) shiftTo[q] = shift;
+      }
+      w.n += len;
+    };
+    auto appendWrapped = [&](long long x, long long y, long long z, std::uint8_t code) {
+      const std::uint32_t v = sphereBins_.find(grid_.key(x, y, z));
+      if (v != sphereBins_.kEmpty) append(sphereBins_.begin(v), sphereBins_.end(v), code);
+    };
+    // the rows (dy, dz) of x - 1 .. x + 1, and their cursors (set within a run of ascending cells)
+    constexpr long long kRowDy[4] = {1, -1, 0, 1}, kRowDz[4] = {0, 1, 1, 1};
+    std::uint32_t cursor[4] = {0, 0, 0, 0};
+    bool cursorSet[4] = {false, false, false, false};
+    std::uint32_t previous = sphereBins_.kEmpty;
+#pragma omp for schedule(dynamic, 64)
+    for (std::ptrdiff_t cu = 0; cu < static_cast<std::ptrdiff_t>(ncells); ++cu) {
+      const auto u = static_cast<std::uint32_t>(cu);
+      if (previous == sphereBins_.kEmpty || u < previous)
+        for (bool& set : cursorSet) set = false;  // (a thread's cells ascend: a safeguard)
+      previous = u;
+      const std::uint64_t ku = sphereBins_.key(u);
+      const auto c = grid_.coordsOfKey(ku);
+      const std::uint32_t b0 = sphereBins_.begin(u), e0 = sphereBins_.end(u);
+      w.n = 0;
+      append(b0, e0, 0);
+      if (c[0] + 1 < nx) {
+        if (u + 1 < ncells && sphereBins_.key(u + 1) == ku + 1) append(e0, sphereBins_.end(u + 1), 0);
+      } else if (px) {
+        appendWrapped(0, c[1], c[2], 1u);
+      }
+      for (int row = 0; row < 4; ++row) {
+        long long y = c[1] + kRowDy[row], z = c[2] + kRowDz[row];
+        unsigned code = 0;
+        if (y >= ny) {
+          if (!py) continue;
+          y -= ny, code |= 1u << 2;
+        } else if (y < 0) {
+          if (!py) continue;
+          y += ny, code |= 2u << 2;
+        }
+        if (z >= nz) {
+          if (!pz) continue;
+          z -= nz, code |= 1u << 4;
+        }
+        long long xlo = c[0] - 1, xhi = c[0] + 1;
+        if (xlo < 0) {
+          if (px) appendWrapped(nx - 1, y, z, static_cast<std::uint8_t>(code | 2u));
+          xlo = 0;
+        }
+        if (xhi >= nx) {
+          if (px) appendWrapped(0, y, z, static_cast<std::uint8_t>(code | 1u));
+          xhi = nx - 1;
+        }
+        const std::uint64_t k0 = grid_.key(xlo, y, z), k1 = grid_.key(xhi, y, z);
+        std::uint32_t first;
+        if (code != 0) {  // (a wrapped row's keys do not follow u's)
+          first = sphereBins_.lowerBound(k0);
+        } else {
+          if (!cursorSet[row]) cursor[row] = sphereBins_.lowerBound(k0), cursorSet[row] = true;
+          while (cursor[row] < ncells && sphereBins_.key(cursor[row]) < k0) ++cursor[row];
+          first = cursor[row];
+        }
+        std::uint32_t last = first;
+        while (last < ncells && sphereBins_.key(last) <= k1) ++last;
+        if (last > first) append(sphereBins_.begin(first), sphereBins_.end(last - 1), static_cast<std::uint8_t>(code));
+      }
+      // each member against the candidates after it: the distance test without a branch (a
+      // hit's slot is kept by advancing the count), then the few hits. (Mispredicted "within
+      // reach?" branches were most of the search: 1 candidate in 4 or 5 is a hit.) The test is
+      // on the images' coordinates, x_b - (x_a - shift); a pair at the cut's edge may fall
+      // either side of it by a rounding, which no force can see: it is a skin away from contact.
+      const std::uint32_t own = e0 - b0, n = w.n;
+      std::uint32_t* const hits = w.hits.data();
+      const PackedSphere* const cand = w.packed.data();
+      const Vec3* const shift = w.shift.data();
+      for (std::uint32_t t = 0; t < own; ++t) {
+        const PackedSphere a = cand[t];
+        const double reach = a.r + skin_;
+        std::uint32_t m = 0;
+        if (periodic_) {
+          for (std::uint32_t q = t + 1; q < n; ++q) {
+            const double dx = cand[q].x - (a.x - shift[q].x()), dy = cand[q].y - (a.y - shift[q].y()),
+                         dz = cand[q].z - (a.z - shift[q].z()), cut = reach + cand[q].r;
+            hits[m] = q;
+            m += (dx * dx + dy * dy + dz * dz < cut * cut) ? 1 : 0;
+          }
+        } else {  // (x - 0 = x: the same test without the shifts)
+          for (std::uint32_t q = t + 1; q < n; ++q) {
+            const double dx = cand[q].x - a.x, dy = cand[q].y - a.y, dz = cand[q].z - a.z, cut = reach + cand[q].r;
+            hits[m] = q;
+            m += (dx * dx + dy * dy + dz * dz < cut * cut) ? 1 : 0;
+          }
+        }
+        for (std::uint32_t h = 0; h < m; ++h) keep(w.sphere[t], w.sphere[hits[h]], w.code[hits[h]]);
+      }
+    }
+  }
 }
 
 void Simulation::binTriangles(const std::vector<WallId>& walls, bool restFrame, KeyedBins<TriangleRef>& bins) const {

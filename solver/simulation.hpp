@@ -354,6 +354,11 @@ class Simulation {
   [[nodiscard]] bool rebuildDue(const Displacements& d, const WallWork* view = nullptr) const;
   [[nodiscard]] bool wallsMovedTooFar(double maxSphereDisp, const WallWork* view = nullptr) const;
   void rebuildNeighbors(const std::vector<std::uint32_t>* newToOld);
+  // the candidate pairs within reach, into foundPairs_ by fill bucket (bucketEnd: each bucket's
+  // end sphere), on `team` threads
+  void searchCandidatePairs(int team, const std::uint32_t* bucketEnd);
+  // a cell shift's code (FoundPair::cellShift) as a vector, m
+  [[nodiscard]] Vec3 cellShiftVector(std::uint8_t code) const;
   void binTriangles(const std::vector<WallId>& walls, bool restFrame, KeyedBins<TriangleRef>& bins) const;
   void computeForces();                // rebuild if needed + force pass without a kick
   // kick + drift + spheres; returns the displacements since the last rebuild (timed: for the
@@ -626,6 +631,26 @@ class Simulation {
     double x, y, z, r;  // a sphere's image position (m) and radius (m)
   };
   std::vector<PackedSphere> cellSpheres_;  // the cell bins' members in bin order (rebuildNeighbors)
+  // One thread's candidates of a cell in the pair search (searchCandidatePairs): its stencil's
+  // members (positions and radii), each with its sphere, the code of its cell's shift and
+  // (periodic worlds) that shift, m; hits: the scan's scratch. Kept: no allocation per rebuild.
+  struct alignas(64) StencilCandidates {
+    std::vector<PackedSphere> packed;
+    std::vector<Vec3> shift;
+    std::vector<std::uint32_t> sphere, hits;
+    std::vector<std::uint8_t> code;
+    std::uint32_t n = 0;  // entries in use
+    void reserve(std::size_t want) {
+      if (want <= packed.size()) return;
+      const std::size_t size = std::max<std::size_t>(want, 2 * packed.size());
+      packed.resize(size);
+      shift.resize(size);
+      sphere.resize(size);
+      hits.resize(size);
+      code.resize(size);
+    }
+  };
+  std::vector<StencilCandidates> stencil_;
   std::vector<Vec3> sphereWrap_;  // periodic worlds: the shift of each sphere's image into the domain, at the last rebuild
   struct alignas(64) ThreadSlot {  // one cache line per thread: no false sharing in a batch
     Displacements moved;
