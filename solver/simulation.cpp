@@ -647,34 +647,44 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       const std::uint32_t o = newToOld ? (*newToOld)[i] : i;
       return o < oldN ? o : kInvalidIndex;
     };
-    auto findOld = [&](std::uint32_t oi, std::uint32_t oj, Vec3& spring, std::uint8_t& active) {
-      if (oi == kInvalidIndex || oj == kInvalidIndex) return false;
+    // (a pair's constants depend on its spheres alone, symmetrically to the bit: carried too)
+    auto findOld = [&](std::uint32_t oi, std::uint32_t oj) -> std::uint32_t {
+      if (oi == kInvalidIndex || oj == kInvalidIndex) return kInvalidIndex;
       const auto b = pairJ_.begin() + pairStart_[oi], e = pairJ_.begin() + pairStart_[oi + 1];
       const auto it = std::lower_bound(b, e, oj);
-      if (it == e || *it != oj) return false;
-      const auto k = static_cast<std::size_t>(it - pairJ_.begin());
-      spring = pairSpring_[k];
-      active = pairActive_[k];
-      return true;
+      return it == e || *it != oj ? kInvalidIndex : static_cast<std::uint32_t>(it - pairJ_.begin());
+    };
+    auto carry = [&](std::uint32_t i, std::uint32_t k, std::uint32_t old, bool reversed) {
+      if (old == kInvalidIndex) {  // a new pair
+        newSpring[k] = Vec3::Zero();
+        newActive[k] = 0;
+        newConst[k] = pairConstants(i, newJ[k]);
+        return;
+      }
+      newSpring[k] = reversed ? Vec3(-pairSpring_[old]) : pairSpring_[old];
+      newActive[k] = pairActive_[old];
+      newConst[k] = pairConst_[old];
     };
 #pragma omp parallel for schedule(dynamic, 256) num_threads(teamSize())
-    for (std::ptrdiff_t i = 0; i < sn; ++i) {
-      const std::uint32_t oi = oldIndex(static_cast<std::uint32_t>(i));
+    for (std::ptrdiff_t si = 0; si < sn; ++si) {
+      const auto i = static_cast<std::uint32_t>(si);
+      if (!newToOld) {
+        // the same indices: i's old and new lists, both sorted by j, side by side (j > i in
+        // both: no pair was stored the other way round)
+        std::uint32_t old = i < oldN ? pairStart_[i] : 0;
+        const std::uint32_t oldEnd = i < oldN ? pairStart_[i + 1] : 0;
+        for (std::uint32_t k = newStart[i]; k < newStart[i + 1]; ++k) {
+          while (old < oldEnd && pairJ_[old] < newJ[k]) ++old;
+          carry(i, k, old < oldEnd && pairJ_[old] == newJ[k] ? old : kInvalidIndex, false);
+        }
+        continue;
+      }
+      const std::uint32_t oi = oldIndex(i);
       for (std::uint32_t k = newStart[i]; k < newStart[i + 1]; ++k) {
         const std::uint32_t oj = oldIndex(newJ[k]);
-        Vec3 s;
-        std::uint8_t a = 0;
-        if (findOld(oi, oj, s, a)) {
-          newSpring[k] = s;
-          newActive[k] = a;
-        } else if (findOld(oj, oi, s, a)) {  // stored the other way round before
-          newSpring[k] = -s;
-          newActive[k] = a;
-        } else {  // a new pair
-          newSpring[k] = Vec3::Zero();
-          newActive[k] = 0;
-        }
-        newConst[k] = pairConstants(static_cast<std::uint32_t>(i), newJ[k]);
+        const std::uint32_t old = findOld(oi, oj);
+        if (old != kInvalidIndex) carry(i, k, old, false);
+        else carry(i, k, findOld(oj, oi), true);  // stored the other way round before?
       }
     }
   }
