@@ -1599,9 +1599,8 @@ void Simulation::refreshVelocities(std::size_t b) {
   }
 }
 
-void Simulation::forcePhase1(const ThreadRange& r, int me, int nt, bool haveBonds) {
+void Simulation::forcePhase1(int me, int nt, bool haveBonds) {
   crossPairForces(me, nt);
-  wallForces(r.slo, r.shi, wallWork_[me]);
   if (haveBonds) bondForces();
 }
 
@@ -1613,8 +1612,12 @@ Simulation::BodyArrays Simulation::bodyArrays() {
           spheres_.velocity.data(),       spheres_.force.data(),          spheres_.torque.data()};
 }
 
-std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp, const WallWork& walls,
-                                     double halfDt, bool refresh, bool haveBonds) {
+std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp, WallWork& walls, double halfDt,
+                                     bool refresh, bool haveBonds) {
+  // (the walls' contacts are the range's own, as the drift before and the reduction after: in
+  // phase 1 they made it uneven where the walls' contacts crowd in one thread's range, the
+  // chute's belts, and the barrier after it waited for them)
+  wallForces(r.slo, r.shi, walls);
   ownPairForces(r, tp);
   addWallContacts(walls);
   // each body's spheres' bonds, then the body (one sweep: its data is hot)
@@ -1671,14 +1674,13 @@ void Simulation::forcePass(double halfDt, bool timed) {
       buildThreadPairs(threadPairs_[me], r);
 #pragma omp barrier
     }
-    // (the drift of this step started the timings of this team: firstHalfStep)
+    // (the drift of this step started the timings of this team: firstHalfStep; only phase 2's
+    // work depends on the shares)
     const bool timeMe = timed && busyTeam_ == nt;
-    Clock::time_point tA, tB;
-    if (timeMe) tA = Clock::now();
-    forcePhase1(r, me, nt, haveBonds);
-    if (timeMe) tB = Clock::now();
+    forcePhase1(me, nt, haveBonds);
 #pragma omp barrier
-    if (timeMe) tA += Clock::now() - tB;  // both phases, not the wait
+    Clock::time_point tA;
+    if (timeMe) tA = Clock::now();
     if (escapeStops(forcePhase2(r, threadPairs_[me], wallWork_[me], halfDt, true, haveBonds)))
       escapeFlag_.store(true, std::memory_order_relaxed);
     if (timeMe) {
@@ -1712,7 +1714,6 @@ Simulation::Displacements Simulation::firstHalfStep(double dt, bool timed) {
   const int team = teamSize();
   if (batchSlots_.size() < static_cast<std::size_t>(team)) batchSlots_.resize(team);
   int given = 1;
-  using Clock = std::chrono::steady_clock;
 #pragma omp parallel num_threads(team)
   {
     const int nt = omp_get_num_threads(), me = omp_get_thread_num();
@@ -1720,13 +1721,10 @@ Simulation::Displacements Simulation::firstHalfStep(double dt, bool timed) {
 #pragma omp single
       startBusyTimings(nt);
     }
-    Clock::time_point tA;
-    if (timed) tA = Clock::now();
     Displacements moved;
-    kickAndDriftBodies(threadBodyStart(me, nt), threadBodyStart(me + 1, nt), dt, track, moved);
+    kickAndDriftBodies(threadBodyStart(me, nt, false), threadBodyStart(me + 1, nt, false), dt, track, moved);
     batchSlots_[me].moved = moved;
     if (me == 0) given = nt;
-    if (timed) batchSlots_[me].busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
   }
   if (!track) return Displacements::infinite();
   Displacements all;
@@ -1734,13 +1732,13 @@ Simulation::Displacements Simulation::firstHalfStep(double dt, bool timed) {
   return all;
 }
 
-std::size_t Simulation::threadBodyStart(int t, int nt) const {
-  // about spheres / nt spheres a thread (a body's spheres are contiguous and in body order:
-  // firstSphere ascends)
+std::size_t Simulation::threadBodyStart(int t, int nt, bool balanced) const {
+  // about spheres / nt spheres a thread, or the balanced shares (a body's spheres are contiguous
+  // and in body order: firstSphere ascends)
   const std::size_t nb = bodies_.size(), ns = spheres_.size();
   if (t <= 0) return 0;
   if (t >= nt) return nb;
-  const auto target = threadSplit_.size() == static_cast<std::size_t>(nt) + 1
+  const auto target = balanced && threadSplit_.size() == static_cast<std::size_t>(nt) + 1
                           ? static_cast<std::uint32_t>(threadSplit_[t] * static_cast<double>(ns))
                           : static_cast<std::uint32_t>(ns * static_cast<std::size_t>(t) / static_cast<std::size_t>(nt));
   return static_cast<std::size_t>(
@@ -2236,10 +2234,11 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
                                        const std::atomic<bool>* cancel) {
   // The stages of step() with their data split the same way, but the threads stay in one
   // region: per step three spin barriers instead of two fork/joins and three OpenMP barriers
-  // (~11 us a step on this machine, a fifth of a small can's step). Thread t drifts, gathers and
-  // reduces its own contiguous range of bodies and their spheres, so the end of one step and
-  // the drift of the next need no barrier between them... except the one that lets every
-  // thread take the same decision (stop, rebuild) from the same shared values.
+  // (~11 us a step on this machine, a fifth of a small can's step). Each thread drifts an even
+  // share of the bodies (the drift costs the same for every sphere) and then evaluates and
+  // reduces its balanced share of the contacts and bodies (threadSplit_: their cost is where the
+  // contacts are): each share of work between two barriers is balanced on its own (one split for
+  // both had each barrier wait for the thread with more of that stage's work).
   // Who writes what between which barriers (B1 after the drift, B3 after the contacts, B4 at the
   // step's end): thread 0 alone swaps the wall slots, advances the clock and moves the walls
   // before B1, samples the stop conditions between B1 and B3, counts broken bonds after B4;
@@ -2266,6 +2265,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       startBusyTimings(nt);
     }
     const ThreadRange r = threadRange(me, nt);
+    const std::size_t driftLo = threadBodyStart(me, nt, false), driftHi = threadBodyStart(me + 1, nt, false);
     ThreadPairs& tp = threadPairs_[me];
     bool buildMine = buildPairs || nt != team;  // (the lists are valid until the next rebuild)
     ThreadSlot& mine = batchSlots_[me];
@@ -2279,13 +2279,10 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
     barrier.wait();  // (thread 0 places walls_ in the first step: every copy is taken)
     using Clock = std::chrono::steady_clock;
     for (std::uint32_t local = 0;; ++local) {
-      // every kBalanceEvery-th step is timed (drift and force phases, not the waits) for the
-      // load balance (rebalanceThreads)
+      // every kBalanceEvery-th step's phase 2 is timed for the load balance (rebalanceThreads)
       const bool timed = nt > 1 && local % kBalanceEvery == 0;
-      Clock::time_point tA, tB;
-      if (timed) tA = Clock::now();
       Displacements md;
-      kickAndDriftBodies(r.lo, r.hi, dt, true, md);
+      kickAndDriftBodies(driftLo, driftHi, dt, true, md);
       mine.moved = md;
       myTime += dt;
       if (me == 0) {
@@ -2297,7 +2294,6 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       } else {
         placeWallView(walls, me, myTime);
       }
-      if (timed) mine.busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
       barrier.wait();  // B1: the drift is done
       Displacements moved;
       for (int t = 0; t < nt; ++t) moved.merge(batchSlots_[t].moved);
@@ -2318,20 +2314,19 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
         barrier.wait();  // every thread's cross pairs are listed
         buildMine = false;
       }
-      if (timed) tA = Clock::now();
-      forcePhase1(r, me, nt, haveBonds);
-      if (timed) tB = Clock::now();
-      barrier.wait();  // B3: the cross pairs, walls and bonds are evaluated
+      forcePhase1(me, nt, haveBonds);
+      barrier.wait();  // B3: the cross pairs and bonds are evaluated
       // the kicked angular velocity and sphere velocities serve only who looks between steps:
       // the next drift sets both afresh, so inside the batch only its last step computes them
       const bool last = stopAfter;
-      if (timed) tA += Clock::now() - tB;  // (tA to now less the wait: both phases)
+      Clock::time_point tA;
+      if (timed) tA = Clock::now();
       mine.escaped = forcePhase2(r, tp, walls, halfDt, last, haveBonds);
       if (timed) {
         mine.busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
         ++mine.measured;
       }
-      barrier.wait();  // B4: the step is done
+      barrier.wait();  // B4: the step is done (the next drift reads every range's reduced bodies)
       std::uint8_t escapeBits = 0;
       for (int t = 0; t < nt; ++t) escapeBits |= batchSlots_[t].escaped;
       const bool escaped = escapeStops(escapeBits);  // (under Remove: at the next rebuild)

@@ -441,15 +441,16 @@ class Simulation {
   void placeWallView(WallWork& work, int me, double t);
   std::uint64_t wallsVersion_ = 0;  // bumped by every change of walls_ but their motion in time
   std::vector<WallWork> wallWork_;  // one per thread
-  void wallForces(std::size_t slo, std::size_t shi, WallWork& work);  // phase 1, into the slots
+  void wallForces(std::size_t slo, std::size_t shi, WallWork& work);  // phase 2, into the slots
   void addWallContacts(const WallWork& work);  // phase 2: the slots into the touched spheres' sums
   void bondForces();  // worksharing (omp for nowait) over the bond groups
-  // phase 1 and phase 2 of thread me of nt (inside a parallel region, a barrier between them);
-  // phase 2 returns kEscapedOutside | kNotFinite bits of its bodies (0: none)
-  // (phase 1 needs every thread's cross pairs listed: buildThreadPairs, then a barrier)
-  void forcePhase1(const ThreadRange& r, int me, int nt, bool haveBonds);
-  std::uint8_t forcePhase2(const ThreadRange& r, const ThreadPairs& tp, const WallWork& walls, double halfDt,
-                           bool refresh, bool haveBonds);
+  // phase 1 (every thread's cross pairs, shared out evenly, and the bonds) and phase 2 (the
+  // range's walls and own pairs, then its bodies) of thread me of nt (inside a parallel region,
+  // a barrier between them); phase 2 returns kEscapedOutside | kNotFinite bits of its bodies
+  // (0: none) (phase 1 needs every thread's cross pairs listed: buildThreadPairs, then a barrier)
+  void forcePhase1(int me, int nt, bool haveBonds);
+  std::uint8_t forcePhase2(const ThreadRange& r, const ThreadPairs& tp, WallWork& walls, double halfDt, bool refresh,
+                           bool haveBonds);
   // one sphere's / body's share of the stages above (the batch of steps calls them on its
   // threads' own ranges)
   void gatherSphere(std::size_t i, bool haveBonds);  // its bonds' part (inline: most spheres have none)
@@ -474,8 +475,10 @@ class Simulation {
   // rebuild into `moved` when `track`
   void kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, Displacements& moved);
   // the first body of thread t's range when nt threads split the bodies by sphere count (t = nt:
-  // the end), the same split in step() and the batch
-  [[nodiscard]] std::size_t threadBodyStart(int t, int nt) const;
+  // the end), the same split in step() and the batch: the balanced shares (threadSplit_) of
+  // the force phases, or even shares (balanced false) for the drift, whose cost is the same
+  // for every sphere
+  [[nodiscard]] std::size_t threadBodyStart(int t, int nt, bool balanced = true) const;
   [[nodiscard]] int symmetricTopAxis(BodyIndex b) const;  // its symmetry axis, -1 if none (or isotropic)
   // one isotropic sphere at its centre of mass (its orientation turns no force)
   // The arrays the per-body sweeps (kickAndDriftBodies, forcePhase2) read and write, as local
@@ -655,13 +658,13 @@ class Simulation {
   struct alignas(64) ThreadSlot {  // one cache line per thread: no false sharing in a batch
     Displacements moved;
     std::uint8_t escaped = 0;  // reduceBody's bits
-    double busySeconds = 0;      // drift and force phases of the measured steps since the
+    double busySeconds = 0;      // force phase 2 of the measured steps since the
     std::uint32_t measured = 0;  // last rebalance (every kBalanceEvery-th step)
   };
   static constexpr std::uint32_t kBalanceEvery = 4;
   // The threads' shares of the spheres (threadSplit_.size() - 1 threads; other counts share
   // evenly), moved at each rebuild with the busy times that the batch and step() measured for
-  // busyTeam_ threads (drift and both force phases of every kBalanceEvery-th step).
+  // busyTeam_ threads (force phase 2 of every kBalanceEvery-th step: the drift has even shares, phase 1 its own).
   std::vector<double> threadSplit_;
   int busyTeam_ = 0;
   void rebalanceThreads();
