@@ -23,19 +23,6 @@ __attribute__((always_inline)) inline void cosSincLane(double a2, double& c, dou
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-// Eigen's Quaternion::toRotationMatrix of (w, x, y, z), column-major, to the bit
-struct RotationCoeffs {
-  double r00, r10, r20, r01, r11, r21, r02, r12, r22;
-};
-__attribute__((always_inline)) inline RotationCoeffs rotationOf(double qw, double qx, double qy, double qz) {
-  const double tx = 2.0 * qx, ty = 2.0 * qy, tz = 2.0 * qz;
-  const double twx = tx * qw, twy = ty * qw, twz = tz * qw;
-  const double txx = tx * qx, txy = ty * qx, txz = tz * qx;
-  const double tyy = ty * qy, tyz = tz * qy, tzz = tz * qz;
-  return {1.0 - (tyy + tzz), txy + twz, txz - twy, txy - twz, 1.0 - (txx + tzz), tyz + twx, txz + twy, tyz - twx,
-          1.0 - (txx + tyy)};
-}
-
 template <bool kTrack>
 __attribute__((always_inline)) inline void driftLanesOf(SymmetricTopBatch& b, int n, double dt) {
   const double halfDt = 0.5 * dt;
@@ -61,14 +48,9 @@ __attribute__((always_inline)) inline void driftLanesOf(SymmetricTopBatch& b, in
     double c, sinc;
     cosSincLane(h * h * ((Lx * Lx + Ly * Ly) + Lz * Lz), c, sinc, beyond);
     const double aw = c, ax = sinc * h * Lx, ay = sinc * h * Ly, az = sinc * h * Lz;
-    const double k = b.axis[l];
-    const RotationCoeffs r0 = rotationOf(b.qw[l], b.qx[l], b.qy[l], b.qz[l]);
-    const double e0x = k == 0 ? r0.r00 : (k == 1 ? r0.r01 : r0.r02);
-    const double e0y = k == 0 ? r0.r10 : (k == 1 ? r0.r11 : r0.r12);
-    const double e0z = k == 0 ? r0.r20 : (k == 1 ? r0.r21 : r0.r22);
-    const double half = halfDt * (invAxial - invPerp) * ((Lx * e0x + Ly * e0y) + Lz * e0z);
+    const double half = halfDt * (invAxial - invPerp) * ((Lx * b.ex[l] + Ly * b.ey[l]) + Lz * b.ez[l]);
     cosSincLane(half * half, c, sinc, beyond);
-    const double spinPart = sinc * half;
+    const double k = b.axis[l], spinPart = sinc * half;
     const double cw = c, cx = k == 0 ? spinPart : 0.0, cy = k == 1 ? spinPart : 0.0, cz = k == 2 ? spinPart : 0.0;
     // (A q0) B, as quatProduct does it
     const QuatCoeffs p = hamiltonProduct({aw, ax, ay, az}, {b.qw[l], b.qx[l], b.qy[l], b.qz[l]});
@@ -86,10 +68,13 @@ __attribute__((always_inline)) inline void driftLanesOf(SymmetricTopBatch& b, in
     b.qy[l] = qy;
     b.qz[l] = qz;
     // placeSymmetricTop: Eigen's toRotationMatrix, then symmetricTopOmega about the new axis
-    const RotationCoeffs r1 = rotationOf(qw, qx, qy, qz);
-    const double r00 = r1.r00, r01 = r1.r01, r02 = r1.r02;
-    const double r10 = r1.r10, r11 = r1.r11, r12 = r1.r12;
-    const double r20 = r1.r20, r21 = r1.r21, r22 = r1.r22;
+    const double tx = 2.0 * qx, ty = 2.0 * qy, tz = 2.0 * qz;
+    const double twx = tx * qw, twy = ty * qw, twz = tz * qw;
+    const double txx = tx * qx, txy = ty * qx, txz = tz * qx;
+    const double tyy = ty * qy, tyz = tz * qy, tzz = tz * qz;
+    const double r00 = 1.0 - (tyy + tzz), r01 = txy - twz, r02 = txz + twy;
+    const double r10 = txy + twz, r11 = 1.0 - (txx + tzz), r12 = tyz - twx;
+    const double r20 = txz - twy, r21 = tyz + twx, r22 = 1.0 - (txx + tyy);
     b.r[0][l] = r00;
     b.r[1][l] = r10;
     b.r[2][l] = r20;

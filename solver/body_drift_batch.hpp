@@ -18,9 +18,8 @@ struct SymmetricTopBatch {
   alignas(64) double vx[kLanes], vy[kLanes], vz[kLanes];        ///< velocity, m/s
   alignas(64) double Lx[kLanes], Ly[kLanes], Lz[kLanes];        ///< angular momentum, kg m^2/s
   alignas(64) double px[kLanes], py[kLanes], pz[kLanes];        ///< position, m
-  /// orientation (its rotation matrix, column `axis`, is the symmetry axis at the start: derived
-  /// here as Eigen's toRotationMatrix does, so that no body keeps a matrix beside it)
-  alignas(64) double qw[kLanes], qx[kLanes], qy[kLanes], qz[kLanes];
+  alignas(64) double qw[kLanes], qx[kLanes], qy[kLanes], qz[kLanes];  ///< orientation
+  alignas(64) double ex[kLanes], ey[kLanes], ez[kLanes];        ///< the symmetry axis (world) at the start
   alignas(64) double invPerp[kLanes], invAxial[kLanes];         ///< 1 / I_perp, 1 / I_axial, 1/(kg m^2)
   alignas(64) double axis[kLanes];                              ///< the body axis k: 0, 1 or 2
   /// A body of up to kSpheres spheres has them placed in its lane (sphereCount: how many; 0: the

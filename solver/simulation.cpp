@@ -1590,10 +1590,9 @@ void Simulation::refreshVelocities(std::size_t b) {
     bodies_.angularVelocity[b] = bodies_.angularMomentum[b] * invI.x();
     updateBodySpheres(static_cast<BodyIndex>(b), false);
   } else {
-    const int k = symmetricTopAxis(body);
-    // the drift's, for both uses (a symmetric top keeps none: its orientation's, to the bit)
-    const Mat3 r = k >= 0 ? Mat3(bodies_.orientation[b].toRotationMatrix()) : bodies_.rotation[b];
+    const Mat3& r = bodies_.rotation[b];  // the drift's, for both uses
     const Vec3& L = bodies_.angularMomentum[b];
+    const int k = symmetricTopAxis(body);
     bodies_.angularVelocity[b] = k >= 0 ? symmetricTopOmega(L, r.col(k), invI[(k + 1) % 3], invI[k])
                                         : Vec3(r * (invI.asDiagonal() * (r.transpose() * L)));
     setSpheresFromRotation(static_cast<BodyIndex>(b), r, false);
@@ -1756,6 +1755,7 @@ inline void Simulation::putSymmetricTop(SymmetricTopBatch& batch, int n, BodyInd
   const Vec3 &f = bodies_.force[b], &t = bodies_.torque[b], &v = bodies_.velocity[b];
   const Vec3 &L = bodies_.angularMomentum[b], &x = bodies_.position[b];
   const Quat& q = bodies_.orientation[b];
+  const auto e = bodies_.rotation[b].col(k);
   batch.mass[n] = bodies_.mass[b];
   batch.fx[n] = f.x(), batch.fy[n] = f.y(), batch.fz[n] = f.z();
   batch.tx[n] = t.x(), batch.ty[n] = t.y(), batch.tz[n] = t.z();
@@ -1763,6 +1763,7 @@ inline void Simulation::putSymmetricTop(SymmetricTopBatch& batch, int n, BodyInd
   batch.Lx[n] = L.x(), batch.Ly[n] = L.y(), batch.Lz[n] = L.z();
   batch.px[n] = x.x(), batch.py[n] = x.y(), batch.pz[n] = x.z();
   batch.qw[n] = q.w(), batch.qx[n] = q.x(), batch.qy[n] = q.y(), batch.qz[n] = q.z();
+  batch.ex[n] = e.x(), batch.ey[n] = e.y(), batch.ez[n] = e.z();
   batch.invPerp[n] = invI[(k + 1) % 3];
   batch.invAxial[n] = invI[k];
   batch.axis[n] = k;
@@ -1805,6 +1806,7 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
   BodyIndex lanes[SymmetricTopBatch::kLanes];
   int n = 0;
   Quat* const orientation = bodies_.orientation.data();
+  Mat3* const rotation = bodies_.rotation.data();
   auto driftBatch = [&] {
     driftSymmetricTops(batch, n, dt, track);
     for (int l = 0; l < n; ++l) {
@@ -1822,12 +1824,12 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
       a.L[b] = Vec3(batch.Lx[l], batch.Ly[l], batch.Lz[l]);
       a.x[b] = Vec3(batch.px[l], batch.py[l], batch.pz[l]);
       orientation[b] = Quat(batch.qw[l], batch.qx[l], batch.qy[l], batch.qz[l]);
+      double* const rd = rotation[b].data();
+      for (int e = 0; e < 9; ++e) rd[e] = batch.r[e][l];
       a.w[b] = Vec3(batch.wx[l], batch.wy[l], batch.wz[l]);
       const int count = static_cast<int>(batch.sphereCount[l]);
       if (count == 0) {  // more spheres than a lane places
-        Mat3 r;
-        for (int e = 0; e < 9; ++e) r.data()[e] = batch.r[e][l];
-        setSpheresFromRotation(b, r, true);
+        setSpheresFromRotation(b, rotation[b], true);
         trackSpheres(b);
         continue;
       }
@@ -1890,16 +1892,16 @@ std::uint8_t Simulation::classifyMotion(BodyIndex b) const {
 }
 
 __attribute__((always_inline)) inline void Simulation::turnSymmetricTop(BodyIndex b, double dt, int k) {
-  // (the axis of the start of the drift, from its orientation)
+  // (reads the rotation matrix of the start of the drift: placeSymmetricTop renews it)
   const Vec3& invI = bodies_.inverseInertia[b];
-  const Vec3 axis = bodies_.orientation[b].toRotationMatrix().col(k);
-  bodies_.orientation[b] =
-      turnedSymmetricTop(bodies_.orientation[b], bodies_.angularMomentum[b], axis, invI[(k + 1) % 3], invI[k], k, dt);
+  bodies_.orientation[b] = turnedSymmetricTop(bodies_.orientation[b], bodies_.angularMomentum[b],
+                                              bodies_.rotation[b].col(k), invI[(k + 1) % 3], invI[k], k, dt);
 }
 
 __attribute__((always_inline)) inline void Simulation::placeSymmetricTop(BodyIndex b, int k) {
   const Vec3& invI = bodies_.inverseInertia[b];
   const Mat3 r1 = bodies_.orientation[b].toRotationMatrix();
+  bodies_.rotation[b] = r1;
   bodies_.angularVelocity[b] =
       symmetricTopOmega(bodies_.angularMomentum[b], r1.col(k), invI[(k + 1) % 3], invI[k]);
   setSpheresFromRotation(b, r1, true);

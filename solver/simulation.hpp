@@ -104,10 +104,8 @@ struct BodyStore {
   std::vector<Vec3> position;          ///< centre of mass, m
   std::vector<Vec3> velocity;          ///< m/s
   std::vector<Quat> orientation;       ///< body (principal) frame -> world
-  /// `orientation` as a matrix, kept with it for bodies of three different principal moments
-  /// (kGeneral: their drift and second half kick use it; it was converted four times per step).
-  /// Not kept up to date for others: a symmetric top's drift derives its axis from the
-  /// orientation (its matrix was an eighth of the drift's memory traffic).
+  /// `orientation` as a matrix, kept with it for bodies of unequal principal inertia (their
+  /// drift and second half kick use it; it was converted four times per step)
   std::vector<Mat3> rotation;
   std::vector<Vec3> angularMomentum;   ///< kg m^2/s, world frame
   std::vector<Vec3> angularVelocity;   ///< rad/s, world frame

@@ -117,6 +117,7 @@ void checkPath(void (*drift)(SymmetricTopBatch&, int, double, bool), bool track)
     const int n = static_cast<int>(std::min<std::size_t>(SymmetricTopBatch::kLanes, bodies.size() - start));
     for (int l = 0; l < n; ++l) {
       const Body& b = bodies[start + l];
+      const Vec3 e = b.q.toRotationMatrix().col(b.k);
       batch.mass[l] = b.mass;
       batch.fx[l] = b.f.x(), batch.fy[l] = b.f.y(), batch.fz[l] = b.f.z();
       batch.tx[l] = b.t.x(), batch.ty[l] = b.t.y(), batch.tz[l] = b.t.z();
@@ -124,6 +125,7 @@ void checkPath(void (*drift)(SymmetricTopBatch&, int, double, bool), bool track)
       batch.Lx[l] = b.L.x(), batch.Ly[l] = b.L.y(), batch.Lz[l] = b.L.z();
       batch.px[l] = b.x.x(), batch.py[l] = b.x.y(), batch.pz[l] = b.x.z();
       batch.qw[l] = b.q.w(), batch.qx[l] = b.q.x(), batch.qy[l] = b.q.y(), batch.qz[l] = b.q.z();
+      batch.ex[l] = e.x(), batch.ey[l] = e.y(), batch.ez[l] = e.z();
       batch.invPerp[l] = b.invPerp;
       batch.invAxial[l] = b.invAxial;
       batch.axis[l] = b.k;
