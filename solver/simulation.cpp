@@ -852,7 +852,7 @@ void Simulation::searchCandidatePairs(int team, const std::uint32_t* bucketEnd) 
         codeTo[q] = code;
       }
       if (periodic_) {
-        const Vec3 shift = code != 0 ? cellShiftVector(code) : Vec3::Zero();
+        const Vec3 shift = cellShiftVector(code);
         Vec3* const shiftTo = w.shift.data() + w.n;
         for (std::uint32_t q = 0; q < len; ++q) shiftTo[q] = shift;
       }
@@ -862,17 +862,14 @@ void Simulation::searchCandidatePairs(int team, const std::uint32_t* bucketEnd) 
       const std::uint32_t v = sphereBins_.find(grid_.key(x, y, z));
       if (v != sphereBins_.kEmpty) append(sphereBins_.begin(v), sphereBins_.end(v), code);
     };
-    // the rows (dy, dz) of x - 1 .. x + 1, and their cursors (set within a run of ascending cells)
+    // the rows (dy, dz) of x - 1 .. x + 1, and their cursors (set at a thread's first cell; its
+    // cells ascend: a monotonic schedule)
     constexpr long long kRowDy[4] = {1, -1, 0, 1}, kRowDz[4] = {0, 1, 1, 1};
     std::uint32_t cursor[4] = {0, 0, 0, 0};
     bool cursorSet[4] = {false, false, false, false};
-    std::uint32_t previous = sphereBins_.kEmpty;
-#pragma omp for schedule(dynamic, 64)
+#pragma omp for schedule(monotonic : dynamic, 64)
     for (std::ptrdiff_t cu = 0; cu < static_cast<std::ptrdiff_t>(ncells); ++cu) {
       const auto u = static_cast<std::uint32_t>(cu);
-      if (previous == sphereBins_.kEmpty || u < previous)
-        for (bool& set : cursorSet) set = false;  // (a thread's cells ascend: a safeguard)
-      previous = u;
       const std::uint64_t ku = sphereBins_.key(u);
       const auto c = grid_.coordsOfKey(ku);
       const std::uint32_t b0 = sphereBins_.begin(u), e0 = sphereBins_.end(u);
@@ -2239,7 +2236,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
   // reduces its balanced share of the contacts and bodies (threadSplit_: their cost is where the
   // contacts are): each share of work between two barriers is balanced on its own (one split for
   // both had each barrier wait for the thread with more of that stage's work).
-  // Who writes what between which barriers (B1 after the drift, B3 after the contacts, B4 at the
+  // Who writes what between which barriers (B1 after the drift, B3 after phase 1, B4 at the
   // step's end): thread 0 alone swaps the wall slots, advances the clock and moves the walls
   // before B1, samples the stop conditions between B1 and B3, counts broken bonds after B4;
   // every thread reads those only after the next barrier, before thread 0 can write them again.
