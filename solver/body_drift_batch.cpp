@@ -6,6 +6,11 @@
 #include <cmath>
 #include <limits>
 
+#if defined(__x86_64__)
+#include <immintrin.h>
+#define PELLETDEM_AVX2_TRANSPOSE 1
+#endif
+
 namespace pelletdem::solver {
 
 namespace {
@@ -165,4 +170,252 @@ void driftSymmetricTops(SymmetricTopBatch& b, int n, double dt, bool track) {
   driftLanes(b, n, dt, track);
 }
 
+
+#ifdef PELLETDEM_AVX2_TRANSPOSE
+namespace {
+// The gather and scatter of four consecutive bodies: each record type moved by 4 x 4 transposes
+// (rows: the four records; columns: the lanes' fields). No value is computed, only moved.
+#define PELLETDEM_AVX2_INLINE __attribute__((target("avx2"), always_inline)) inline
+
+PELLETDEM_AVX2_INLINE void transpose4(__m256d& r0, __m256d& r1, __m256d& r2, __m256d& r3) {
+  const __m256d t0 = _mm256_unpacklo_pd(r0, r1), t1 = _mm256_unpackhi_pd(r0, r1);
+  const __m256d t2 = _mm256_unpacklo_pd(r2, r3), t3 = _mm256_unpackhi_pd(r2, r3);
+  r0 = _mm256_permute2f128_pd(t0, t2, 0x20);
+  r1 = _mm256_permute2f128_pd(t1, t3, 0x20);
+  r2 = _mm256_permute2f128_pd(t0, t2, 0x31);
+  r3 = _mm256_permute2f128_pd(t1, t3, 0x31);
+}
+
+// The first three values of four records `stride` (>= 3) doubles apart into three lane columns
+// (32-byte aligned). Rows 0-2 read a fourth value, in their record or the next one; row 3 reads
+// its three alone (nothing past the fourth record).
+PELLETDEM_AVX2_INLINE void loadThree(const double* p, std::size_t stride, double* c0, double* c1, double* c2) {
+  __m256d r0 = _mm256_loadu_pd(p), r1 = _mm256_loadu_pd(p + stride), r2 = _mm256_loadu_pd(p + 2 * stride);
+  const double* q = p + 3 * stride;
+  __m256d r3 = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(q)), _mm_load_sd(q + 2), 1);
+  transpose4(r0, r1, r2, r3);
+  _mm256_store_pd(c0, r0);
+  _mm256_store_pd(c1, r1);
+  _mm256_store_pd(c2, r2);
+}
+
+PELLETDEM_AVX2_INLINE void loadFour(const double* p, double* c0, double* c1, double* c2, double* c3) {
+  __m256d r0 = _mm256_loadu_pd(p), r1 = _mm256_loadu_pd(p + 4), r2 = _mm256_loadu_pd(p + 8), r3 = _mm256_loadu_pd(p + 12);
+  transpose4(r0, r1, r2, r3);
+  _mm256_store_pd(c0, r0);
+  _mm256_store_pd(c1, r1);
+  _mm256_store_pd(c2, r2);
+  _mm256_store_pd(c3, r3);
+}
+
+// Records of nine: values 0-3 and 4-7 by two transposes, value 8 one by one.
+PELLETDEM_AVX2_INLINE void loadNine(const double* p, double* const (&c)[9]) {
+  for (int block = 0; block < 2; ++block) {
+    const double* q = p + 4 * block;
+    __m256d r0 = _mm256_loadu_pd(q), r1 = _mm256_loadu_pd(q + 9), r2 = _mm256_loadu_pd(q + 18), r3 = _mm256_loadu_pd(q + 27);
+    transpose4(r0, r1, r2, r3);
+    _mm256_store_pd(c[4 * block], r0);
+    _mm256_store_pd(c[4 * block + 1], r1);
+    _mm256_store_pd(c[4 * block + 2], r2);
+    _mm256_store_pd(c[4 * block + 3], r3);
+  }
+  _mm256_store_pd(c[8], _mm256_set_pd(p[35], p[26], p[17], p[8]));
+}
+
+// Three lane columns out to four records of three. Each of rows 0-2 is stored four wide, its
+// fourth value over the next record's first, which the next row's store then writes; row 3
+// writes its three alone.
+PELLETDEM_AVX2_INLINE void storeThree(double* p, const double* c0, const double* c1, const double* c2) {
+  __m256d r0 = _mm256_load_pd(c0), r1 = _mm256_load_pd(c1), r2 = _mm256_load_pd(c2), r3 = _mm256_setzero_pd();
+  transpose4(r0, r1, r2, r3);
+  _mm256_storeu_pd(p, r0);
+  _mm256_storeu_pd(p + 3, r1);
+  _mm256_storeu_pd(p + 6, r2);
+  _mm_storeu_pd(p + 9, _mm256_castpd256_pd128(r3));
+  _mm_store_sd(p + 11, _mm256_extractf128_pd(r3, 1));
+}
+
+PELLETDEM_AVX2_INLINE void storeFour(double* p, const double* c0, const double* c1, const double* c2, const double* c3) {
+  __m256d r0 = _mm256_load_pd(c0), r1 = _mm256_load_pd(c1), r2 = _mm256_load_pd(c2), r3 = _mm256_load_pd(c3);
+  transpose4(r0, r1, r2, r3);
+  _mm256_storeu_pd(p, r0);
+  _mm256_storeu_pd(p + 4, r1);
+  _mm256_storeu_pd(p + 8, r2);
+  _mm256_storeu_pd(p + 12, r3);
+}
+
+PELLETDEM_AVX2_INLINE void storeNine(double* p, const double* const (&c)[9]) {
+  for (int block = 0; block < 2; ++block) {
+    __m256d r0 = _mm256_load_pd(c[4 * block]), r1 = _mm256_load_pd(c[4 * block + 1]);
+    __m256d r2 = _mm256_load_pd(c[4 * block + 2]), r3 = _mm256_load_pd(c[4 * block + 3]);
+    transpose4(r0, r1, r2, r3);
+    double* const q = p + 4 * block;
+    _mm256_storeu_pd(q, r0);
+    _mm256_storeu_pd(q + 9, r1);
+    _mm256_storeu_pd(q + 18, r2);
+    _mm256_storeu_pd(q + 27, r3);
+  }
+  const __m256d last = _mm256_load_pd(c[8]);
+  const __m128d lo = _mm256_castpd256_pd128(last), hi = _mm256_extractf128_pd(last, 1);
+  _mm_store_sd(p + 8, lo);
+  _mm_storeh_pd(p + 17, lo);
+  _mm_store_sd(p + 26, hi);
+  _mm_storeh_pd(p + 35, hi);
+}
+
+PELLETDEM_AVX2_INLINE void loadNineInto(const double* p, double (&c)[9][4]) {
+  double* const columns[9] = {c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]};
+  loadNine(p, columns);
+}
+
+static_assert(SymmetricTopBatch::kSpheres == 3, "the spheres' records are nine values a body");
+
+__attribute__((target("avx2"))) void putFourAvx2(SymmetricTopBatch& b, int n, int k, const FourTopsIn& in, bool track) {
+  _mm256_store_pd(&b.mass[n], _mm256_loadu_pd(in.mass));
+  loadThree(in.force, 3, &b.fx[n], &b.fy[n], &b.fz[n]);
+  loadThree(in.torque, 3, &b.tx[n], &b.ty[n], &b.tz[n]);
+  loadThree(in.velocity, 3, &b.vx[n], &b.vy[n], &b.vz[n]);
+  loadThree(in.angularMomentum, 3, &b.Lx[n], &b.Ly[n], &b.Lz[n]);
+  loadThree(in.position, 3, &b.px[n], &b.py[n], &b.pz[n]);
+  loadFour(in.orientation, &b.qx[n], &b.qy[n], &b.qz[n], &b.qw[n]);
+  loadThree(in.rotation + 3 * k, 9, &b.ex[n], &b.ey[n], &b.ez[n]);  // the axis: column k
+  alignas(32) double inverse[3][4];
+  loadThree(in.inverseInertia, 3, inverse[0], inverse[1], inverse[2]);
+  _mm256_store_pd(&b.invPerp[n], _mm256_load_pd(inverse[(k + 1) % 3]));
+  _mm256_store_pd(&b.invAxial[n], _mm256_load_pd(inverse[k]));
+  _mm256_store_pd(&b.axis[n], _mm256_set1_pd(k));
+  _mm256_store_pd(&b.sphereCount[n], _mm256_set1_pd(SymmetricTopBatch::kSpheres));
+  double* const offsets[9] = {&b.ox[0][n], &b.oy[0][n], &b.oz[0][n], &b.ox[1][n], &b.oy[1][n],
+                              &b.oz[1][n], &b.ox[2][n], &b.oy[2][n], &b.oz[2][n]};
+  loadNine(in.localOffset, offsets);
+  if (!track) return;
+  double* const atRebuild[9] = {&b.x0x[0][n], &b.x0y[0][n], &b.x0z[0][n], &b.x0x[1][n], &b.x0y[1][n],
+                                &b.x0z[1][n], &b.x0x[2][n], &b.x0y[2][n], &b.x0z[2][n]};
+  loadNine(in.positionAtRebuild, atRebuild);
+}
+
+__attribute__((target("avx2"))) void takeFourAvx2(const SymmetricTopBatch& b, int n, const FourTopsOut& out) {
+  storeThree(out.velocity, &b.vx[n], &b.vy[n], &b.vz[n]);
+  storeThree(out.angularMomentum, &b.Lx[n], &b.Ly[n], &b.Lz[n]);
+  storeThree(out.position, &b.px[n], &b.py[n], &b.pz[n]);
+  storeThree(out.angularVelocity, &b.wx[n], &b.wy[n], &b.wz[n]);
+  storeFour(out.orientation, &b.qx[n], &b.qy[n], &b.qz[n], &b.qw[n]);
+  const double* const rotation[9] = {&b.r[0][n], &b.r[1][n], &b.r[2][n], &b.r[3][n], &b.r[4][n],
+                                     &b.r[5][n], &b.r[6][n], &b.r[7][n], &b.r[8][n]};
+  storeNine(out.rotation, rotation);
+  const double* const positions[9] = {&b.sx[0][n], &b.sy[0][n], &b.sz[0][n], &b.sx[1][n], &b.sy[1][n],
+                                      &b.sz[1][n], &b.sx[2][n], &b.sy[2][n], &b.sz[2][n]};
+  storeNine(out.sphereX, positions);
+  const double* const velocities[9] = {&b.svx[0][n], &b.svy[0][n], &b.svz[0][n], &b.svx[1][n], &b.svy[1][n],
+                                       &b.svz[1][n], &b.svx[2][n], &b.svy[2][n], &b.svz[2][n]};
+  storeNine(out.sphereV, velocities);
+}
+
+__attribute__((target("avx2"))) int reduceFourAvx2(const FourBodiesReduce& r, const double* gravity, double halfDt,
+                                                   const double* escapeMin, const double* escapeMax) {
+  alignas(32) double mass[4], x[3][4];
+  _mm256_store_pd(mass, _mm256_loadu_pd(r.mass));
+  loadThree(r.position, 3, x[0], x[1], x[2]);
+  alignas(32) double force[9][4], torque[9][4], position[9][4];
+  loadNineInto(r.sphereForce, force);
+  loadNineInto(r.sphereTorque, torque);
+  loadNineInto(r.spherePosition, position);
+  const __m256d m = _mm256_load_pd(mass);
+  __m256d f[3], t[3];
+  for (int c = 0; c < 3; ++c) {
+    f[c] = _mm256_mul_pd(m, _mm256_set1_pd(gravity[c]));
+    t[c] = _mm256_setzero_pd();
+  }
+  const __m256d X[3] = {_mm256_load_pd(x[0]), _mm256_load_pd(x[1]), _mm256_load_pd(x[2])};
+  for (int j = 0; j < SymmetricTopBatch::kSpheres; ++j) {
+    __m256d F[3], T[3], arm[3];
+    for (int c = 0; c < 3; ++c) {
+      F[c] = _mm256_load_pd(force[3 * j + c]);
+      T[c] = _mm256_load_pd(torque[3 * j + c]);
+      arm[c] = _mm256_sub_pd(_mm256_load_pd(position[3 * j + c]), X[c]);
+      f[c] = _mm256_add_pd(f[c], F[c]);
+    }
+    // Eigen's cross: (a1 b2 - a2 b1, a2 b0 - a0 b2, a0 b1 - a1 b0); then t += T + cross
+    const __m256d cross[3] = {_mm256_sub_pd(_mm256_mul_pd(arm[1], F[2]), _mm256_mul_pd(arm[2], F[1])),
+                              _mm256_sub_pd(_mm256_mul_pd(arm[2], F[0]), _mm256_mul_pd(arm[0], F[2])),
+                              _mm256_sub_pd(_mm256_mul_pd(arm[0], F[1]), _mm256_mul_pd(arm[1], F[0]))};
+    for (int c = 0; c < 3; ++c) t[c] = _mm256_add_pd(t[c], _mm256_add_pd(T[c], cross[c]));
+  }
+  alignas(32) double out[3][4];
+  for (int c = 0; c < 3; ++c) _mm256_store_pd(out[c], f[c]);
+  storeThree(r.force, out[0], out[1], out[2]);
+  for (int c = 0; c < 3; ++c) _mm256_store_pd(out[c], t[c]);
+  storeThree(r.torque, out[0], out[1], out[2]);
+  alignas(32) double v[3][4];
+  loadThree(r.velocity, 3, v[0], v[1], v[2]);
+  __m256d V[3] = {_mm256_load_pd(v[0]), _mm256_load_pd(v[1]), _mm256_load_pd(v[2])};
+  if (halfDt > 0) {
+    // v += (halfDt / m) f, L += halfDt t
+    const __m256d s = _mm256_div_pd(_mm256_set1_pd(halfDt), m), h = _mm256_set1_pd(halfDt);
+    alignas(32) double L[3][4];
+    loadThree(r.angularMomentum, 3, L[0], L[1], L[2]);
+    for (int c = 0; c < 3; ++c) {
+      V[c] = _mm256_add_pd(V[c], _mm256_mul_pd(s, f[c]));
+      _mm256_store_pd(v[c], V[c]);
+      _mm256_store_pd(L[c], _mm256_add_pd(_mm256_load_pd(L[c]), _mm256_mul_pd(h, t[c])));
+    }
+    storeThree(r.velocity, v[0], v[1], v[2]);
+    storeThree(r.angularMomentum, L[0], L[1], L[2]);
+  }
+  // stateBits: |value| < inf for all six (false for a NaN), then outside the escape box
+  const __m256d signBit = _mm256_set1_pd(-0.0), inf = _mm256_set1_pd(std::numeric_limits<double>::infinity());
+  __m256d finite = _mm256_castsi256_pd(_mm256_set1_epi64x(-1)), outside = _mm256_setzero_pd();
+  for (int c = 0; c < 3; ++c) {
+    finite = _mm256_and_pd(finite, _mm256_cmp_pd(_mm256_andnot_pd(signBit, X[c]), inf, _CMP_LT_OQ));
+    finite = _mm256_and_pd(finite, _mm256_cmp_pd(_mm256_andnot_pd(signBit, V[c]), inf, _CMP_LT_OQ));
+    outside = _mm256_or_pd(outside, _mm256_cmp_pd(X[c], _mm256_set1_pd(escapeMin[c]), _CMP_LT_OQ));
+    outside = _mm256_or_pd(outside, _mm256_cmp_pd(X[c], _mm256_set1_pd(escapeMax[c]), _CMP_GT_OQ));
+  }
+  const int finiteLanes = _mm256_movemask_pd(finite), outsideLanes = _mm256_movemask_pd(outside);
+  return (finiteLanes != 0xf ? 2 : 0) | ((outsideLanes & finiteLanes) != 0 ? 1 : 0);
+}
+
+bool transposesUseAvx2() {
+#ifdef __AVX2__
+  return true;
+#else
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  return avx2;
+#endif
+}
+}  // namespace
+#endif
+
+bool putFourSymmetricTops(SymmetricTopBatch& b, int n, int k, const FourTopsIn& in, bool track) {
+#ifdef PELLETDEM_AVX2_TRANSPOSE
+  if (!transposesUseAvx2()) return false;
+  putFourAvx2(b, n, k, in, track);
+  return true;
+#else
+  (void)b, (void)n, (void)k, (void)in, (void)track;
+  return false;
+#endif
+}
+
+int reduceFourBodies(const FourBodiesReduce& r, const double* gravity, double halfDt, const double* escapeMin,
+                     const double* escapeMax) {
+#ifdef PELLETDEM_AVX2_TRANSPOSE
+  if (!transposesUseAvx2()) return -1;
+  return reduceFourAvx2(r, gravity, halfDt, escapeMin, escapeMax);
+#else
+  (void)r, (void)gravity, (void)halfDt, (void)escapeMin, (void)escapeMax;
+  return -1;
+#endif
+}
+
+bool takeFourSymmetricTops(const SymmetricTopBatch& b, int n, const FourTopsOut& out) {
+#ifdef PELLETDEM_AVX2_TRANSPOSE
+  if (!transposesUseAvx2()) return false;
+  takeFourAvx2(b, n, out);
+  return true;
+#else
+  (void)b, (void)n, (void)out;
+  return false;
+#endif
+}
 }  // namespace pelletdem::solver

@@ -42,6 +42,50 @@ struct SymmetricTopBatch {
   alignas(64) double fallback[kLanes];
 };
 
+/// Four consecutive bodies' records, for the transposing gather and scatter below: each pointer
+/// is the first body's record (its first sphere's, for the spheres' arrays); the other three
+/// bodies' records follow it, and their spheres, kSpheres a body, follow its spheres.
+struct FourTopsIn {
+  const double* mass;                                    ///< 1 a body
+  const double *force, *torque, *velocity, *angularMomentum, *position, *inverseInertia;  ///< 3 a body
+  const double* orientation;                             ///< 4 a body: Eigen's coefficients x, y, z, w
+  const double* rotation;                                ///< 9 a body, column-major
+  const double *localOffset, *positionAtRebuild;         ///< 3 a sphere (positionAtRebuild: tracked only)
+};
+struct FourTopsOut {
+  double *velocity, *angularMomentum, *position, *angularVelocity;  ///< 3 a body
+  double* orientation;                                               ///< 4 a body (x, y, z, w)
+  double* rotation;                                                  ///< 9 a body, column-major
+  double *sphereX, *sphereV;                                         ///< 3 a sphere
+};
+/// Lanes [n, n + 4) (n a multiple of 4) from four consecutive symmetric tops about the same body
+/// axis k with kSpheres spheres each: what Simulation::putSymmetricTop puts lane by lane, moved by
+/// AVX2 loads and 4 x 4 transposes (no arithmetic: the same bits). Returns false, having put
+/// nothing, where the CPU has no AVX2 (the caller then puts the lanes one by one).
+bool putFourSymmetricTops(SymmetricTopBatch& b, int n, int k, const FourTopsIn& in, bool track);
+/// The inverse for lanes [n, n + 4) none of which fell back: the outputs that
+/// Simulation::kickAndDriftBodies writes lane by lane (velocity, angular momentum, position,
+/// orientation, rotation, angular velocity, the spheres' positions and velocities), by transposes
+/// and stores. false, having written nothing, where the CPU has no AVX2.
+bool takeFourSymmetricTops(const SymmetricTopBatch& b, int n, const FourTopsOut& out);
+
+/// Four consecutive bodies of kSpheres spheres each, their spheres consecutive: the force
+/// phase's reduction (Simulation::reduceBody): f = m g + sum F, t = sum (T + (x_s - x) x F) over
+/// each body's spheres in order; then, where halfDt > 0, the second half kick v += halfDt/m f,
+/// L += halfDt t. Each lane performs reduceBody's operations in its order, without fused
+/// multiply-adds: the same bits. Pointers as FourTopsIn's (the spheres' force, torque and
+/// position: their first sphere's); `gravity`, `escapeMin`, `escapeMax` 3 values. Returns the
+/// bodies' state bits as Simulation::stateBits takes them, or'ed: 2 if a position or velocity
+/// is not finite, 1 if a finite body is outside [escapeMin, escapeMax]; -1, having written
+/// nothing, where the CPU has no AVX2.
+struct FourBodiesReduce {
+  const double *mass, *position;                   ///< the bodies'
+  const double *sphereForce, *sphereTorque, *spherePosition;
+  double *force, *torque, *velocity, *angularMomentum;  ///< out (velocity, angular momentum: in and out)
+};
+int reduceFourBodies(const FourBodiesReduce& r, const double* gravity, double halfDt, const double* escapeMin,
+                     const double* escapeMax);
+
 /// Lanes [0, n) of `b`: v += dt/2 f/m, L += dt/2 t, x += dt v, then the closed-form turn over
 /// dt (the quaternion renormalised), the rotation matrix and the angular velocity of the end of
 /// the drift, and the spheres of the lanes with sphereCount > 0 (tracked: their displacements

@@ -1621,9 +1621,30 @@ std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp
   const BodyArrays a = bodyArrays();
   const Vec3 gravity = config_.gravity;
   std::uint8_t bits = 0;
+  constexpr std::uint32_t kThree = SymmetricTopBatch::kSpheres;
   for (std::size_t b = r.lo; b < r.hi; ++b) {
     const std::uint32_t first = a.firstSphere[b];
     if (a.motion[b] != BodyStore::kPointSphere) {
+      // four consecutive bodies of three spheres each (the simple model's pellets): reduced
+      // across SIMD lanes, reduceBody's arithmetic lane by lane (reduceFourBodies)
+      if (b + 4 <= r.hi && a.sphereCount[b] == kThree && a.sphereCount[b + 1] == kThree &&
+          a.sphereCount[b + 2] == kThree && a.sphereCount[b + 3] == kThree && a.firstSphere[b + 3] == first + 3 * kThree &&
+          a.motion[b + 1] != BodyStore::kPointSphere && a.motion[b + 2] != BodyStore::kPointSphere &&
+          a.motion[b + 3] != BodyStore::kPointSphere) {
+        for (std::uint32_t s = first; s < first + 4 * kThree; ++s) gatherSphere(s, haveBonds);
+        const FourBodiesReduce four{a.mass + b,          a.x[b].data(),       a.sphereF[first].data(),
+                                    a.sphereT[first].data(), a.sphereX[first].data(), a.f[b].data(),
+                                    a.t[b].data(),       a.v[b].data(),       a.L[b].data()};
+        static_assert(kEscapedOutside == 1 && kNotFinite == 2, "reduceFourBodies' bits");
+        if (const int fourBits = reduceFourBodies(four, gravity.data(), halfDt, escapeMin_.data(), escapeMax_.data());
+            fourBits >= 0) {
+          bits |= static_cast<std::uint8_t>(fourBits);
+          if (halfDt > 0 && refresh)
+            for (std::size_t i = b; i < b + 4; ++i) refreshVelocities(i);
+          b += 3;
+          continue;
+        }
+      }
       for (std::uint32_t s = first; s < first + a.sphereCount[b]; ++s) gatherSphere(s, haveBonds);
       bits |= reduceBody(b, halfDt, refresh);
       continue;
@@ -1777,6 +1798,9 @@ inline void Simulation::putSymmetricTop(SymmetricTopBatch& batch, int n, BodyInd
   }
 }
 
+// (putFourSymmetricTops and takeFourSymmetricTops read and write the records as packed doubles)
+static_assert(sizeof(Vec3) == 3 * sizeof(double) && sizeof(Quat) == 4 * sizeof(double) && sizeof(Mat3) == 9 * sizeof(double));
+
 void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, Displacements& moved) {
   // Symmetric tops (the pellets' clumps) are kicked and turned a batch at a time across SIMD
   // lanes (SymmetricTopBatch: the arithmetic of turnSymmetricTop and placeSymmetricTop, lane by
@@ -1804,9 +1828,41 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
   int n = 0;
   Quat* const orientation = bodies_.orientation.data();
   Mat3* const rotation = bodies_.rotation.data();
+  // Four consecutive symmetric tops about one axis with kSpheres spheres each (the simple
+  // model's pellets) go in and out of their lanes by transposes (putFourSymmetricTops): the
+  // same values as lane by lane. fourTops[g]: lanes [4g, 4g + 4) were put so.
+  bool fourTops[SymmetricTopBatch::kLanes / 4] = {};
+  auto fourTopsAt = [&](std::size_t b) {
+    const std::uint8_t m = a.motion[b];
+    if (b + 4 > hi) return false;
+    for (int i = 1; i < 4; ++i)
+      if (a.motion[b + i] != m) return false;
+    for (int i = 0; i < 4; ++i)
+      if (a.sphereCount[b + i] != SymmetricTopBatch::kSpheres) return false;
+    // (firstSphere ascends, each body's spheres contiguous: these are then consecutive)
+    return a.firstSphere[b + 3] == a.firstSphere[b] + 3 * SymmetricTopBatch::kSpheres;
+  };
+  auto mergeLane = [&](int l) {
+    m.max2 = std::max(m.max2, batch.dMax2[l]);
+    m.lo = m.lo.cwiseMin(Vec3(batch.dLoX[l], batch.dLoY[l], batch.dLoZ[l]));
+    m.hi = m.hi.cwiseMax(Vec3(batch.dHiX[l], batch.dHiY[l], batch.dHiZ[l]));
+  };
   auto driftBatch = [&] {
     driftSymmetricTops(batch, n, dt, track);
     for (int l = 0; l < n; ++l) {
+      if (l % 4 == 0 && l + 4 <= n && fourTops[l / 4] &&
+          batch.fallback[l] == 0 && batch.fallback[l + 1] == 0 && batch.fallback[l + 2] == 0 && batch.fallback[l + 3] == 0) {
+        const BodyIndex b = lanes[l];
+        const std::uint32_t first = a.firstSphere[b];
+        const FourTopsOut out{a.v[b].data(), a.L[b].data(), a.x[b].data(), a.w[b].data(), orientation[b].coeffs().data(),
+                              rotation[b].data(), a.sphereX[first].data(), a.sphereV[first].data()};
+        if (takeFourSymmetricTops(batch, l, out)) {
+          if (track)
+            for (int i = 0; i < 4; ++i) mergeLane(l + i);
+          l += 3;
+          continue;
+        }
+      }
       const BodyIndex b = lanes[l];
       const int k = static_cast<int>(batch.axis[l]);
       if (batch.fallback[l] != 0) {
@@ -1835,11 +1891,7 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
         a.sphereX[first + j] = Vec3(batch.sx[j][l], batch.sy[j][l], batch.sz[j][l]);
         a.sphereV[first + j] = Vec3(batch.svx[j][l], batch.svy[j][l], batch.svz[j][l]);
       }
-      if (track) {
-        m.max2 = std::max(m.max2, batch.dMax2[l]);
-        m.lo = m.lo.cwiseMin(Vec3(batch.dLoX[l], batch.dLoY[l], batch.dLoZ[l]));
-        m.hi = m.hi.cwiseMax(Vec3(batch.dHiX[l], batch.dHiY[l], batch.dHiZ[l]));
-      }
+      if (track) mergeLane(l);
     }
     n = 0;
   };
@@ -1860,6 +1912,21 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
     }
     const auto body = static_cast<BodyIndex>(b);
     if (const int k = symmetricTopAxis(body); k >= 0) {
+      if (n % 4 == 0 && fourTopsAt(b)) {
+        const std::uint32_t first = a.firstSphere[b];
+        const FourTopsIn in{a.mass + b, a.f[b].data(), a.t[b].data(), a.v[b].data(), a.L[b].data(), a.x[b].data(),
+                            a.invInertia[b].data(), orientation[b].coeffs().data(), rotation[b].data(),
+                            spheres_.localOffset[first].data(), track ? xAtRebuild[first].data() : nullptr};
+        if (putFourSymmetricTops(batch, n, k, in, track)) {
+          fourTops[n / 4] = true;
+          for (int i = 0; i < 4; ++i) lanes[n + i] = body + i;
+          n += 4;
+          b += 3;
+          if (n == SymmetricTopBatch::kLanes) driftBatch();
+          continue;
+        }
+      }
+      fourTops[n / 4] = false;
       putSymmetricTop(batch, n, body, k, track);
       lanes[n] = body;
       if (++n == SymmetricTopBatch::kLanes) driftBatch();

@@ -190,3 +190,163 @@ TEST(SymmetricTopBatch, BaselinePathMatchesTheScalarDriftBitForBit) {
   checkPath(&driftSymmetricTopsBaseline, true);
   checkPath(&driftSymmetricTopsBaseline, false);
 }
+
+// The transposing gather and scatter of four consecutive symmetric tops (putFourSymmetricTops,
+// takeFourSymmetricTops) and the four bodies' reduction (reduceFourBodies), against the record
+// by record code they stand for in Simulation (putSymmetricTop, the drift's scatter,
+// reduceBody and stateBits): the same bits, and nothing written outside the four records.
+namespace {
+
+std::vector<double> randomDoubles(std::size_t n, std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<double> out(n);
+  for (double& x : out) x = u(rng);
+  return out;
+}
+
+}  // namespace
+
+TEST(FourSymmetricTops, PutMovesEachRecordIntoItsLane) {
+  std::mt19937_64 rng(17);
+  // six bodies' records: the four from the second on are put (the first and last are guards)
+  const auto mass = randomDoubles(6, rng), f = randomDoubles(18, rng), t = randomDoubles(18, rng);
+  const auto v = randomDoubles(18, rng), L = randomDoubles(18, rng), x = randomDoubles(18, rng);
+  const auto invI = randomDoubles(18, rng), q = randomDoubles(24, rng), r = randomDoubles(54, rng);
+  const auto offsets = randomDoubles(54, rng), atRebuild = randomDoubles(54, rng);
+  for (int k = 0; k < 3; ++k) {
+    for (int n : {0, 4, 12}) {
+      for (bool track : {false, true}) {
+        SymmetricTopBatch batch;
+        std::fill(std::begin(batch.x0x[0]), std::end(batch.x0x[0]), -7.0);
+        const FourTopsIn in{&mass[1],    &f[3],  &t[3], &v[3],          &L[3],           &x[3], &invI[3],
+                            &q[4],       &r[9], &offsets[9], &atRebuild[9]};
+        if (!putFourSymmetricTops(batch, n, k, in, track)) GTEST_SKIP() << "no AVX2 here: the lanes are put one by one";
+        for (int i = 0; i < 4; ++i) {
+          const int l = n + i, b = 1 + i;
+          auto same = [&](double got, double want, const char* what) {
+            EXPECT_EQ(bits(got), bits(want)) << what << " of lane " << l << " (axis " << k << ")";
+          };
+          same(batch.mass[l], mass[b], "mass");
+          const double* const lanes3[5][3] = {{batch.fx, batch.fy, batch.fz}, {batch.tx, batch.ty, batch.tz},
+                                              {batch.vx, batch.vy, batch.vz}, {batch.Lx, batch.Ly, batch.Lz},
+                                              {batch.px, batch.py, batch.pz}};
+          const std::vector<double>* const records3[5] = {&f, &t, &v, &L, &x};
+          for (int a = 0; a < 5; ++a)
+            for (int c = 0; c < 3; ++c) same(lanes3[a][c][l], (*records3[a])[3 * b + c], "a vector");
+          // Eigen's quaternion coefficients are x, y, z, w
+          same(batch.qx[l], q[4 * b], "qx"), same(batch.qy[l], q[4 * b + 1], "qy");
+          same(batch.qz[l], q[4 * b + 2], "qz"), same(batch.qw[l], q[4 * b + 3], "qw");
+          same(batch.ex[l], r[9 * b + 3 * k], "ex"), same(batch.ey[l], r[9 * b + 3 * k + 1], "ey");
+          same(batch.ez[l], r[9 * b + 3 * k + 2], "ez");
+          same(batch.invPerp[l], invI[3 * b + (k + 1) % 3], "1/I_perp");
+          same(batch.invAxial[l], invI[3 * b + k], "1/I_axial");
+          same(batch.axis[l], k, "axis");
+          same(batch.sphereCount[l], SymmetricTopBatch::kSpheres, "spheres");
+          for (int j = 0; j < 3; ++j) {
+            same(batch.ox[j][l], offsets[9 * b + 3 * j], "offset x"), same(batch.oy[j][l], offsets[9 * b + 3 * j + 1], "offset y");
+            same(batch.oz[j][l], offsets[9 * b + 3 * j + 2], "offset z");
+            if (!track) continue;
+            same(batch.x0x[j][l], atRebuild[9 * b + 3 * j], "x0"), same(batch.x0y[j][l], atRebuild[9 * b + 3 * j + 1], "y0");
+            same(batch.x0z[j][l], atRebuild[9 * b + 3 * j + 2], "z0");
+          }
+        }
+        if (!track) {
+          EXPECT_EQ(batch.x0x[0][n], -7.0) << "untracked: the rest positions are not read";
+        }
+      }
+    }
+  }
+}
+
+TEST(FourSymmetricTops, TakeWritesTheLanesToTheirRecordsAndNothingElse) {
+  std::mt19937_64 rng(18);
+  SymmetricTopBatch batch;
+  auto fill = [&](double* lanes) {
+    for (int l = 0; l < SymmetricTopBatch::kLanes; ++l) lanes[l] = randomDoubles(1, rng)[0];
+  };
+  for (double* lanes : {batch.vx, batch.vy, batch.vz, batch.Lx, batch.Ly, batch.Lz, batch.px, batch.py, batch.pz,
+                        batch.wx, batch.wy, batch.wz, batch.qw, batch.qx, batch.qy, batch.qz})
+    fill(lanes);
+  for (int e = 0; e < 9; ++e) fill(batch.r[e]);
+  for (int j = 0; j < 3; ++j)
+    for (double* lanes : {batch.sx[j], batch.sy[j], batch.sz[j], batch.svx[j], batch.svy[j], batch.svz[j]}) fill(lanes);
+  for (int n : {0, 8, 12}) {
+    // six bodies' records, NaN-filled: the four from the second on are written, the guards not
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    std::vector<double> v(18, nan), L(18, nan), x(18, nan), w(18, nan), q(24, nan), r(54, nan), sx(54, nan), sv(54, nan);
+    const FourTopsOut out{&v[3], &L[3], &x[3], &w[3], &q[4], &r[9], &sx[9], &sv[9]};
+    if (!takeFourSymmetricTops(batch, n, out)) GTEST_SKIP() << "no AVX2 here: the lanes are taken one by one";
+    auto check = [&](const std::vector<double>& record, std::size_t size, auto&& want) {
+      for (std::size_t e = 0; e < record.size(); ++e) {
+        const std::size_t b = e / size, c = e % size;
+        if (b == 0 || b == 5) {
+          EXPECT_TRUE(std::isnan(record[e])) << "a guard record's value " << c << " was written";
+        } else {
+          EXPECT_EQ(bits(record[e]), bits(want(n + static_cast<int>(b) - 1, static_cast<int>(c)))) << "value " << c << " of body " << b;
+        }
+      }
+    };
+    auto vec3 = [](const double* lx, const double* ly, const double* lz) {
+      return [=](int l, int c) { return (c == 0 ? lx : c == 1 ? ly : lz)[l]; };
+    };
+    check(v, 3, vec3(batch.vx, batch.vy, batch.vz));
+    check(L, 3, vec3(batch.Lx, batch.Ly, batch.Lz));
+    check(x, 3, vec3(batch.px, batch.py, batch.pz));
+    check(w, 3, vec3(batch.wx, batch.wy, batch.wz));
+    check(q, 4, [&](int l, int c) { return (c == 0 ? batch.qx : c == 1 ? batch.qy : c == 2 ? batch.qz : batch.qw)[l]; });
+    check(r, 9, [&](int l, int c) { return batch.r[c][l]; });
+    check(sx, 9, [&](int l, int c) { return (c % 3 == 0 ? batch.sx : c % 3 == 1 ? batch.sy : batch.sz)[c / 3][l]; });
+    check(sv, 9, [&](int l, int c) { return (c % 3 == 0 ? batch.svx : c % 3 == 1 ? batch.svy : batch.svz)[c / 3][l]; });
+  }
+}
+
+TEST(FourBodies, ReductionIsReduceBodysToTheBitWithItsStateBits) {
+  std::mt19937_64 rng(19);
+  const Vec3 gravity(0, 0, -9.81), escapeMin(-1, -1, -1), escapeMax(1, 1, 1);
+  for (int trial = 0; trial < 40; ++trial) {
+    std::vector<double> mass = randomDoubles(4, rng), x = randomDoubles(12, rng), sf = randomDoubles(36, rng);
+    const std::vector<double> st = randomDoubles(36, rng), sp = randomDoubles(36, rng);
+    std::vector<double> v = randomDoubles(12, rng), L = randomDoubles(12, rng);
+    for (double& m : mass) m = 1e-4 * (2 + m);
+    for (double& s : sf) s *= 0.01;
+    // a body outside the escape box, a non-finite velocity, a -0 force (the sums' signs of zero)
+    if (trial % 5 == 1) x[3 * (trial % 4)] = 1.5;
+    if (trial % 7 == 2) v[3 * (trial % 4) + 1] = std::numeric_limits<double>::infinity();
+    if (trial % 3 == 0) sf[trial % 36] = -0.0;
+    const double halfDt = trial % 4 == 3 ? 0.0 : 0.5e-5;
+    // reduceBody and stateBits, body by body
+    std::vector<double> wantF(12), wantT(12), wantV = v, wantL = L;
+    int wantBits = 0;
+    for (int b = 0; b < 4; ++b) {
+      const Vec3 xb(&x[3 * b]);
+      Vec3 f = mass[b] * gravity, t = Vec3::Zero();
+      for (int s = 3 * b; s < 3 * b + 3; ++s) {
+        const Vec3 F(&sf[3 * s]), T(&st[3 * s]), P(&sp[3 * s]);
+        f += F;
+        t += T + (P - xb).cross(F);
+      }
+      Vec3 vb(&v[3 * b]), Lb(&L[3 * b]);
+      if (halfDt > 0) {
+        vb += halfDt / mass[b] * f;
+        Lb += halfDt * t;
+      }
+      for (int c = 0; c < 3; ++c)
+        wantF[3 * b + c] = f[c], wantT[3 * b + c] = t[c], wantV[3 * b + c] = vb[c], wantL[3 * b + c] = Lb[c];
+      if (!(xb.allFinite() && vb.allFinite()))
+        wantBits |= 2;
+      else if ((xb.array() < escapeMin.array()).any() || (xb.array() > escapeMax.array()).any())
+        wantBits |= 1;
+    }
+    std::vector<double> gotF(12), gotT(12);
+    const FourBodiesReduce four{mass.data(), x.data(), sf.data(), st.data(), sp.data(), gotF.data(), gotT.data(), v.data(), L.data()};
+    const int got = reduceFourBodies(four, gravity.data(), halfDt, escapeMin.data(), escapeMax.data());
+    if (got < 0) GTEST_SKIP() << "no AVX2 here: the bodies are reduced one by one";
+    EXPECT_EQ(got, wantBits) << "trial " << trial;
+    for (int e = 0; e < 12; ++e) {
+      EXPECT_EQ(bits(gotF[e]), bits(wantF[e])) << "force " << e << " of trial " << trial;
+      EXPECT_EQ(bits(gotT[e]), bits(wantT[e])) << "torque " << e << " of trial " << trial;
+      EXPECT_EQ(bits(v[e]), bits(wantV[e])) << "velocity " << e << " of trial " << trial;
+      EXPECT_EQ(bits(L[e]), bits(wantL[e])) << "angular momentum " << e << " of trial " << trial;
+    }
+  }
+}
