@@ -1,6 +1,6 @@
 #include "solver/body_drift_batch.hpp"
 
-#include "solver/pair_contact_batch.hpp"  // pairContactsUseAvx2
+#include "solver/pair_contact_batch.hpp"  // pairContactsUseAvx2, batchKernelsUseAvx512
 #include "solver/rigid_rotation.hpp"       // the scalar path's series and product
 
 #include <cmath>
@@ -156,6 +156,11 @@ __attribute__((always_inline)) inline void driftLanes(SymmetricTopBatch& b, int 
 __attribute__((target("avx2"))) void driftLanesAvx2(SymmetricTopBatch& b, int n, double dt, bool track) {
   driftLanes(b, n, dt, track);
 }
+// AVX-512 (8 lanes), where the CPU has it. No fused multiply-adds (the file is built with
+// -ffp-contract=off): every lane's operations are the baseline's.
+__attribute__((target("avx512f,avx512dq,avx512vl"))) void driftLanesAvx512(SymmetricTopBatch& b, int n, double dt, bool track) {
+  driftLanes(b, n, dt, track);
+}
 #endif
 }  // namespace
 
@@ -165,6 +170,7 @@ void driftSymmetricTopsBaseline(SymmetricTopBatch& b, int n, double dt, bool tra
 
 void driftSymmetricTops(SymmetricTopBatch& b, int n, double dt, bool track) {
 #ifdef PELLETDEM_AVX2_CLONE
+  if (batchKernelsUseAvx512()) return driftLanesAvx512(b, n, dt, track);
   if (pairContactsUseAvx2()) return driftLanesAvx2(b, n, dt, track);
 #endif
   driftLanes(b, n, dt, track);

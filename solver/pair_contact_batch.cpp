@@ -184,6 +184,12 @@ __attribute__((target("avx2"))) void evaluateLanesAvx2(PairContactBatch& b, int 
 __attribute__((target("avx2"))) void evaluateWallLanesAvx2(WallContactBatch& b, int n, double hdt, double timeStep) {
   evaluateWallLanes(b, n, hdt, timeStep);
 }
+// AVX-512 (8 lanes). No FMA either: the file is built with -ffp-contract=off.
+#define PELLETDEM_AVX512_TARGET __attribute__((target("avx512f,avx512dq,avx512vl")))
+PELLETDEM_AVX512_TARGET void evaluateLanesAvx512(PairContactBatch& b, int n, double hdt) { evaluateLanes(b, n, hdt); }
+PELLETDEM_AVX512_TARGET void evaluateWallLanesAvx512(WallContactBatch& b, int n, double hdt, double timeStep) {
+  evaluateWallLanes(b, n, hdt, timeStep);
+}
 #endif
 }  // namespace
 
@@ -198,8 +204,19 @@ bool pairContactsUseAvx2() {
 #endif
 }
 
+bool batchKernelsUseAvx512() {
+#ifdef PELLETDEM_AVX2_CLONE
+  static const bool avx512 =
+      __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512vl");
+  return avx512;
+#else
+  return false;
+#endif
+}
+
 void evaluatePairContacts(PairContactBatch& b, int n, double hdt) {
 #ifdef PELLETDEM_AVX2_CLONE
+  if (batchKernelsUseAvx512()) return evaluateLanesAvx512(b, n, hdt);
   if (pairContactsUseAvx2()) return evaluateLanesAvx2(b, n, hdt);
 #endif
   evaluateLanes(b, n, hdt);
@@ -211,6 +228,7 @@ void evaluateWallContactsBaseline(WallContactBatch& b, int n, double hdt, double
 
 void evaluateWallContacts(WallContactBatch& b, int n, double hdt, double timeStep) {
 #ifdef PELLETDEM_AVX2_CLONE
+  if (batchKernelsUseAvx512()) return evaluateWallLanesAvx512(b, n, hdt, timeStep);
   if (pairContactsUseAvx2()) return evaluateWallLanesAvx2(b, n, hdt, timeStep);
 #endif
   evaluateWallLanes(b, n, hdt, timeStep);

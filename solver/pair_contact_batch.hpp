@@ -48,6 +48,9 @@ void evaluatePairContacts(PairContactBatch& b, int n, double historyDt);
 void evaluatePairContactsBaseline(PairContactBatch& b, int n, double historyDt);
 /// Whether evaluatePairContacts takes the AVX2 path on this CPU.
 bool pairContactsUseAvx2();
+/// Whether the batched kernels (contacts, walls, the symmetric tops' drift) take the AVX-512
+/// path on this CPU (8 lanes; like the AVX2 path, no fused multiply-adds: the same bits).
+bool batchKernelsUseAvx512();
 
 /// The material pair's parameters into lane `l` of either batch.
 template <class Batch>
