@@ -2253,45 +2253,18 @@ void Simulation::advance(std::uint64_t n) {
 
 std::uint64_t Simulation::advanceBatchTrialled(std::uint64_t maxSteps, double endTime, double nextSample,
                                                const std::atomic<bool>* cancel) {
-  const std::uint64_t limit = beginTeamTrial(maxSteps);
-  const auto start = std::chrono::steady_clock::now();
-  const std::uint64_t steps = advanceBatch(limit, endTime, nextSample, cancel);
-  endTeamTrial(steps, std::chrono::steady_clock::now() - start);
-  return steps;
-}
-
-std::uint64_t Simulation::beginTeamTrial(std::uint64_t maxSteps) {
-  TeamTrial& t = teamTrial_;
+  using Clock = std::chrono::steady_clock;
   const int full = fullTeam();
   if (!teamTrialApplies(full)) {
-    t.trying = 0;  // (a trial cut short by a grown world starts afresh when it applies again)
-    return maxSteps;
+    teamTrials_.stop();
+    return advanceBatch(maxSteps, endTime, nextSample, cancel);
   }
-  if (t.trying == 0 && std::chrono::steady_clock::now() >= t.next) {
-    t.trying = full;
-    t.seconds[0] = t.seconds[1] = 0;
-    t.steps[0] = t.steps[1] = 0;
-  }
-  return std::min(maxSteps, kTeamTrialBatchSteps);  // (batch ends change no result)
-}
-
-void Simulation::endTeamTrial(std::uint64_t steps, std::chrono::steady_clock::duration took) {
-  TeamTrial& t = teamTrial_;
-  if (t.trying == 0) return;
-  const int round = t.trying == 1 ? 1 : 0;  // (the full team has two threads or more)
-  t.seconds[round] += std::chrono::duration<double>(took).count();
-  t.steps[round] += steps;
-  if (t.seconds[round] < kTeamTrialSeconds || t.steps[round] < kTeamTrialSteps) return;
-  if (round == 0) {
-    t.trying = 1;
-    return;
-  }
-  // steps per second: one thread only when it is faster
-  const bool one = static_cast<double>(t.steps[1]) * t.seconds[0] > static_cast<double>(t.steps[0]) * t.seconds[1];
-  t.chosen = one ? 1 : 0;  // (0: the full team, whatever it is then)
-  t.trying = 0;
-  t.next = std::chrono::steady_clock::now() +
-           std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(kTeamTrialEvery));
+  const auto start = Clock::now();
+  const std::uint64_t limit = teamTrials_.begin(maxSteps, full, start);
+  const std::uint64_t steps = advanceBatch(limit, endTime, nextSample, cancel);
+  const auto end = Clock::now();
+  teamTrials_.end(steps, std::chrono::duration<double>(end - start).count(), end);
+  return steps;
 }
 
 std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, double nextSample,

@@ -25,6 +25,7 @@
 #include "solver/mesh.hpp"
 #include "solver/observer.hpp"
 #include "solver/state_archive.hpp"
+#include "solver/team_trials.hpp"
 #include "solver/vec.hpp"
 
 namespace pelletdem::solver {
@@ -542,36 +543,17 @@ class Simulation {
   /// batch: the trial moves on only between batches)
   [[nodiscard]] int teamSize() const {
     const int full = fullTeam();
-    if (!teamTrialApplies(full)) return full;
-    const int t = teamTrial_.trying > 0 ? teamTrial_.trying : teamTrial_.chosen;
-    return t > 0 ? std::min(t, full) : full;
+    return teamTrialApplies(full) ? teamTrials_.team(full) : full;
   }
   [[nodiscard]] bool teamTrialApplies(int full) const {
     return config_.trialTeams && full > 1 && spheres_.size() < kTeamTrialSpheresPerThread * static_cast<std::size_t>(full);
   }
-  // The team trials: the batches' wall time on the full team (round 0), then on one thread
-  // (round 1), each for at least kTeamTrialSeconds and kTeamTrialSteps; the faster runs until the
-  // next trial, kTeamTrialEvery later. beginTeamTrial before a batch returns the most steps it
-  // may take (a batch ends there, so that the trial moves on); endTeamTrial after it.
   static constexpr std::size_t kTeamTrialSpheresPerThread = 2048;
-  static constexpr double kTeamTrialSeconds = 0.1, kTeamTrialEvery = 10.0;
-  static constexpr std::uint64_t kTeamTrialSteps = 64, kTeamTrialBatchSteps = 512;
-  struct TeamTrial {
-    int chosen = 0;  ///< the last trial's choice: 1, or 0 for the full team
-    int trying = 0;  ///< the team under trial (0: none running; 1: the second round)
-    double seconds[2] = {0, 0};      ///< per round: the full team, one thread
-    std::uint64_t steps[2] = {0, 0};
-    std::chrono::steady_clock::time_point next{};  ///< when the next trial starts
-  } teamTrial_;
+  TeamTrials teamTrials_;  // (solver/team_trials.hpp: the rounds, the choice, the watch on its rate)
   // a trial at the next batch: the work of a step changed (a wall set moving or stopped: the
   // drums' and cans' segments start so), so the last choice is stale (between batches only)
-  void retrialTeams() {
-    teamTrial_.trying = 0;
-    teamTrial_.next = {};
-  }
-  std::uint64_t beginTeamTrial(std::uint64_t maxSteps);
-  void endTeamTrial(std::uint64_t steps, std::chrono::steady_clock::duration took);
-  /// advanceBatch inside the trials (beginTeamTrial, endTeamTrial)
+  void retrialTeams() { teamTrials_.restart(); }
+  /// advanceBatch inside the team trials (TeamTrials::begin and end around it, where they apply)
   std::uint64_t advanceBatchTrialled(std::uint64_t maxSteps, double endTime, double nextSample,
                                      const std::atomic<bool>* cancel);
 

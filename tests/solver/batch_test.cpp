@@ -240,10 +240,11 @@ TEST(Batch, AChangeOfWallMotionStartsATeamTrial) {
   const int chosen = sim.threadsPerStep();
   WallMotion still;  // the box stops
   sim.setWallMotion(0, still);
-  // Without the change the next trial would start 10 s (kTeamTrialEvery) after the first one
-  // ended, within one advance() before `since`: the other team seen before since + 8 s came
-  // from the trial the change started. (A wall-clock limit from the change alone failed on a loaded CI host:
-  // with both cores shared, a round's 64 steps on two spinning threads took over 2 s.)
+  // Without the change the next trial would start 10 s (TeamTrials::kEverySeconds) after the
+  // first one ended, within one advance() before `since`: the other team seen before since + 8 s
+  // came from the trial the change started (tests/solver/team_trials_test.cpp checks the rule
+  // itself on given times). A wall-clock limit from the change alone failed on a loaded CI
+  // host: with both cores shared, a round's 64 steps on two spinning threads took over 2 s.
   bool sawOther = false;
   const auto deadline = since + std::chrono::seconds(8);
   while (!sawOther && Clock::now() < deadline) {
