@@ -317,6 +317,98 @@ __attribute__((target("avx2"))) void takeFourAvx2(const SymmetricTopBatch& b, in
   storeNine(out.sphereV, velocities);
 }
 
+// Simulation::stateBits of four bodies, or'ed: |value| < inf for all six (false for a NaN), then
+// outside the escape box
+PELLETDEM_AVX2_INLINE int stateBitsOfFour(const __m256d (&X)[3], const __m256d (&V)[3], const double* escapeMin,
+                                          const double* escapeMax) {
+  const __m256d signBit = _mm256_set1_pd(-0.0), inf = _mm256_set1_pd(std::numeric_limits<double>::infinity());
+  __m256d finite = _mm256_castsi256_pd(_mm256_set1_epi64x(-1)), outside = _mm256_setzero_pd();
+  for (int c = 0; c < 3; ++c) {
+    finite = _mm256_and_pd(finite, _mm256_cmp_pd(_mm256_andnot_pd(signBit, X[c]), inf, _CMP_LT_OQ));
+    finite = _mm256_and_pd(finite, _mm256_cmp_pd(_mm256_andnot_pd(signBit, V[c]), inf, _CMP_LT_OQ));
+    outside = _mm256_or_pd(outside, _mm256_cmp_pd(X[c], _mm256_set1_pd(escapeMin[c]), _CMP_LT_OQ));
+    outside = _mm256_or_pd(outside, _mm256_cmp_pd(X[c], _mm256_set1_pd(escapeMax[c]), _CMP_GT_OQ));
+  }
+  const int finiteLanes = _mm256_movemask_pd(finite), outsideLanes = _mm256_movemask_pd(outside);
+  return (finiteLanes != 0xf ? 2 : 0) | ((outsideLanes & finiteLanes) != 0 ? 1 : 0);
+}
+
+// four records of three into registers (one per axis) and back
+PELLETDEM_AVX2_INLINE void loadThreeInto(const double* p, __m256d (&v)[3]) {
+  alignas(32) double c[3][4];
+  loadThree(p, 3, c[0], c[1], c[2]);
+  for (int k = 0; k < 3; ++k) v[k] = _mm256_load_pd(c[k]);
+}
+PELLETDEM_AVX2_INLINE void storeThreeFrom(double* p, const __m256d (&v)[3]) {
+  alignas(32) double c[3][4];
+  for (int k = 0; k < 3; ++k) _mm256_store_pd(c[k], v[k]);
+  storeThree(p, c[0], c[1], c[2]);
+}
+
+__attribute__((target("avx2"))) void driftFourPointSpheresAvx2(const FourPointSpheres& p, double dt, bool track,
+                                                               double (&d)[3][4]) {
+  const double halfDt = 0.5 * dt;
+  const __m256d s = _mm256_div_pd(_mm256_set1_pd(halfDt), _mm256_loadu_pd(p.mass));
+  const __m256d h = _mm256_set1_pd(halfDt), step = _mm256_set1_pd(dt);
+  __m256d f[3], t[3], v[3], x[3], L[3], inverse[3], w[3];
+  loadThreeInto(p.force, f);
+  loadThreeInto(p.torque, t);
+  loadThreeInto(p.velocity, v);
+  loadThreeInto(p.position, x);
+  loadThreeInto(p.angularMomentum, L);
+  loadThreeInto(p.inverseInertia, inverse);
+  for (int c = 0; c < 3; ++c) {
+    v[c] = _mm256_add_pd(v[c], _mm256_mul_pd(s, f[c]));  // v + (halfDt / m) f
+    x[c] = _mm256_add_pd(x[c], _mm256_mul_pd(step, v[c]));
+    L[c] = _mm256_add_pd(L[c], _mm256_mul_pd(h, t[c]));
+    w[c] = _mm256_mul_pd(L[c], inverse[0]);  // L * (1/I).x()
+  }
+  storeThreeFrom(p.velocity, v);
+  storeThreeFrom(p.position, x);
+  storeThreeFrom(p.angularMomentum, L);
+  storeThreeFrom(p.angularVelocity, w);
+  storeThreeFrom(p.sphereX, x);
+  storeThreeFrom(p.sphereV, v);
+  if (!track) return;
+  __m256d x0[3];
+  loadThreeInto(p.positionAtRebuild, x0);
+  for (int c = 0; c < 3; ++c) _mm256_storeu_pd(d[c], _mm256_sub_pd(x[c], x0[c]));
+}
+
+__attribute__((target("avx2"))) int reduceFourPointSpheresAvx2(const FourPointSpheresReduce& r, const double* gravity,
+                                                               double halfDt, bool refresh, const double* escapeMin,
+                                                               const double* escapeMax) {
+  const __m256d m = _mm256_loadu_pd(r.mass);
+  __m256d F[3], T[3], X[3], V[3];
+  loadThreeInto(r.sphereForce, F);
+  loadThreeInto(r.sphereTorque, T);
+  loadThreeInto(r.position, X);
+  loadThreeInto(r.velocity, V);
+  __m256d f[3];
+  for (int c = 0; c < 3; ++c) f[c] = _mm256_add_pd(_mm256_mul_pd(m, _mm256_set1_pd(gravity[c])), F[c]);  // m g + F
+  storeThreeFrom(r.force, f);
+  storeThreeFrom(r.torque, T);
+  if (halfDt > 0) {
+    const __m256d s = _mm256_div_pd(_mm256_set1_pd(halfDt), m), h = _mm256_set1_pd(halfDt);
+    __m256d L[3];
+    loadThreeInto(r.angularMomentum, L);
+    for (int c = 0; c < 3; ++c) {
+      V[c] = _mm256_add_pd(V[c], _mm256_mul_pd(s, f[c]));
+      L[c] = _mm256_add_pd(L[c], _mm256_mul_pd(h, T[c]));
+    }
+    storeThreeFrom(r.velocity, V);
+    storeThreeFrom(r.angularMomentum, L);
+    if (refresh) {
+      __m256d inverse[3], w[3];
+      loadThreeInto(r.inverseInertia, inverse);
+      for (int c = 0; c < 3; ++c) w[c] = _mm256_mul_pd(L[c], inverse[0]);
+      storeThreeFrom(r.angularVelocity, w);
+      storeThreeFrom(r.sphereV, V);
+    }
+  }
+  return stateBitsOfFour(X, V, escapeMin, escapeMax);
+}
+
 __attribute__((target("avx2"))) int reduceFourAvx2(const FourBodiesReduce& r, const double* gravity, double halfDt,
                                                    const double* escapeMin, const double* escapeMax) {
   alignas(32) double mass[4], x[3][4];
@@ -368,17 +460,7 @@ __attribute__((target("avx2"))) int reduceFourAvx2(const FourBodiesReduce& r, co
     storeThree(r.velocity, v[0], v[1], v[2]);
     storeThree(r.angularMomentum, L[0], L[1], L[2]);
   }
-  // stateBits: |value| < inf for all six (false for a NaN), then outside the escape box
-  const __m256d signBit = _mm256_set1_pd(-0.0), inf = _mm256_set1_pd(std::numeric_limits<double>::infinity());
-  __m256d finite = _mm256_castsi256_pd(_mm256_set1_epi64x(-1)), outside = _mm256_setzero_pd();
-  for (int c = 0; c < 3; ++c) {
-    finite = _mm256_and_pd(finite, _mm256_cmp_pd(_mm256_andnot_pd(signBit, X[c]), inf, _CMP_LT_OQ));
-    finite = _mm256_and_pd(finite, _mm256_cmp_pd(_mm256_andnot_pd(signBit, V[c]), inf, _CMP_LT_OQ));
-    outside = _mm256_or_pd(outside, _mm256_cmp_pd(X[c], _mm256_set1_pd(escapeMin[c]), _CMP_LT_OQ));
-    outside = _mm256_or_pd(outside, _mm256_cmp_pd(X[c], _mm256_set1_pd(escapeMax[c]), _CMP_GT_OQ));
-  }
-  const int finiteLanes = _mm256_movemask_pd(finite), outsideLanes = _mm256_movemask_pd(outside);
-  return (finiteLanes != 0xf ? 2 : 0) | ((outsideLanes & finiteLanes) != 0 ? 1 : 0);
+  return stateBitsOfFour(X, V, escapeMin, escapeMax);
 }
 
 bool transposesUseAvx2() {
@@ -391,6 +473,14 @@ bool transposesUseAvx2() {
 }
 }  // namespace
 #endif
+
+bool fourBodyTransposes() {
+#ifdef PELLETDEM_AVX2_TRANSPOSE
+  return transposesUseAvx2();
+#else
+  return false;
+#endif
+}
 
 bool putFourSymmetricTops(SymmetricTopBatch& b, int n, int k, const FourTopsIn& in, bool track) {
 #ifdef PELLETDEM_AVX2_TRANSPOSE
@@ -410,6 +500,28 @@ int reduceFourBodies(const FourBodiesReduce& r, const double* gravity, double ha
   return reduceFourAvx2(r, gravity, halfDt, escapeMin, escapeMax);
 #else
   (void)r, (void)gravity, (void)halfDt, (void)escapeMin, (void)escapeMax;
+  return -1;
+#endif
+}
+
+bool driftFourPointSpheres(const FourPointSpheres& p, double dt, bool track, double (&d)[3][4]) {
+#ifdef PELLETDEM_AVX2_TRANSPOSE
+  if (!transposesUseAvx2()) return false;
+  driftFourPointSpheresAvx2(p, dt, track, d);
+  return true;
+#else
+  (void)p, (void)dt, (void)track, (void)d;
+  return false;
+#endif
+}
+
+int reduceFourPointSpheres(const FourPointSpheresReduce& r, const double* gravity, double halfDt, bool refresh,
+                           const double* escapeMin, const double* escapeMax) {
+#ifdef PELLETDEM_AVX2_TRANSPOSE
+  if (!transposesUseAvx2()) return -1;
+  return reduceFourPointSpheresAvx2(r, gravity, halfDt, refresh, escapeMin, escapeMax);
+#else
+  (void)r, (void)gravity, (void)halfDt, (void)refresh, (void)escapeMin, (void)escapeMax;
   return -1;
 #endif
 }

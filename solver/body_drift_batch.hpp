@@ -45,6 +45,9 @@ struct SymmetricTopBatch {
 /// Four consecutive bodies' records, for the transposing gather and scatter below: each pointer
 /// is the first body's record (its first sphere's, for the spheres' arrays); the other three
 /// bodies' records follow it, and their spheres, kSpheres a body, follow its spheres.
+/// Whether the four-body functions below run on this CPU (AVX2); where not, each returns false
+/// (or -1) having done nothing, and the caller goes body by body.
+bool fourBodyTransposes();
 struct FourTopsIn {
   const double* mass;                                    ///< 1 a body
   const double *force, *torque, *velocity, *angularMomentum, *position, *inverseInertia;  ///< 3 a body
@@ -85,6 +88,29 @@ struct FourBodiesReduce {
 };
 int reduceFourBodies(const FourBodiesReduce& r, const double* gravity, double halfDt, const double* escapeMin,
                      const double* escapeMax);
+
+/// Four consecutive point spheres (one isotropic sphere at the centre of mass: the drums, the
+/// equivalent spheres, the spheres of bonded pellets), their spheres consecutive: the half kick
+/// and drift of Simulation::kickAndDriftBodies' point-sphere branch, lane by lane with its
+/// operations (v += (dt/2)/m f, x += dt v, L += dt/2 t, w = L / I, the sphere at x with v), and,
+/// tracked, each sphere's displacement since the rebuild into d (d[axis][body]). false, having
+/// written nothing, where the CPU has no AVX2.
+struct FourPointSpheres {
+  const double *mass, *force, *torque, *inverseInertia;            ///< the bodies' (inverseInertia: x, y, z)
+  double *velocity, *position, *angularMomentum, *angularVelocity;  ///< in and out (angularVelocity: out)
+  double *sphereX, *sphereV;                                        ///< out
+  const double* positionAtRebuild;                                  ///< the spheres' (tracked only)
+};
+bool driftFourPointSpheres(const FourPointSpheres& p, double dt, bool track, double (&d)[3][4]);
+/// Their reduction (forcePhase2's point-sphere branch): f = m g + F, t = T; where halfDt > 0 the
+/// second half kick (and, with `refresh`, w = L / I and the sphere's velocity); the state bits
+/// as reduceFourBodies returns them (-1: no AVX2, nothing written).
+struct FourPointSpheresReduce {
+  const double *mass, *position, *sphereForce, *sphereTorque, *inverseInertia;
+  double *force, *torque, *velocity, *angularMomentum, *angularVelocity, *sphereV;  ///< out (v, L: in and out)
+};
+int reduceFourPointSpheres(const FourPointSpheresReduce& r, const double* gravity, double halfDt, bool refresh,
+                           const double* escapeMin, const double* escapeMax);
 
 /// Lanes [0, n) of `b`: v += dt/2 f/m, L += dt/2 t, x += dt v, then the closed-form turn over
 /// dt (the quaternion renormalised), the rotation matrix and the angular velocity of the end of

@@ -1622,15 +1622,17 @@ std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp
   const Vec3 gravity = config_.gravity;
   std::uint8_t bits = 0;
   constexpr std::uint32_t kThree = SymmetricTopBatch::kSpheres;
+  // (checked before the spheres' bonds are gathered: a four-body call that did nothing would
+  // leave them to be gathered twice)
+  const bool fourWide = fourBodyTransposes();
   for (std::size_t b = r.lo; b < r.hi; ++b) {
     const std::uint32_t first = a.firstSphere[b];
     if (a.motion[b] != BodyStore::kPointSphere) {
       // four consecutive bodies of three spheres each (the simple model's pellets): reduced
       // across SIMD lanes, reduceBody's arithmetic lane by lane (reduceFourBodies)
-      if (b + 4 <= r.hi && a.sphereCount[b] == kThree && a.sphereCount[b + 1] == kThree &&
-          a.sphereCount[b + 2] == kThree && a.sphereCount[b + 3] == kThree && a.firstSphere[b + 3] == first + 3 * kThree &&
-          a.motion[b + 1] != BodyStore::kPointSphere && a.motion[b + 2] != BodyStore::kPointSphere &&
-          a.motion[b + 3] != BodyStore::kPointSphere) {
+      // (three spheres: not a point sphere)
+      if (fourWide && b + 4 <= r.hi && a.sphereCount[b] == kThree && a.sphereCount[b + 1] == kThree &&
+          a.sphereCount[b + 2] == kThree && a.sphereCount[b + 3] == kThree && a.firstSphere[b + 3] == first + 3 * kThree) {
         for (std::uint32_t s = first; s < first + 4 * kThree; ++s) gatherSphere(s, haveBonds);
         const FourBodiesReduce four{a.mass + b,          a.x[b].data(),       a.sphereF[first].data(),
                                     a.sphereT[first].data(), a.sphereX[first].data(), a.f[b].data(),
@@ -1648,6 +1650,23 @@ std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp
       for (std::uint32_t s = first; s < first + a.sphereCount[b]; ++s) gatherSphere(s, haveBonds);
       bits |= reduceBody(b, halfDt, refresh);
       continue;
+    }
+    if (fourWide && b + 4 <= r.hi && a.motion[b + 1] == BodyStore::kPointSphere &&
+        a.motion[b + 2] == BodyStore::kPointSphere && a.motion[b + 3] == BodyStore::kPointSphere &&
+        a.firstSphere[b + 3] == first + 3) {
+      // four at a time across SIMD lanes, the operations below lane by lane
+      for (std::uint32_t s = first; s < first + 4; ++s) gatherSphere(s, haveBonds);
+      const FourPointSpheresReduce four{a.mass + b,           a.x[b].data(),  a.sphereF[first].data(),
+                                        a.sphereT[first].data(), a.invInertia[b].data(), a.f[b].data(),
+                                        a.t[b].data(),        a.v[b].data(),  a.L[b].data(),
+                                        a.w[b].data(),        a.sphereV[first].data()};
+      if (const int fourBits = reduceFourPointSpheres(four, gravity.data(), halfDt, refresh, escapeMin_.data(),
+                                                      escapeMax_.data());
+          fourBits >= 0) {
+        bits |= static_cast<std::uint8_t>(fourBits);
+        b += 3;
+        continue;
+      }
     }
     gatherSphere(first, haveBonds);
     // reduceBody for one sphere at the centre of mass: its arm is zero, and the torque sum,
@@ -1895,8 +1914,26 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
     }
     n = 0;
   };
+  auto fourPointSpheresAt = [&](std::size_t b) {  // (b itself is one)
+    return b + 4 <= hi && a.motion[b + 1] == BodyStore::kPointSphere && a.motion[b + 2] == BodyStore::kPointSphere &&
+           a.motion[b + 3] == BodyStore::kPointSphere && a.firstSphere[b + 3] == a.firstSphere[b] + 3;
+  };
   for (std::size_t b = lo; b < hi; ++b) {
     if (a.motion[b] == BodyStore::kPointSphere) {
+      if (fourPointSpheresAt(b)) {  // four at a time across SIMD lanes, the same operations
+        const std::uint32_t s = a.firstSphere[b];
+        const FourPointSpheres four{a.mass + b,        a.f[b].data(),       a.t[b].data(),
+                                    a.invInertia[b].data(), a.v[b].data(),  a.x[b].data(),
+                                    a.L[b].data(),     a.w[b].data(),       a.sphereX[s].data(),
+                                    a.sphereV[s].data(), track ? xAtRebuild[s].data() : nullptr};
+        alignas(32) double d[3][4];
+        if (driftFourPointSpheres(four, dt, track, d)) {
+          if (track)
+            for (int i = 0; i < 4; ++i) m.add(Vec3(d[0][i], d[1][i], d[2][i]));
+          b += 3;
+          continue;
+        }
+      }
       const Vec3 v = a.v[b] + halfDt / a.mass[b] * a.f[b];
       const Vec3 x = a.x[b] + dt * v;
       const Vec3 L = a.L[b] + halfDt * a.t[b];

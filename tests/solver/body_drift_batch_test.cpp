@@ -350,3 +350,87 @@ TEST(FourBodies, ReductionIsReduceBodysToTheBitWithItsStateBits) {
     }
   }
 }
+
+TEST(FourPointSpheres, DriftIsTheScalarBranchsToTheBit) {
+  std::mt19937_64 rng(20);
+  const double dt = 1.7e-5, halfDt = 0.5 * dt;
+  for (bool track : {false, true}) {
+    std::vector<double> mass = randomDoubles(4, rng);
+    for (double& m : mass) m = 1e-4 * (2 + m);
+    const auto f = randomDoubles(12, rng), t = randomDoubles(12, rng), invI = randomDoubles(12, rng);
+    const auto x0 = randomDoubles(12, rng);
+    const std::vector<double> v0 = randomDoubles(12, rng), xStart = randomDoubles(12, rng), L0 = randomDoubles(12, rng);
+    std::vector<double> v = v0, x = xStart, L = L0, w(12), sx(12), sv(12);
+    const FourPointSpheres four{mass.data(), f.data(), t.data(), invI.data(), v.data(), x.data(), L.data(), w.data(),
+                                sx.data(),   sv.data(), x0.data()};
+    alignas(32) double d[3][4] = {};
+    if (!driftFourPointSpheres(four, dt, track, d)) GTEST_SKIP() << "no AVX2 here: the spheres drift one by one";
+    for (int b = 0; b < 4; ++b) {
+      // kickAndDriftBodies' point-sphere branch
+      const Vec3 wantV = Vec3(&v0[3 * b]) + halfDt / mass[b] * Vec3(&f[3 * b]);
+      const Vec3 wantX = Vec3(&xStart[3 * b]) + dt * wantV;
+      const Vec3 wantL = Vec3(&L0[3 * b]) + halfDt * Vec3(&t[3 * b]);
+      const Vec3 wantW = wantL * invI[3 * b];
+      const Vec3 wantD = wantX - Vec3(&x0[3 * b]);
+      for (int c = 0; c < 3; ++c) {
+        EXPECT_EQ(bits(v[3 * b + c]), bits(wantV[c])) << "v of body " << b;
+        EXPECT_EQ(bits(x[3 * b + c]), bits(wantX[c])) << "x of body " << b;
+        EXPECT_EQ(bits(L[3 * b + c]), bits(wantL[c])) << "L of body " << b;
+        EXPECT_EQ(bits(w[3 * b + c]), bits(wantW[c])) << "w of body " << b;
+        EXPECT_EQ(bits(sx[3 * b + c]), bits(wantX[c])) << "its sphere's x, body " << b;
+        EXPECT_EQ(bits(sv[3 * b + c]), bits(wantV[c])) << "its sphere's v, body " << b;
+        EXPECT_EQ(bits(d[c][b]), bits(track ? wantD[c] : 0.0)) << "displacement of body " << b;
+      }
+    }
+  }
+}
+
+TEST(FourPointSpheres, ReductionIsTheScalarBranchsToTheBitWithItsStateBits) {
+  std::mt19937_64 rng(21);
+  const Vec3 gravity(0, 0, -9.81), escapeMin(-1, -1, -1), escapeMax(1, 1, 1);
+  for (int trial = 0; trial < 24; ++trial) {
+    std::vector<double> mass = randomDoubles(4, rng), x = randomDoubles(12, rng), F = randomDoubles(12, rng);
+    const std::vector<double> T = randomDoubles(12, rng), invI = randomDoubles(12, rng);
+    const std::vector<double> v0 = randomDoubles(12, rng), L0 = randomDoubles(12, rng);
+    for (double& m : mass) m = 1e-4 * (2 + m);
+    if (trial % 5 == 1) x[3 * (trial % 4) + 2] = -1.5;
+    if (trial % 7 == 2) F[3 * (trial % 4)] = std::numeric_limits<double>::quiet_NaN();
+    const double halfDt = trial % 4 == 3 ? 0.0 : 0.5e-5;
+    const bool refresh = trial % 2 == 0;
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    std::vector<double> f(12), t(12), v = v0, L = L0, w(12, nan), sv(12, nan);
+    const FourPointSpheresReduce four{mass.data(), x.data(), F.data(), T.data(), invI.data(), f.data(),
+                                      t.data(),    v.data(), L.data(), w.data(), sv.data()};
+    const int got = reduceFourPointSpheres(four, gravity.data(), halfDt, refresh, escapeMin.data(), escapeMax.data());
+    if (got < 0) GTEST_SKIP() << "no AVX2 here: the spheres are reduced one by one";
+    int wantBits = 0;
+    for (int b = 0; b < 4; ++b) {
+      // forcePhase2's point-sphere branch
+      const Vec3 wantF = mass[b] * gravity + Vec3(&F[3 * b]);
+      Vec3 wantV(&v0[3 * b]);
+      Vec3 wantL(&L0[3 * b]);
+      if (halfDt > 0) {
+        wantV += halfDt / mass[b] * wantF;
+        wantL = wantL + halfDt * Vec3(&T[3 * b]);
+      }
+      for (int c = 0; c < 3; ++c) {
+        EXPECT_EQ(bits(f[3 * b + c]), bits(wantF[c])) << "f of body " << b << ", trial " << trial;
+        EXPECT_EQ(bits(t[3 * b + c]), bits(T[3 * b + c])) << "t of body " << b << ", trial " << trial;
+        EXPECT_EQ(bits(v[3 * b + c]), bits(wantV[c])) << "v of body " << b << ", trial " << trial;
+        EXPECT_EQ(bits(L[3 * b + c]), bits(wantL[c])) << "L of body " << b << ", trial " << trial;
+        if (halfDt > 0 && refresh) {
+          EXPECT_EQ(bits(w[3 * b + c]), bits(wantL[c] * invI[3 * b])) << "w of body " << b << ", trial " << trial;
+          EXPECT_EQ(bits(sv[3 * b + c]), bits(wantV[c])) << "its sphere's v, body " << b << ", trial " << trial;
+        } else {
+          EXPECT_TRUE(std::isnan(w[3 * b + c]) && std::isnan(sv[3 * b + c])) << "not refreshed: w and the sphere untouched";
+        }
+      }
+      const Vec3 xb(&x[3 * b]);
+      if (!(xb.allFinite() && wantV.allFinite()))
+        wantBits |= 2;
+      else if ((xb.array() < escapeMin.array()).any() || (xb.array() > escapeMax.array()).any())
+        wantBits |= 1;
+    }
+    EXPECT_EQ(got, wantBits) << "trial " << trial;
+  }
+}
