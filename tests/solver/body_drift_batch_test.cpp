@@ -204,6 +204,12 @@ std::vector<double> randomDoubles(std::size_t n, std::mt19937_64& rng) {
   return out;
 }
 
+// Simulation::stateBits: 2 for a non-finite position or velocity, else 1 outside the box
+int stateBitsOf(const Vec3& x, const Vec3& v, const Vec3& lo, const Vec3& hi) {
+  if (!(x.allFinite() && v.allFinite())) return 2;
+  return (x.array() < lo.array()).any() || (x.array() > hi.array()).any() ? 1 : 0;
+}
+
 }  // namespace
 
 TEST(FourSymmetricTops, PutMovesEachRecordIntoItsLane) {
@@ -332,10 +338,7 @@ TEST(FourBodies, ReductionIsReduceBodysToTheBitWithItsStateBits) {
       }
       for (int c = 0; c < 3; ++c)
         wantF[3 * b + c] = f[c], wantT[3 * b + c] = t[c], wantV[3 * b + c] = vb[c], wantL[3 * b + c] = Lb[c];
-      if (!(xb.allFinite() && vb.allFinite()))
-        wantBits |= 2;
-      else if ((xb.array() < escapeMin.array()).any() || (xb.array() > escapeMax.array()).any())
-        wantBits |= 1;
+      wantBits |= stateBitsOf(xb, vb, escapeMin, escapeMax);
     }
     std::vector<double> gotF(12), gotT(12);
     const FourBodiesReduce four{mass.data(), x.data(), sf.data(), st.data(), sp.data(), gotF.data(), gotT.data(), v.data(), L.data()};
@@ -426,10 +429,7 @@ TEST(FourPointSpheres, ReductionIsTheScalarBranchsToTheBitWithItsStateBits) {
         }
       }
       const Vec3 xb(&x[3 * b]);
-      if (!(xb.allFinite() && wantV.allFinite()))
-        wantBits |= 2;
-      else if ((xb.array() < escapeMin.array()).any() || (xb.array() > escapeMax.array()).any())
-        wantBits |= 1;
+      wantBits |= stateBitsOf(xb, wantV, escapeMin, escapeMax);
     }
     EXPECT_EQ(got, wantBits) << "trial " << trial;
   }
