@@ -440,7 +440,7 @@ bool Simulation::rebuildDue(const Displacements& d, const WallWork* view) const 
 void Simulation::startBusyTimings(int nt) {
   if (busyTeam_ == nt) return;  // (going on: the same team, the same shares)
   // the timings of another team, or of the shares before a rebalance, are void
-  for (ThreadSlot& slot : batchSlots_) slot.busySeconds = 0, slot.measured = 0;
+  for (ThreadSlot& slot : batchSlots_) slot.busySeconds = 0, slot.driftSeconds = 0, slot.measured = 0;
   busyTeam_ = nt;
 }
 
@@ -452,17 +452,20 @@ void Simulation::rebalanceThreads() {
     busyTeam_ = 0;  // (the next batch starts its timings afresh)
     return;
   }
-  std::vector<double> busy(nt);
+  std::vector<double> busy(nt), drift(nt);
   for (int t = 0; t < nt; ++t) {
     if (batchSlots_[t].measured < 32) return;  // too few steps yet: go on measuring
     busy[t] = batchSlots_[t].busySeconds;
+    drift[t] = batchSlots_[t].driftSeconds;
   }
   busyTeam_ = 0;
-  if (threadSplit_.size() != static_cast<std::size_t>(nt) + 1) {
-    threadSplit_.assign(nt + 1, 0.0);
-    for (int t = 0; t <= nt; ++t) threadSplit_[t] = static_cast<double>(t) / nt;
+  for (std::vector<double>* split : {&threadSplit_, &driftSplit_}) {
+    if (split->size() == static_cast<std::size_t>(nt) + 1) continue;
+    split->assign(nt + 1, 0.0);
+    for (int t = 0; t <= nt; ++t) (*split)[t] = static_cast<double>(t) / nt;
   }
   threadSplit_ = rebalancedSplit(threadSplit_, busy);
+  driftSplit_ = rebalancedSplit(driftSplit_, drift);  // (unchanged where a time is not positive)
 }
 
 void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
@@ -1759,7 +1762,9 @@ Simulation::Displacements Simulation::firstHalfStep(double dt, bool timed) {
       startBusyTimings(nt);
     }
     Displacements moved;
-    kickAndDriftBodies(threadBodyStart(me, nt, false), threadBodyStart(me + 1, nt, false), dt, track, moved);
+    const auto tD = timed ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
+    kickAndDriftBodies(threadBodyStart(me, nt, true), threadBodyStart(me + 1, nt, true), dt, track, moved);
+    if (timed) batchSlots_[me].driftSeconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - tD).count();
     batchSlots_[me].moved = moved;
     if (me == 0) given = nt;
   }
@@ -1769,14 +1774,15 @@ Simulation::Displacements Simulation::firstHalfStep(double dt, bool timed) {
   return all;
 }
 
-std::size_t Simulation::threadBodyStart(int t, int nt, bool balanced) const {
+std::size_t Simulation::threadBodyStart(int t, int nt, bool drift) const {
   // about spheres / nt spheres a thread, or the balanced shares (a body's spheres are contiguous
   // and in body order: firstSphere ascends)
   const std::size_t nb = bodies_.size(), ns = spheres_.size();
   if (t <= 0) return 0;
   if (t >= nt) return nb;
-  const auto target = balanced && threadSplit_.size() == static_cast<std::size_t>(nt) + 1
-                          ? static_cast<std::uint32_t>(threadSplit_[t] * static_cast<double>(ns))
+  const std::vector<double>& split = drift ? driftSplit_ : threadSplit_;
+  const auto target = split.size() == static_cast<std::size_t>(nt) + 1
+                          ? static_cast<std::uint32_t>(split[t] * static_cast<double>(ns))
                           : static_cast<std::uint32_t>(ns * static_cast<std::size_t>(t) / static_cast<std::size_t>(nt));
   return static_cast<std::size_t>(
       std::lower_bound(bodies_.firstSphere.begin(), bodies_.firstSphere.end(), target) - bodies_.firstSphere.begin());
@@ -2308,11 +2314,12 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
                                        const std::atomic<bool>* cancel) {
   // The stages of step() with their data split the same way, but the threads stay in one
   // region: per step three spin barriers instead of two fork/joins and three OpenMP barriers
-  // (~11 us a step on this machine, a fifth of a small can's step). Each thread drifts an even
-  // share of the bodies (the drift costs the same for every sphere) and then evaluates and
-  // reduces its balanced share of the contacts and bodies (threadSplit_: their cost is where the
-  // contacts are): each share of work between two barriers is balanced on its own (one split for
-  // both had each barrier wait for the thread with more of that stage's work).
+  // (~11 us a step on this machine, a fifth of a small can's step). Each thread drifts its share
+  // of the bodies (driftSplit_: the same cost for every sphere, but this host's two cores do not
+  // run at one speed, so the shares follow the drift's own times) and then evaluates and reduces
+  // its balanced share of the contacts and bodies (threadSplit_: their cost is where the contacts
+  // are): each share of work between two barriers is balanced on its own (one split for both had
+  // each barrier wait for the thread with more of that stage's work).
   // Who writes what between which barriers (B1 after the drift, B3 after phase 1, B4 at the
   // step's end): thread 0 alone swaps the wall slots, advances the clock and moves the walls
   // before B1, samples the stop conditions between B1 and B3, counts broken bonds after B4;
@@ -2339,7 +2346,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       startBusyTimings(nt);
     }
     const ThreadRange r = threadRange(me, nt);
-    const std::size_t driftLo = threadBodyStart(me, nt, false), driftHi = threadBodyStart(me + 1, nt, false);
+    const std::size_t driftLo = threadBodyStart(me, nt, true), driftHi = threadBodyStart(me + 1, nt, true);
     ThreadPairs& tp = threadPairs_[me];
     bool buildMine = buildPairs || nt != team;  // (the lists are valid until the next rebuild)
     ThreadSlot& mine = batchSlots_[me];
@@ -2356,7 +2363,10 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       // every kBalanceEvery-th step's phase 2 is timed for the load balance (rebalanceThreads)
       const bool timed = nt > 1 && local % kBalanceEvery == 0;
       Displacements md;
+      Clock::time_point tD;
+      if (timed) tD = Clock::now();
       kickAndDriftBodies(driftLo, driftHi, dt, true, md);
+      if (timed) mine.driftSeconds += std::chrono::duration<double>(Clock::now() - tD).count();
       mine.moved = md;
       myTime += dt;
       if (me == 0) {

@@ -476,10 +476,10 @@ class Simulation {
   // rebuild into `moved` when `track`
   void kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, Displacements& moved);
   // the first body of thread t's range when nt threads split the bodies by sphere count (t = nt:
-  // the end), the same split in step() and the batch: the balanced shares (threadSplit_) of
-  // the force phases, or even shares (balanced false) for the drift, whose cost is the same
-  // for every sphere
-  [[nodiscard]] std::size_t threadBodyStart(int t, int nt, bool balanced = true) const;
+  // the end), the same split in step() and the batch: the balanced shares of the force phases
+  // (threadSplit_), or (drift true) the drift's own (driftSplit_: its cost is the same for
+  // every sphere, but the two cores' speeds are not)
+  [[nodiscard]] std::size_t threadBodyStart(int t, int nt, bool drift = false) const;
   [[nodiscard]] int symmetricTopAxis(BodyIndex b) const;  // its symmetry axis, -1 if none (or isotropic)
   // one isotropic sphere at its centre of mass (its orientation turns no force)
   // The arrays the per-body sweeps (kickAndDriftBodies, forcePhase2) read and write, as local
@@ -642,12 +642,14 @@ class Simulation {
     std::uint8_t escaped = 0;  // reduceBody's bits
     double busySeconds = 0;      // force phase 2 of the measured steps since the
     std::uint32_t measured = 0;  // last rebalance (every kBalanceEvery-th step)
+    double driftSeconds = 0;     // the drift of the same steps
   };
   static constexpr std::uint32_t kBalanceEvery = 4;
   // The threads' shares of the spheres (threadSplit_.size() - 1 threads; other counts share
   // evenly), moved at each rebuild with the busy times that the batch and step() measured for
-  // busyTeam_ threads (force phase 2 of every kBalanceEvery-th step: the drift has even shares, phase 1 its own).
-  std::vector<double> threadSplit_;
+  // busyTeam_ threads (force phase 2 of every kBalanceEvery-th step; phase 1 has its own);
+  // driftSplit_ the same way with the drift's times (even until the first rebalance).
+  std::vector<double> threadSplit_, driftSplit_;
   int busyTeam_ = 0;
   void rebalanceThreads();
   void startBusyTimings(int nt);  // the slots' timings for nt threads (cleared for another team)
