@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 
 #if defined(__x86_64__)
 #include <immintrin.h>
@@ -192,17 +193,24 @@ PELLETDEM_AVX2_INLINE void transpose4(__m256d& r0, __m256d& r1, __m256d& r2, __m
   r3 = _mm256_permute2f128_pd(t1, t3, 0x31);
 }
 
-// The first three values of four records `stride` (>= 3) doubles apart into three lane columns
-// (32-byte aligned). Rows 0-2 read a fourth value, in their record or the next one; row 3 reads
-// its three alone (nothing past the fourth record).
-PELLETDEM_AVX2_INLINE void loadThree(const double* p, std::size_t stride, double* c0, double* c1, double* c2) {
+// The first three values of four records `stride` (>= 3) doubles apart into three registers
+// (one a field, the four records' values in it). Rows 0-2 read a fourth value, in their record or
+// the next one; row 3 reads its three alone (nothing past the fourth record).
+PELLETDEM_AVX2_INLINE void loadThreeInto(const double* p, __m256d (&v)[3], std::size_t stride = 3) {
   __m256d r0 = _mm256_loadu_pd(p), r1 = _mm256_loadu_pd(p + stride), r2 = _mm256_loadu_pd(p + 2 * stride);
   const double* q = p + 3 * stride;
   __m256d r3 = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(q)), _mm_load_sd(q + 2), 1);
   transpose4(r0, r1, r2, r3);
-  _mm256_store_pd(c0, r0);
-  _mm256_store_pd(c1, r1);
-  _mm256_store_pd(c2, r2);
+  v[0] = r0, v[1] = r1, v[2] = r2;
+}
+
+// The same into three lane columns (32-byte aligned)
+PELLETDEM_AVX2_INLINE void loadThree(const double* p, std::size_t stride, double* c0, double* c1, double* c2) {
+  __m256d v[3];
+  loadThreeInto(p, v, stride);
+  _mm256_store_pd(c0, v[0]);
+  _mm256_store_pd(c1, v[1]);
+  _mm256_store_pd(c2, v[2]);
 }
 
 PELLETDEM_AVX2_INLINE void loadFour(const double* p, double* c0, double* c1, double* c2, double* c3) {
@@ -228,17 +236,23 @@ PELLETDEM_AVX2_INLINE void loadNine(const double* p, double* const (&c)[9]) {
   _mm256_store_pd(c[8], _mm256_set_pd(p[35], p[26], p[17], p[8]));
 }
 
-// Three lane columns out to four records of three. Each of rows 0-2 is stored four wide, its
+// Three registers out to four records of three. Each of rows 0-2 is stored four wide, its
 // fourth value over the next record's first, which the next row's store then writes; row 3
 // writes its three alone.
-PELLETDEM_AVX2_INLINE void storeThree(double* p, const double* c0, const double* c1, const double* c2) {
-  __m256d r0 = _mm256_load_pd(c0), r1 = _mm256_load_pd(c1), r2 = _mm256_load_pd(c2), r3 = _mm256_setzero_pd();
+PELLETDEM_AVX2_INLINE void storeThreeFrom(double* p, const __m256d (&v)[3]) {
+  __m256d r0 = v[0], r1 = v[1], r2 = v[2], r3 = _mm256_setzero_pd();
   transpose4(r0, r1, r2, r3);
   _mm256_storeu_pd(p, r0);
   _mm256_storeu_pd(p + 3, r1);
   _mm256_storeu_pd(p + 6, r2);
   _mm_storeu_pd(p + 9, _mm256_castpd256_pd128(r3));
   _mm_store_sd(p + 11, _mm256_extractf128_pd(r3, 1));
+}
+
+// The same from three lane columns (32-byte aligned)
+PELLETDEM_AVX2_INLINE void storeThree(double* p, const double* c0, const double* c1, const double* c2) {
+  const __m256d v[3] = {_mm256_load_pd(c0), _mm256_load_pd(c1), _mm256_load_pd(c2)};
+  storeThreeFrom(p, v);
 }
 
 PELLETDEM_AVX2_INLINE void storeFour(double* p, const double* c0, const double* c1, const double* c2, const double* c3) {
@@ -285,10 +299,10 @@ __attribute__((target("avx2"))) void putFourAvx2(SymmetricTopBatch& b, int n, in
   loadThree(in.position, 3, &b.px[n], &b.py[n], &b.pz[n]);
   loadFour(in.orientation, &b.qx[n], &b.qy[n], &b.qz[n], &b.qw[n]);
   loadThree(in.rotation + 3 * k, 9, &b.ex[n], &b.ey[n], &b.ez[n]);  // the axis: column k
-  alignas(32) double inverse[3][4];
-  loadThree(in.inverseInertia, 3, inverse[0], inverse[1], inverse[2]);
-  _mm256_store_pd(&b.invPerp[n], _mm256_load_pd(inverse[(k + 1) % 3]));
-  _mm256_store_pd(&b.invAxial[n], _mm256_load_pd(inverse[k]));
+  __m256d inverse[3];
+  loadThreeInto(in.inverseInertia, inverse);
+  _mm256_store_pd(&b.invPerp[n], inverse[(k + 1) % 3]);
+  _mm256_store_pd(&b.invAxial[n], inverse[k]);
   _mm256_store_pd(&b.axis[n], _mm256_set1_pd(k));
   _mm256_store_pd(&b.sphereCount[n], _mm256_set1_pd(SymmetricTopBatch::kSpheres));
   double* const offsets[9] = {&b.ox[0][n], &b.oy[0][n], &b.oz[0][n], &b.ox[1][n], &b.oy[1][n],
@@ -331,18 +345,6 @@ PELLETDEM_AVX2_INLINE int stateBitsOfFour(const __m256d (&X)[3], const __m256d (
   }
   const int finiteLanes = _mm256_movemask_pd(finite), outsideLanes = _mm256_movemask_pd(outside);
   return (finiteLanes != 0xf ? 2 : 0) | ((outsideLanes & finiteLanes) != 0 ? 1 : 0);
-}
-
-// four records of three into registers (one per axis) and back
-PELLETDEM_AVX2_INLINE void loadThreeInto(const double* p, __m256d (&v)[3]) {
-  alignas(32) double c[3][4];
-  loadThree(p, 3, c[0], c[1], c[2]);
-  for (int k = 0; k < 3; ++k) v[k] = _mm256_load_pd(c[k]);
-}
-PELLETDEM_AVX2_INLINE void storeThreeFrom(double* p, const __m256d (&v)[3]) {
-  alignas(32) double c[3][4];
-  for (int k = 0; k < 3; ++k) _mm256_store_pd(c[k], v[k]);
-  storeThree(p, c[0], c[1], c[2]);
 }
 
 __attribute__((target("avx2"))) void driftFourPointSpheresAvx2(const FourPointSpheres& p, double dt, bool track,
@@ -411,20 +413,18 @@ __attribute__((target("avx2"))) int reduceFourPointSpheresAvx2(const FourPointSp
 
 __attribute__((target("avx2"))) int reduceFourAvx2(const FourBodiesReduce& r, const double* gravity, double halfDt,
                                                    const double* escapeMin, const double* escapeMax) {
-  alignas(32) double mass[4], x[3][4];
-  _mm256_store_pd(mass, _mm256_loadu_pd(r.mass));
-  loadThree(r.position, 3, x[0], x[1], x[2]);
   alignas(32) double force[9][4], torque[9][4], position[9][4];
   loadNineInto(r.sphereForce, force);
   loadNineInto(r.sphereTorque, torque);
   loadNineInto(r.spherePosition, position);
-  const __m256d m = _mm256_load_pd(mass);
+  const __m256d m = _mm256_loadu_pd(r.mass);
   __m256d f[3], t[3];
   for (int c = 0; c < 3; ++c) {
     f[c] = _mm256_mul_pd(m, _mm256_set1_pd(gravity[c]));
     t[c] = _mm256_setzero_pd();
   }
-  const __m256d X[3] = {_mm256_load_pd(x[0]), _mm256_load_pd(x[1]), _mm256_load_pd(x[2])};
+  __m256d X[3];
+  loadThreeInto(r.position, X);
   for (int j = 0; j < SymmetricTopBatch::kSpheres; ++j) {
     __m256d F[3], T[3], arm[3];
     for (int c = 0; c < 3; ++c) {
@@ -439,101 +439,65 @@ __attribute__((target("avx2"))) int reduceFourAvx2(const FourBodiesReduce& r, co
                               _mm256_sub_pd(_mm256_mul_pd(arm[0], F[1]), _mm256_mul_pd(arm[1], F[0]))};
     for (int c = 0; c < 3; ++c) t[c] = _mm256_add_pd(t[c], _mm256_add_pd(T[c], cross[c]));
   }
-  alignas(32) double out[3][4];
-  for (int c = 0; c < 3; ++c) _mm256_store_pd(out[c], f[c]);
-  storeThree(r.force, out[0], out[1], out[2]);
-  for (int c = 0; c < 3; ++c) _mm256_store_pd(out[c], t[c]);
-  storeThree(r.torque, out[0], out[1], out[2]);
-  alignas(32) double v[3][4];
-  loadThree(r.velocity, 3, v[0], v[1], v[2]);
-  __m256d V[3] = {_mm256_load_pd(v[0]), _mm256_load_pd(v[1]), _mm256_load_pd(v[2])};
+  storeThreeFrom(r.force, f);
+  storeThreeFrom(r.torque, t);
+  __m256d V[3];
+  loadThreeInto(r.velocity, V);
   if (halfDt > 0) {
     // v += (halfDt / m) f, L += halfDt t
     const __m256d s = _mm256_div_pd(_mm256_set1_pd(halfDt), m), h = _mm256_set1_pd(halfDt);
-    alignas(32) double L[3][4];
-    loadThree(r.angularMomentum, 3, L[0], L[1], L[2]);
+    __m256d L[3];
+    loadThreeInto(r.angularMomentum, L);
     for (int c = 0; c < 3; ++c) {
       V[c] = _mm256_add_pd(V[c], _mm256_mul_pd(s, f[c]));
-      _mm256_store_pd(v[c], V[c]);
-      _mm256_store_pd(L[c], _mm256_add_pd(_mm256_load_pd(L[c]), _mm256_mul_pd(h, t[c])));
+      L[c] = _mm256_add_pd(L[c], _mm256_mul_pd(h, t[c]));
     }
-    storeThree(r.velocity, v[0], v[1], v[2]);
-    storeThree(r.angularMomentum, L[0], L[1], L[2]);
+    storeThreeFrom(r.velocity, V);
+    storeThreeFrom(r.angularMomentum, L);
   }
   return stateBitsOfFour(X, V, escapeMin, escapeMax);
 }
 
-bool transposesUseAvx2() {
-#ifdef __AVX2__
-  return true;
-#else
-  static const bool avx2 = __builtin_cpu_supports("avx2");
-  return avx2;
-#endif
-}
 }  // namespace
 #endif
 
 bool fourBodyTransposes() {
-#ifdef PELLETDEM_AVX2_TRANSPOSE
-  return transposesUseAvx2();
-#else
-  return false;
-#endif
-}
-
-bool putFourSymmetricTops(SymmetricTopBatch& b, int n, int k, const FourTopsIn& in, bool track) {
-#ifdef PELLETDEM_AVX2_TRANSPOSE
-  if (!transposesUseAvx2()) return false;
-  putFourAvx2(b, n, k, in, track);
+#if defined(PELLETDEM_AVX2_TRANSPOSE) && defined(__AVX2__)
   return true;
+#elif defined(PELLETDEM_AVX2_TRANSPOSE)
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  return avx2;
 #else
-  (void)b, (void)n, (void)k, (void)in, (void)track;
   return false;
 #endif
 }
 
+#ifdef PELLETDEM_AVX2_TRANSPOSE
+void putFourSymmetricTops(SymmetricTopBatch& b, int n, int k, const FourTopsIn& in, bool track) {
+  putFourAvx2(b, n, k, in, track);
+}
+void takeFourSymmetricTops(const SymmetricTopBatch& b, int n, const FourTopsOut& out) { takeFourAvx2(b, n, out); }
 int reduceFourBodies(const FourBodiesReduce& r, const double* gravity, double halfDt, const double* escapeMin,
                      const double* escapeMax) {
-#ifdef PELLETDEM_AVX2_TRANSPOSE
-  if (!transposesUseAvx2()) return -1;
   return reduceFourAvx2(r, gravity, halfDt, escapeMin, escapeMax);
-#else
-  (void)r, (void)gravity, (void)halfDt, (void)escapeMin, (void)escapeMax;
-  return -1;
-#endif
 }
-
-bool driftFourPointSpheres(const FourPointSpheres& p, double dt, bool track, double (&d)[3][4]) {
-#ifdef PELLETDEM_AVX2_TRANSPOSE
-  if (!transposesUseAvx2()) return false;
+void driftFourPointSpheres(const FourPointSpheres& p, double dt, bool track, double (&d)[3][4]) {
   driftFourPointSpheresAvx2(p, dt, track, d);
-  return true;
-#else
-  (void)p, (void)dt, (void)track, (void)d;
-  return false;
-#endif
 }
-
 int reduceFourPointSpheres(const FourPointSpheresReduce& r, const double* gravity, double halfDt, bool refresh,
                            const double* escapeMin, const double* escapeMax) {
-#ifdef PELLETDEM_AVX2_TRANSPOSE
-  if (!transposesUseAvx2()) return -1;
   return reduceFourPointSpheresAvx2(r, gravity, halfDt, refresh, escapeMin, escapeMax);
-#else
-  (void)r, (void)gravity, (void)halfDt, (void)refresh, (void)escapeMin, (void)escapeMax;
-  return -1;
-#endif
 }
+#else
+// (never called: fourBodyTransposes() is false on this CPU family)
+[[noreturn]] static void noFourBodyTransposes() { throw std::logic_error("four-body transposes need AVX2"); }
+void putFourSymmetricTops(SymmetricTopBatch&, int, int, const FourTopsIn&, bool) { noFourBodyTransposes(); }
+void takeFourSymmetricTops(const SymmetricTopBatch&, int, const FourTopsOut&) { noFourBodyTransposes(); }
+int reduceFourBodies(const FourBodiesReduce&, const double*, double, const double*, const double*) { noFourBodyTransposes(); }
+void driftFourPointSpheres(const FourPointSpheres&, double, bool, double (&)[3][4]) { noFourBodyTransposes(); }
+int reduceFourPointSpheres(const FourPointSpheresReduce&, const double*, double, bool, const double*, const double*) {
+  noFourBodyTransposes();
+}
+#endif
 
-bool takeFourSymmetricTops(const SymmetricTopBatch& b, int n, const FourTopsOut& out) {
-#ifdef PELLETDEM_AVX2_TRANSPOSE
-  if (!transposesUseAvx2()) return false;
-  takeFourAvx2(b, n, out);
-  return true;
-#else
-  (void)b, (void)n, (void)out;
-  return false;
-#endif
-}
 }  // namespace pelletdem::solver

@@ -42,12 +42,12 @@ struct SymmetricTopBatch {
   alignas(64) double fallback[kLanes];
 };
 
+/// Whether the four-body functions below run on this CPU (AVX2). They require it (elsewhere they
+/// throw std::logic_error): the caller checks once and otherwise goes body by body.
+bool fourBodyTransposes();
 /// Four consecutive bodies' records, for the transposing gather and scatter below: each pointer
 /// is the first body's record (its first sphere's, for the spheres' arrays); the other three
 /// bodies' records follow it, and their spheres, kSpheres a body, follow its spheres.
-/// Whether the four-body functions below run on this CPU (AVX2); where not, each returns false
-/// (or -1) having done nothing, and the caller goes body by body.
-bool fourBodyTransposes();
 struct FourTopsIn {
   const double* mass;                                    ///< 1 a body
   const double *force, *torque, *velocity, *angularMomentum, *position, *inverseInertia;  ///< 3 a body
@@ -63,14 +63,13 @@ struct FourTopsOut {
 };
 /// Lanes [n, n + 4) (n a multiple of 4) from four consecutive symmetric tops about the same body
 /// axis k with kSpheres spheres each: what Simulation::putSymmetricTop puts lane by lane, moved by
-/// AVX2 loads and 4 x 4 transposes (no arithmetic: the same bits). Returns false, having put
-/// nothing, where the CPU has no AVX2 (the caller then puts the lanes one by one).
-bool putFourSymmetricTops(SymmetricTopBatch& b, int n, int k, const FourTopsIn& in, bool track);
+/// AVX2 loads and 4 x 4 transposes (no arithmetic: the same bits).
+void putFourSymmetricTops(SymmetricTopBatch& b, int n, int k, const FourTopsIn& in, bool track);
 /// The inverse for lanes [n, n + 4) none of which fell back: the outputs that
 /// Simulation::kickAndDriftBodies writes lane by lane (velocity, angular momentum, position,
 /// orientation, rotation, angular velocity, the spheres' positions and velocities), by transposes
-/// and stores. false, having written nothing, where the CPU has no AVX2.
-bool takeFourSymmetricTops(const SymmetricTopBatch& b, int n, const FourTopsOut& out);
+/// and stores.
+void takeFourSymmetricTops(const SymmetricTopBatch& b, int n, const FourTopsOut& out);
 
 /// Four consecutive bodies of kSpheres spheres each, their spheres consecutive: the force
 /// phase's reduction (Simulation::reduceBody): f = m g + sum F, t = sum (T + (x_s - x) x F) over
@@ -79,8 +78,7 @@ bool takeFourSymmetricTops(const SymmetricTopBatch& b, int n, const FourTopsOut&
 /// multiply-adds: the same bits. Pointers as FourTopsIn's (the spheres' force, torque and
 /// position: their first sphere's); `gravity`, `escapeMin`, `escapeMax` 3 values. Returns the
 /// bodies' state bits as Simulation::stateBits takes them, or'ed: 2 if a position or velocity
-/// is not finite, 1 if a finite body is outside [escapeMin, escapeMax]; -1, having written
-/// nothing, where the CPU has no AVX2.
+/// is not finite, 1 if a finite body is outside [escapeMin, escapeMax], else 0.
 struct FourBodiesReduce {
   const double *mass, *position;                   ///< the bodies'
   const double *sphereForce, *sphereTorque, *spherePosition;
@@ -93,18 +91,17 @@ int reduceFourBodies(const FourBodiesReduce& r, const double* gravity, double ha
 /// equivalent spheres, the spheres of bonded pellets), their spheres consecutive: the half kick
 /// and drift of Simulation::kickAndDriftBodies' point-sphere branch, lane by lane with its
 /// operations (v += (dt/2)/m f, x += dt v, L += dt/2 t, w = L / I, the sphere at x with v), and,
-/// tracked, each sphere's displacement since the rebuild into d (d[axis][body]). false, having
-/// written nothing, where the CPU has no AVX2.
+/// tracked, each sphere's displacement since the rebuild into d (d[axis][body]).
 struct FourPointSpheres {
   const double *mass, *force, *torque, *inverseInertia;            ///< the bodies' (inverseInertia: x, y, z)
   double *velocity, *position, *angularMomentum, *angularVelocity;  ///< in and out (angularVelocity: out)
   double *sphereX, *sphereV;                                        ///< out
   const double* positionAtRebuild;                                  ///< the spheres' (tracked only)
 };
-bool driftFourPointSpheres(const FourPointSpheres& p, double dt, bool track, double (&d)[3][4]);
+void driftFourPointSpheres(const FourPointSpheres& p, double dt, bool track, double (&d)[3][4]);
 /// Their reduction (forcePhase2's point-sphere branch): f = m g + F, t = T; where halfDt > 0 the
 /// second half kick (and, with `refresh`, w = L / I and the sphere's velocity); the state bits
-/// as reduceFourBodies returns them (-1: no AVX2, nothing written).
+/// as reduceFourBodies returns them.
 struct FourPointSpheresReduce {
   const double *mass, *position, *sphereForce, *sphereTorque, *inverseInertia;
   double *force, *torque, *velocity, *angularMomentum, *angularVelocity, *sphereV;  ///< out (v, L: in and out)

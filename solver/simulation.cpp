@@ -1612,6 +1612,20 @@ Simulation::BodyArrays Simulation::bodyArrays() {
           spheres_.velocity.data(),       spheres_.force.data(),          spheres_.torque.data()};
 }
 
+inline bool Simulation::fourPointSpheresAt(std::size_t b, std::size_t hi) const {
+  const std::uint8_t* const m = bodies_.motion.data() + b;
+  return b + 4 <= hi && m[0] == BodyStore::kPointSphere && m[1] == BodyStore::kPointSphere &&
+         m[2] == BodyStore::kPointSphere && m[3] == BodyStore::kPointSphere &&
+         bodies_.firstSphere[b + 3] == bodies_.firstSphere[b] + 3;
+}
+
+inline bool Simulation::fourThreeSphereBodiesAt(std::size_t b, std::size_t hi) const {
+  constexpr std::uint32_t kThree = SymmetricTopBatch::kSpheres;
+  const std::uint32_t* const count = bodies_.sphereCount.data() + b;
+  return b + 4 <= hi && count[0] == kThree && count[1] == kThree && count[2] == kThree && count[3] == kThree &&
+         bodies_.firstSphere[b + 3] == bodies_.firstSphere[b] + 3 * kThree;
+}
+
 std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp, WallWork& walls, double halfDt,
                                      bool refresh, bool haveBonds) {
   // (the walls' contacts are the range's own, as the drift before and the reduction after: in
@@ -1625,51 +1639,39 @@ std::uint8_t Simulation::forcePhase2(const ThreadRange& r, const ThreadPairs& tp
   const Vec3 gravity = config_.gravity;
   std::uint8_t bits = 0;
   constexpr std::uint32_t kThree = SymmetricTopBatch::kSpheres;
-  // (checked before the spheres' bonds are gathered: a four-body call that did nothing would
-  // leave them to be gathered twice)
   const bool fourWide = fourBodyTransposes();
   for (std::size_t b = r.lo; b < r.hi; ++b) {
     const std::uint32_t first = a.firstSphere[b];
     if (a.motion[b] != BodyStore::kPointSphere) {
       // four consecutive bodies of three spheres each (the simple model's pellets): reduced
       // across SIMD lanes, reduceBody's arithmetic lane by lane (reduceFourBodies)
-      // (three spheres: not a point sphere)
-      if (fourWide && b + 4 <= r.hi && a.sphereCount[b] == kThree && a.sphereCount[b + 1] == kThree &&
-          a.sphereCount[b + 2] == kThree && a.sphereCount[b + 3] == kThree && a.firstSphere[b + 3] == first + 3 * kThree) {
+      if (fourWide && fourThreeSphereBodiesAt(b, r.hi)) {
         for (std::uint32_t s = first; s < first + 4 * kThree; ++s) gatherSphere(s, haveBonds);
         const FourBodiesReduce four{a.mass + b,          a.x[b].data(),       a.sphereF[first].data(),
                                     a.sphereT[first].data(), a.sphereX[first].data(), a.f[b].data(),
                                     a.t[b].data(),       a.v[b].data(),       a.L[b].data()};
         static_assert(kEscapedOutside == 1 && kNotFinite == 2, "reduceFourBodies' bits");
-        if (const int fourBits = reduceFourBodies(four, gravity.data(), halfDt, escapeMin_.data(), escapeMax_.data());
-            fourBits >= 0) {
-          bits |= static_cast<std::uint8_t>(fourBits);
-          if (halfDt > 0 && refresh)
-            for (std::size_t i = b; i < b + 4; ++i) refreshVelocities(i);
-          b += 3;
-          continue;
-        }
+        bits |= static_cast<std::uint8_t>(reduceFourBodies(four, gravity.data(), halfDt, escapeMin_.data(), escapeMax_.data()));
+        if (halfDt > 0 && refresh)
+          for (std::size_t i = b; i < b + 4; ++i) refreshVelocities(i);
+        b += 3;
+        continue;
       }
       for (std::uint32_t s = first; s < first + a.sphereCount[b]; ++s) gatherSphere(s, haveBonds);
       bits |= reduceBody(b, halfDt, refresh);
       continue;
     }
-    if (fourWide && b + 4 <= r.hi && a.motion[b + 1] == BodyStore::kPointSphere &&
-        a.motion[b + 2] == BodyStore::kPointSphere && a.motion[b + 3] == BodyStore::kPointSphere &&
-        a.firstSphere[b + 3] == first + 3) {
+    if (fourWide && fourPointSpheresAt(b, r.hi)) {
       // four at a time across SIMD lanes, the operations below lane by lane
       for (std::uint32_t s = first; s < first + 4; ++s) gatherSphere(s, haveBonds);
       const FourPointSpheresReduce four{a.mass + b,           a.x[b].data(),  a.sphereF[first].data(),
                                         a.sphereT[first].data(), a.invInertia[b].data(), a.f[b].data(),
                                         a.t[b].data(),        a.v[b].data(),  a.L[b].data(),
                                         a.w[b].data(),        a.sphereV[first].data()};
-      if (const int fourBits = reduceFourPointSpheres(four, gravity.data(), halfDt, refresh, escapeMin_.data(),
-                                                      escapeMax_.data());
-          fourBits >= 0) {
-        bits |= static_cast<std::uint8_t>(fourBits);
-        b += 3;
-        continue;
-      }
+      bits |= static_cast<std::uint8_t>(
+          reduceFourPointSpheres(four, gravity.data(), halfDt, refresh, escapeMin_.data(), escapeMax_.data()));
+      b += 3;
+      continue;
     }
     gatherSphere(first, haveBonds);
     // reduceBody for one sphere at the centre of mass: its arm is zero, and the torque sum,
@@ -1762,9 +1764,11 @@ Simulation::Displacements Simulation::firstHalfStep(double dt, bool timed) {
       startBusyTimings(nt);
     }
     Displacements moved;
-    const auto tD = timed ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point{};
+    using Clock = std::chrono::steady_clock;
+    Clock::time_point tD;
+    if (timed) tD = Clock::now();
     kickAndDriftBodies(threadBodyStart(me, nt, true), threadBodyStart(me + 1, nt, true), dt, track, moved);
-    if (timed) batchSlots_[me].driftSeconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - tD).count();
+    if (timed) batchSlots_[me].driftSeconds += std::chrono::duration<double>(Clock::now() - tD).count();
     batchSlots_[me].moved = moved;
     if (me == 0) given = nt;
   }
@@ -1857,15 +1861,10 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
   // model's pellets) go in and out of their lanes by transposes (putFourSymmetricTops): the
   // same values as lane by lane. fourTops[g]: lanes [4g, 4g + 4) were put so.
   bool fourTops[SymmetricTopBatch::kLanes / 4] = {};
-  auto fourTopsAt = [&](std::size_t b) {
-    const std::uint8_t m = a.motion[b];
-    if (b + 4 > hi) return false;
-    for (int i = 1; i < 4; ++i)
-      if (a.motion[b + i] != m) return false;
-    for (int i = 0; i < 4; ++i)
-      if (a.sphereCount[b + i] != SymmetricTopBatch::kSpheres) return false;
-    // (firstSphere ascends, each body's spheres contiguous: these are then consecutive)
-    return a.firstSphere[b + 3] == a.firstSphere[b] + 3 * SymmetricTopBatch::kSpheres;
+  const bool fourWide = fourBodyTransposes();
+  auto fourTopsAt = [&](std::size_t b) {  // (b itself is a symmetric top)
+    return fourWide && fourThreeSphereBodiesAt(b, hi) && a.motion[b + 1] == a.motion[b] &&
+           a.motion[b + 2] == a.motion[b] && a.motion[b + 3] == a.motion[b];
   };
   auto mergeLane = [&](int l) {
     m.max2 = std::max(m.max2, batch.dMax2[l]);
@@ -1881,12 +1880,11 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
         const std::uint32_t first = a.firstSphere[b];
         const FourTopsOut out{a.v[b].data(), a.L[b].data(), a.x[b].data(), a.w[b].data(), orientation[b].coeffs().data(),
                               rotation[b].data(), a.sphereX[first].data(), a.sphereV[first].data()};
-        if (takeFourSymmetricTops(batch, l, out)) {
-          if (track)
-            for (int i = 0; i < 4; ++i) mergeLane(l + i);
-          l += 3;
-          continue;
-        }
+        takeFourSymmetricTops(batch, l, out);
+        if (track)
+          for (int i = 0; i < 4; ++i) mergeLane(l + i);
+        l += 3;
+        continue;
       }
       const BodyIndex b = lanes[l];
       const int k = static_cast<int>(batch.axis[l]);
@@ -1920,25 +1918,20 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
     }
     n = 0;
   };
-  auto fourPointSpheresAt = [&](std::size_t b) {  // (b itself is one)
-    return b + 4 <= hi && a.motion[b + 1] == BodyStore::kPointSphere && a.motion[b + 2] == BodyStore::kPointSphere &&
-           a.motion[b + 3] == BodyStore::kPointSphere && a.firstSphere[b + 3] == a.firstSphere[b] + 3;
-  };
   for (std::size_t b = lo; b < hi; ++b) {
     if (a.motion[b] == BodyStore::kPointSphere) {
-      if (fourPointSpheresAt(b)) {  // four at a time across SIMD lanes, the same operations
+      if (fourWide && fourPointSpheresAt(b, hi)) {  // four at a time across SIMD lanes, the same operations
         const std::uint32_t s = a.firstSphere[b];
         const FourPointSpheres four{a.mass + b,        a.f[b].data(),       a.t[b].data(),
                                     a.invInertia[b].data(), a.v[b].data(),  a.x[b].data(),
                                     a.L[b].data(),     a.w[b].data(),       a.sphereX[s].data(),
                                     a.sphereV[s].data(), track ? xAtRebuild[s].data() : nullptr};
         alignas(32) double d[3][4];
-        if (driftFourPointSpheres(four, dt, track, d)) {
-          if (track)
-            for (int i = 0; i < 4; ++i) m.add(Vec3(d[0][i], d[1][i], d[2][i]));
-          b += 3;
-          continue;
-        }
+        driftFourPointSpheres(four, dt, track, d);
+        if (track)
+          for (int i = 0; i < 4; ++i) m.add(Vec3(d[0][i], d[1][i], d[2][i]));
+        b += 3;
+        continue;
       }
       const Vec3 v = a.v[b] + halfDt / a.mass[b] * a.f[b];
       const Vec3 x = a.x[b] + dt * v;
@@ -1960,14 +1953,13 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
         const FourTopsIn in{a.mass + b, a.f[b].data(), a.t[b].data(), a.v[b].data(), a.L[b].data(), a.x[b].data(),
                             a.invInertia[b].data(), orientation[b].coeffs().data(), rotation[b].data(),
                             spheres_.localOffset[first].data(), track ? xAtRebuild[first].data() : nullptr};
-        if (putFourSymmetricTops(batch, n, k, in, track)) {
-          fourTops[n / 4] = true;
-          for (int i = 0; i < 4; ++i) lanes[n + i] = body + i;
-          n += 4;
-          b += 3;
-          if (n == SymmetricTopBatch::kLanes) driftBatch();
-          continue;
-        }
+        putFourSymmetricTops(batch, n, k, in, track);
+        fourTops[n / 4] = true;
+        for (int i = 0; i < 4; ++i) lanes[n + i] = body + i;
+        n += 4;
+        b += 3;
+        if (n == SymmetricTopBatch::kLanes) driftBatch();
+        continue;
       }
       fourTops[n / 4] = false;
       putSymmetricTop(batch, n, body, k, track);

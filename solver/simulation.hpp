@@ -481,6 +481,11 @@ class Simulation {
   // every sphere, but the two cores' speeds are not)
   [[nodiscard]] std::size_t threadBodyStart(int t, int nt, bool drift = false) const;
   [[nodiscard]] int symmetricTopAxis(BodyIndex b) const;  // its symmetry axis, -1 if none (or isotropic)
+  // bodies [b, b + 4) below hi are four point spheres / four bodies of three spheres each, their
+  // spheres consecutive (firstSphere ascends, each body's spheres contiguous): the four-body
+  // paths across SIMD lanes (solver/body_drift_batch.hpp)
+  [[nodiscard]] bool fourPointSpheresAt(std::size_t b, std::size_t hi) const;
+  [[nodiscard]] bool fourThreeSphereBodiesAt(std::size_t b, std::size_t hi) const;
   // one isotropic sphere at its centre of mass (its orientation turns no force)
   // The arrays the per-body sweeps (kickAndDriftBodies, forcePhase2) read and write, as local
   // pointers: through the members, every store made the compiler reload them.

@@ -226,7 +226,8 @@ TEST(FourSymmetricTops, PutMovesEachRecordIntoItsLane) {
         std::fill(std::begin(batch.x0x[0]), std::end(batch.x0x[0]), -7.0);
         const FourTopsIn in{&mass[1],    &f[3],  &t[3], &v[3],          &L[3],           &x[3], &invI[3],
                             &q[4],       &r[9], &offsets[9], &atRebuild[9]};
-        if (!putFourSymmetricTops(batch, n, k, in, track)) GTEST_SKIP() << "no AVX2 here: the lanes are put one by one";
+        if (!fourBodyTransposes()) GTEST_SKIP() << "no AVX2 here: the lanes are put one by one";
+        putFourSymmetricTops(batch, n, k, in, track);
         for (int i = 0; i < 4; ++i) {
           const int l = n + i, b = 1 + i;
           auto same = [&](double got, double want, const char* what) {
@@ -281,7 +282,8 @@ TEST(FourSymmetricTops, TakeWritesTheLanesToTheirRecordsAndNothingElse) {
     const double nan = std::numeric_limits<double>::quiet_NaN();
     std::vector<double> v(18, nan), L(18, nan), x(18, nan), w(18, nan), q(24, nan), r(54, nan), sx(54, nan), sv(54, nan);
     const FourTopsOut out{&v[3], &L[3], &x[3], &w[3], &q[4], &r[9], &sx[9], &sv[9]};
-    if (!takeFourSymmetricTops(batch, n, out)) GTEST_SKIP() << "no AVX2 here: the lanes are taken one by one";
+    if (!fourBodyTransposes()) GTEST_SKIP() << "no AVX2 here: the lanes are taken one by one";
+    takeFourSymmetricTops(batch, n, out);
     auto check = [&](const std::vector<double>& record, std::size_t size, auto&& want) {
       for (std::size_t e = 0; e < record.size(); ++e) {
         const std::size_t b = e / size, c = e % size;
@@ -342,8 +344,8 @@ TEST(FourBodies, ReductionIsReduceBodysToTheBitWithItsStateBits) {
     }
     std::vector<double> gotF(12), gotT(12);
     const FourBodiesReduce four{mass.data(), x.data(), sf.data(), st.data(), sp.data(), gotF.data(), gotT.data(), v.data(), L.data()};
+    if (!fourBodyTransposes()) GTEST_SKIP() << "no AVX2 here: the bodies are reduced one by one";
     const int got = reduceFourBodies(four, gravity.data(), halfDt, escapeMin.data(), escapeMax.data());
-    if (got < 0) GTEST_SKIP() << "no AVX2 here: the bodies are reduced one by one";
     EXPECT_EQ(got, wantBits) << "trial " << trial;
     for (int e = 0; e < 12; ++e) {
       EXPECT_EQ(bits(gotF[e]), bits(wantF[e])) << "force " << e << " of trial " << trial;
@@ -367,7 +369,8 @@ TEST(FourPointSpheres, DriftIsTheScalarBranchsToTheBit) {
     const FourPointSpheres four{mass.data(), f.data(), t.data(), invI.data(), v.data(), x.data(), L.data(), w.data(),
                                 sx.data(),   sv.data(), x0.data()};
     alignas(32) double d[3][4] = {};
-    if (!driftFourPointSpheres(four, dt, track, d)) GTEST_SKIP() << "no AVX2 here: the spheres drift one by one";
+    if (!fourBodyTransposes()) GTEST_SKIP() << "no AVX2 here: the spheres drift one by one";
+    driftFourPointSpheres(four, dt, track, d);
     for (int b = 0; b < 4; ++b) {
       // kickAndDriftBodies' point-sphere branch
       const Vec3 wantV = Vec3(&v0[3 * b]) + halfDt / mass[b] * Vec3(&f[3 * b]);
@@ -404,8 +407,8 @@ TEST(FourPointSpheres, ReductionIsTheScalarBranchsToTheBitWithItsStateBits) {
     std::vector<double> f(12), t(12), v = v0, L = L0, w(12, nan), sv(12, nan);
     const FourPointSpheresReduce four{mass.data(), x.data(), F.data(), T.data(), invI.data(), f.data(),
                                       t.data(),    v.data(), L.data(), w.data(), sv.data()};
+    if (!fourBodyTransposes()) GTEST_SKIP() << "no AVX2 here: the spheres are reduced one by one";
     const int got = reduceFourPointSpheres(four, gravity.data(), halfDt, refresh, escapeMin.data(), escapeMax.data());
-    if (got < 0) GTEST_SKIP() << "no AVX2 here: the spheres are reduced one by one";
     int wantBits = 0;
     for (int b = 0; b < 4; ++b) {
       // forcePhase2's point-sphere branch
