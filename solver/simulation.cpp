@@ -91,6 +91,8 @@ Simulation::Simulation(SimulationConfig config) : config_(std::move(config)) {
     throw SetupError("domain max must be above domain min in every direction");
   if (config_.threads < 1) throw SetupError("threads must be >= 1");
   if (config_.skin < 0) throw SetupError("skin must be >= 0 m");
+  if (!(config_.skinPerRadius > 0 && config_.skinPerRadius <= 4))
+    throw SetupError("skin per radius must be in (0, 4] largest sphere radii");
   escapeMin_ = config_.domainMin;
   escapeMax_ = config_.domainMax;
   for (int d = 0; d < 3; ++d)
@@ -472,7 +474,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   ++rebuilds_;
   rebalanceThreads();
   const std::size_t n = spheres_.size();
-  skin_ = config_.skin > 0 ? config_.skin : 0.5 * maxRadius_;  // 0.25 x diameter
+  skin_ = config_.skin > 0 ? config_.skin : config_.skinPerRadius * maxRadius_;
   const double cellSize = std::max(2 * maxRadius_ + skin_, 1e-6);
   if (cellSize != grid_.cellSize || gridOrigin_ != config_.domainMin) {
     grid_.origin = config_.domainMin;

@@ -38,7 +38,11 @@ struct SimulationConfig {
   Vec3 gravity = Vec3(0, 0, -9.81);        ///< m/s^2
   Vec3 domainMin = Vec3::Constant(-1.0);   ///< m, bodies leaving this box escape
   Vec3 domainMax = Vec3::Constant(1.0);    ///< m
-  double skin = 0;                         ///< Verlet skin, m; 0 = 0.25 x the largest diameter
+  double skin = 0;                         ///< Verlet skin, m; 0 = skinPerRadius x the largest radius
+  /// The skin in largest sphere radii where `skin` is 0. A wider skin rebuilds less often and
+  /// scans more candidates every step: 0.5 suits slow, dense packings (the can, the drums), a
+  /// chute's falling stream rebuilds every ~40 steps at 0.5 and runs a little faster at 0.6.
+  double skinPerRadius = 0.5;
   int threads = 1;                         ///< OpenMP threads of the force pass
   /// When set, each step takes its thread count from here (>= 1; a service lends idle cores to
   /// a running run). Results do not depend on the thread count, so it may change mid-run.

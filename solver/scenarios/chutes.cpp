@@ -461,6 +461,7 @@ ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObs
   cfg.threads = spec.threads;
   cfg.threadBudget = spec.threadBudget;
   cfg.reorderEveryRebuilds = kReorderEveryRebuilds;
+  cfg.skinPerRadius = kChuteSkinPerRadius;
   cfg.pointSphereOrientations = spec.snapshotInterval > 0;  // only snapshots report them
   // pellets leaving this box (off the receiving belt's end, over the sides) are removed
   cfg.domainMin = Vec3(lo.x() - 0.1, lo.y() - 0.05, -0.3);

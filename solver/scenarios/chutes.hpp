@@ -72,6 +72,14 @@ struct FeedInsertion {
   double minFeedLength = 0;     ///< m of feed belt this needs
 };
 inline constexpr double kFeedSettleLength = 0.1;  ///< m of belt between landing and the head
+/// The chutes' Verlet skin in largest sphere radii (SimulationConfig::skinPerRadius): their
+/// falling stream rebuilt the lists every ~40 steps at the default 0.5, a fifth of the run's
+/// time. Measured within one run of the 0.8 s quick sloped slice on 2 threads, the skin switched
+/// every 7 rebuilds (an A/A run read 1.01): 0.6 and 0.7 1.01-1.02x faster than 0.5; 0.9 1.15x
+/// slower (every step scans more candidates), 2026-12. Local displacement bounds (the spread of
+/// the displacements in regions of 2-8 cells) would have saved only ~10 % of the rebuilds: the
+/// stream's impacts move neighbours apart as fast as the whole.
+inline constexpr double kChuteSkinPerRadius = 0.6;
 /// (density: the pellet material's, kg/m^3)
 FeedInsertion feedInsertion(const ChuteSpec& spec, const PelletModel& model, double density);
 /// Whether spec.chute.feed_length is too short for its rate and pellets (feedInsertion with the

@@ -88,6 +88,44 @@ TEST(NeighborList, AStreamHittingASphereAtRestTouchesItOnTime) {
   EXPECT_NEAR(static_cast<double>(firstTouch), static_cast<double>(expected), 1.0);
 }
 
+// The skin's width (SimulationConfig::skinPerRadius, the chutes' 0.6) changes when the lists
+// are rebuilt, never a force: the same stream hitting the same sphere gives the same velocities
+// to the bit at 0.5 and 1.0 radii, with fewer rebuilds at 1.0. Out of range is a SetupError.
+TEST(NeighborList, AWiderSkinRebuildsLessAndChangesNoForce) {
+  struct Outcome {
+    std::uint64_t rebuilds;
+    double skin;
+    std::vector<Vec3> velocity;
+  };
+  auto hit = [](double skinPerRadius) {
+    SimulationConfig cfg = freeSpace();
+    cfg.skinPerRadius = skinPerRadius;
+    Simulation sim(cfg);
+    const MaterialId m = addGlass(sim);
+    const double pitch = 2 * kRadius + 0.001;
+    addLattice(sim, m, Vec3(-3 * pitch - 2 * kRadius - 0.04, 0, 0), Vec3(4.0, 0, 0));
+    sim.addSphere(Vec3(0, 0, 0), kRadius, m);
+    sim.advance(1400);  // 40 mm of flight, then ~30 steps of collision
+    return Outcome{sim.neighborRebuilds(), sim.skin(), sim.bodies().velocity};
+  };
+  const Outcome narrow = hit(0.5), wide = hit(1.0);
+  std::printf("[neighbours] skin %.2f mm: %llu rebuilds; %.2f mm: %llu\n", 1e3 * narrow.skin,
+              static_cast<unsigned long long>(narrow.rebuilds), 1e3 * wide.skin,
+              static_cast<unsigned long long>(wide.rebuilds));
+  EXPECT_DOUBLE_EQ(narrow.skin, 0.5 * kRadius);
+  EXPECT_DOUBLE_EQ(wide.skin, 1.0 * kRadius);
+  EXPECT_LT(wide.rebuilds, narrow.rebuilds * 3 / 4);
+  ASSERT_EQ(narrow.velocity.size(), wide.velocity.size());
+  ASSERT_GT(narrow.velocity.back().norm(), 0) << "the target was never hit";
+  for (std::size_t b = 0; b < narrow.velocity.size(); ++b)
+    for (int d = 0; d < 3; ++d) ASSERT_EQ(narrow.velocity[b][d], wide.velocity[b][d]) << "body " << b;
+  for (const double bad : {0.0, -0.5, 5.0, std::nan("")}) {
+    SimulationConfig cfg = freeSpace();
+    cfg.skinPerRadius = bad;
+    EXPECT_THROW(Simulation sim(cfg), SetupError) << bad;
+  }
+}
+
 // Bodies leaving the domain under EscapePolicy::Remove: each is taken out at the next rebuild
 // the displacements ask for, not with a rebuild of its own (a chute loses a pellet at its belt's
 // end every few steps: removal rebuilds had been two thirds of a dense chute's rebuilds). Under
