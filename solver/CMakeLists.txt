@@ -8,6 +8,7 @@ add_library(pelletdem_solver
   simulation.cpp
   pair_contact_batch.cpp
   body_drift_batch.cpp
+  pair_search_kernel.cpp
   probe.cpp
   force_statistics.cpp
   scenarios/scenario.cpp
@@ -32,4 +33,4 @@ target_compile_options(pelletdem_solver PRIVATE -fno-math-errno)
 # -fno-trapping-math the compiler may not hoist them out of the selects, and the loop would not
 # be vectorised (no result changes: the IEEE operations are the same, only their exceptions'
 # flags are not kept)
-set_source_files_properties(pair_contact_batch.cpp body_drift_batch.cpp PROPERTIES COMPILE_OPTIONS "-fno-trapping-math;-ffp-contract=off")
+set_source_files_properties(pair_contact_batch.cpp body_drift_batch.cpp pair_search_kernel.cpp PROPERTIES COMPILE_OPTIONS "-fno-trapping-math;-ffp-contract=off")

@@ -2,6 +2,7 @@
 
 #include "solver/body_drift_batch.hpp"
 #include "solver/pair_contact_batch.hpp"
+#include "solver/pair_search_kernel.hpp"
 #include "solver/rigid_rotation.hpp"
 
 #include "solver/spin_barrier.hpp"
@@ -941,12 +942,8 @@ void Simulation::searchCandidatePairs(int team, const std::uint32_t* bucketEnd) 
             hits[m] = q;
             m += (dx * dx + dy * dy + dz * dz < cut * cut) ? 1 : 0;
           }
-        } else {  // (x - 0 = x: the same test without the shifts)
-          for (std::uint32_t q = t + 1; q < n; ++q) {
-            const double dx = cand[q].x - a.x, dy = cand[q].y - a.y, dz = cand[q].z - a.z, cut = reach + cand[q].r;
-            hits[m] = q;
-            m += (dx * dx + dy * dy + dz * dz < cut * cut) ? 1 : 0;
-          }
+        } else {  // (x - 0 = x: the same test without the shifts, 4 or 8 candidates at a time)
+          m = candidatesWithinReach(cand, t + 1, n, a, reach, hits);
         }
         for (std::uint32_t h = 0; h < m; ++h) keep(w.sphere[t], w.sphere[hits[h]], w.code[hits[h]]);
       }

@@ -24,6 +24,7 @@
 #include "solver/materials.hpp"
 #include "solver/mesh.hpp"
 #include "solver/observer.hpp"
+#include "solver/pair_search_kernel.hpp"
 #include "solver/state_archive.hpp"
 #include "solver/team_trials.hpp"
 #include "solver/vec.hpp"
@@ -621,9 +622,7 @@ class Simulation {
   std::vector<Vec3> scratchSpring_, scratchShift_;
   std::vector<std::uint8_t> scratchActive_;
   std::vector<std::pair<std::uint64_t, std::uint32_t>> cellEntries_, cellEntriesScratch_;  // (cell key, sphere), scratch
-  struct PackedSphere {
-    double x, y, z, r;  // a sphere's image position (m) and radius (m)
-  };
+  using PackedSphere = solver::PackedSphere;  // (solver/pair_search_kernel.hpp)
   std::vector<PackedSphere> cellSpheres_;  // the cell bins' members in bin order (rebuildNeighbors)
   // One thread's candidates of a cell in the pair search (searchCandidatePairs): its stencil's
   // members (positions and radii), each with its sphere, the code of its cell's shift and
