@@ -1053,7 +1053,7 @@ __attribute__((always_inline)) inline bool Simulation::findTouching(const Candid
   const double dist2 = d.squaredNorm();
   const double rs = ri + a.radius[j];
   const bool touches = !(dist2 >= rs * rs);  // (a NaN distance touches: the state check catches it)
-  out = {d, dist2, i, k};
+  out = {i, k};
   if (a.active[k] > static_cast<std::uint8_t>(touches)) endPairContact(k);  // parted
   return touches;
 }
@@ -1141,12 +1141,12 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
   auto evaluate = [&] {
     int n = 0;
     for (int q = 0; q < nTouching; ++q)
-      if (touching[q].dist2 >= 0) gatherPairContact(batch, n++, touching[q], withParams);
+      if (pairJ_[touching[q].k] < shi) gatherPairContact(batch, n++, touching[q], withParams);
     evaluatePairContacts(batch, n, historyDt_);
     int l = 0;
     for (int q = 0; q < nTouching; ++q) {
       const TouchingPair& c = touching[q];
-      if (c.dist2 < 0) {  // a cross pair, evaluated in phase 1
+      if (pairJ_[c.k] >= shi) {  // a cross pair, evaluated in phase 1
         spheres_.force[c.i] += pairForce_[c.k];
         spheres_.torque[c.i] += pairTorqueI_[c.k];
         continue;
@@ -1172,7 +1172,7 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
   for (std::uint32_t k = pairStart_[slo], kEnd = pairStart_[shi]; k < kEnd; ++k) {
     const std::uint32_t i = owner[k];
     if (cand.pairJ[k] >= shi) {  // a cross pair (the tail of i's list)
-      if (cand.active[k]) touching[nTouching++] = {Vec3::Zero(), -1.0, i, k};
+      if (cand.active[k]) touching[nTouching++] = {i, k};
     } else {
       nTouching += findTouching(cand, i, cand.position[i], cand.radius[i], k, touching[nTouching]);
     }
@@ -1197,10 +1197,12 @@ bool Simulation::pairParamsPerContact(PairContactBatch& b) const {
 
 inline void Simulation::gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c, bool withParams) const {
   const std::uint32_t i = c.i, k = c.k, j = pairJ_[k];
-  b.dx[l] = c.d.x();
-  b.dy[l] = c.d.y();
-  b.dz[l] = c.d.z();
-  b.dist2[l] = c.dist2;
+  Vec3 d = spheres_.position[i] - spheres_.position[j];  // (findTouching's operations)
+  if (periodic_ && pairShifted_[k]) d -= pairShift_[k];
+  b.dx[l] = d.x();
+  b.dy[l] = d.y();
+  b.dz[l] = d.z();
+  b.dist2[l] = d.squaredNorm();
   b.ri[l] = spheres_.radius[i];
   b.rj[l] = spheres_.radius[j];
   const Vec3& vi = spheres_.velocity[i];

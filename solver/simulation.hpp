@@ -397,9 +397,11 @@ class Simulation {
   void crossPairForces(int me, int nt);          // phase 1: share me of nt, into the slots
   void endPairContact(std::uint32_t k);          // pair k parted: inactive, no history
   void ownPairForces(const ThreadRange& r, const ThreadPairs& tp);  // phase 2: the sums
-  struct TouchingPair {  // a candidate pair found touching by ownPairForces' first pass
-    Vec3 d;              ///< x_i - x_j (j's nearest image), m
-    double dist2;        ///< |d|^2, m^2; < 0: a cross pair, its force in the slots
+  // A candidate pair found touching by ownPairForces' first pass (or a cross pair's place in
+  // the order: its j past the range, its force in the slots). Its distance is computed again when
+  // it is gathered (the same operations): every candidate writes an entry, and 8 bytes instead
+  // of the 48 with the distance took the scan's stores out of its way.
+  struct TouchingPair {
     std::uint32_t i, k;  ///< sphere i and the pair's index in i's list
   };
   // The arrays the candidate test reads, as local pointers: through the members, every store
@@ -417,7 +419,8 @@ class Simulation {
   // keeps it on a hit: no branch on the outcome); a contact that parted ends; true if it touches
   bool findTouching(const CandidateArrays& a, std::uint32_t i, const Vec3& xi, double ri, std::uint32_t k,
                     TouchingPair& out);
-  // touching pair c into lane l of a batch (evaluatePairContacts); a lane's history and
+  // touching pair c into lane l of a batch (evaluatePairContacts; its distance as findTouching
+  // computed it); a lane's history and
   // reported forces back into pair k
   // (`withParams` false: the batch's material parameters are already in every lane)
   void gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c, bool withParams) const;
