@@ -350,6 +350,27 @@ void placeWall(Wall& w, double t) {
 }
 }  // namespace
 
+namespace {
+// The load balance's timing of one section of a thread's work (rebalanceThreads): the seconds
+// from its construction to its destruction added to *into; nothing when into is null (a step
+// that is not timed).
+class SectionTimer {
+ public:
+  explicit SectionTimer(double* into) : into_(into) {
+    if (into_) start_ = std::chrono::steady_clock::now();
+  }
+  ~SectionTimer() {
+    if (into_) *into_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  }
+  SectionTimer(const SectionTimer&) = delete;
+  SectionTimer& operator=(const SectionTimer&) = delete;
+
+ private:
+  double* into_;
+  std::chrono::steady_clock::time_point start_;
+};
+}  // namespace
+
 void Simulation::updateWalls(double t) {
   for (auto& w : walls_) placeWall(w, t);
 }
@@ -1044,12 +1065,18 @@ Simulation::CandidateArrays Simulation::candidateArrays() const {
           periodic_ ? pairShifted_.data() : nullptr, periodic_ ? pairShift_.data() : nullptr};
 }
 
+__attribute__((always_inline)) inline Vec3 Simulation::pairSeparation(const CandidateArrays& a, const Vec3& xi,
+                                                                    std::uint32_t j, std::uint32_t k) {
+  Vec3 d = xi - a.position[j];
+  if (a.shifted && a.shifted[k]) d -= a.shift[k];  // j's image nearest i
+  return d;
+}
+
 __attribute__((always_inline)) inline bool Simulation::findTouching(const CandidateArrays& a, std::uint32_t i,
                                                                  const Vec3& xi, double ri, std::uint32_t k,
                                                                  TouchingPair& out) {
   const std::uint32_t j = a.pairJ[k];
-  Vec3 d = xi - a.position[j];
-  if (a.shifted && a.shifted[k]) d -= a.shift[k];  // j's image nearest i
+  const Vec3 d = pairSeparation(a, xi, j, k);
   const double dist2 = d.squaredNorm();
   const double rs = ri + a.radius[j];
   const bool touches = !(dist2 >= rs * rs);  // (a NaN distance touches: the state check catches it)
@@ -1197,8 +1224,7 @@ bool Simulation::pairParamsPerContact(PairContactBatch& b) const {
 
 inline void Simulation::gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c, bool withParams) const {
   const std::uint32_t i = c.i, k = c.k, j = pairJ_[k];
-  Vec3 d = spheres_.position[i] - spheres_.position[j];  // (findTouching's operations)
-  if (periodic_ && pairShifted_[k]) d -= pairShift_[k];
+  const Vec3 d = pairSeparation(candidateArrays(), spheres_.position[i], j, k);  // (as findTouching found it)
   b.dx[l] = d.x();
   b.dy[l] = d.y();
   b.dz[l] = d.z();
@@ -1706,7 +1732,6 @@ void Simulation::forcePass(double halfDt, bool timed) {
   const int team = teamSize();
   const bool buildPairs = threadPairsStale(team);
   int given = team;
-  using Clock = std::chrono::steady_clock;
 #pragma omp parallel num_threads(team)
   {
     const int nt = omp_get_num_threads(), me = omp_get_thread_num();
@@ -1722,14 +1747,12 @@ void Simulation::forcePass(double halfDt, bool timed) {
     const bool timeMe = timed && busyTeam_ == nt;
     forcePhase1(me, nt, haveBonds);
 #pragma omp barrier
-    Clock::time_point tA;
-    if (timeMe) tA = Clock::now();
-    if (escapeStops(forcePhase2(r, threadPairs_[me], wallWork_[me], halfDt, true, haveBonds)))
-      escapeFlag_.store(true, std::memory_order_relaxed);
-    if (timeMe) {
-      batchSlots_[me].busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
-      ++batchSlots_[me].measured;
+    {
+      const SectionTimer timer(timeMe ? &batchSlots_[me].busySeconds : nullptr);
+      if (escapeStops(forcePhase2(r, threadPairs_[me], wallWork_[me], halfDt, true, haveBonds)))
+        escapeFlag_.store(true, std::memory_order_relaxed);
     }
+    if (timeMe) ++batchSlots_[me].measured;
   }
   threadPairsTeam_ = given;
   if (haveBonds) countBrokenBonds();
@@ -1765,11 +1788,10 @@ Simulation::Displacements Simulation::firstHalfStep(double dt, bool timed) {
       startBusyTimings(nt);
     }
     Displacements moved;
-    using Clock = std::chrono::steady_clock;
-    Clock::time_point tD;
-    if (timed) tD = Clock::now();
-    kickAndDriftBodies(threadBodyStart(me, nt, true), threadBodyStart(me + 1, nt, true), dt, track, moved);
-    if (timed) batchSlots_[me].driftSeconds += std::chrono::duration<double>(Clock::now() - tD).count();
+    {
+      const SectionTimer timer(timed ? &batchSlots_[me].driftSeconds : nullptr);
+      kickAndDriftBodies(threadBodyStart(me, nt, true), threadBodyStart(me + 1, nt, true), dt, track, moved);
+    }
     batchSlots_[me].moved = moved;
     if (me == 0) given = nt;
   }
@@ -2351,15 +2373,14 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
     double myTime = startTime;
     placeWallView(walls, me, myTime);
     barrier.wait();  // (thread 0 places walls_ in the first step: every copy is taken)
-    using Clock = std::chrono::steady_clock;
     for (std::uint32_t local = 0;; ++local) {
       // every kBalanceEvery-th step's phase 2 is timed for the load balance (rebalanceThreads)
       const bool timed = nt > 1 && local % kBalanceEvery == 0;
       Displacements md;
-      Clock::time_point tD;
-      if (timed) tD = Clock::now();
-      kickAndDriftBodies(driftLo, driftHi, dt, true, md);
-      if (timed) mine.driftSeconds += std::chrono::duration<double>(Clock::now() - tD).count();
+      {
+        const SectionTimer timer(timed ? &mine.driftSeconds : nullptr);
+        kickAndDriftBodies(driftLo, driftHi, dt, true, md);
+      }
       mine.moved = md;
       myTime += dt;
       if (me == 0) {
@@ -2396,13 +2417,11 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       // the kicked angular velocity and sphere velocities serve only who looks between steps:
       // the next drift sets both afresh, so inside the batch only its last step computes them
       const bool last = stopAfter;
-      Clock::time_point tA;
-      if (timed) tA = Clock::now();
-      mine.escaped = forcePhase2(r, tp, walls, halfDt, last, haveBonds);
-      if (timed) {
-        mine.busySeconds += std::chrono::duration<double>(Clock::now() - tA).count();
-        ++mine.measured;
+      {
+        const SectionTimer timer(timed ? &mine.busySeconds : nullptr);
+        mine.escaped = forcePhase2(r, tp, walls, halfDt, last, haveBonds);
       }
+      if (timed) ++mine.measured;
       barrier.wait();  // B4: the step is done (the next drift reads every range's reduced bodies)
       std::uint8_t escapeBits = 0;
       for (int t = 0; t < nt; ++t) escapeBits |= batchSlots_[t].escaped;

@@ -419,6 +419,8 @@ class Simulation {
   // keeps it on a hit: no branch on the outcome); a contact that parted ends; true if it touches
   bool findTouching(const CandidateArrays& a, std::uint32_t i, const Vec3& xi, double ri, std::uint32_t k,
                     TouchingPair& out);
+  // x_i - x_j of pair k (j's image nearest i), the one computation of the test and the gather
+  static Vec3 pairSeparation(const CandidateArrays& a, const Vec3& xi, std::uint32_t j, std::uint32_t k);
   // touching pair c into lane l of a batch (evaluatePairContacts; its distance as findTouching
   // computed it); a lane's history and
   // reported forces back into pair k
