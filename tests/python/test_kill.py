@@ -29,8 +29,10 @@ from daemon import start_daemon  # noqa: E402
 # 36 pellets, 0.15 s simulated: about half a second of wall time per run
 SHORT = ('{"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 0.1, '
          '"steadyStart": 0.02, "sampleMass": 0.1}')
-# the same can for 1 s: a few seconds of wall time, killed mid-way and resumed from checkpoints
-LONGER = ('{"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 1.0, '
+# the same can for 4 s: about two seconds of wall time (1 s took 0.5 s by session 20, and the
+# kills, 0.05-1.5 s after the submissions, then never found one running), killed mid-way and
+# resumed from checkpoints
+LONGER = ('{"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 4.0, '
           '"steadyStart": 0.2, "sampleMass": 0.1}')
 
 
