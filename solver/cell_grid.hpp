@@ -9,6 +9,8 @@
 #include <utility>
 #include <vector>
 
+#include <omp.h>
+
 #include "solver/vec.hpp"
 
 namespace pelletdem::solver {
@@ -54,33 +56,56 @@ class KeyedBins {
   /// The same bins from entries whose values ascend (entry k's value < entry k + 1's, as when
   /// entry k is sphere k's): a stable radix sort on the key then gives the order std::sort
   /// gives, in linear time (11-bit digits, as many as the largest key needs; a comparison sort
-  /// of a chute's spheres was a seventh of its rebuild).
+  /// of a chute's spheres was a seventh of its rebuild), on `threads` threads (the same bins for
+  /// any count: each counts its own run of entries, a digit's slots go to the runs in order).
+  /// Without `hashed`, find() searches the sorted keys (bins walked in order need no table).
   void buildFromAscendingValues(std::vector<std::pair<std::uint64_t, Value>>& entries,
-                                std::vector<std::pair<std::uint64_t, Value>>& scratch) {
+                                std::vector<std::pair<std::uint64_t, Value>>& scratch, int threads = 1,
+                                bool hashed = true) {
     constexpr int kBits = 11;
     constexpr std::size_t kRadix = std::size_t{1} << kBits;
+    const std::size_t n = entries.size();
+    // (a few thousand entries a thread at least: below that the team's start costs more)
+    const int nt = static_cast<int>(std::clamp<std::size_t>(n / 4096, 1, static_cast<std::size_t>(std::max(threads, 1))));
     std::uint64_t maxKey = 0;
     for (const auto& e : entries) maxKey = std::max(maxKey, e.first);
-    scratch.resize(entries.size());
+    scratch.resize(n);
+    digitCounts_.resize(static_cast<std::size_t>(nt) * kRadix);
     Entries* from = &entries;
     Entries* to = &scratch;
     for (int shift = 0; shift < 64 && (maxKey >> shift) != 0; shift += kBits) {
-      std::array<std::uint32_t, kRadix> count{};
-      for (const auto& e : *from) ++count[(e.first >> shift) & (kRadix - 1)];
-      std::uint32_t sum = 0;
-      for (auto& c : count) {
-        const std::uint32_t here = c;
-        c = sum;
-        sum += here;
+      // each thread counts the digits of its own run of entries; a digit's slots go to the
+      // threads in order, so the scatter is stable and the same for any team
+#pragma omp parallel num_threads(nt)
+      {
+        const int t = omp_get_thread_num();
+        const std::size_t lo = n * static_cast<std::size_t>(t) / static_cast<std::size_t>(nt);
+        const std::size_t hi = n * static_cast<std::size_t>(t + 1) / static_cast<std::size_t>(nt);
+        std::uint32_t* const count = digitCounts_.data() + static_cast<std::size_t>(t) * kRadix;
+        std::fill(count, count + kRadix, 0u);
+        for (std::size_t k = lo; k < hi; ++k) ++count[((*from)[k].first >> shift) & (kRadix - 1)];
+#pragma omp barrier
+#pragma omp single
+        {
+          std::uint32_t sum = 0;
+          for (std::size_t d = 0; d < kRadix; ++d)
+            for (int u = 0; u < nt; ++u) {
+              std::uint32_t& c = digitCounts_[static_cast<std::size_t>(u) * kRadix + d];
+              const std::uint32_t here = c;
+              c = sum;
+              sum += here;
+            }
+        }
+        for (std::size_t k = lo; k < hi; ++k) (*to)[count[((*from)[k].first >> shift) & (kRadix - 1)]++] = (*from)[k];
       }
-      for (const auto& e : *from) (*to)[count[(e.first >> shift) & (kRadix - 1)]++] = e;
       std::swap(from, to);
     }
     if (from != &entries) entries.swap(*from);
-    index(entries);
+    index(entries, hashed);
   }
-  /// (the bins of entries sorted by (key, value))
-  void index(const std::vector<std::pair<std::uint64_t, Value>>& entries) {
+  /// (the bins of entries sorted by (key, value); without `hashed`, find() searches the sorted
+  /// keys instead of a hash table: for bins that are walked in order, not looked up)
+  void index(const std::vector<std::pair<std::uint64_t, Value>>& entries, bool hashed = true) {
     values_.resize(entries.size());
     keys_.clear();
     starts_.clear();
@@ -92,6 +117,10 @@ class KeyedBins {
       values_[k] = entries[k].second;
     }
     starts_.push_back(static_cast<std::uint32_t>(entries.size()));
+    if (!hashed) {
+      table_.clear();
+      return;
+    }
     std::size_t cap = 16;
     while (cap < 2 * keys_.size()) cap <<= 1;
     mask_ = cap - 1;
@@ -112,6 +141,10 @@ class KeyedBins {
   /// The occupied cell with this key (an index in [0, cells())), or kEmpty.
   [[nodiscard]] std::uint32_t find(std::uint64_t key) const {
     if (keys_.empty()) return kEmpty;
+    if (table_.empty()) {  // (not hashed)
+      const std::uint32_t u = lowerBound(key);
+      return u < keys_.size() && keys_[u] == key ? u : kEmpty;
+    }
     std::size_t h = hash(key);
     while (true) {
       const std::uint32_t u = table_[h];
@@ -125,6 +158,26 @@ class KeyedBins {
   /// The first occupied cell whose key is not below `key` (cells() if none).
   [[nodiscard]] std::uint32_t lowerBound(std::uint64_t key) const {
     return static_cast<std::uint32_t>(std::lower_bound(keys_.begin(), keys_.end(), key) - keys_.begin());
+  }
+  /// lowerBound(key) for a key not below the one whose lower bound is `from` (every cell before
+  /// `from` is below `key`): a search that gallops forward from there, so that a walk over
+  /// ascending keys reads the cells in order instead of hashing each key.
+  [[nodiscard]] std::uint32_t lowerBoundFrom(std::uint32_t from, std::uint64_t key) const {
+    const std::size_t n = keys_.size();
+    std::size_t lo = from, hi = from, step = 1;
+    while (hi < n && keys_[hi] < key) {
+      lo = hi + 1;
+      hi = from + step;
+      step <<= 1;
+    }
+    hi = std::min(hi, n);
+    return static_cast<std::uint32_t>(std::lower_bound(keys_.begin() + lo, keys_.begin() + hi, key) - keys_.begin());
+  }
+  /// Calls f(value) for each value of occupied cell u (none for kEmpty).
+  template <class F>
+  void forEachIn(std::uint32_t u, F&& f) const {
+    if (u == kEmpty) return;
+    for (std::uint32_t k = starts_[u]; k < starts_[u + 1]; ++k) f(values_[k]);
   }
   [[nodiscard]] std::uint32_t begin(std::uint32_t u) const { return starts_[u]; }
   [[nodiscard]] std::uint32_t end(std::uint32_t u) const { return starts_[u + 1]; }
@@ -141,6 +194,7 @@ class KeyedBins {
   std::vector<std::uint32_t> starts_;
   std::vector<Value> values_;
   std::vector<std::uint32_t> table_;
+  std::vector<std::uint32_t> digitCounts_;  // (buildFromAscendingValues' scratch: a radix's counts a thread)
   std::size_t mask_ = 0;
 };
 

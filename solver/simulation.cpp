@@ -537,16 +537,23 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       }
       entries[i] = {sphereCell_[i], static_cast<std::uint32_t>(i)};
     }
-    sphereBins_.buildFromAscendingValues(entries, cellEntriesScratch_);
+    // (the bins are walked in key order; only the pair search's wrapped cells look a key up)
+    sphereBins_.buildFromAscendingValues(entries, cellEntriesScratch_, teamSize(), periodic_);
     // the members' images and radii in cell order: the pair search reads its candidates as a
     // contiguous stream instead of gathering positions by sphere index
+    // (and each sphere's cell, as an index of the occupied cells: the wall candidates below)
     const auto& members = sphereBins_.values();
     cellSpheres_.resize(n);
+    sphereBin_.resize(n);
+    const auto ncells = static_cast<std::ptrdiff_t>(sphereBins_.cells());
 #pragma omp parallel for schedule(static) num_threads(teamSize())
-    for (std::size_t q = 0; q < n; ++q) {
-      const std::uint32_t s = members[q];
-      const Vec3 x = periodic_ ? Vec3(spheres_.position[s] + sphereWrap_[s]) : spheres_.position[s];
-      cellSpheres_[q] = {x.x(), x.y(), x.z(), spheres_.radius[s]};
+    for (std::ptrdiff_t u = 0; u < ncells; ++u) {
+      for (std::uint32_t q = sphereBins_.begin(static_cast<std::uint32_t>(u)); q < sphereBins_.end(static_cast<std::uint32_t>(u)); ++q) {
+        const std::uint32_t s = members[q];
+        const Vec3 x = periodic_ ? Vec3(spheres_.position[s] + sphereWrap_[s]) : spheres_.position[s];
+        cellSpheres_[q] = {x.x(), x.y(), x.z(), spheres_.radius[s]};
+        sphereBin_[s] = static_cast<std::uint32_t>(u);
+      }
     }
   }
 
@@ -692,17 +699,22 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       newActive[k] = pairActive_[old];
       newConst[k] = pairConst_[old];
     };
+    // a renumbering that keeps the order (escaped bodies removed, the rest in their order):
+    // old j ascends with new j, and i < j holds in both, as without one
+    const bool orderKept = newToOld && std::is_sorted(newToOld->begin(), newToOld->end());
 #pragma omp parallel for schedule(dynamic, 256) num_threads(teamSize())
     for (std::ptrdiff_t si = 0; si < sn; ++si) {
       const auto i = static_cast<std::uint32_t>(si);
-      if (!newToOld) {
-        // the same indices: i's old and new lists, both sorted by j, side by side (j > i in
-        // both: no pair was stored the other way round)
-        std::uint32_t old = i < oldN ? pairStart_[i] : 0;
-        const std::uint32_t oldEnd = i < oldN ? pairStart_[i + 1] : 0;
+      if (!newToOld || orderKept) {
+        // i's old and new lists, both sorted by j, side by side (j > i in both: no pair was
+        // stored the other way round); a sphere added since has no old list, and no old pair
+        const std::uint32_t oi = oldIndex(i);
+        std::uint32_t old = oi != kInvalidIndex ? pairStart_[oi] : 0;
+        const std::uint32_t oldEnd = oi != kInvalidIndex ? pairStart_[oi + 1] : 0;
         for (std::uint32_t k = newStart[i]; k < newStart[i + 1]; ++k) {
-          while (old < oldEnd && pairJ_[old] < newJ[k]) ++old;
-          carry(i, k, old < oldEnd && pairJ_[old] == newJ[k] ? old : kInvalidIndex, false);
+          const std::uint32_t oj = oldIndex(newJ[k]);
+          while (old < oldEnd && pairJ_[old] < oj) ++old;
+          carry(i, k, oj != kInvalidIndex && old < oldEnd && pairJ_[old] == oj ? old : kInvalidIndex, false);
         }
         continue;
       }
@@ -732,15 +744,30 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   pairFn_.resize(np);
   pairFt2_.resize(np);
   threadPairsTeam_ = 0;  // the threads' cross pairs are those of the old lists
-  // reverse incidence: pairs in which each sphere is the j side (counting sort, deterministic)
+  // reverse incidence: pairs in which each sphere is the j side, in ascending k (a counting
+  // sort). Each thread counts and places the pairs of its own range of j, reading all the pairs
+  // that can have one (those of i < its last j: j > i): the scattered increments and stores
+  // are the cost, and they are split; the arrays are the same for any team.
   revStart_.assign(n + 1, 0);
-  for (std::size_t k = 0; k < np; ++k) ++revStart_[pairJ_[k] + 1];
-  for (std::size_t i = 0; i < n; ++i) revStart_[i + 1] += revStart_[i];
   revPair_.resize(np);
+  scratchFill_.resize(n);
+#pragma omp parallel num_threads(team)
   {
-    std::vector<std::uint32_t> fill(revStart_.begin(), revStart_.end() - 1);
-    for (std::size_t i = 0; i < n; ++i)
-      for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k) revPair_[fill[pairJ_[k]]++] = k;
+    const auto t = static_cast<std::size_t>(omp_get_thread_num()), nt = static_cast<std::size_t>(omp_get_num_threads());
+    const auto jlo = static_cast<std::uint32_t>(n * t / nt), jhi = static_cast<std::uint32_t>(n * (t + 1) / nt);
+    const std::uint32_t kEnd = pairStart_[jhi];
+    for (std::uint32_t k = 0; k < kEnd; ++k) {
+      const std::uint32_t j = pairJ_[k];
+      if (j >= jlo && j < jhi) ++revStart_[j + 1];
+    }
+#pragma omp barrier
+#pragma omp single
+    for (std::size_t i = 0; i < n; ++i) revStart_[i + 1] += revStart_[i];
+    std::copy(revStart_.begin() + jlo, revStart_.begin() + jhi, scratchFill_.begin() + jlo);
+    for (std::uint32_t k = 0; k < kEnd; ++k) {
+      const std::uint32_t j = pairJ_[k];
+      if (j >= jlo && j < jhi) revPair_[scratchFill_[j]++] = k;
+    }
   }
 
   // walls: bin triangles into the cells they can reach (static walls once, moving walls at every
@@ -757,6 +784,27 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
     for (std::size_t k = 0; k < movingWalls_.size(); ++k) binTriangles({movingWalls_[k]}, true, movingWallBins_[k]);
     staticBinsDirty_ = false;
   }
+  // each occupied cell's bin of fixed-wall triangles, found once per cell by walking the two
+  // ascending key lists side by side (a hash lookup per sphere into bins that cover every cell a
+  // wall can reach missed the cache: most of the wall candidates' time in a chute)
+  {
+    const auto ncells = static_cast<std::ptrdiff_t>(sphereBins_.cells());
+    const auto staticCells = static_cast<std::uint32_t>(staticTriBins_.cells());
+    cellStaticBin_.resize(static_cast<std::size_t>(ncells));
+#pragma omp parallel num_threads(team)
+    {
+      std::uint32_t cursor = 0;
+      bool started = false;
+      // (static: each thread's cells are one ascending run, so its cursor only moves forward)
+#pragma omp for schedule(static)
+      for (std::ptrdiff_t u = 0; u < ncells; ++u) {
+        const std::uint64_t key = sphereBins_.key(static_cast<std::uint32_t>(u));
+        cursor = started ? staticTriBins_.lowerBoundFrom(cursor, key) : staticTriBins_.lowerBound(key);
+        started = true;
+        cellStaticBin_[u] = cursor < staticCells && staticTriBins_.key(cursor) == key ? cursor : staticTriBins_.kEmpty;
+      }
+    }
+  }
   wallCandStart_.assign(n + 1, 0);
   auto wallVisit = [&](std::size_t i, auto&& emit) {
     const double cut = spheres_.radius[i] + wallSkin();
@@ -766,7 +814,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       const ClosestPoint cp = closestPointOnTriangle(spheres_.position[i], tri.a, tri.b, tri.c, 0, 1, 2);
       if ((cp.point - spheres_.position[i]).squaredNorm() < cut * cut) emit(ref.wall, ref.triangle);
     };
-    staticTriBins_.forEach(sphereCell_[i], test);
+    staticTriBins_.forEachIn(cellStaticBin_[sphereBin_[i]], test);
     for (std::size_t k = 0; k < movingWalls_.size(); ++k) {
       const Wall& wall = walls_[movingWalls_[k]];
       const Vec3 rest = wall.rotation.transpose() * (spheres_.position[i] - wall.motion.origin - wall.translation) +
@@ -795,27 +843,41 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   // wall slots follow the spheres, in the new layout (the contacts of this step are in
   // wallSlots_; the previous step's are not needed: the force pass swaps before it writes)
   {
-    std::vector<std::uint32_t> start(n + 1, 0);
+    // (built in the previous layout's scratch arrays, then swapped in; the copies in parallel)
+    std::vector<std::uint32_t>& start = scratchWallSlotStart_;
+    start.resize(n + 1);
+    start[0] = 0;
     for (std::size_t i = 0; i < n; ++i)
       start[i + 1] = start[i] + std::min<std::uint32_t>(kMaxWallContacts, wallCandStart_[i + 1] - wallCandStart_[i]);
-    std::vector<WallContact> slots(start[n]);
-    std::vector<std::uint8_t> count(n, 0);
-    for (std::size_t i = 0; i < n; ++i) {
+    std::vector<WallContact>& slots = scratchWallSlots_;
+    std::vector<std::uint8_t>& count = scratchWallCount_;
+    slots.resize(start[n]);
+    count.resize(n);
+    wallSlotsPrev_.resize(start[n]);
+    wallCountPrev_.resize(n);
+#pragma omp parallel for schedule(static) num_threads(team)
+    for (std::ptrdiff_t si = 0; si < sn; ++si) {
+      const auto i = static_cast<std::size_t>(si);
       const std::uint32_t o = newToOld ? (*newToOld)[i] : static_cast<std::uint32_t>(i);
-      if (o == kInvalidIndex || o >= wallCount_.size() || o + 1 >= wallSlotStart_.size()) continue;
-      const auto keep = std::min<std::uint32_t>(wallCount_[o], start[i + 1] - start[i]);
+      std::uint32_t keep = 0;
+      if (o != kInvalidIndex && o < wallCount_.size() && o + 1 < wallSlotStart_.size()) {
+        keep = std::min<std::uint32_t>(wallCount_[o], start[i + 1] - start[i]);
+        std::copy_n(wallSlots_.begin() + wallSlotStart_[o], keep, slots.begin() + start[i]);
+      }
       count[i] = static_cast<std::uint8_t>(keep);
-      std::copy_n(wallSlots_.begin() + wallSlotStart_[o], keep, slots.begin() + start[i]);
+      std::fill(slots.begin() + start[i] + keep, slots.begin() + start[i + 1], WallContact{});
+      std::fill(wallSlotsPrev_.begin() + start[i], wallSlotsPrev_.begin() + start[i + 1], WallContact{});
+      wallCountPrev_[i] = 0;
     }
-    wallSlotStart_ = std::move(start);
-    wallSlots_ = std::move(slots);
-    wallCount_ = std::move(count);
-    wallSlotsPrev_.assign(wallSlots_.size(), WallContact{});
-    wallCountPrev_.assign(n, 0);
+    wallSlotStart_.swap(start);
+    wallSlots_.swap(slots);
+    wallCount_.swap(count);
     wallTorques_.resize(wallSlots_.size());
   }
 
-  positionAtRebuild_ = spheres_.position;
+  positionAtRebuild_.resize(n);
+#pragma omp parallel for schedule(static) num_threads(team)
+  for (std::ptrdiff_t i = 0; i < sn; ++i) positionAtRebuild_[i] = spheres_.position[i];
   for (auto& w : walls_) w.verticesAtRebuild = w.worldVertices;
   forceRebuild_ = false;
 }
@@ -2172,11 +2234,14 @@ bool Simulation::reorderBySpace() {
 
 namespace {
 /// v[i] = old v[newToOld[i]], through one temporary of v's size (field by field, so that a
-/// reorder of a million-sphere world never holds a second copy of all of its stores)
+/// reorder of a million-sphere world never holds a second copy of all of its stores), on
+/// `threads` threads
 template <class T>
-void gatherInto(std::vector<T>& v, const std::vector<std::uint32_t>& newToOld) {
+void gatherInto(std::vector<T>& v, const std::vector<std::uint32_t>& newToOld, int threads) {
   std::vector<T> out(newToOld.size());
-  for (std::size_t i = 0; i < out.size(); ++i) out[i] = v[newToOld[i]];
+  const auto n = static_cast<std::ptrdiff_t>(out.size());
+#pragma omp parallel for schedule(static) num_threads(threads)
+  for (std::ptrdiff_t i = 0; i < n; ++i) out[i] = v[newToOld[i]];
   v.swap(out);
 }
 }  // namespace
@@ -2201,30 +2266,31 @@ void Simulation::applyBodyOrder(const std::vector<BodyIndex>& order) {
   std::vector<std::uint32_t> sphereOldToNew(ns, kInvalidIndex);
   for (std::size_t i = 0; i < sphereNewToOld.size(); ++i) sphereOldToNew[sphereNewToOld[i]] = static_cast<std::uint32_t>(i);
   const std::vector<std::uint32_t> bodyNewToOld(order.begin(), order.end());
-  gatherInto(bodies_.position, bodyNewToOld);
-  gatherInto(bodies_.velocity, bodyNewToOld);
-  gatherInto(bodies_.orientation, bodyNewToOld);
-  gatherInto(bodies_.rotation, bodyNewToOld);
-  gatherInto(bodies_.angularMomentum, bodyNewToOld);
-  gatherInto(bodies_.angularVelocity, bodyNewToOld);
-  gatherInto(bodies_.mass, bodyNewToOld);
-  gatherInto(bodies_.principalInertia, bodyNewToOld);
-  gatherInto(bodies_.inverseInertia, bodyNewToOld);
-  gatherInto(bodies_.sphereCount, bodyNewToOld);
-  gatherInto(bodies_.force, bodyNewToOld);
-  gatherInto(bodies_.torque, bodyNewToOld);
-  gatherInto(bodies_.motion, bodyNewToOld);
+  const int team = teamSize();
+  gatherInto(bodies_.position, bodyNewToOld, team);
+  gatherInto(bodies_.velocity, bodyNewToOld, team);
+  gatherInto(bodies_.orientation, bodyNewToOld, team);
+  gatherInto(bodies_.rotation, bodyNewToOld, team);
+  gatherInto(bodies_.angularMomentum, bodyNewToOld, team);
+  gatherInto(bodies_.angularVelocity, bodyNewToOld, team);
+  gatherInto(bodies_.mass, bodyNewToOld, team);
+  gatherInto(bodies_.principalInertia, bodyNewToOld, team);
+  gatherInto(bodies_.inverseInertia, bodyNewToOld, team);
+  gatherInto(bodies_.sphereCount, bodyNewToOld, team);
+  gatherInto(bodies_.force, bodyNewToOld, team);
+  gatherInto(bodies_.torque, bodyNewToOld, team);
+  gatherInto(bodies_.motion, bodyNewToOld, team);
   bodies_.firstSphere = std::move(newFirst);
-  gatherInto(spheres_.position, sphereNewToOld);
-  gatherInto(spheres_.velocity, sphereNewToOld);
-  gatherInto(spheres_.radius, sphereNewToOld);
-  gatherInto(spheres_.body, sphereNewToOld);
+  gatherInto(spheres_.position, sphereNewToOld, team);
+  gatherInto(spheres_.velocity, sphereNewToOld, team);
+  gatherInto(spheres_.radius, sphereNewToOld, team);
+  gatherInto(spheres_.body, sphereNewToOld, team);
   for (auto& b : spheres_.body) b = bodyOldToNew[b];
-  gatherInto(spheres_.material, sphereNewToOld);
-  gatherInto(spheres_.localOffset, sphereNewToOld);
-  gatherInto(spheres_.force, sphereNewToOld);
-  gatherInto(spheres_.torque, sphereNewToOld);
-  gatherInto(spheres_.pellet, sphereNewToOld);
+  gatherInto(spheres_.material, sphereNewToOld, team);
+  gatherInto(spheres_.localOffset, sphereNewToOld, team);
+  gatherInto(spheres_.force, sphereNewToOld, team);
+  gatherInto(spheres_.torque, sphereNewToOld, team);
+  gatherInto(spheres_.pellet, sphereNewToOld, team);
   // bonds whose spheres both survive, grouped in the new pellet order
   std::vector<std::uint32_t> bondOrder;
   for (std::size_t k = 0; k < bonds_.size(); ++k)

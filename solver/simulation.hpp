@@ -622,6 +622,10 @@ class Simulation {
   std::vector<ThreadBuffer<FoundPair>> foundPairs_;
   static constexpr int kMaxFillBuckets = 64;  // (more threads than this share the buckets)
   std::vector<std::uint32_t> scratchFill_;
+  // the wall slots' layout of the previous rebuild, kept as the next one's scratch
+  std::vector<std::uint32_t> scratchWallSlotStart_;
+  std::vector<WallContact> scratchWallSlots_;
+  std::vector<std::uint8_t> scratchWallCount_;
   // the previous rebuild's list arrays, the next rebuild's to fill
   std::vector<std::uint32_t> scratchStart_, scratchJ_;
   std::vector<Vec3> scratchSpring_, scratchShift_;
@@ -669,6 +673,9 @@ class Simulation {
   std::vector<ThreadSlot> batchSlots_;
   std::vector<ThreadBuffer<std::pair<WallId, std::uint32_t>>> foundWalls_;  // wall candidates, the same way
   std::vector<std::uint64_t> sphereCell_;
+  // (within a rebuild) each sphere's occupied cell (an index of sphereBins_), and each occupied
+  // cell's bin of fixed-wall triangles (an index of staticTriBins_, or kEmpty)
+  std::vector<std::uint32_t> sphereBin_, cellStaticBin_;
   KeyedBins<std::uint32_t> sphereBins_;
   KeyedBins<TriangleRef> staticTriBins_;
   std::vector<WallId> movingWalls_;                     // walls with a prescribed motion

@@ -193,20 +193,59 @@ TEST(NeighborList, CellBinsRadixSortedEqualThoseComparisonSorted) {
     for (std::uint32_t i = 0; i < entries.size(); ++i) entries[i] = {key(rng), i};
     if (maxKey > 5000)  // a few equal keys far apart, too
       for (std::uint32_t i = 0; i < entries.size(); i += 97) entries[i].first = maxKey / 3;
-    KeyedBins<std::uint32_t> sorted, radix;
-    auto e1 = entries, e2 = entries;
-    std::vector<std::pair<std::uint64_t, std::uint32_t>> scratch;
+    KeyedBins<std::uint32_t> sorted;
+    auto e1 = entries;
     sorted.build(e1);
-    radix.buildFromAscendingValues(e2, scratch);
-    ASSERT_EQ(e2, e1) << maxKey;
-    ASSERT_EQ(radix.values(), sorted.values()) << maxKey;
-    ASSERT_EQ(radix.cells(), sorted.cells()) << maxKey;
-    for (std::uint32_t u = 0; u < sorted.cells(); ++u) {
-      ASSERT_EQ(radix.key(u), sorted.key(u));
-      ASSERT_EQ(radix.begin(u), sorted.begin(u));
-      ASSERT_EQ(radix.end(u), sorted.end(u));
-      ASSERT_EQ(radix.find(sorted.key(u)), u);
+    // on one to three threads (each counts its own run of entries), hashed or not
+    for (const int threads : {1, 2, 3})
+      for (const bool hashed : {true, false}) {
+        KeyedBins<std::uint32_t> radix;
+        auto e2 = entries;
+        std::vector<std::pair<std::uint64_t, std::uint32_t>> scratch;
+        radix.buildFromAscendingValues(e2, scratch, threads, hashed);
+        ASSERT_EQ(e2, e1) << maxKey << " " << threads;
+        ASSERT_EQ(radix.values(), sorted.values()) << maxKey;
+        ASSERT_EQ(radix.cells(), sorted.cells()) << maxKey;
+        for (std::uint32_t u = 0; u < sorted.cells(); ++u) {
+          ASSERT_EQ(radix.key(u), sorted.key(u));
+          ASSERT_EQ(radix.begin(u), sorted.begin(u));
+          ASSERT_EQ(radix.end(u), sorted.end(u));
+          ASSERT_EQ(radix.find(sorted.key(u)), u);
+        }
+        if (maxKey > 5000) {  // keys between the occupied cells are found empty
+          ASSERT_EQ(radix.find(maxKey + 1), radix.kEmpty);
+          for (std::uint32_t u = 0; u + 1 < sorted.cells(); u += 101)
+            if (sorted.key(u) + 1 < sorted.key(u + 1)) {
+              ASSERT_EQ(radix.find(sorted.key(u) + 1), radix.kEmpty);
+            }
+        }
+      }
+  }
+}
+
+// lowerBoundFrom (a walk over ascending keys, each search starting from the last one's answer)
+// answers as lowerBound does: keys in and between the cells, runs of equal queries, gaps of
+// every size (the gallop's steps), the end.
+TEST(NeighborList, CellBinsGallopingLowerBoundEqualsTheBinarySearch) {
+  std::mt19937_64 rng(8);
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> entries;
+  std::uint64_t k = 3;
+  for (std::uint32_t i = 0; i < 20000; ++i) {
+    entries.push_back({k, i});
+    k += std::uniform_int_distribution<std::uint64_t>(0, i % 50 == 0 ? 100000 : 6)(rng);
+  }
+  KeyedBins<std::uint32_t> bins;
+  bins.build(entries);
+  std::vector<std::uint64_t> queries;
+  for (int q = 0; q < 30000; ++q) queries.push_back(std::uniform_int_distribution<std::uint64_t>(0, k + 10)(rng));
+  std::sort(queries.begin(), queries.end());
+  for (std::size_t stride : {1u, 7u, 300u}) {
+    std::uint32_t cursor = bins.lowerBound(queries[0]);
+    for (std::size_t q = 0; q < queries.size(); q += stride) {
+      cursor = bins.lowerBoundFrom(cursor, queries[q]);
+      ASSERT_EQ(cursor, bins.lowerBound(queries[q])) << "query " << q << " stride " << stride;
     }
+    EXPECT_EQ(bins.lowerBoundFrom(cursor, k + 1000), bins.cells());
   }
 }
 

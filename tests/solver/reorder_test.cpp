@@ -215,3 +215,59 @@ TEST(Reorder, PelletsInsertedBetweenRebuildsAreKeptWhole) {
     }
   EXPECT_GT(sim.neighborRebuilds(), 20u);
 }
+
+TEST(Reorder, ARemovalKeepsTheOtherContactsAndTheirHistory) {
+  // Bodies taken out (EscapePolicy::Remove) renumber the others in their old order, and the
+  // rebuild then carries the history by walking each sphere's old and new lists side by side
+  // (as without a renumbering). Two copies of a shaken world: in one, single spheres are moved
+  // out of the domain, and the next step's rebuild removes them. The step's drift moves every
+  // other sphere alike in both (the forces before it are the same), so every contact of the step
+  // that does not involve a removed sphere must be the other copy's, tangential history
+  // included: the forces of a step depend on the positions and the histories alone.
+  SimulationConfig cfg = mixedBoxConfig(0);
+  cfg.escape = SimulationConfig::EscapePolicy::Remove;
+  Simulation world(cfg);
+  buildMixedBox(world);
+  for (int s = 0; s < 20000; ++s) world.step();  // (0.2 s: the pellets lie in the turning box)
+  StateWriter w;
+  world.saveState(w);
+  const std::string saved = w.take();
+  Simulation keep(cfg), drop(cfg);
+  buildMixedBox(keep);
+  buildMixedBox(drop);
+  StateReader r1(saved), r2(saved);
+  keep.loadState(r1);
+  drop.loadState(r2);
+  const auto ids = sphereIds(keep);
+  std::set<SphereId> moved;
+  for (BodyIndex b = 0; b < keep.bodies().size(); ++b) {
+    const std::uint32_t s = keep.bodies().firstSphere[b];
+    // every other pellet of one sphere (not one of a bonded pellet's: its bonds hold it)
+    const bool alone = ids[s].second == 0 && (s + 1 == ids.size() || ids[s + 1].first != ids[s].first);
+    if (!alone || ids[s].first % 2 == 1) continue;
+    drop.setBodyPose(b, Vec3(0, 0, 1.0), Quat::Identity());  // (the domain ends at 0.08 m)
+    moved.insert(ids[s]);
+  }
+  ASSERT_GE(moved.size(), 10u);
+  keep.step();
+  drop.step();
+  ASSERT_EQ(drop.removedBodies(), moved.size());
+  ASSERT_EQ(drop.spheres().size(), keep.spheres().size() - moved.size());
+  const auto a = contacts(keep), b = contacts(drop);
+  int compared = 0, sliding = 0;
+  for (const auto& [key, ca] : a) {
+    if (moved.count(key.first) || moved.count(key.second)) continue;
+    const auto it = b.find(key);
+    ASSERT_NE(it, b.end()) << "a contact lost in the removal";
+    ASSERT_NEAR(it->second.fn, ca.fn, 1e-12 * (1 + ca.fn));
+    ASSERT_NEAR(it->second.ft, ca.ft, 1e-12 * (1 + ca.ft)) << "tangential history lost in the removal";
+    ++compared;
+    sliding += ca.ft > 0;
+  }
+  EXPECT_EQ(compared, static_cast<int>(b.size()));  // and none gained
+  EXPECT_GT(compared, 100) << "too few contacts compared";
+  std::printf("[removal] %zu spheres removed, %d contacts compared, %d with a tangential force\n", moved.size(), compared, sliding);
+  EXPECT_GT(sliding, 50) << "too few contacts with a tangential history to compare";
+  const auto pa = positions(keep), pb = positions(drop);
+  for (const auto& [id, x] : pb) ASSERT_EQ(pa.at(id), x);
+}
