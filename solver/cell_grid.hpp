@@ -78,9 +78,10 @@ class KeyedBins {
       // threads in order, so the scatter is stable and the same for any team
 #pragma omp parallel num_threads(nt)
       {
-        const int t = omp_get_thread_num();
-        const std::size_t lo = n * static_cast<std::size_t>(t) / static_cast<std::size_t>(nt);
-        const std::size_t hi = n * static_cast<std::size_t>(t + 1) / static_cast<std::size_t>(nt);
+        // (the team the runtime gave: fewer than nt inside another parallel region)
+        const int t = omp_get_thread_num(), team = omp_get_num_threads();
+        const std::size_t lo = n * static_cast<std::size_t>(t) / static_cast<std::size_t>(team);
+        const std::size_t hi = n * static_cast<std::size_t>(t + 1) / static_cast<std::size_t>(team);
         std::uint32_t* const count = digitCounts_.data() + static_cast<std::size_t>(t) * kRadix;
         std::fill(count, count + kRadix, 0u);
         for (std::size_t k = lo; k < hi; ++k) ++count[((*from)[k].first >> shift) & (kRadix - 1)];
@@ -89,7 +90,7 @@ class KeyedBins {
         {
           std::uint32_t sum = 0;
           for (std::size_t d = 0; d < kRadix; ++d)
-            for (int u = 0; u < nt; ++u) {
+            for (int u = 0; u < team; ++u) {
               std::uint32_t& c = digitCounts_[static_cast<std::size_t>(u) * kRadix + d];
               const std::uint32_t here = c;
               c = sum;
