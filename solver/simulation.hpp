@@ -422,8 +422,7 @@ class Simulation {
   // x_i - x_j of pair k (j's image nearest i), the one computation of the test and the gather
   static Vec3 pairSeparation(const CandidateArrays& a, const Vec3& xi, std::uint32_t j, std::uint32_t k);
   // touching pair c into lane l of a batch (evaluatePairContacts; its distance as findTouching
-  // computed it); a lane's history and
-  // reported forces back into pair k
+  // computed it); a lane's history and reported forces back into pair k
   // (`withParams` false: the batch's material parameters are already in every lane)
   void gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c, bool withParams) const;
   // When every sphere has one material (checked at each rebuild), its pair parameters into every
