@@ -173,6 +173,7 @@ BodyIndex Simulation::addSphereWithMass(const Vec3& position, double radius, dou
   spheres_.force.push_back(Vec3::Zero());
   spheres_.torque.push_back(Vec3::Zero());
   bodies_.motion.push_back(classifyMotion(b));
+  notePairShape(radius, mass, minInertia(b));
   nextPellet_ = std::max(nextPellet_, pellet + 1);
   maxRadius_ = std::max(maxRadius_, radius);
   forceRebuild_ = true;
@@ -222,6 +223,7 @@ BodyIndex Simulation::addClump(TemplateId t, const Vec3& position, const Quat& o
     spheres_.force.push_back(Vec3::Zero());
     spheres_.torque.push_back(Vec3::Zero());
     maxRadius_ = std::max(maxRadius_, s.radius);
+    notePairShape(s.radius, tp.mass, minInertia(b));
   }
   bodies_.motion.push_back(classifyMotion(b));
   forceRebuild_ = true;
@@ -323,12 +325,26 @@ void Simulation::setBodyPose(BodyIndex b, const Vec3& position, const Quat& orie
 
 double Simulation::minInertia(BodyIndex b) const { return bodies_.principalInertia[b].minCoeff(); }
 
+Simulation::PairConstants Simulation::pairConstantsOf(double ri, double rj, double mi, double mj, double ii,
+                                                      double ij, double dt) {
+  return {ri * rj / (ri + rj), mi * mj / (mi + mj), ii * ij / (ii + ij) / dt};
+}
+
 Simulation::PairConstants Simulation::pairConstants(std::uint32_t i, std::uint32_t j) const {
-  const double ri = spheres_.radius[i], rj = spheres_.radius[j], rs = ri + rj;
   const BodyIndex bi = spheres_.body[i], bj = spheres_.body[j];
-  const double mi = bodies_.mass[bi], mj = bodies_.mass[bj];
-  const double ii = minInertia(bi), ij = minInertia(bj);
-  return {ri * rj / rs, mi * mj / (mi + mj), ii * ij / (ii + ij) / config_.timeStep};
+  return pairConstantsOf(spheres_.radius[i], spheres_.radius[j], bodies_.mass[bi], bodies_.mass[bj], minInertia(bi),
+                         minInertia(bj), config_.timeStep);
+}
+
+void Simulation::notePairShape(double radius, double mass, double minInertia) {
+  if (pairShapes_ == PairShapes::None) {
+    pairShapes_ = PairShapes::One;
+    shapeRadius_ = radius;
+    shapeMass_ = mass;
+    shapeMinInertia_ = minInertia;
+  } else if (radius != shapeRadius_ || mass != shapeMass_ || minInertia != shapeMinInertia_) {
+    pairShapes_ = PairShapes::Several;
+  }
 }
 
 namespace {
@@ -644,8 +660,12 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   std::vector<std::uint8_t>& newActive = scratchActive_;
   std::vector<Vec3>& newShift = scratchShift_;
   std::vector<PairConstants>& newConst = scratchConst_;
+  // (none while every pair's constants are the same; computed for every pair when they were not
+  // kept before: a new shape joined)
+  const bool constPerPair = !pairConstantsUniform();
+  const bool constCarried = constPerPair && pairConst_.size() == pairJ_.size();
   newJ.resize(np);
-  newConst.resize(np);
+  newConst.resize(constPerPair ? np : 0);
   newSpring.resize(np);
   newActive.resize(np);
   newShift.resize(periodic_ ? np : 0);
@@ -692,12 +712,13 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
       if (old == kInvalidIndex) {  // a new pair
         newSpring[k] = Vec3::Zero();
         newActive[k] = 0;
-        newConst[k] = pairConstants(i, newJ[k]);
+        if (constPerPair) newConst[k] = pairConstants(i, newJ[k]);
         return;
       }
       newSpring[k] = reversed ? Vec3(-pairSpring_[old]) : pairSpring_[old];
       newActive[k] = pairActive_[old];
-      newConst[k] = pairConst_[old];
+      if (constCarried) newConst[k] = pairConst_[old];
+      else if (constPerPair) newConst[k] = pairConstants(i, newJ[k]);
     };
     // a renumbering that keeps the order (escaped bodies removed, the rest in their order):
     // old j ascends with new j, and i < j holds in both, as without one
@@ -1175,7 +1196,7 @@ void Simulation::crossPairForces(int me, int nt) {
   // so any thread may evaluate it, and the phase stays balanced (the last thread has none)
   const CandidateArrays cand = candidateArrays();
   PairContactBatch batch;
-  const bool withParams = pairParamsPerContact(batch);
+  const PairLanes perContact = pairLanesPerContact(batch);
   std::uint32_t pairOf[PairContactBatch::kLanes];
   int n = 0;
   auto evaluate = [&] {
@@ -1196,7 +1217,7 @@ void Simulation::crossPairForces(int me, int nt) {
       const std::uint32_t i = tp.outI[q];
       TouchingPair c;
       if (!findTouching(cand, i, cand.position[i], cand.radius[i], tp.outK[q], c)) continue;
-      gatherPairContact(batch, n, c, withParams);
+      gatherPairContact(batch, n, c, perContact);
       pairOf[n++] = c.k;
       if (n == PairContactBatch::kLanes) evaluate();
     }
@@ -1226,11 +1247,11 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
   TouchingPair touching[kChunk];
   int nTouching = 0;
   PairContactBatch batch;
-  const bool withParams = pairParamsPerContact(batch);
+  const PairLanes perContact = pairLanesPerContact(batch);
   auto evaluate = [&] {
     int n = 0;
     for (int q = 0; q < nTouching; ++q)
-      if (pairJ_[touching[q].k] < shi) gatherPairContact(batch, n++, touching[q], withParams);
+      if (pairJ_[touching[q].k] < shi) gatherPairContact(batch, n++, touching[q], perContact);
     evaluatePairContacts(batch, n, historyDt_);
     int l = 0;
     for (int q = 0; q < nTouching; ++q) {
@@ -1277,14 +1298,25 @@ void Simulation::findPairMaterial() {
     if (spheres_.material[i] != pairMaterial_) pairMaterial_ = kMixedMaterials;
 }
 
-bool Simulation::pairParamsPerContact(PairContactBatch& b) const {
-  if (pairMaterial_ == kMixedMaterials) return true;
-  const ContactParams& p = materials_.params(pairMaterial_, pairMaterial_);
-  for (int l = 0; l < PairContactBatch::kLanes; ++l) putContactParams(b, l, p);
-  return false;
+Simulation::PairLanes Simulation::pairLanesPerContact(PairContactBatch& b) const {
+  const PairLanes perContact{pairMaterial_ == kMixedMaterials, !pairConstantsUniform()};
+  if (!perContact.params) {
+    const ContactParams& p = materials_.params(pairMaterial_, pairMaterial_);
+    for (int l = 0; l < PairContactBatch::kLanes; ++l) putContactParams(b, l, p);
+  }
+  if (!perContact.constants) {
+    const PairConstants pc = pairConstantsOf(shapeRadius_, shapeRadius_, shapeMass_, shapeMass_, shapeMinInertia_,
+                                             shapeMinInertia_, config_.timeStep);
+    for (int l = 0; l < PairContactBatch::kLanes; ++l) {
+      b.effRadius[l] = pc.effRadius;
+      b.effMass[l] = pc.effMass;
+      b.rollCapRate[l] = pc.rollCapRate;
+    }
+  }
+  return perContact;
 }
 
-inline void Simulation::gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c, bool withParams) const {
+inline void Simulation::gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c, PairLanes perContact) const {
   const std::uint32_t i = c.i, k = c.k, j = pairJ_[k];
   const Vec3 d = pairSeparation(candidateArrays(), spheres_.position[i], j, k);  // (as findTouching found it)
   b.dx[l] = d.x();
@@ -1313,11 +1345,13 @@ inline void Simulation::gatherPairContact(PairContactBatch& b, int l, const Touc
   b.sx[l] = s.x();
   b.sy[l] = s.y();
   b.sz[l] = s.z();
-  const PairConstants& pc = pairConst_[k];
-  b.effRadius[l] = pc.effRadius;
-  b.effMass[l] = pc.effMass;
-  b.rollCapRate[l] = pc.rollCapRate;
-  if (!withParams) return;
+  if (perContact.constants) {
+    const PairConstants& pc = pairConst_[k];
+    b.effRadius[l] = pc.effRadius;
+    b.effMass[l] = pc.effMass;
+    b.rollCapRate[l] = pc.rollCapRate;
+  }
+  if (!perContact.params) return;
   putContactParams(b, l, materials_.params(spheres_.material[i], spheres_.material[j]));
 }
 
@@ -2797,15 +2831,18 @@ void Simulation::loadState(StateReader& in) {
   for (MaterialId m : spheres_.material)
     if (m >= materials_.size()) throw CheckpointError("checkpoint names a material this run does not have");
   findPairMaterial();
+  pairShapes_ = PairShapes::None;
+  for (std::size_t i = 0; i < ns; ++i)
+    notePairShape(spheres_.radius[i], bodies_.mass[spheres_.body[i]], minInertia(spheres_.body[i]));
   // the pairs' constants follow from the lists and the spheres (not saved)
   // (the lists may be shorter than the spheres: those added since the last rebuild force the next)
   if (pairStart_.size() > ns + 1 || (!pairStart_.empty() && pairStart_.back() != pairJ_.size()))
     throw CheckpointError("checkpoint is inconsistent (neighbour lists)");
-  pairConst_.resize(pairJ_.size());
+  pairConst_.assign(pairConstantsUniform() ? 0 : pairJ_.size(), PairConstants{});
   for (std::size_t i = 0; i + 1 < pairStart_.size(); ++i)
     for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k)
-      if (pairJ_[k] < ns) pairConst_[k] = pairConstants(static_cast<std::uint32_t>(i), pairJ_[k]);
-      else throw CheckpointError("checkpoint is inconsistent (neighbour lists)");
+      if (pairJ_[k] >= ns) throw CheckpointError("checkpoint is inconsistent (neighbour lists)");
+      else if (!pairConstantsUniform()) pairConst_[k] = pairConstants(static_cast<std::uint32_t>(i), pairJ_[k]);
   fillOwners(pairStart_, pairJ_.size(), pairOwner_);
   if (!pairShift_.empty() && pairShift_.size() != pairJ_.size())
     throw CheckpointError("checkpoint is inconsistent (neighbour list shifts)");

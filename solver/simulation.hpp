@@ -423,11 +423,16 @@ class Simulation {
   static Vec3 pairSeparation(const CandidateArrays& a, const Vec3& xi, std::uint32_t j, std::uint32_t k);
   // touching pair c into lane l of a batch (evaluatePairContacts; its distance as findTouching
   // computed it); a lane's history and reported forces back into pair k
-  // (`withParams` false: the batch's material parameters are already in every lane)
-  void gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c, bool withParams) const;
+  // What the gather puts into a lane per contact; the rest is in every lane already
+  struct PairLanes {
+    bool params;     ///< the pair's material parameters
+    bool constants;  ///< the pair's constants (pairConst_)
+  };
+  void gatherPairContact(PairContactBatch& b, int l, const TouchingPair& c, PairLanes perContact) const;
   // When every sphere has one material (checked at each rebuild), its pair parameters into every
-  // lane of `b` once, and false: the gather then skips them; true otherwise
-  bool pairParamsPerContact(PairContactBatch& b) const;
+  // lane of `b` once; when every pair's constants are the same (pairShapes_), those too; and
+  // which of them the gather must still put per contact
+  PairLanes pairLanesPerContact(PairContactBatch& b) const;
   void findPairMaterial();  // pairMaterial_ from the spheres
   void keepPairContact(const PairContactBatch& b, int l, std::uint32_t k);
   // One thread's wall-contact search (wallForces): the candidates within reach of their plane,
@@ -703,8 +708,20 @@ class Simulation {
     double effMass;      // m* = m_i m_j / (m_i + m_j), kg
     double rollCapRate;  // (I_i I_j / (I_i + I_j)) / dt, kg m^2 / s: the rolling torque's cap
   };
+  // (empty while every pair's are the same: pairShapes_)
   std::vector<PairConstants> pairConst_, scratchConst_;  // (scratch: the rebuild's next lists)
   [[nodiscard]] PairConstants pairConstants(std::uint32_t i, std::uint32_t j) const;
+  static PairConstants pairConstantsOf(double ri, double rj, double mi, double mj, double ii, double ij, double dt);
+  // Whether every sphere has one radius and every body one mass and one least principal moment
+  // (a world of one rigid pellet shape: `simple`, `sphere_equivalent`). Then every pair's
+  // constants are the same bits, put in the lanes once instead of read from 24 bytes a touching
+  // candidate (an array the size of the lists, streamed from memory in a large world). Noted as
+  // spheres are added (a removal or a new order keeps it) and again from a checkpoint.
+  enum class PairShapes : std::uint8_t { None, One, Several };
+  PairShapes pairShapes_ = PairShapes::None;
+  double shapeRadius_ = 0, shapeMass_ = 0, shapeMinInertia_ = 0;  // the one shape's: m, kg, kg m^2
+  void notePairShape(double radius, double mass, double minInertia);
+  [[nodiscard]] bool pairConstantsUniform() const { return pairShapes_ == PairShapes::One; }
   // periodic worlds only: the image offset of j for each pair (j's position + shift is the image
   // nearest i), fixed between rebuilds because positions are wrapped only at a rebuild
   std::vector<Vec3> pairShift_;

@@ -271,3 +271,69 @@ TEST(Reorder, ARemovalKeepsTheOtherContactsAndTheirHistory) {
   const auto pa = positions(keep), pb = positions(drop);
   for (const auto& [id, x] : pb) ASSERT_EQ(pa.at(id), x);
 }
+
+TEST(PairConstants, OneShapeInEveryLaneEqualsEachPairsOwn) {
+  // A world of one rigid shape keeps its pairs' constants (R*, m*, the rolling cap) once, in
+  // every lane of the contact batch, instead of one set a candidate pair. Two copies of a box of
+  // 3-sphere rods from one saved state: in one, a sphere of another size is added far from the
+  // others (outside the box, where it touches nothing in one step), so that its rebuild computes
+  // every pair's constants; every contact of the step must be the same in both, the tangential
+  // history included (a wrong R* or m* changes the normal force, a wrong cap the rolling torque
+  // and so the sliding).
+  SimulationConfig cfg = test_worlds::shakenBoxConfig(1);
+  auto buildRodBox = [](Simulation& sim) {
+    const auto [m, rod] = test_worlds::addShakenBox(sim, 3.0);
+    sim.materials().setInteraction(m, m, {0.3, 0.4, 1.0});  // (rolling held by the cap more often)
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<double> u(-1.0, 1.0);
+    for (int i = 0; i < 6; ++i)
+      for (int j = 0; j < 6; ++j)
+        for (int k = 0; k < 5; ++k) {
+          const Quat q = Quat(Eigen::AngleAxisd(3 * u(rng), Vec3(u(rng), u(rng), 1).normalized()));
+          sim.addClump(rod, Vec3(-0.035 + 0.014 * i, -0.035 + 0.014 * j, -0.035 + 0.014 * k), q, m,
+                       Vec3(u(rng), u(rng), u(rng)));
+        }
+    return m;
+  };
+  Simulation world(cfg);
+  buildRodBox(world);
+  for (int s = 0; s < 15000; ++s) world.step();  // (0.15 s: the rods lie in the turning box)
+  StateWriter w;
+  world.saveState(w);
+  const std::string saved = w.take();
+  Simulation one(cfg), two(cfg);
+  buildRodBox(one);
+  const MaterialId m = buildRodBox(two);
+  StateReader r1(saved), r2(saved);
+  one.loadState(r1);
+  two.loadState(r2);
+  two.addSphere(Vec3(0.07, 0.07, 0.07), 0.002, m);  // (the box's walls end at 0.05 m)
+  one.step();
+  two.step();
+  const auto a = contacts(one), b = contacts(two);
+  int sliding = 0;
+  for (const auto& [key, ca] : a) {
+    const auto it = b.find(key);
+    ASSERT_NE(it, b.end()) << "a contact lost";
+    ASSERT_NEAR(it->second.fn, ca.fn, 1e-12 * (1 + ca.fn));
+    ASSERT_NEAR(it->second.ft, ca.ft, 1e-12 * (1 + ca.ft));
+    sliding += ca.ft > 0;
+  }
+  EXPECT_EQ(a.size(), b.size());
+  EXPECT_GT(a.size(), 40u) << "too few contacts compared";
+  EXPECT_GT(sliding, 30) << "too few contacts with a tangential history to compare";
+  // and every rod's spin after the step (the rolling torque, capped by m* and I*)
+  std::map<std::uint32_t, Vec3> spinOne;
+  for (BodyIndex k = 0; k < one.bodies().size(); ++k)
+    spinOne[one.spheres().pellet[one.bodies().firstSphere[k]]] = one.bodies().angularVelocity[k];
+  int spinning = 0;
+  for (BodyIndex k = 0; k < two.bodies().size(); ++k) {
+    const auto it = spinOne.find(two.spheres().pellet[two.bodies().firstSphere[k]]);
+    if (it == spinOne.end()) continue;  // (the added sphere)
+    const Vec3 w = two.bodies().angularVelocity[k];
+    ASSERT_LE((w - it->second).norm(), 1e-10 * it->second.norm() + 1e-300) << "rod " << k;
+    spinning += it->second.norm() > 0;
+  }
+  EXPECT_GT(spinning, 100);
+  std::printf("[one shape] %zu contacts compared, %d with a tangential force, %d rods' spins\n", a.size(), sliding, spinning);
+}
