@@ -1243,12 +1243,16 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
   // (evaluatePairContacts), and adds their forces in the pairs' order: the sums are the same.
   // Most candidates do not touch (a can: 1 in 8, a dense drum: 1 in 3): a "touching?" branch
   // around each contact would keep it out of the batch and be mispredicted.
+  // A full chunk is evaluated one chunk later, in order: when it fills, what its gather and sums
+  // will read of j and of the pair (not near i in memory: in a large world, cache misses that
+  // were most of the evaluation's time) is prefetched, and the chunk before it evaluated.
   constexpr int kChunk = PairContactBatch::kLanes;
-  TouchingPair touching[kChunk];
-  int nTouching = 0;
+  TouchingPair chunk[2][kChunk];
+  int filled[2] = {0, 0};
+  int cur = 0;  // the chunk being filled; cur ^ 1 the one before it, waiting
   PairContactBatch batch;
   const PairLanes perContact = pairLanesPerContact(batch);
-  auto evaluate = [&] {
+  auto evaluate = [&](const TouchingPair* touching, int& nTouching) {
     int n = 0;
     for (int q = 0; q < nTouching; ++q)
       if (pairJ_[touching[q].k] < shi) gatherPairContact(batch, n++, touching[q], perContact);
@@ -1273,22 +1277,46 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
     }
     nTouching = 0;
   };
+  // (a prefetch only asks for a line: the results cannot depend on it)
+  auto prefetchChunk = [&](const TouchingPair* touching, int nTouching) {
+    for (int q = 0; q < nTouching; ++q) {
+      const std::uint32_t k = touching[q].k, j = pairJ_[k];
+      if (j >= shi) continue;
+      __builtin_prefetch(spheres_.velocity.data() + j);
+      __builtin_prefetch(spheres_.body.data() + j);
+      __builtin_prefetch(spheres_.force.data() + j, 1);
+      __builtin_prefetch(spheres_.torque.data() + j, 1);
+      __builtin_prefetch(pairSpring_.data() + k, 1);
+      if (perContact.constants) __builtin_prefetch(pairConst_.data() + k);
+    }
+  };
   // The candidate test has no branch on its outcome (1 in 3 touch in a dense drum: a branch was
   // mispredicted often): every candidate is written to the next free entry, which a hit keeps.
   // The candidates of the range in one flat loop, in the lists' order (i, then its list): each
-  // one's i from pairOwner_.
+  // one's i from pairOwner_. j's position is asked for kPositionAhead candidates before its test
+  // (the lists' j are near i in space, not always in memory: the test waited on it).
+  constexpr std::uint32_t kPositionAhead = 24;
   const CandidateArrays cand = candidateArrays();
   const std::uint32_t* const owner = pairOwner_.data();
-  for (std::uint32_t k = pairStart_[slo], kEnd = pairStart_[shi]; k < kEnd; ++k) {
+  const std::uint32_t kEnd = pairStart_[shi];
+  for (std::uint32_t k = pairStart_[slo]; k < kEnd; ++k) {
+    if (k + kPositionAhead < kEnd) __builtin_prefetch(cand.position + cand.pairJ[k + kPositionAhead]);
     const std::uint32_t i = owner[k];
+    TouchingPair* const touching = chunk[cur];
+    int& nTouching = filled[cur];
     if (cand.pairJ[k] >= shi) {  // a cross pair (the tail of i's list)
       if (cand.active[k]) touching[nTouching++] = {i, k};
     } else {
       nTouching += findTouching(cand, i, cand.position[i], cand.radius[i], k, touching[nTouching]);
     }
-    if (nTouching == kChunk) evaluate();
+    if (nTouching == kChunk) {
+      prefetchChunk(touching, nTouching);
+      evaluate(chunk[cur ^ 1], filled[cur ^ 1]);  // (empty before the first)
+      cur ^= 1;
+    }
   }
-  evaluate();
+  evaluate(chunk[cur ^ 1], filled[cur ^ 1]);
+  evaluate(chunk[cur], filled[cur]);
 }
 
 void Simulation::findPairMaterial() {
