@@ -278,6 +278,9 @@ class Simulation {
   /// OpenMP threads the next step's loops ask for (the configured count, limited by the world's
   /// size: SimulationConfig::minSpheresPerThread).
   [[nodiscard]] int threadsPerStep() const { return teamSize(); }
+  /// A team trial (SimulationConfig::trialTeams) is under way: the next batch runs one of its
+  /// rounds. Diagnostic: results do not depend on it.
+  [[nodiscard]] bool teamTrialUnderWay() const { return teamTrialApplies(fullTeam()) && teamTrials_.trying(); }
   /// The threads' shares of the spheres as ascending fractions (0 ... 1; one more than the
   /// threads), as the load balance last moved them; empty while they are even. Diagnostic:
   /// results do not depend on them.

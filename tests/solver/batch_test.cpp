@@ -202,8 +202,10 @@ TEST(Batch, TeamTrialsChangeNoResult) {
   build(tried);
   bool sawOne = false, sawTwo = false;
   const auto start = std::chrono::steady_clock::now();
-  // at least the first trial's two rounds (0.1 s of steps each, in batches of up to 512)
-  while (tried.stepCount() < 4000 || (!(sawOne && sawTwo) && std::chrono::steady_clock::now() - start < std::chrono::seconds(20))) {
+  // at least the first trial's two rounds (0.1 s of steps each, in batches of up to 512); the
+  // time limit only stops a hang (on a loaded host the rounds take seconds)
+  while (tried.stepCount() < 4000 ||
+         (!(sawOne && sawTwo) && std::chrono::steady_clock::now() - start < std::chrono::seconds(120))) {
     tried.advance(50);
     sawOne = sawOne || tried.threadsPerStep() == 1;
     sawTwo = sawTwo || tried.threadsPerStep() == 2;
@@ -215,41 +217,40 @@ TEST(Batch, TeamTrialsChangeNoResult) {
 }
 
 // A wall set moving or stopped voids the last trial's choice (the work of a step changed): the
-// next batch starts a trial, so the team not chosen runs again within a trial's rounds (0.1 s
-// each), not at the next timed trial 10 s later.
+// next batch starts a trial, and that trial runs the team not chosen (round 0 the full team,
+// round 1 one thread), not the next timed trial 10 s later. Checked by the trial's state, not
+// by wall-clock deadlines: on a loaded CI host (both cores shared) a round's 64 steps on two
+// spinning threads took several seconds, and two earlier versions timed out there.
 TEST(Batch, AChangeOfWallMotionStartsATeamTrial) {
   SimulationConfig trialled = config(2);
   trialled.trialTeams = true;
   Simulation sim(trialled);
   build(sim);
   using Clock = std::chrono::steady_clock;
-  // the first trial: both teams run, then one runs on alone for 0.3 s (longer than a round)
+  constexpr auto kHang = std::chrono::seconds(120);  // only a hang exceeds it
+  // the first trial: both teams run, then it ends with a choice
   bool sawOne = false, sawTwo = false;
-  int team = 0;
-  Clock::time_point since = Clock::now();
   const auto start = Clock::now();
-  while (Clock::now() - start < std::chrono::seconds(20)) {
+  while (!(sawOne && sawTwo && !sim.teamTrialUnderWay()) && Clock::now() - start < kHang) {
     sim.advance(20);
-    const int t = sim.threadsPerStep();
-    sawOne = sawOne || t == 1;
-    sawTwo = sawTwo || t == 2;
-    if (t != team) team = t, since = Clock::now();
-    if (sawOne && sawTwo && Clock::now() - since > std::chrono::milliseconds(300)) break;
+    sawOne = sawOne || sim.threadsPerStep() == 1;
+    sawTwo = sawTwo || sim.threadsPerStep() == 2;
   }
   ASSERT_TRUE(sawOne && sawTwo) << "the first trial ran both teams";
+  ASSERT_FALSE(sim.teamTrialUnderWay()) << "the first trial ended";
   const int chosen = sim.threadsPerStep();
   WallMotion still;  // the box stops
   sim.setWallMotion(0, still);
-  // Without the change the next trial would start 10 s (TeamTrials::kEverySeconds) after the
-  // first one ended, within one advance() before `since`: the other team seen before since + 8 s
-  // came from the trial the change started (tests/solver/team_trials_test.cpp checks the rule
-  // itself on given times). A wall-clock limit from the change alone failed on a loaded CI
-  // host: with both cores shared, a round's 64 steps on two spinning threads took over 2 s.
-  bool sawOther = false;
-  const auto deadline = since + std::chrono::seconds(8);
-  while (!sawOther && Clock::now() < deadline) {
+  // 20 steps are fewer than a round's kRoundSteps (64): the trial the change started is still in
+  // its first round (without the change none is due for 10 s, unless the host slowed down)
+  sim.advance(20);
+  EXPECT_TRUE(sim.teamTrialUnderWay()) << "the batch after the change started a trial";
+  bool sawOther = sim.threadsPerStep() != chosen;
+  const auto changed = Clock::now();
+  while (sim.teamTrialUnderWay() && Clock::now() - changed < kHang) {
     sim.advance(20);
-    sawOther = sim.threadsPerStep() != chosen;
+    sawOther = sawOther || sim.threadsPerStep() != chosen;
   }
-  EXPECT_TRUE(sawOther) << "a trial after the change ran the team not chosen (" << chosen << ")";
+  EXPECT_FALSE(sim.teamTrialUnderWay()) << "the trial ended";
+  EXPECT_TRUE(sawOther) << "the trial after the change ran the team not chosen (" << chosen << ")";
 }
