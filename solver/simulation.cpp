@@ -2214,11 +2214,11 @@ __attribute__((always_inline)) inline void Simulation::setSpheresFromRotation(Bo
   }
 }
 
-void Simulation::handleEscapes() {
+void Simulation::handleEscapes(std::size_t lo, std::size_t hi) {
   // (called when a step's escape bits stop the run: a non-finite state, or an escape under Fail;
   // under Remove, escaped bodies are taken out at the next rebuild: removeEscapedBodies)
-  const auto n = bodies_.size();
-  for (std::size_t b = 0; b < n; ++b) {
+  const auto n = std::min(hi, bodies_.size());
+  for (std::size_t b = lo; b < n; ++b) {
     const Vec3& x = bodies_.position[b];
     if (!x.allFinite() || !bodies_.velocity[b].allFinite())
       throw SimulationError("non-finite state of body " + std::to_string(b) + " at t = " +
@@ -2456,17 +2456,23 @@ std::uint64_t Simulation::advanceBatchTrialled(std::uint64_t maxSteps, double en
 std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, double nextSample,
                                        const std::atomic<bool>* cancel) {
   // The stages of step() with their data split the same way, but the threads stay in one
-  // region: per step three spin barriers instead of two fork/joins and three OpenMP barriers
-  // (~11 us a step on this machine, a fifth of a small can's step). Each thread drifts its share
-  // of the bodies (driftSplit_: the same cost for every sphere, but this host's two cores do not
-  // run at one speed, so the shares follow the drift's own times) and then evaluates and reduces
-  // its balanced share of the contacts and bodies (threadSplit_: their cost is where the contacts
-  // are): each share of work between two barriers is balanced on its own (one split for both had
-  // each barrier wait for the thread with more of that stage's work).
-  // Who writes what between which barriers (B1 after the drift, B3 after phase 1, B4 at the
-  // step's end): thread 0 alone swaps the wall slots, advances the clock and moves the walls
-  // before B1, samples the stop conditions between B1 and B3, counts broken bonds after B4;
-  // every thread reads those only after the next barrier, before thread 0 can write them again.
+  // region: per step two spin barriers instead of two fork/joins and three OpenMP barriers
+  // (~11 us a step on this machine, a fifth of a small can's step). Each thread reduces its
+  // balanced share of the bodies (threadSplit_: their cost is where the contacts are) and drifts
+  // the same bodies for the next step at once, their data hot: the drift reads only the bodies'
+  // own reduced forces, so no barrier stands between the reduction and the drift (a barrier
+  // there waited for the jitter of both: drum-6000 on two threads spent 5 % of its time in it,
+  // session 23), and the balance times the two together.
+  // Who writes what between which barriers (B1 after the drift, B3 after phase 1): thread 0
+  // alone swaps the wall slots, advances the clock, moves the walls and samples the stop
+  // conditions between B1 and B3 (every phase-2 reader of the slots and walls is past B1), and
+  // counts broken bonds (written in phase 1) after its phase 2; every thread reads those after
+  // the next barrier, before thread 0 can write them again.
+  // A step whose escape bits stop the run (escapeStops: a non-finite state, or an escape under
+  // Fail) is known only to the threads whose bodies raised them: they do not drift and raise
+  // escapeFlag_, the others have drifted theirs when all see it after B1; the run then fails
+  // with the error step() gives (handleEscapes over the ranges that raised it, at the step's
+  // time), the drifted bodies one drift further (a failed run's state is not used on).
   const double dt = config_.timeStep;
   const double halfDt = 0.5 * dt;
   const int team = teamSize();
@@ -2476,8 +2482,9 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
   int given = team;
   SpinBarrier barrier(team);
   const double startTime = time_;  // (read before thread 0 writes it in the first step)
-  bool midStep = false;   // the last drift asks for a rebuild: the step is finished outside
-  bool stopAfter = false;  // thread 0's stop decision for the current step
+  bool midStep = false;    // the last drift asks for a rebuild: the step is finished outside
+  bool escapeStop = false;  // a step's escape bits stopped the run after some threads drifted
+  bool stopAfter = false;   // thread 0's stop decision for the current step
   std::uint64_t steps = 0;
 #pragma omp parallel num_threads(team)
   {
@@ -2489,7 +2496,6 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
       startBusyTimings(nt);
     }
     const ThreadRange r = threadRange(me, nt);
-    const std::size_t driftLo = threadBodyStart(me, nt, true), driftHi = threadBodyStart(me + 1, nt, true);
     ThreadPairs& tp = threadPairs_[me];
     bool buildMine = buildPairs || nt != team;  // (the lists are valid until the next rebuild)
     ThreadSlot& mine = batchSlots_[me];
@@ -2501,26 +2507,28 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
     double myTime = startTime;
     placeWallView(walls, me, myTime);
     barrier.wait();  // (thread 0 places walls_ in the first step: every copy is taken)
-    for (std::uint32_t local = 0;; ++local) {
-      // every kBalanceEvery-th step's phase 2 is timed for the load balance (rebalanceThreads)
-      const bool timed = nt > 1 && local % kBalanceEvery == 0;
+    // the drift of a step, and (other threads) the walls' copies at its time
+    auto drift = [&] {
       Displacements md;
-      {
-        const SectionTimer timer(timed ? &mine.driftSeconds : nullptr);
-        kickAndDriftBodies(driftLo, driftHi, dt, true, md);
-      }
+      kickAndDriftBodies(r.lo, r.hi, dt, true, md);
       mine.moved = md;
       myTime += dt;
+      if (me != 0) placeWallView(walls, me, myTime);
+    };
+    drift();
+    for (std::uint32_t local = 0;; ++local) {
+      barrier.wait();  // B1: the drift is done (and every thread's phase 2 of the step before)
+      if (escapeFlag_.load(std::memory_order_relaxed)) {  // (raised before B1, read after it)
+        if (me == 0) escapeStop = true;
+        break;
+      }
       if (me == 0) {
         std::swap(wallSlots_, wallSlotsPrev_);
         std::swap(wallCount_, wallCountPrev_);
         time_ = myTime;
         ++stepCount_;
         updateWalls(time_);
-      } else {
-        placeWallView(walls, me, myTime);
       }
-      barrier.wait();  // B1: the drift is done
       Displacements moved;
       for (int t = 0; t < nt; ++t) moved.merge(batchSlots_[t].moved);
       if (rebuildDue(moved, &walls)) {
@@ -2541,31 +2549,45 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
         buildMine = false;
       }
       forcePhase1(me, nt, haveBonds);
-      barrier.wait();  // B3: the cross pairs and bonds are evaluated
+      barrier.wait();  // B3: the cross pairs and bonds are evaluated (and stopAfter is set)
       // the kicked angular velocity and sphere velocities serve only who looks between steps:
       // the next drift sets both afresh, so inside the batch only its last step computes them
       const bool last = stopAfter;
+      // every kBalanceEvery-th step's phase 2 and the next drift are timed for the load balance
+      // (rebalanceThreads)
+      const bool timed = nt > 1 && local % kBalanceEvery == 0;
       {
         const SectionTimer timer(timed ? &mine.busySeconds : nullptr);
         mine.escaped = forcePhase2(r, tp, walls, halfDt, last, haveBonds);
+        if (timed) ++mine.measured;
+        if (me == 0) {
+          ++steps;
+          if (haveBonds) countBrokenBonds();
+        }
+        if (escapeStops(mine.escaped)) {
+          // an unplanned last step: this range's velocities as step() leaves them
+          if (!last)
+            for (std::size_t b = r.lo; b < r.hi; ++b) refreshVelocities(b);
+          escapeFlag_.store(true, std::memory_order_relaxed);
+          if (last) break;  // (nobody drifts: the end of the region is the step's end)
+        } else {
+          if (last) break;
+          drift();
+        }
       }
-      if (timed) ++mine.measured;
-      barrier.wait();  // B4: the step is done (the next drift reads every range's reduced bodies)
-      std::uint8_t escapeBits = 0;
-      for (int t = 0; t < nt; ++t) escapeBits |= batchSlots_[t].escaped;
-      const bool escaped = escapeStops(escapeBits);  // (under Remove: at the next rebuild)
-      const bool stop = stopAfter || escaped;
-      if (escaped && !stopAfter)  // an unplanned last step: its velocities, as step() leaves them
-        for (std::size_t b = r.lo; b < r.hi; ++b) refreshVelocities(b);
-      if (me == 0) {
-        ++steps;
-        if (haveBonds) countBrokenBonds();
-        if (escaped) escapeFlag_.store(true, std::memory_order_relaxed);
-      }
-      if (stop) break;
     }
   }
   threadPairsTeam_ = given;
+  if (escapeStop) {
+    // the ranges that raised it were not drifted: their first failing body is step()'s
+    escapeFlag_.store(false, std::memory_order_relaxed);
+    for (int t = 0; t < given; ++t)
+      if (escapeStops(batchSlots_[t].escaped)) {
+        const ThreadRange rt = threadRange(t, given);
+        handleEscapes(rt.lo, rt.hi);
+      }
+    throw SimulationError("escape bits raised at t = " + std::to_string(time_) + " s, but no body failed the check");
+  }
   if (midStep) {
     rebuildOrReorder();
     forcePass(halfDt);

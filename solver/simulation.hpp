@@ -494,8 +494,8 @@ class Simulation {
   void kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, bool track, Displacements& moved);
   // the first body of thread t's range when nt threads split the bodies by sphere count (t = nt:
   // the end), the same split in step() and the batch: the balanced shares of the force phases
-  // (threadSplit_), or (drift true) the drift's own (driftSplit_: its cost is the same for
-  // every sphere, but the two cores' speeds are not)
+  // (threadSplit_; the batch's drift too), or (drift true) step()'s drift's own (driftSplit_:
+  // its cost is the same for every sphere, but the two cores' speeds are not)
   [[nodiscard]] std::size_t threadBodyStart(int t, int nt, bool drift = false) const;
   [[nodiscard]] int symmetricTopAxis(BodyIndex b) const;  // its symmetry axis, -1 if none (or isotropic)
   // bodies [b, b + 4) below hi are four point spheres / four bodies of three spheres each, their
@@ -541,7 +541,8 @@ class Simulation {
   void driftBody(BodyIndex b, double dt);
   void updateBodySpheres(BodyIndex b, bool positions);
   void setSpheresFromRotation(BodyIndex b, const Mat3& r, bool positions);
-  void handleEscapes();
+  // throws the error of the first body in [lo, hi) whose state stops the run (escapeStops)
+  void handleEscapes(std::size_t lo = 0, std::size_t hi = ~std::size_t{0});
   // renumbers bodies (kept ones in `order`, old indices) and their spheres, bonds and contact
   // history, then rebuilds the neighbour lists; removeBodies and the spatial reorder use it
   void applyBodyOrder(const std::vector<BodyIndex>& order);
@@ -664,15 +665,17 @@ class Simulation {
   struct alignas(64) ThreadSlot {  // one cache line per thread: no false sharing in a batch
     Displacements moved;
     std::uint8_t escaped = 0;  // reduceBody's bits
-    double busySeconds = 0;      // force phase 2 of the measured steps since the
-    std::uint32_t measured = 0;  // last rebalance (every kBalanceEvery-th step)
-    double driftSeconds = 0;     // the drift of the same steps
+    double busySeconds = 0;      // force phase 2 (in a batch, with the next drift) of the measured
+    std::uint32_t measured = 0;  // steps since the last rebalance (every kBalanceEvery-th step)
+    double driftSeconds = 0;     // step()'s drift of the same steps
   };
   static constexpr std::uint32_t kBalanceEvery = 4;
   // The threads' shares of the spheres (threadSplit_.size() - 1 threads; other counts share
   // evenly), moved at each rebuild with the busy times that the batch and step() measured for
-  // busyTeam_ threads (force phase 2 of every kBalanceEvery-th step; phase 1 has its own);
-  // driftSplit_ the same way with the drift's times (even until the first rebalance).
+  // busyTeam_ threads (force phase 2 of every kBalanceEvery-th step; phase 1 has its own; the
+  // batch times phase 2 with the next step's drift of the same bodies: it has no barrier between
+  // them); driftSplit_, step()'s drift alone, the same way with step()'s drift times (even until
+  // the first rebalance).
   std::vector<double> threadSplit_, driftSplit_;
   int busyTeam_ = 0;
   void rebalanceThreads();

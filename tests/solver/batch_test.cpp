@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cstdio>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "solver/clump_template.hpp"
@@ -26,9 +27,11 @@ SimulationConfig config(int threads) {
 }
 
 // A rotating box of spheres, 3-sphere clumps and bonded pellets whose bonds break in the
-// shaking, plus two spheres outside the box flying out of the domain (removed on the way).
-void build(Simulation& sim) {
+// shaking, plus two spheres outside the box flying out of the domain (removed on the way); with
+// `flyerFirst` a third one, leaving first, as body 0.
+void build(Simulation& sim, bool flyerFirst = false) {
   const auto [m, rod] = test_worlds::addShakenBox(sim, 6.0);
+  if (flyerFirst) sim.addSphere(Vec3(0.06, -0.06, 0.0), 0.004, m, Vec3(10, 0, 0));
   std::mt19937 rng(5);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   BondParams bond;
@@ -150,6 +153,41 @@ TEST(Batch, RunSamplesAfterTheSameStepsAndStopsOnCancel) {
   EXPECT_TRUE(rcr.cancelled);
   ASSERT_EQ(rc.steps.size(), 3u);
   EXPECT_EQ(cancelled.stepCount(), steps[2]);  // not one step past the third sample
+}
+
+// An escape under Fail stops a batch as it stops step(): the same error (the body, its place,
+// the time), at the same step, on 1 and 2 threads, with the escaping sphere in the last thread's
+// range (the batch's other threads have drifted on when they learn of it) or in the first's.
+TEST(Batch, AnEscapeUnderFailStopsAsStepByStep) {
+  for (int threads : {1, 2})
+    for (bool flyerFirst : {false, true}) {
+      SimulationConfig cfg = config(threads);
+      cfg.escape = SimulationConfig::EscapePolicy::Fail;
+      cfg.reorderEveryRebuilds = 0;  // (the bodies keep their indices, so their threads)
+      Simulation stepped(cfg), batched(cfg);
+      build(stepped, flyerFirst);  // (its two other flyers are its last bodies)
+      build(batched, flyerFirst);
+      std::string byStep, byBatch;
+      try {
+        for (int k = 0; k < 4000; ++k) stepped.step();
+      } catch (const SimulationError& e) {
+        byStep = e.what();
+      }
+      try {
+        batched.advance(4000);
+      } catch (const SimulationError& e) {
+        byBatch = e.what();
+      }
+      const std::string what = std::to_string(threads) + " threads, flyer first " + std::to_string(flyerFirst);
+      EXPECT_NE(byStep.find("particle escaped: body "), std::string::npos) << what << ": " << byStep;
+      EXPECT_EQ(byBatch, byStep) << what;
+      EXPECT_EQ(batched.stepCount(), stepped.stepCount()) << what;
+      EXPECT_EQ(batched.time(), stepped.time()) << what;
+      EXPECT_LT(stepped.stepCount(), 4000u) << what;
+      if (flyerFirst) {
+        EXPECT_NE(byStep.find("body 0 "), std::string::npos) << what << ": " << byStep;
+      }
+    }
 }
 
 // A timed hook (Simulation::setTimedHook) is called only at the steps it is due and lets the
