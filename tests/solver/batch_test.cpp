@@ -255,8 +255,8 @@ TEST(Batch, TeamTrialsChangeNoResult) {
 }
 
 // A wall set moving or stopped voids the last trial's choice (the work of a step changed): the
-// next batch starts a trial, and that trial runs the team not chosen (round 0 the full team,
-// round 1 one thread), not the next timed trial 10 s later. Checked by the trial's state, not
+// next batch starts a trial, and that trial runs the team not chosen (in its second round: the
+// first is the last choice's), not the next timed trial 10 s later. Checked by the trial's state, not
 // by wall-clock deadlines: on a loaded CI host (both cores shared) a round's 64 steps on two
 // spinning threads took several seconds, and two earlier versions timed out there.
 TEST(Batch, AChangeOfWallMotionStartsATeamTrial) {

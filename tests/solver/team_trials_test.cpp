@@ -1,6 +1,7 @@
 // The team trials' rule (solver/team_trials.hpp) on given batch times: the rounds and their
-// minimum length, the choice of the faster team, the next trial 10 s later, a restart, and a
-// trial started when the chosen team slows down. (tests/solver/batch_test.cpp runs the trials
+// minimum length, a decisive second round's early end, the choice of the faster team, the next
+// trial 10 s later, a restart (the last choice's round first), and a trial started when the
+// chosen team slows down. (tests/solver/batch_test.cpp runs the trials
 // in a Simulation: they change no result.)
 #include <gtest/gtest.h>
 
@@ -31,42 +32,55 @@ int batch(TeamTrials& t, double& now, std::uint64_t steps, double seconds) {
   return team;
 }
 
-// The first trial, the full team's round at `fullRate` and one thread's at `oneRate` steps per
-// second, each in two batches (0.05 s: the round goes on; 0.06 s: it ends): the team chosen.
-int firstTrial(TeamTrials& t, double& now, double fullRate, double oneRate) {
+// The first trial, the teams' slices alternating at `fullRate` and `oneRate` steps per second,
+// batches of 0.05 s (each a slice), until it ends (each team's 0.1 s ends it whatever the
+// rates: at most 4 slices): the team chosen, and the slices it took.
+std::pair<int, int> firstTrial(TeamTrials& t, double& now, double fullRate, double oneRate) {
   auto steps = [](double rate, double seconds) { return static_cast<std::uint64_t>(std::lround(rate * seconds)); };
-  EXPECT_EQ(batch(t, now, steps(fullRate, 0.05), 0.05), kFull);
-  EXPECT_TRUE(t.trying());
-  EXPECT_EQ(batch(t, now, steps(fullRate, 0.06), 0.06), kFull);
-  EXPECT_EQ(batch(t, now, steps(oneRate, 0.05), 0.05), 1);
-  EXPECT_EQ(batch(t, now, steps(oneRate, 0.06), 0.06), 1);
+  int slices = 0;
+  while (slices < 6 && (slices == 0 || t.trying())) {
+    const bool full = slices % 2 == 0;  // (the full team's first: no choice before)
+    EXPECT_EQ(batch(t, now, steps(full ? fullRate : oneRate, 0.05), 0.05), full ? kFull : 1) << "slice " << slices;
+    ++slices;
+  }
   EXPECT_FALSE(t.trying());
-  return t.team(kFull);
+  return {t.team(kFull), slices};
 }
 
 }  // namespace
 
 TEST(TeamTrials, RunBothTeamsAndKeepTheFaster) {
-  for (const auto& [fullRate, oneRate, want] : {std::tuple{2000.0, 1000.0, kFull}, std::tuple{1000.0, 1400.0, 1}}) {
+  // (decisive as soon as each team has run 64 steps: 4000 and 1500 steps per second after a
+  // slice each, 2000 and 1000 after the full team's second, 1000 and 1400 after the full team's
+  // second too; 1000 and 1100 not: after each team's 0.1 s)
+  for (const auto& [fullRate, oneRate, want, batches] :
+       {std::tuple{4000.0, 1500.0, kFull, 2}, std::tuple{2000.0, 1000.0, kFull, 4}, std::tuple{1000.0, 1400.0, 1, 3},
+        std::tuple{1000.0, 1100.0, 1, 4}, std::tuple{1100.0, 1000.0, kFull, 4}}) {
     TeamTrials t;
     double now = 0;
-    EXPECT_EQ(firstTrial(t, now, fullRate, oneRate), want) << fullRate << " vs " << oneRate << " steps/s";
+    const auto [chosen, took] = firstTrial(t, now, fullRate, oneRate);
+    EXPECT_EQ(chosen, want) << fullRate << " vs " << oneRate << " steps/s";
+    EXPECT_EQ(took, batches) << fullRate << " vs " << oneRate << " steps/s";
   }
 }
 
-TEST(TeamTrials, ARoundNeedsBothItsTimeAndItsSteps) {
+// A slice needs kSliceSeconds and kSliceSteps; a trial's end needs kRoundSteps of each team,
+// then a decisive ratio or kRoundSeconds of each.
+TEST(TeamTrials, SlicesAndRoundsNeedBothTheirTimeAndTheirSteps) {
   TeamTrials t;
   double now = 0;
-  EXPECT_EQ(batch(t, now, 32, 0.2), kFull);  // 0.2 s but 32 steps
-  EXPECT_EQ(batch(t, now, 16, 0.1), kFull);  // 48 steps
-  EXPECT_EQ(batch(t, now, 16, 0.01), kFull);  // 64: the round ends here
-  EXPECT_EQ(batch(t, now, 64, 0.05), 1);     // 64 steps but 0.05 s
-  EXPECT_TRUE(t.trying());
-  EXPECT_EQ(batch(t, now, 1, 0.05), 1);
-  EXPECT_FALSE(t.trying());
-  // full team 64 steps in 0.31 s, one thread 65 in 0.1 s: one thread
+  EXPECT_EQ(batch(t, now, 8, 0.05), kFull);  // 0.05 s but 8 steps: the slice goes on
+  EXPECT_EQ(t.team(kFull), kFull);
+  EXPECT_EQ(batch(t, now, 8, 0.001), kFull);  // 16 steps: the slice ends
   EXPECT_EQ(t.team(kFull), 1);
-  EXPECT_EQ(t.team(1), 1);
+  EXPECT_EQ(batch(t, now, 16, 0.01), 1);  // 0.01 s: on
+  EXPECT_EQ(t.team(kFull), 1);
+  EXPECT_EQ(batch(t, now, 4, 0.01), 1);  // 0.02 s, 20 steps: ends; the rounds have 16 and 20 steps
+  EXPECT_EQ(t.team(kFull), kFull);
+  EXPECT_EQ(batch(t, now, 48, 0.1), kFull);  // 64 steps in 0.151 s
+  EXPECT_EQ(batch(t, now, 44, 0.1), 1);      // 64 steps in 0.12 s: 1.26x decisive
+  EXPECT_FALSE(t.trying());
+  EXPECT_EQ(t.team(kFull), 1);
 }
 
 TEST(TeamTrials, BatchesEndAtTheirLimit) {
@@ -78,7 +92,7 @@ TEST(TeamTrials, BatchesEndAtTheirLimit) {
 TEST(TeamTrials, TheNextTrialComesTenSecondsLater) {
   TeamTrials t;
   double now = 0;
-  ASSERT_EQ(firstTrial(t, now, 2000, 1000), kFull);
+  ASSERT_EQ(firstTrial(t, now, 2000, 1000).first, kFull);
   const double chosenAt = now;
   double startedAt = -1;
   while (now < chosenAt + TeamTrials::kEverySeconds + 1) {
@@ -93,20 +107,25 @@ TEST(TeamTrials, TheNextTrialComesTenSecondsLater) {
   EXPECT_EQ(batch(t, now, 200, 0.1), 1) << "the second trial's second round";
 }
 
-TEST(TeamTrials, ARestartStartsATrialAtTheNextBatch) {
+// A restart starts a trial at the next batch; its first round is the last choice's team.
+TEST(TeamTrials, ARestartStartsATrialAtTheNextBatchWithTheLastChoice) {
   TeamTrials t;
   double now = 0;
-  ASSERT_EQ(firstTrial(t, now, 1000, 1400), 1);
+  ASSERT_EQ(firstTrial(t, now, 1000, 1400).first, 1);
   EXPECT_EQ(batch(t, now, 140, 0.1), 1);
+  EXPECT_FALSE(t.trying());
   t.restart();
-  EXPECT_EQ(batch(t, now, 64, 0.1), kFull) << "the full team's round";
+  EXPECT_EQ(batch(t, now, 140, 0.1), 1) << "one thread's round first: the last choice";
   EXPECT_TRUE(t.trying());
+  EXPECT_EQ(batch(t, now, 300, 0.1), kFull) << "then the full team's";
+  EXPECT_FALSE(t.trying());
+  EXPECT_EQ(t.team(kFull), kFull) << "now the faster";
 }
 
 TEST(TeamTrials, AChosenTeamThatSlowsDownStartsATrial) {
   TeamTrials t;
   double now = 0;
-  ASSERT_EQ(firstTrial(t, now, 2000, 1000), kFull);
+  ASSERT_EQ(firstTrial(t, now, 2000, 1000).first, kFull);
   // 20 % slower (the world's work varies): no trial
   for (int k = 0; k < 10; ++k) EXPECT_EQ(batch(t, now, 160, 0.1), kFull);
   EXPECT_FALSE(t.trying());
