@@ -347,8 +347,8 @@ PELLETDEM_AVX2_INLINE int stateBitsOfFour(const __m256d (&X)[3], const __m256d (
   return (finiteLanes != 0xf ? 2 : 0) | ((outsideLanes & finiteLanes) != 0 ? 1 : 0);
 }
 
-__attribute__((target("avx2"))) void driftFourPointSpheresAvx2(const FourPointSpheres& p, double dt, bool track,
-                                                               double (&d)[3][4]) {
+__attribute__((target("avx2"))) void driftFourPointSpheresAvx2(const FourPointSpheres& p, double dt,
+                                                               FourDisplacements* track) {
   const double halfDt = 0.5 * dt;
   const __m256d s = _mm256_div_pd(_mm256_set1_pd(halfDt), _mm256_loadu_pd(p.mass));
   const __m256d h = _mm256_set1_pd(halfDt), step = _mm256_set1_pd(dt);
@@ -372,9 +372,17 @@ __attribute__((target("avx2"))) void driftFourPointSpheresAvx2(const FourPointSp
   storeThreeFrom(p.sphereX, x);
   storeThreeFrom(p.sphereV, v);
   if (!track) return;
-  __m256d x0[3];
+  __m256d x0[3], d[3];
   loadThreeInto(p.positionAtRebuild, x0);
-  for (int c = 0; c < 3; ++c) _mm256_storeu_pd(d[c], _mm256_sub_pd(x[c], x0[c]));
+  for (int c = 0; c < 3; ++c) d[c] = _mm256_sub_pd(x[c], x0[c]);
+  const __m256d d2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])),
+                                   _mm256_mul_pd(d[2], d[2]));
+  // (max_pd and min_pd return their second operand where one is NaN: the lanes' own)
+  _mm256_store_pd(track->max2, _mm256_max_pd(d2, _mm256_load_pd(track->max2)));
+  for (int c = 0; c < 3; ++c) {
+    _mm256_store_pd(track->lo[c], _mm256_min_pd(d[c], _mm256_load_pd(track->lo[c])));
+    _mm256_store_pd(track->hi[c], _mm256_max_pd(d[c], _mm256_load_pd(track->hi[c])));
+  }
 }
 
 __attribute__((target("avx2"))) int reduceFourPointSpheresAvx2(const FourPointSpheresReduce& r, const double* gravity,
@@ -481,8 +489,8 @@ int reduceFourBodies(const FourBodiesReduce& r, const double* gravity, double ha
                      const double* escapeMax) {
   return reduceFourAvx2(r, gravity, halfDt, escapeMin, escapeMax);
 }
-void driftFourPointSpheres(const FourPointSpheres& p, double dt, bool track, double (&d)[3][4]) {
-  driftFourPointSpheresAvx2(p, dt, track, d);
+void driftFourPointSpheres(const FourPointSpheres& p, double dt, FourDisplacements* track) {
+  driftFourPointSpheresAvx2(p, dt, track);
 }
 int reduceFourPointSpheres(const FourPointSpheresReduce& r, const double* gravity, double halfDt, bool refresh,
                            const double* escapeMin, const double* escapeMax) {
@@ -494,7 +502,7 @@ int reduceFourPointSpheres(const FourPointSpheresReduce& r, const double* gravit
 void putFourSymmetricTops(SymmetricTopBatch&, int, int, const FourTopsIn&, bool) { noFourBodyTransposes(); }
 void takeFourSymmetricTops(const SymmetricTopBatch&, int, const FourTopsOut&) { noFourBodyTransposes(); }
 int reduceFourBodies(const FourBodiesReduce&, const double*, double, const double*, const double*) { noFourBodyTransposes(); }
-void driftFourPointSpheres(const FourPointSpheres&, double, bool, double (&)[3][4]) { noFourBodyTransposes(); }
+void driftFourPointSpheres(const FourPointSpheres&, double, FourDisplacements*) { noFourBodyTransposes(); }
 int reduceFourPointSpheres(const FourPointSpheresReduce&, const double*, double, bool, const double*, const double*) {
   noFourBodyTransposes();
 }

@@ -1,4 +1,5 @@
 #pragma once
+#include <limits>
 /// Symmetric tops' half kick and drift a batch at a time, across bodies (SIMD lanes).
 ///
 /// A symmetric top (two equal principal moments: the 3-sphere and 35-sphere pellets) turns in
@@ -91,14 +92,26 @@ int reduceFourBodies(const FourBodiesReduce& r, const double* gravity, double ha
 /// equivalent spheres, the spheres of bonded pellets), their spheres consecutive: the half kick
 /// and drift of Simulation::kickAndDriftBodies' point-sphere branch, lane by lane with its
 /// operations (v += (dt/2)/m f, x += dt v, L += dt/2 t, w = L / I, the sphere at x with v), and,
-/// tracked, each sphere's displacement since the rebuild into d (d[axis][body]).
+/// tracked, the spheres' displacements since the rebuild into the lanes of a FourDisplacements.
 struct FourPointSpheres {
   const double *mass, *force, *torque, *inverseInertia;            ///< the bodies' (inverseInertia: x, y, z)
   double *velocity, *position, *angularMomentum, *angularVelocity;  ///< in and out (angularVelocity: out)
   double *sphereX, *sphereV;                                        ///< out
   const double* positionAtRebuild;                                  ///< the spheres' (tracked only)
 };
-void driftFourPointSpheres(const FourPointSpheres& p, double dt, bool track, double (&d)[3][4]);
+/// The spheres' displacements since the rebuild that four-wide drifts tracked, lane by lane: the
+/// largest squared length (dx dx + dy dy) + dz dz, as Vec3::squaredNorm adds them, and the
+/// box of the displacements. Merged into the sweep's (Simulation::Displacements) after it: a
+/// maximum or a minimum of finite values is the same in any order. (A NaN is passed over, as
+/// std::max(max2, NaN) passes it: a non-finite state is the escape check's.)
+struct FourDisplacements {
+  static constexpr double kInf = std::numeric_limits<double>::infinity();
+  alignas(32) double max2[4] = {0, 0, 0, 0};
+  alignas(32) double lo[3][4] = {{kInf, kInf, kInf, kInf}, {kInf, kInf, kInf, kInf}, {kInf, kInf, kInf, kInf}};
+  alignas(32) double hi[3][4] = {{-kInf, -kInf, -kInf, -kInf}, {-kInf, -kInf, -kInf, -kInf}, {-kInf, -kInf, -kInf, -kInf}};
+};
+/// (`track` null: not tracked)
+void driftFourPointSpheres(const FourPointSpheres& p, double dt, FourDisplacements* track);
 /// Their reduction (forcePhase2's point-sphere branch): f = m g + F, t = T; where halfDt > 0 the
 /// second half kick (and, with `refresh`, w = L / I and the sphere's velocity); the state bits
 /// as reduceFourBodies returns them.

@@ -1988,6 +1988,7 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
   // isotropic branch and updateBodySpheres.
   const BodyArrays a = bodyArrays();
   Displacements m = moved;
+  FourDisplacements fourMoved;  // (the four-wide point spheres', merged into m at the end)
   const Vec3* const xAtRebuild = positionAtRebuild_.data();
   const double halfDt = 0.5 * dt;
   auto halfKick = [&](std::size_t b) {
@@ -2073,10 +2074,7 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
                                     a.invInertia[b].data(), a.v[b].data(),  a.x[b].data(),
                                     a.L[b].data(),     a.w[b].data(),       a.sphereX[s].data(),
                                     a.sphereV[s].data(), track ? xAtRebuild[s].data() : nullptr};
-        alignas(32) double d[3][4];
-        driftFourPointSpheres(four, dt, track, d);
-        if (track)
-          for (int i = 0; i < 4; ++i) m.add(Vec3(d[0][i], d[1][i], d[2][i]));
+        driftFourPointSpheres(four, dt, track ? &fourMoved : nullptr);
         b += 3;
         continue;
       }
@@ -2123,6 +2121,11 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
     for (std::size_t b = lo; b < hi; ++b)
       if (a.motion[b] == BodyStore::kPointSphere)
         turnIsotropic(orientation[b], a.w[b], dt);  // (reported only: it turns no force)
+  }
+  for (int l = 0; l < 4; ++l) {
+    m.max2 = std::max(m.max2, fourMoved.max2[l]);
+    m.lo = m.lo.cwiseMin(Vec3(fourMoved.lo[0][l], fourMoved.lo[1][l], fourMoved.lo[2][l]));
+    m.hi = m.hi.cwiseMax(Vec3(fourMoved.hi[0][l], fourMoved.hi[1][l], fourMoved.hi[2][l]));
   }
   moved = m;
 }

@@ -7,6 +7,8 @@
 // turn too far for the series (sent back to the scalar path).
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include <algorithm>
 #include <bit>
 #include <cstdint>
@@ -368,9 +370,17 @@ TEST(FourPointSpheres, DriftIsTheScalarBranchsToTheBit) {
     std::vector<double> v = v0, x = xStart, L = L0, w(12), sx(12), sv(12);
     const FourPointSpheres four{mass.data(), f.data(), t.data(), invI.data(), v.data(), x.data(), L.data(), w.data(),
                                 sx.data(),   sv.data(), x0.data()};
-    alignas(32) double d[3][4] = {};
+    // the lanes hold an earlier drift's displacements: a larger one in lane 0, a smaller one in
+    // lane 1, none in lanes 2 and 3
+    FourDisplacements moved;
+    moved.max2[0] = 1e9;
+    moved.lo[0][0] = -1e9;
+    moved.hi[2][0] = 1e9;
+    moved.max2[1] = 1e-30;
+    moved.lo[1][1] = moved.hi[1][1] = 1e-15;
+    const FourDisplacements before = moved;
     if (!fourBodyTransposes()) GTEST_SKIP() << "no AVX2 here: the spheres drift one by one";
-    driftFourPointSpheres(four, dt, track, d);
+    driftFourPointSpheres(four, dt, track ? &moved : nullptr);
     for (int b = 0; b < 4; ++b) {
       // kickAndDriftBodies' point-sphere branch
       const Vec3 wantV = Vec3(&v0[3 * b]) + halfDt / mass[b] * Vec3(&f[3 * b]);
@@ -385,10 +395,43 @@ TEST(FourPointSpheres, DriftIsTheScalarBranchsToTheBit) {
         EXPECT_EQ(bits(w[3 * b + c]), bits(wantW[c])) << "w of body " << b;
         EXPECT_EQ(bits(sx[3 * b + c]), bits(wantX[c])) << "its sphere's x, body " << b;
         EXPECT_EQ(bits(sv[3 * b + c]), bits(wantV[c])) << "its sphere's v, body " << b;
-        EXPECT_EQ(bits(d[c][b]), bits(track ? wantD[c] : 0.0)) << "displacement of body " << b;
+        // Displacements::add's min and max (lane b: the earlier value, then this drift's)
+        const double lo = track ? std::min(before.lo[c][b], wantD[c]) : before.lo[c][b];
+        const double hi = track ? std::max(before.hi[c][b], wantD[c]) : before.hi[c][b];
+        EXPECT_EQ(bits(moved.lo[c][b]), bits(lo)) << "displacements' box, body " << b;
+        EXPECT_EQ(bits(moved.hi[c][b]), bits(hi)) << "displacements' box, body " << b;
+      }
+      const double max2 = track ? std::max(before.max2[b], wantD.squaredNorm()) : before.max2[b];
+      EXPECT_EQ(bits(moved.max2[b]), bits(max2)) << "largest squared displacement, body " << b;
+      if (track && b >= 2) {
+        EXPECT_EQ(bits(moved.max2[b]), bits(wantD.squaredNorm())) << "the squared norm, body " << b;
       }
     }
   }
+}
+
+// The tracked squared displacement is Vec3::squaredNorm's to the bit (the order of its sums
+// decides a rebuild at the skin's edge), over many displacements of every size.
+TEST(FourPointSpheres, TrackedSquaredDisplacementIsTheSquaredNorm) {
+  std::mt19937_64 rng(22);
+  std::uniform_real_distribution<double> exponent(-12, 0);
+  int checked = 0;
+  for (int trial = 0; trial < 500; ++trial) {
+    const std::vector<double> mass(4, 1.0), zero(12, 0.0), invI(12, 1.0);
+    std::vector<double> x = randomDoubles(12, rng), x0 = randomDoubles(12, rng);
+    for (int k = 0; k < 12; ++k) x0[k] = x[k] - x0[k] * std::pow(10.0, exponent(rng));
+    std::vector<double> v(12, 0.0), L(12, 0.0), w(12), sx(12), sv(12);
+    const FourPointSpheres four{mass.data(), zero.data(), zero.data(), invI.data(), v.data(), x.data(), L.data(),
+                                w.data(),    sx.data(),   sv.data(),   x0.data()};
+    if (!fourBodyTransposes()) GTEST_SKIP() << "no AVX2 here: the spheres drift one by one";
+    FourDisplacements moved;
+    driftFourPointSpheres(four, 0.0, &moved);  // (dt = 0: x stays, to the bit)
+    for (int b = 0; b < 4; ++b, ++checked) {
+      const Vec3 d = Vec3(&x[3 * b]) - Vec3(&x0[3 * b]);
+      ASSERT_EQ(bits(moved.max2[b]), bits(d.squaredNorm())) << "trial " << trial << ", body " << b;
+    }
+  }
+  EXPECT_EQ(checked, 2000);
 }
 
 TEST(FourPointSpheres, ReductionIsTheScalarBranchsToTheBitWithItsStateBits) {
