@@ -10,9 +10,10 @@
 /// A trial alternates slices of at least kSliceSeconds and kSliceSteps on the two teams, the
 /// last choice's first (the full team's before any), and ends when each team has run
 /// kRoundSteps and one's rate is more than kDecisive times the other's, or when each has run
-/// kRoundSeconds: a clearly slower team costs a slice, not a round (drum-179's two threads, 1.5x
+/// kRoundSeconds: a clearly slower team costs a slice, not a round (drum-179's two threads, 1.5-2x
 /// slower than one on a host whose cores are far apart, cost 3 % of its 1 s benchmark in a
-/// round of 0.1 s, session 24), and the slices' alternation compares the teams on the same
+/// round of 0.1 s, session 24; a slice of 0.01 s is a few batches, and a hiccup of the host's of
+/// 1 ms in it is well under the kDecisive margin), and the slices' alternation compares the teams on the same
 /// stretch of the run (a drum that starts turning costs 1.4x more a step after 0.1 s: the team
 /// timed first had the cheaper steps).
 /// No result depends on it, only which threads run the steps. Pure: the caller passes the times.
@@ -26,7 +27,7 @@ class TeamTrials {
  public:
   using Clock = std::chrono::steady_clock;
   static constexpr double kRoundSeconds = 0.1, kEverySeconds = 10.0, kSlowerThan = 0.7;
-  static constexpr double kSliceSeconds = 0.02, kDecisive = 1.25;
+  static constexpr double kSliceSeconds = 0.01, kDecisive = 1.25;
   static constexpr std::uint64_t kRoundSteps = 64, kSliceSteps = 16, kBatchSteps = 512;
 
   /// The team of the next batch for a full team of `full` (>= 1) threads: the one under trial,

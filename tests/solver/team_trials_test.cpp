@@ -73,12 +73,12 @@ TEST(TeamTrials, SlicesAndRoundsNeedBothTheirTimeAndTheirSteps) {
   EXPECT_EQ(t.team(kFull), kFull);
   EXPECT_EQ(batch(t, now, 8, 0.001), kFull);  // 16 steps: the slice ends
   EXPECT_EQ(t.team(kFull), 1);
-  EXPECT_EQ(batch(t, now, 16, 0.01), 1);  // 0.01 s: on
+  EXPECT_EQ(batch(t, now, 16, 0.005), 1);  // 0.005 s: on
   EXPECT_EQ(t.team(kFull), 1);
-  EXPECT_EQ(batch(t, now, 4, 0.01), 1);  // 0.02 s, 20 steps: ends; the rounds have 16 and 20 steps
+  EXPECT_EQ(batch(t, now, 4, 0.005), 1);  // 0.01 s, 20 steps: ends; the rounds have 16 and 20 steps
   EXPECT_EQ(t.team(kFull), kFull);
   EXPECT_EQ(batch(t, now, 48, 0.1), kFull);  // 64 steps in 0.151 s
-  EXPECT_EQ(batch(t, now, 44, 0.1), 1);      // 64 steps in 0.12 s: 1.26x decisive
+  EXPECT_EQ(batch(t, now, 44, 0.1), 1);      // 64 steps in 0.11 s: 1.37x decisive
   EXPECT_FALSE(t.trying());
   EXPECT_EQ(t.team(kFull), 1);
 }
