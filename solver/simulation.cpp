@@ -2122,11 +2122,9 @@ void Simulation::kickAndDriftBodies(std::size_t lo, std::size_t hi, double dt, b
       if (a.motion[b] == BodyStore::kPointSphere)
         turnIsotropic(orientation[b], a.w[b], dt);  // (reported only: it turns no force)
   }
-  for (int l = 0; l < 4; ++l) {
-    m.max2 = std::max(m.max2, fourMoved.max2[l]);
-    m.lo = m.lo.cwiseMin(Vec3(fourMoved.lo[0][l], fourMoved.lo[1][l], fourMoved.lo[2][l]));
-    m.hi = m.hi.cwiseMax(Vec3(fourMoved.hi[0][l], fourMoved.hi[1][l], fourMoved.hi[2][l]));
-  }
+  for (int l = 0; l < 4; ++l)
+    m.merge({fourMoved.max2[l], Vec3(fourMoved.lo[0][l], fourMoved.lo[1][l], fourMoved.lo[2][l]),
+             Vec3(fourMoved.hi[0][l], fourMoved.hi[1][l], fourMoved.hi[2][l])});
   moved = m;
 }
 
@@ -2567,16 +2565,15 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
           ++steps;
           if (haveBonds) countBrokenBonds();
         }
-        if (escapeStops(mine.escaped)) {
+        const bool stops = escapeStops(mine.escaped);
+        if (stops) {
           // an unplanned last step: this range's velocities as step() leaves them
           if (!last)
             for (std::size_t b = r.lo; b < r.hi; ++b) refreshVelocities(b);
           escapeFlag_.store(true, std::memory_order_relaxed);
-          if (last) break;  // (nobody drifts: the end of the region is the step's end)
-        } else {
-          if (last) break;
-          drift();
         }
+        if (last) break;  // (nobody drifts: the end of the region is the step's end)
+        if (!stops) drift();
       }
     }
   }

@@ -240,8 +240,8 @@ TEST(Batch, TeamTrialsChangeNoResult) {
   build(tried);
   bool sawOne = false, sawTwo = false;
   const auto start = std::chrono::steady_clock::now();
-  // at least the first trial's two rounds (0.1 s of steps each, in batches of up to 512); the
-  // time limit only stops a hang (on a loaded host the rounds take seconds)
+  // at least the first trial's slices on both teams (in batches of up to 512 steps); the time
+  // limit only stops a hang (on a loaded host the slices take seconds)
   while (tried.stepCount() < 4000 ||
          (!(sawOne && sawTwo) && std::chrono::steady_clock::now() - start < std::chrono::seconds(120))) {
     tried.advance(50);
@@ -255,10 +255,10 @@ TEST(Batch, TeamTrialsChangeNoResult) {
 }
 
 // A wall set moving or stopped voids the last trial's choice (the work of a step changed): the
-// next batch starts a trial, and that trial runs the team not chosen (in its second round: the
-// first is the last choice's), not the next timed trial 10 s later. Checked by the trial's state, not
-// by wall-clock deadlines: on a loaded CI host (both cores shared) a round's 64 steps on two
-// spinning threads took several seconds, and two earlier versions timed out there.
+// next batch starts a trial, and that trial runs the team not chosen (its slices alternate, the
+// last choice's first), not the next timed trial 10 s later. Checked by the trial's state, not
+// by wall-clock deadlines: on a loaded CI host (both cores shared) 64 steps on two spinning
+// threads took several seconds, and two earlier versions timed out there.
 TEST(Batch, AChangeOfWallMotionStartsATeamTrial) {
   SimulationConfig trialled = config(2);
   trialled.trialTeams = true;
@@ -279,8 +279,8 @@ TEST(Batch, AChangeOfWallMotionStartsATeamTrial) {
   const int chosen = sim.threadsPerStep();
   WallMotion still;  // the box stops
   sim.setWallMotion(0, still);
-  // 20 steps are fewer than a round's kRoundSteps (64): the trial the change started is still in
-  // its first round (without the change none is due for 10 s, unless the host slowed down)
+  // 20 steps are fewer than the kRoundSteps (64) each team must run: the trial the change
+  // started is still under way (without the change none is due for 10 s, unless the host slowed)
   sim.advance(20);
   EXPECT_TRUE(sim.teamTrialUnderWay()) << "the batch after the change started a trial";
   bool sawOther = sim.threadsPerStep() != chosen;
