@@ -1384,7 +1384,10 @@ inline void Simulation::gatherPairContact(PairContactBatch& b, int l, const Touc
 }
 
 inline void Simulation::keepPairContact(const PairContactBatch& b, int l, std::uint32_t k) {
-  pairActive_[k] = 1;
+  // (stored only when it changes: the flags of a thread's cross pairs are read by the thread of
+  // their j every step, and a store to their line, even of the same value, takes the line back
+  // from that core; drum-6000 on two threads 1.5-2.5 % faster)
+  if (pairActive_[k] == 0) pairActive_[k] = 1;
   pairSpring_[k] = Vec3(b.sx[l], b.sy[l], b.sz[l]);
   pairFn_[k] = b.fn[l];
   pairFt2_[k] = b.ft2[l];
