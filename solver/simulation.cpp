@@ -2484,7 +2484,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
   if (batchSlots_.size() < static_cast<std::size_t>(team)) batchSlots_.resize(team);
   const bool buildPairs = threadPairsStale(team);
   int given = team;
-  SpinBarrier barrier(team);
+  SpinBarrier barrier(team, barrierSpins_);  // (the spin budget carries over from batch to batch)
   const double startTime = time_;  // (read before thread 0 writes it in the first step)
   bool midStep = false;    // the last drift asks for a rebuild: the step is finished outside
   bool escapeStop = false;  // a step's escape bits stopped the run after some threads drifted
@@ -2581,6 +2581,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
     }
   }
   threadPairsTeam_ = given;
+  barrierSpins_ = barrier.spins();
   if (escapeStop) {
     // the ranges that raised it were not drifted: their first failing body is step()'s
     escapeFlag_.store(false, std::memory_order_relaxed);

@@ -25,6 +25,7 @@
 #include "solver/mesh.hpp"
 #include "solver/observer.hpp"
 #include "solver/pair_search_kernel.hpp"
+#include "solver/spin_barrier.hpp"
 #include "solver/state_archive.hpp"
 #include "solver/team_trials.hpp"
 #include "solver/vec.hpp"
@@ -772,6 +773,7 @@ class Simulation {
   };
   static constexpr std::uint32_t kBondChunk = 64;
   bool bondIncidenceDirty_ = true;
+  int barrierSpins_ = SpinBarrier::kMaxSpins;  // the batches' barrier spin budget (SpinBarrier)
   std::atomic<bool> escapeFlag_{false};  // set by the force pass when an escape stops the run (escapeStops)
 };
 
