@@ -2258,34 +2258,52 @@ void Simulation::removeBodies(std::vector<BodyIndex> gone) {
 }
 
 namespace {
-/// Morton (Z-order) code of three cell coordinates of up to 21 bits each: cells close in space
-/// get close codes on every axis (the row-major cell key keeps only x neighbours close).
-std::uint64_t mortonCode(const std::array<long long, 3>& c) {
-  auto spread = [](std::uint64_t v) {
-    v &= 0x1fffff;
-    v = (v | v << 32) & 0x1f00000000ffffULL;
-    v = (v | v << 16) & 0x1f0000ff0000ffULL;
-    v = (v | v << 8) & 0x100f00f00f00f00fULL;
-    v = (v | v << 4) & 0x10c30c30c30c30c3ULL;
-    v = (v | v << 2) & 0x1249249249249249ULL;
-    return v;
-  };
-  return spread(static_cast<std::uint64_t>(c[0])) | spread(static_cast<std::uint64_t>(c[1])) << 1 |
-         spread(static_cast<std::uint64_t>(c[2])) << 2;
+/// The bits of v (up to 21) spread `stride` apart: bit b goes to bit stride * b.
+std::uint64_t spreadBits(std::uint64_t v, int stride) {
+  std::uint64_t out = 0;
+  for (int b = 0; b < 21; ++b) out |= ((v >> b) & 1u) << (stride * b);
+  return out;
+}
+
+/// A body's place in the space-filling order: its cell's slab along `axis` (one cell thick),
+/// then the Z-order (Morton) code of the two other coordinates in the slab. Cells close in
+/// space get close codes, as with a 3D Morton code, and a contiguous range of the order, a
+/// thread's share, is bounded by slab planes across `axis` (with a step inside one slab), where
+/// 3D Morton ranges are unions of blocks with about twice their surface: drum-6000's candidate
+/// pairs across a thread boundary, a horizontal plane there, 569-570 against 871-1095 (session 25).
+std::uint64_t slabMortonCode(const std::array<long long, 3>& c, int axis) {
+  const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
+  return static_cast<std::uint64_t>(c[axis]) << 42 | spreadBits(static_cast<std::uint64_t>(c[a1]), 2) |
+         spreadBits(static_cast<std::uint64_t>(c[a2]), 2) << 1;
 }
 }  // namespace
 
+int Simulation::slabAxis() const {
+  // Gravity's axis: the slabs are horizontal layers, and the threads' ranges are cut across
+  // the height, through the beds on the belts and the falling stream alike. (Measured, session
+  // 25, on two threads: drum-6000 -10 %, the quick sloped chute -1 % against 3D Morton ranges;
+  // choosing, at each reorder, the axis whose planes the fewest pairs cross was better for the
+  // drum, -16 %, and 8 % worse in the chute, as slabs across the belts' width were.) From the
+  // config alone: the same order for any thread count.
+  const Vec3 g = config_.gravity.cwiseAbs();
+  int axis = 2;
+  for (int d : {0, 1})
+    if (g[d] > g[axis]) axis = d;
+  return axis;
+}
+
 bool Simulation::reorderBySpace() {
   // Units are runs of consecutive bodies of one pellet (a bonded pellet's spheres stay
-  // contiguous, as the bond groups need); each moves as a whole, ordered by the Morton code of
-  // its first body's cell, ties by its old place (deterministic).
+  // contiguous, as the bond groups need); each moves as a whole, ordered by the slab-Morton code
+  // of its first body's cell, ties by its old place (deterministic).
   const std::size_t nb = bodies_.size();
+  const int axis = slabAxis();
   std::vector<std::array<std::uint64_t, 3>> units;  // (code, first body, end body)
   for (std::size_t b = 0; b < nb;) {
     const std::uint32_t p = spheres_.pellet[bodies_.firstSphere[b]];
     std::size_t e = b + 1;
     while (e < nb && spheres_.pellet[bodies_.firstSphere[e]] == p) ++e;
-    units.push_back({mortonCode(grid_.coordsOfKey(cellKey(bodies_.position[b]))), b, e});
+    units.push_back({slabMortonCode(grid_.coordsOfKey(cellKey(bodies_.position[b])), axis), b, e});
     b = e;
   }
   if (std::is_sorted(units.begin(), units.end())) return false;

@@ -76,8 +76,8 @@ struct SimulationConfig {
   /// a pellet length past both sides (pellets are wrapped back into the domain at each
   /// neighbour-list rebuild, so in between, and by their own extent, they stick out a little).
   std::array<bool, 3> periodic{false, false, false};
-  /// Every this many neighbour-list rebuilds, the bodies are renumbered in the spatial (Morton)
-  /// order of their cells, a pellet's bodies staying together, so that contact neighbours lie
+  /// Every this many neighbour-list rebuilds, the bodies are renumbered in the spatial order of
+  /// their cells (horizontal one-cell layers, Morton order in each), a pellet's bodies staying together, so that contact neighbours lie
   /// close in memory (LIGGGHTS' atom sort); 0: never. Body and sphere indices change then
   /// (pellet ids do not), as after removeBodies: only for callers that track pellets by id.
   std::uint32_t reorderEveryRebuilds = 0;
@@ -548,6 +548,7 @@ class Simulation {
   // history, then rebuilds the neighbour lists; removeBodies and the spatial reorder use it
   void applyBodyOrder(const std::vector<BodyIndex>& order);
   bool reorderBySpace();  // false: already in order (nothing done)
+  [[nodiscard]] int slabAxis() const;  // the reorder's slab axis (reorderBySpace)
   [[nodiscard]] bool outsideDomain(const Vec3& x) const {
     return (x.array() < escapeMin_.array()).any() || (x.array() > escapeMax_.array()).any();
   }
