@@ -1,5 +1,4 @@
 #pragma once
-#include <limits>
 /// Symmetric tops' half kick and drift a batch at a time, across bodies (SIMD lanes).
 ///
 /// A symmetric top (two equal principal moments: the 3-sphere and 35-sphere pellets) turns in
@@ -8,6 +7,8 @@
 /// scalar code uses Eigen), with every branch a select and no fused multiply-adds, so its results
 /// are the scalar path's to the bit (tests/solver: SymmetricTopBatch.*). The caller gathers the
 /// bodies and scatters the results, and places the spheres itself.
+#include <limits>
+
 namespace pelletdem::solver {
 
 struct SymmetricTopBatch {
