@@ -143,6 +143,9 @@ struct Wall {
   struct WorldTriangle {
     Vec3 a, b, c;  ///< corners, m (a: the plane's anchor)
     Vec3 normal;
+    // the edges' normals in the plane, pointing in (normal x edge; zero if degenerate): a point
+    // that projects strictly inside has its closest point on the face (the plane's foot)
+    Vec3 inAB, inBC, inCA;
     std::uint32_t ia, ib, ic;  ///< mesh vertex indices of a, b, c
   };
   std::vector<WorldTriangle> worldTriangles;
@@ -444,8 +447,10 @@ class Simulation {
   struct alignas(64) WallWork {
     struct Touch {
       ClosestPoint cp;
-      double d2;        ///< |x_i - cp|^2, m^2
+      double d2;        ///< |x_i - cp|^2, m^2 (onPlane: h^2)
+      double h;         ///< x_i's signed distance from the triangle's plane, m
       std::uint32_t k;  ///< the candidate (wallCand_)
+      bool onPlane;     ///< a face contact: cp the foot of x_i on the plane, the plane's normal
     };
     std::vector<std::uint32_t> withinReach;
     std::vector<Touch> touching;

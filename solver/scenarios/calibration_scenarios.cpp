@@ -92,9 +92,16 @@ Pour pourColumn(Simulation& sim, const ScenarioSpec& spec, MaterialId pellet, do
     top.z() += 0.1;
   }
   if (slots.size() < need) throw SetupError("scenario: the pour does not fit its column");
+  // Each pellet off its slot by a random horizontal shift (within the lattice's 1 mm of play:
+  // no overlap): a column of identical spheres poured from an exact lattice stays a crystal, and
+  // only the roundings of the contact geometry broke it before (a ledge bed that never slumped
+  // when those roundings changed).
+  std::uniform_real_distribution<double> jitter(-0.0004, 0.0004);  // m
   for (std::size_t k = 0; k < need; ++k) {
-    addPellet(sim, p.sample, p.sample.order[k], slots[k], randomOrientation(rng));
-    p.topZ = std::max(p.topZ, slots[k].z() + rb);
+    const double dx = jitter(rng), dy = jitter(rng);
+    const Vec3 at = slots[k] + Vec3(dx, dy, 0);
+    addPellet(sim, p.sample, p.sample.order[k], at, randomOrientation(rng));
+    p.topZ = std::max(p.topZ, at.z() + rb);
   }
   p.pellets = need;
   return p;

@@ -119,6 +119,30 @@ TEST(Walls, RollingAcrossSharedEdgeKeepsOneContactAndItsHistory) {
   EXPECT_LT(maxFtErr, 0.05);
 }
 
+// A sphere at rest over the inside of a face takes the face's plane normal exactly, not the
+// direction to a closest point computed with roundings: on a level floor whose corners lie at
+// arbitrary x, y the normal is exactly +z, the tangential force exactly zero, and the sphere
+// does not creep sideways by a single bit in 5000 steps (with a closest point a + v ab + w ac the
+// normal tilted by ~1e-16 and the sphere drifted).
+TEST(Walls, FaceContactTakesThePlanesExactNormal) {
+  TriangleMesh m;
+  m.addQuad(Vec3(-0.0493, -0.0517, 0), Vec3(0.0511, -0.0489, 0), Vec3(0.0487, 0.0503, 0), Vec3(-0.0509, 0.0496, 0));
+  Floor f(m);
+  const Vec3 at(0.0137, -0.0219, kR - f.restingOverlap());
+  const BodyIndex b = f.sim.addSphere(at, kR, f.pellet);
+  for (int k = 0; k < 5000; ++k) {
+    f.sim.step();
+    ASSERT_EQ(f.sim.wallContactCount(0), 1) << "step " << k;
+    const WallContact& c = f.sim.wallContact(0, 0);
+    ASSERT_EQ(c.normal, Vec3::UnitZ()) << "step " << k;
+    ASSERT_EQ(c.tangentialForce, 0.0) << "step " << k;
+  }
+  EXPECT_EQ(f.sim.bodies().position[b].x(), at.x());
+  EXPECT_EQ(f.sim.bodies().position[b].y(), at.y());
+  const double weight = f.sim.bodies().mass[b] * 9.81;
+  EXPECT_NEAR(-f.sim.forceOnWall(0).z(), weight, 0.01 * weight);
+}
+
 // A sphere driven into a thin plate so hard that its centre crosses the plate's plane is pushed
 // back to the side it came from, not through (two-sided walls would let it pass).
 TEST(Walls, DeepImpactDoesNotTunnelThroughAThinPlate) {
