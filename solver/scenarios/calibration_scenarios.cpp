@@ -92,10 +92,11 @@ Pour pourColumn(Simulation& sim, const ScenarioSpec& spec, MaterialId pellet, do
     top.z() += 0.1;
   }
   if (slots.size() < need) throw SetupError("scenario: the pour does not fit its column");
-  // Each pellet off its slot by a random horizontal shift (within the lattice's 1 mm of play:
-  // no overlap): a column of identical spheres poured from an exact lattice stays a crystal, and
-  // only the roundings of the contact geometry broke it before (a ledge bed that never slumped
-  // when those roundings changed).
+  // Each pellet off its slot by a random horizontal shift of at most 0.4 mm a direction (the
+  // slots' bounding spheres are 1 mm apart, and 1 mm from a box's walls: no overlap): a column of
+  // identical spheres poured from an exact lattice stays a crystal, and only the roundings of the
+  // contact geometry broke it before (a ledge bed that never slumped when those roundings
+  // changed).
   std::uniform_real_distribution<double> jitter(-0.0004, 0.0004);  // m
   for (std::size_t k = 0; k < need; ++k) {
     const double dx = jitter(rng), dy = jitter(rng);
