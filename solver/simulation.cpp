@@ -58,7 +58,8 @@ void refreshWorldPlanes(Wall& w) {
     const double len = n.norm();
     // (a zero normal: the plane test always passes)
     const Vec3 unit = len > 0 ? Vec3(n / len) : Vec3::Zero();
-    w.worldTriangles[t] = {a, b, c, unit, unit.cross(b - a), unit.cross(c - b), unit.cross(a - c), tri[0], tri[1], tri[2]};
+    w.worldTriangles[t] = {a, b, c, unit, unit.cross(b - a), unit.cross(c - b), unit.cross(a - c),
+                           tri[0], tri[1], tri[2]};
   }
 }
 // One empty buffer per thread of a team (cleared all, also those of threads the runtime does
@@ -1532,11 +1533,14 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi, WallWork& work) {
     for (int a = 0; a < na; ++a) {
       const Candidate& cd = cand[accepted[a]];
       const Wall& wall = *view[cd.wall];
-      // (a face's normal is its plane's, on the centre's side)
-      const Vec3& planeNormal = wall.worldTriangles[cd.tri].normal;
-      Vec3 nrm = cd.onPlane     ? Vec3(cd.h < 0 ? Vec3(-planeNormal) : planeNormal)
-                 : cd.dist > 0 ? Vec3((xi - cd.cp.point) / cd.dist)
-                               : planeNormal;
+      // a face's normal is its plane's, on the centre's side; an edge's or vertex's points from
+      // the closest point to the centre (the plane's for a centre on it)
+      Vec3 nrm = wall.worldTriangles[cd.tri].normal;
+      if (cd.onPlane) {
+        if (cd.h < 0) nrm = -nrm;
+      } else if (cd.dist > 0) {
+        nrm = (xi - cd.cp.point) / cd.dist;
+      }
       double overlap = ri - cd.dist;
       // A centre that crossed the triangle's plane while in contact (a deep overlap in a violent
       // impact) keeps the side it came from: the wall pushes it back instead of through.

@@ -77,9 +77,10 @@ struct SimulationConfig {
   /// neighbour-list rebuild, so in between, and by their own extent, they stick out a little).
   std::array<bool, 3> periodic{false, false, false};
   /// Every this many neighbour-list rebuilds, the bodies are renumbered in the spatial order of
-  /// their cells (horizontal one-cell layers, Morton order in each), a pellet's bodies staying
-  /// together, so that contact neighbours lie close in memory (LIGGGHTS' atom sort); 0: never. Body and sphere indices change then
-  /// (pellet ids do not), as after removeBodies: only for callers that track pellets by id.
+  /// their cells (one-cell layers across gravity's axis, Morton order in each), a pellet's bodies
+  /// staying together, so that contact neighbours lie close in memory (LIGGGHTS' atom sort);
+  /// 0: never. Body and sphere indices change then (pellet ids do not), as after removeBodies:
+  /// only for callers that track pellets by id.
   std::uint32_t reorderEveryRebuilds = 0;
   /// Whether a point sphere's orientation (one isotropic sphere at its body's centre of mass:
   /// drum spheres, equivalent spheres, the spheres of bonded pellets) is integrated. No force,

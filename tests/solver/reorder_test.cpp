@@ -1,8 +1,8 @@
 // Spatial reordering (SimulationConfig::reorderEveryRebuilds, issue 7): at a rebuild the bodies
 // are renumbered in the order of their cells (layers across gravity, Morton in a layer), pellet
-// by pellet. It must be invisible to
-// the physics: every pellet keeps its state, every contact its history, the bonds stay with
-// their spheres, a checkpoint goes on bit for bit and the thread count still changes nothing.
+// by pellet. It must be invisible to the physics: every pellet keeps its state, every contact
+// its history, the bonds stay with their spheres, a checkpoint goes on bit for bit and the
+// thread count still changes nothing.
 #include <gtest/gtest.h>
 
 #include <cmath>
