@@ -9,7 +9,7 @@ PKGS=(
   libcli11-dev libbenchmark-dev
   gnuplot-nox  # pelletdem plot (Figures 7 and 8)
   openssl  # the TLS test makes its own certificate
-  clang  # tests/fuzz: libFuzzer over the scenario JSON
+  clang libclang-rt-14-dev  # tests/fuzz: libFuzzer, ASan, UBSan over the scenario JSON (runtimes: -rt-)
   liggghts  # bench/compare-liggghts.sh: the LIGGGHTS-PUBLIC baseline (pulls Open MPI)
   python3 python3-grpcio python3-protobuf python3-h5py python3-numpy python3-matplotlib
   python3-meshio python3-vtk9  # tests: independent XDMF and VTK readers of the snapshots

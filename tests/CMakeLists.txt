@@ -23,14 +23,17 @@ endif()
 
 # Hostile input: libFuzzer (clang, ASan + UBSan) over the scenario JSON parsing and validation,
 # for a bounded time (tests/fuzz/run-fuzz.sh builds the target against this build's libraries).
-find_program(PELLETDEM_CLANGXX NAMES clang++ clang++-14)
-if(PELLETDEM_CLANGXX AND PELLETDEM_WITH_SERVER)
+# Checked here, at configure time, that clang links a libFuzzer program: a missing compiler or
+# runtime stops the configure with one line naming it, never a silent skip
+# (-DPELLETDEM_FUZZ=OFF leaves the test out on purpose).
+option(PELLETDEM_FUZZ "Build and run the scenario_fuzz test (clang++ and libclang-rt-14-dev)" ON)
+if(PELLETDEM_FUZZ AND PELLETDEM_WITH_SERVER)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/fuzz/check_libfuzzer.cmake)
+  pelletdem_check_libfuzzer(PELLETDEM_CLANGXX)
   add_test(NAME scenario_fuzz
            COMMAND ${CMAKE_COMMAND} -E env FUZZ_CXX=${PELLETDEM_CLANGXX}
                    bash ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run-fuzz.sh ${CMAKE_BINARY_DIR} 30)
   set_tests_properties(scenario_fuzz PROPERTIES TIMEOUT 300 PROCESSORS 1)
-else()
-  message(WARNING "clang++ missing: scenario_fuzz skipped")
 endif()
 
 # The manual names every scenario field and every CLI / pelletdemd command and option.
