@@ -79,7 +79,7 @@ std::string vec3Json(const sv::Vec3& v) {
 // ---------------------------------------------------------------- probe impact
 struct ImpactArgs {
   sv::ImpactProbeSpec spec;
-  std::string target = "wall";
+  std::string target = "wall", normalLaw = "hertz_tsuji";
   double wallYoungs = 0, dt = 0;
   CLI::Option *radius = nullptr, *density = nullptr, *youngs = nullptr, *poisson = nullptr,
               *restitution = nullptr, *friction = nullptr, *speed = nullptr,
@@ -103,6 +103,7 @@ void runImpact(const ImpactArgs& a) {
   if (a.dtOpt->count()) spec.timeStep = a.dt;
   sv::ImpactProbeResult r;
   try {
+    spec.normalLaw = sv::normalLawFromName(a.normalLaw, "--normal-law");
     r = sv::runImpactProbe(spec, optionName);
   } catch (const sv::SetupError& e) {
     throw CommandError(e.what());
@@ -113,6 +114,7 @@ void runImpact(const ImpactArgs& a) {
       .num("contact_duration", r.hertz.contactDuration);
   JsonObject o;
   o.str("target", a.target)
+      .str("normal_law", sv::normalLawName(spec.normalLaw))
       .num("contact_duration", r.record.contactDuration)
       .num("max_overlap", r.record.maxOverlap)
       .num("max_normal_force", r.record.maxNormalForce)
@@ -255,6 +257,8 @@ void addLocalCommands(CLI::App& app) {
   impact->add_option("--spin", ia->spec.spin,
                      "initial angular velocity about n x t, rad/s (positive: forward rolling; default 0)");
   impact->add_option("--target", ia->target, "wall (default) or sphere");
+  impact->add_option("--normal-law", ia->normalLaw,
+                     "hertz_tsuji (default: EDEM's, no clamp) or hertz_tsuji_clamped (Fn >= 0, damping solved for e)");
   ia->wallYoungsOpt =
       impact->add_option("--wall-youngs", ia->wallYoungs, "wall Young's modulus, Pa (default: rigid)");
   impact->add_option("--wall-poisson", ia->spec.wallPoisson, "wall Poisson's ratio (default 0.3)");

@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "solver/scenarios/chutes.hpp"
+
 namespace pelletdem::client {
 
 // ---- JSON ----
@@ -222,9 +224,22 @@ std::string csvField(const std::string& s) {
 
 std::string tableText(const v1::GetComparisonTableResponse& t, const std::string& format,
                       std::vector<std::pair<std::string, JsonValue>> extra) {
+  auto summaryValue = [](const v1::ComparisonRow& r, const std::string& name) {
+    const auto f = r.summary().find(name);
+    return f == r.summary().end() ? std::nan("") : f->second;
+  };
   if (format == "json") {
     std::vector<JsonValue> rows;
-    for (const auto& r : t.rows())
+    for (const auto& r : t.rows()) {
+      // chutes: each zone's pellets, mean compressive force and residence time
+      std::vector<std::pair<std::string, JsonValue>> zones;
+      for (const auto& z : solver::scenarios::chuteZoneNames()) {
+        const std::string n = "zone_" + z;
+        if (!r.summary().contains(n + "_pellets")) continue;
+        zones.emplace_back(z, jsonObject({{"pellets", jsonNumber(summaryValue(r, n + "_pellets"))},
+                                          {"mean_normal_force", jsonNumber(summaryValue(r, n + "_mean_normal_force"))},
+                                          {"residence_time", jsonNumber(summaryValue(r, n + "_residence_time"))}}));
+      }
       rows.push_back(jsonObject({
           {"run_id", jsonString(r.run_id())},
           {"scenario", jsonString(r.scenario())},
@@ -238,8 +253,22 @@ std::string tableText(const v1::GetComparisonTableResponse& t, const std::string
            jsonList({jsonNumber(r.tangential_ci95_low()), jsonNumber(r.tangential_ci95_high())})},
           {"tangential_to_normal", jsonNumber(r.tangential_to_normal())},
           {"ratio_to_can", r.has_ratio_to_can() ? jsonNumber(r.ratio_to_can()) : jsonNull()},
+          {"domain_mean_normal_force", jsonNumber(r.domain_mean_normal_force())},
+          {"domain_normal_ci95",
+           jsonList({jsonNumber(r.domain_normal_ci95_low()), jsonNumber(r.domain_normal_ci95_high())})},
+          {"domain_ratio_to_can", r.has_domain_ratio_to_can() ? jsonNumber(r.domain_ratio_to_can()) : jsonNull()},
+          {"domain_mean_tangential_force", jsonNumber(r.domain_mean_tangential_force())},
+          {"touching_mean_normal_force", jsonNumber(r.touching_mean_normal_force())},
+          {"touching_fraction", jsonNumber(r.touching_fraction())},
+          {"touching_ratio_to_can", r.has_touching_ratio_to_can() ? jsonNumber(r.touching_ratio_to_can()) : jsonNull()},
+          {"tangential_vector_mean", jsonNumber(r.tangential_vector_mean())},
+          {"tangential_to_normal_vector", jsonNumber(r.tangential_to_normal_vector())},
+          {"mobilisation_mean", jsonNumber(summaryValue(r, "mobilisation_mean"))},
+          {"coulomb_fraction", jsonNumber(summaryValue(r, "coulomb_fraction"))},
+          {"zones", zones.empty() ? jsonNull() : jsonObject(std::move(zones))},
           {"finished_at", jsonString(r.finished_at())},
       }));
+    }
     std::vector<std::pair<std::string, JsonValue>> top = {
         {"rows", jsonList(std::move(rows))},
         {"reference_run_id",
@@ -248,24 +277,30 @@ std::string tableText(const v1::GetComparisonTableResponse& t, const std::string
     return jsonText(jsonObject(std::move(top))) + "\n";
   }
 
-  const std::vector<std::string> head = {"scenario", "pellet_model", "chute_type", "Fn [N]",
-                                         "Fn 95% CI",  "Ft [N]",     "Ft 95% CI",  "Ft/Fn",
-                                         "ratio_to_can", "parameters", "run_id"};
+  // domain (the paper's statistic), region and touching side by side, each with its ratio to the can
+  auto ratio = [](bool has, double v) { return has ? g(v) : std::string("-"); };
+  const std::vector<std::string> head = {"scenario", "pellet_model", "chute_type", "Fn domain [N]",
+                                         "domain 95% CI", "x can", "Fn region [N]", "region 95% CI",
+                                         "x can", "Fn touching [N]", "x can", "touching", "Ft/Fn",
+                                         "|sum Ft|/Fn", "parameters", "run_id"};
   std::vector<std::vector<std::string>> cells;
   for (const auto& r : t.rows())
     cells.push_back({r.scenario(), r.pellet_model(), r.chute_type().empty() ? "-" : r.chute_type(),
-                     g(r.mean_normal_force()),
+                     g(r.domain_mean_normal_force()),
+                     g(r.domain_normal_ci95_low()) + " - " + g(r.domain_normal_ci95_high()),
+                     ratio(r.has_domain_ratio_to_can(), r.domain_ratio_to_can()), g(r.mean_normal_force()),
                      g(r.normal_ci95_low()) + " - " + g(r.normal_ci95_high()),
-                     g(r.mean_tangential_force()),
-                     g(r.tangential_ci95_low()) + " - " + g(r.tangential_ci95_high()),
-                     g(r.tangential_to_normal()), r.has_ratio_to_can() ? g(r.ratio_to_can()) : "-",
-                     r.parameters(), r.run_id()});
+                     ratio(r.has_ratio_to_can(), r.ratio_to_can()), g(r.touching_mean_normal_force()),
+                     ratio(r.has_touching_ratio_to_can(), r.touching_ratio_to_can()), g(r.touching_fraction()),
+                     g(r.tangential_to_normal()), g(r.tangential_to_normal_vector()), r.parameters(), r.run_id()});
   std::string out;
   if (format == "csv") {
     const std::vector<std::string> csvHead = {
         "scenario", "pellet_model", "chute_type", "mean_normal_force", "normal_ci95_low",
         "normal_ci95_high", "mean_tangential_force", "tangential_ci95_low", "tangential_ci95_high",
-        "tangential_to_normal", "ratio_to_can", "parameters", "run_id"};
+        "tangential_to_normal", "ratio_to_can", "domain_mean_normal_force", "domain_normal_ci95_low",
+        "domain_normal_ci95_high", "domain_ratio_to_can", "touching_mean_normal_force", "touching_fraction",
+        "touching_ratio_to_can", "tangential_vector_mean", "tangential_to_normal_vector", "parameters", "run_id"};
     for (std::size_t i = 0; i < csvHead.size(); ++i) {
       if (i) out.push_back(',');
       out.append(csvHead[i]);
@@ -277,7 +312,14 @@ std::string tableText(const v1::GetComparisonTableResponse& t, const std::string
           fmt::format("{}", r.normal_ci95_low()), fmt::format("{}", r.normal_ci95_high()),
           fmt::format("{}", r.mean_tangential_force()), fmt::format("{}", r.tangential_ci95_low()),
           fmt::format("{}", r.tangential_ci95_high()), fmt::format("{}", r.tangential_to_normal()),
-          r.has_ratio_to_can() ? fmt::format("{}", r.ratio_to_can()) : "", r.parameters(), r.run_id()};
+          r.has_ratio_to_can() ? fmt::format("{}", r.ratio_to_can()) : "",
+          fmt::format("{}", r.domain_mean_normal_force()), fmt::format("{}", r.domain_normal_ci95_low()),
+          fmt::format("{}", r.domain_normal_ci95_high()),
+          r.has_domain_ratio_to_can() ? fmt::format("{}", r.domain_ratio_to_can()) : "",
+          fmt::format("{}", r.touching_mean_normal_force()), fmt::format("{}", r.touching_fraction()),
+          r.has_touching_ratio_to_can() ? fmt::format("{}", r.touching_ratio_to_can()) : "",
+          fmt::format("{}", r.tangential_vector_mean()), fmt::format("{}", r.tangential_to_normal_vector()),
+          r.parameters(), r.run_id()};
       for (std::size_t i = 0; i < f.size(); ++i) {
         if (i) out.push_back(',');
         out.append(csvField(f[i]));
@@ -314,9 +356,10 @@ std::string tableText(const v1::GetComparisonTableResponse& t, const std::string
   out += line(head);
   for (const auto& c : cells) out += line(c);
   if (t.rows().empty()) out += "(no SUCCEEDED runs)\n";
+  out += "Fn domain: mean compressive force over every pellet in the simulation, zeros included (the paper's); "
+         "region: over the region of interest; touching: over pellets with a contact (touching: their fraction)\n";
   if (!t.reference_run_id().empty())
-    out += "ratio_to_can: mean compressive force / that of run " + t.reference_run_id() +
-           " (tumbling can)\n";
+    out += "x can: each mean / the same mean of run " + t.reference_run_id() + " (tumbling can)\n";
   return out;
 }
 

@@ -1,6 +1,7 @@
 # pelletdem_solver: pure C++ (Eigen, spdlog, OpenMP); no gRPC, no HDF5, no I/O but observers.
 add_library(pelletdem_solver
   materials.cpp
+  normal_impact.cpp
   clump_template.cpp
   pellet_models.cpp
   mesh.cpp
@@ -19,6 +20,7 @@ add_library(pelletdem_solver
   scenarios/angle_of_repose.cpp
   scenarios/calibration.cpp
   scenarios/calibration_scenarios.cpp
+  scenarios/chute_layout.cpp
   scenarios/chutes.cpp
   scenarios/fidelity.cpp
   bench_cases.cpp

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "solver/simulation.hpp"
 
@@ -58,10 +59,11 @@ MeanWithCi batchMeans(const std::vector<double>& series, int maxBatches) {
 
 namespace {
 /// Per pellet id, the sums of the normal and the tangential force magnitudes of its contacts
-/// (pellet-pellet and pellet-wall; contacts inside one pellet are no load on it). `onContact`
-/// sees each counted contact's normal force and the pellets it touches (pj: the wall's, -1).
-template <class OnContact>
-void pelletForceSums(const Simulation& sim, std::vector<double>& fn, std::vector<double>& ft, OnContact&& onContact) {
+/// (pellet-pellet and pellet-wall; contacts inside one pellet are no load on it). `onPair` sees
+/// each counted pair contact (its spheres, pellets, |Fn|, |Ft|), `onWall` each wall contact.
+template <class OnPair, class OnWall>
+void pelletForceSums(const Simulation& sim, std::vector<double>& fn, std::vector<double>& ft, OnPair&& onPair,
+                     OnWall&& onWall) {
   const SphereStore& sp = sim.spheres();
   fn.assign(sim.pelletCount(), 0.0);
   ft.assign(sim.pelletCount(), 0.0);
@@ -72,7 +74,7 @@ void pelletForceSums(const Simulation& sim, std::vector<double>& fn, std::vector
     ft[pi] += t;
     fn[pj] += n;
     ft[pj] += t;
-    onContact(n, pi, static_cast<std::int64_t>(pj));
+    onPair(i, j, pi, pj, n, t);
   });
   for (std::size_t i = 0; i < sp.size(); ++i)
     for (int k = 0; k < sim.wallContactCount(static_cast<SphereIndex>(i)); ++k) {
@@ -80,20 +82,79 @@ void pelletForceSums(const Simulation& sim, std::vector<double>& fn, std::vector
       const std::uint32_t p = sp.pellet[i];
       fn[p] += c.normalForce;
       ft[p] += c.tangentialForce;
-      onContact(c.normalForce, p, std::int64_t{-1});
+      onWall(static_cast<SphereIndex>(i), p, c);
     }
+}
+
+// |Ft| / (mu_s |Fn|) of one contact, into the sums of the mobilisation and of the contacts at
+// the Coulomb limit (a sliding contact's |Ft| is mu_s |Fn| to the rounding)
+struct Mobilisation {
+  double sum = 0;
+  std::size_t contacts = 0, atLimit = 0;
+  void add(double mu, double n, double t) {
+    if (!(mu > 0 && n > 0)) return;
+    const double m = t / (mu * n);
+    sum += m;
+    ++contacts;
+    if (m >= 1.0 - 1e-9) ++atLimit;
+  }
+};
+
+// The zone of every pellet (ZoneRules): -1 for ids not in the simulation.
+std::vector<int> assignZones(const ZoneRules& rules, const std::vector<std::uint8_t>& present,
+                             const std::vector<Vec3>& centre, const std::vector<std::uint32_t>& wallBits,
+                             const std::vector<std::pair<std::uint32_t, std::uint32_t>>& touching) {
+  const std::size_t np = present.size();
+  // the contact network as adjacency lists (CSR, in the contacts' order: deterministic)
+  std::vector<std::uint32_t> start(np + 1, 0), adj(2 * touching.size());
+  for (const auto& [a, b] : touching) {
+    ++start[a + 1];
+    ++start[b + 1];
+  }
+  for (std::size_t p = 0; p < np; ++p) start[p + 1] += start[p];
+  std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
+  for (const auto& [a, b] : touching) {
+    adj[fill[a]++] = b;
+    adj[fill[b]++] = a;
+  }
+  std::vector<int> zone(np, -1);
+  std::vector<std::uint32_t> frontier, next, seen(np, 0);
+  for (std::uint32_t p = 0; p < np; ++p)
+    if (present[p] && wallBits[p]) {
+      zone[p] = rules.resolve(wallBits[p], centre[p]);
+      frontier.push_back(p);
+    }
+  // rounds outwards through the contact network: a pellet takes the zones of the pellets of the
+  // round before that it touches
+  while (!frontier.empty()) {
+    next.clear();
+    for (std::uint32_t p : frontier)
+      for (std::uint32_t k = start[p]; k < start[p + 1]; ++k) {
+        const std::uint32_t q = adj[k];
+        if (zone[q] >= 0) continue;
+        if (!seen[q]) next.push_back(q);
+        seen[q] |= ZoneRules::zoneBit(zone[p]);
+      }
+    for (std::uint32_t q : next) zone[q] = rules.resolve(seen[q], centre[q]);
+    frontier.swap(next);
+  }
+  for (std::uint32_t p = 0; p < np; ++p)
+    if (present[p] && zone[p] < 0) zone[p] = rules.unsupportedZone;
+  return zone;
 }
 }  // namespace
 
 std::vector<double> pelletCompressiveForces(const Simulation& sim) {
   std::vector<double> fn, ft;
-  pelletForceSums(sim, fn, ft, [](double, std::uint32_t, std::int64_t) {});
+  pelletForceSums(sim, fn, ft, [](SphereIndex, SphereIndex, std::uint32_t, std::uint32_t, double, double) {},
+                  [](SphereIndex, std::uint32_t, const WallContact&) {});
   return fn;
 }
 
-ForceSample measureForces(const Simulation& sim, const Region& region) {
+ForceSample measureForces(const Simulation& sim, const Region& region, const ZoneRules* zones) {
   const SphereStore& sp = sim.spheres();
   const BodyStore& bd = sim.bodies();
+  const MaterialTable& materials = sim.materials();
   const std::uint32_t np = sim.pelletCount();
   std::vector<Vec3> com(np, Vec3::Zero());
   std::vector<double> mass(np, 0.0);
@@ -102,29 +163,96 @@ ForceSample measureForces(const Simulation& sim, const Region& region) {
     com[p] += bd.mass[b] * bd.position[b];
     mass[p] += bd.mass[b];
   }
-  std::vector<std::uint8_t> inRegion(np, 0);
+  std::vector<std::uint8_t> present(np, 0), inRegion(np, 0);
   ForceSample s;
   s.time = sim.time();
   for (std::uint32_t p = 0; p < np; ++p)
-    if (mass[p] > 0 && region.contains(com[p] / mass[p])) {
-      inRegion[p] = 1;
-      ++s.particles;
+    if (mass[p] > 0) {
+      present[p] = 1;
+      com[p] /= mass[p];
+      ++s.domainParticles;
+      if (region.contains(com[p])) {
+        inRegion[p] = 1;
+        ++s.particles;
+      }
     }
   std::vector<double> fn, ft;
+  std::vector<std::uint32_t> contactsOf(np, 0), wallBits(zones ? np : 0, 0);
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> touching;  // pellet pairs in contact (zones)
   std::vector<double> contactFn;
   contactFn.reserve(sp.size() * 2);
-  pelletForceSums(sim, fn, ft, [&](double n, std::uint32_t pi, std::int64_t pj) {
-    if (inRegion[pi] || (pj >= 0 && inRegion[static_cast<std::size_t>(pj)])) contactFn.push_back(n);
-  });
-  double sumFn = 0, sumFt = 0;
-  for (std::uint32_t p = 0; p < np; ++p)
+  Mobilisation mob;
+  pelletForceSums(
+      sim, fn, ft,
+      [&](SphereIndex i, SphereIndex j, std::uint32_t pi, std::uint32_t pj, double n, double t) {
+        ++contactsOf[pi];
+        ++contactsOf[pj];
+        if (inRegion[pi] || inRegion[pj]) contactFn.push_back(n);
+        mob.add(materials.params(sp.material[i], sp.material[j]).staticFriction, n, t);
+        if (zones) touching.emplace_back(pi, pj);
+      },
+      [&](SphereIndex i, std::uint32_t p, const WallContact& c) {
+        ++contactsOf[p];
+        if (inRegion[p]) contactFn.push_back(c.normalForce);
+        mob.add(materials.params(sp.material[i], sim.walls()[c.wall].material).staticFriction, c.normalForce,
+                c.tangentialForce);
+        if (zones && c.wall < zones->wallRoles.size()) wallBits[p] |= zones->wallRoles[c.wall];
+      });
+
+  // the vector sums of the tangential forces (the step's vectors, when it kept them)
+  if (sim.contactVectorsCurrent()) {
+    std::vector<Vec3> ftVec(np, Vec3::Zero());
+    sim.forEachPairContactVector([&](SphereIndex i, SphereIndex j, double, const Vec3& f) {
+      const std::uint32_t pi = sp.pellet[i], pj = sp.pellet[j];
+      if (pi == pj) return;
+      ftVec[pi] += f;
+      ftVec[pj] -= f;
+    });
+    for (std::size_t i = 0; i < sp.size(); ++i)
+      for (int k = 0; k < sim.wallContactCount(static_cast<SphereIndex>(i)); ++k) {
+        const WallContact& c = sim.wallContact(static_cast<SphereIndex>(i), k);
+        ftVec[sp.pellet[i]] += c.force - c.force.dot(c.normal) * c.normal;
+      }
+    double sumVec = 0;
+    for (std::uint32_t p = 0; p < np; ++p)
+      if (present[p]) sumVec += ftVec[p].norm();
+    s.tangentialVectorMean = s.domainParticles ? sumVec / s.domainParticles : 0.0;
+  } else {
+    s.tangentialVectorMean = std::numeric_limits<double>::quiet_NaN();
+  }
+
+  double sumFn = 0, sumFt = 0, domFn = 0, domFt = 0, touchFn = 0, touchFt = 0;
+  std::uint32_t touchingPellets = 0;
+  for (std::uint32_t p = 0; p < np; ++p) {
+    if (!present[p]) continue;
+    domFn += fn[p];
+    domFt += ft[p];
+    if (contactsOf[p] > 0) {
+      ++touchingPellets;
+      touchFn += fn[p];
+      touchFt += ft[p];
+    }
     if (inRegion[p]) {
       sumFn += fn[p];
       sumFt += ft[p];
     }
+  }
   if (s.particles > 0) {
     s.meanNormalForce = sumFn / s.particles;
     s.meanTangentialForce = sumFt / s.particles;
+  }
+  if (s.domainParticles > 0) {
+    s.domainMeanNormalForce = domFn / s.domainParticles;
+    s.domainMeanTangentialForce = domFt / s.domainParticles;
+    s.touchingFraction = static_cast<double>(touchingPellets) / s.domainParticles;
+  }
+  if (touchingPellets > 0) {
+    s.touchingMeanNormalForce = touchFn / touchingPellets;
+    s.touchingMeanTangentialForce = touchFt / touchingPellets;
+  }
+  if (mob.contacts > 0) {
+    s.mobilisationMean = mob.sum / static_cast<double>(mob.contacts);
+    s.coulombFraction = static_cast<double>(mob.atLimit) / static_cast<double>(mob.contacts);
   }
   s.contacts = static_cast<std::uint32_t>(contactFn.size());
   if (!contactFn.empty()) {
@@ -140,6 +268,17 @@ ForceSample measureForces(const Simulation& sim, const Region& region) {
     s.contactNormalP95 = pct(0.95);
     s.contactNormalP99 = pct(0.99);
     s.contactNormalMax = *std::max_element(contactFn.begin(), contactFn.end());
+  }
+  if (zones) {
+    const std::vector<int> zone = assignZones(*zones, present, com, wallBits, touching);
+    std::array<double, kMaxZones> sum{};
+    for (std::uint32_t p = 0; p < np; ++p)
+      if (zone[p] >= 0 && zone[p] < kMaxZones) {
+        ++s.zonePellets[zone[p]];
+        sum[zone[p]] += fn[p];
+      }
+    for (int z = 0; z < kMaxZones; ++z)
+      s.zoneMeanNormalForce[z] = s.zonePellets[z] ? sum[z] / s.zonePellets[z] : 0.0;
   }
   double sumW = 0;
   std::size_t nw = 0;
@@ -158,19 +297,61 @@ ForceSummary ForceStatistics::summarize(double windowStart) const {
   return summarizeSamples(samples_, windowStart);
 }
 
-ForceSummary summarizeSamples(const std::vector<ForceSample>& samples, double windowStart) {
+ForceSummary summarizeSamples(const std::vector<ForceSample>& samples, double windowStart, const ZoneRules* zones) {
   ForceSummary r;
-  std::vector<double> n, t;
+  std::vector<const ForceSample*> window;
   for (const auto& s : samples)
     if (s.time >= windowStart - 1e-12) {
-      n.push_back(s.meanNormalForce);
-      t.push_back(s.meanTangentialForce);
-      if (n.size() == 1) r.windowStart = s.time;
+      if (window.empty()) r.windowStart = s.time;
       r.windowEnd = s.time;
+      window.push_back(&s);
     }
-  r.normal = batchMeans(n);
-  r.tangential = batchMeans(t);
+  auto series = [&](double ForceSample::*field) {
+    std::vector<double> v;
+    v.reserve(window.size());
+    for (const ForceSample* s : window) v.push_back(s->*field);
+    return batchMeans(v);
+  };
+  r.normal = series(&ForceSample::meanNormalForce);
+  r.tangential = series(&ForceSample::meanTangentialForce);
   r.tangentialToNormal = r.normal.mean > 0 ? r.tangential.mean / r.normal.mean : 0.0;
+  auto& x = r.extras;
+  auto withCi = [&](const std::string& mean, const std::string& ci, double ForceSample::*field) {
+    const MeanWithCi m = series(field);
+    x[mean] = m.mean;
+    x[ci + "_ci95_low"] = m.low;
+    x[ci + "_ci95_high"] = m.high;
+    return m;
+  };
+  const MeanWithCi dn = withCi("domain_mean_normal_force", "domain_normal", &ForceSample::domainMeanNormalForce);
+  const MeanWithCi dt = withCi("domain_mean_tangential_force", "domain_tangential", &ForceSample::domainMeanTangentialForce);
+  withCi("touching_mean_normal_force", "touching_normal", &ForceSample::touchingMeanNormalForce);
+  withCi("touching_mean_tangential_force", "touching_tangential", &ForceSample::touchingMeanTangentialForce);
+  withCi("touching_fraction", "touching_fraction", &ForceSample::touchingFraction);
+  const MeanWithCi tv = withCi("tangential_vector_mean", "tangential_vector", &ForceSample::tangentialVectorMean);
+  x["tangential_to_normal_vector"] = dn.mean > 0 ? tv.mean / dn.mean : 0.0;
+  x["tangential_to_normal_domain"] = dn.mean > 0 ? dt.mean / dn.mean : 0.0;
+  x["mobilisation_mean"] = series(&ForceSample::mobilisationMean).mean;
+  x["coulomb_fraction"] = series(&ForceSample::coulombFraction).mean;
+  double pellets = 0;
+  for (const ForceSample* s : window) pellets += s->domainParticles;
+  x["domain_particles"] = window.empty() ? 0.0 : pellets / static_cast<double>(window.size());
+  x["contact_normal_p50"] = series(&ForceSample::contactNormalP50).mean;
+  x["contact_normal_p95"] = series(&ForceSample::contactNormalP95).mean;
+  x["contact_normal_p99"] = series(&ForceSample::contactNormalP99).mean;
+  x["contact_normal_max"] = series(&ForceSample::contactNormalMax).mean;
+  if (zones)
+    for (std::size_t z = 0; z < zones->names.size() && z < static_cast<std::size_t>(kMaxZones); ++z) {
+      // pellet-weighted over the window: the zone's summed force over its summed count
+      double force = 0, count = 0;
+      for (const ForceSample* s : window) {
+        force += s->zoneMeanNormalForce[z] * s->zonePellets[z];
+        count += s->zonePellets[z];
+      }
+      const std::string n = "zone_" + zones->names[z];
+      x[n + "_pellets"] = window.empty() ? 0.0 : count / static_cast<double>(window.size());
+      x[n + "_mean_normal_force"] = count > 0 ? force / count : 0.0;
+    }
   return r;
 }
 

@@ -21,7 +21,10 @@ struct ContactKinematics {
 
 /// Result of one contact evaluation: force on i (j receives the opposite).
 struct ContactForce {
-  double normalForce = 0;       ///< |Fn| >= 0 (total, clamped: no cohesion), N
+  /// Fn along the normal (j -> i), N: > 0 pushes apart; < 0 (attractive) only under
+  /// NormalLaw::HertzTsuji, near the end of a damped contact
+  double normalForce = 0;
+  double normalMagnitude = 0;   ///< |Fn|, N: what statistics, Coulomb and rolling friction use
   Vec3 tangentialForce = Vec3::Zero();  ///< N, in the tangent plane
   double tangentialMagnitude = 0;       ///< |tangentialForce|, N (known to the kernel: no extra root)
   /// |tangentialForce|^2, N^2: its root is tangentialMagnitude to the bit (sqrt(fl(x^2)) = x in
@@ -33,7 +36,8 @@ struct ContactForce {
 
 struct HertzMindlin {
   /// Evaluates the normal and tangential force and updates the tangential spring `spring`
-  /// (history, m). Pre: overlap > 0, |normal| = 1. Post: |Ft| <= mu_s |Fn|.
+  /// (history, m). Fn is clamped at p.normalFloor (0 or -infinity: the NormalLaw). Pre:
+  /// overlap > 0, |normal| = 1. Post: |Ft| <= mu_s |Fn|.
   __attribute__((always_inline)) static ContactForce evaluate(const ContactKinematics& k, const ContactParams& p, double dt,
                                Vec3& spring) {
     ContactForce out;
@@ -45,8 +49,10 @@ struct HertzMindlin {
     const double dampRoot = std::sqrt(sqrtRd * k.effMass);
     const double cn = p.normalDamping * dampRoot;
     double fn = fnElastic - cn * vn;
-    if (fn < 0) fn = 0;
+    if (fn < p.normalFloor) fn = p.normalFloor;
     out.normalForce = fn;
+    const double fnMag = std::abs(fn);
+    out.normalMagnitude = fnMag;
 
     // Tangential spring: rotate into the current tangent plane keeping its length (one root:
     // the ratio of the squared lengths).
@@ -61,7 +67,7 @@ struct HertzMindlin {
     const double st = 8.0 * p.effectiveShear * sqrtRd;
     const double ct = p.tangentialDamping * dampRoot;
     Vec3 ft = -st * spring - ct * vt;
-    const double limit = p.staticFriction * fn;
+    const double limit = p.staticFriction * fnMag;  // (LIGGGHTS: xmu |Fn|)
     // squared lengths decide (no root on the branch's path); the root is for the report
     const double ft2 = ft.squaredNorm();
     if (ft2 > limit * limit) {
@@ -81,7 +87,8 @@ struct HertzMindlin {
     return out;
   }
 
-  /// Constant directional torque rolling friction on body i: tau = -mu_r |Fn| R_i w_hat, limited
+  /// Constant directional torque rolling friction on body i: tau = -mu_r |Fn| R_i w_hat
+  /// (`normalForce`: |Fn|), limited
   /// so that it cannot reverse the relative rolling velocity within one step (`inertiaI`: moment
   /// of inertia resisting it, kg m^2).
   static Vec3 rollingTorque(const Vec3& relOmega, double normalForce, double leverI,

@@ -1,5 +1,7 @@
 #include "solver/materials.hpp"
 
+#include "solver/normal_impact.hpp"
+
 #include <cmath>
 #include <numbers>
 #include <sstream>
@@ -35,6 +37,16 @@ double dampingBeta(double restitution) {
   if (restitution >= 1.0) return 0.0;
   const double l = std::log(restitution);
   return l / std::sqrt(l * l + std::numbers::pi * std::numbers::pi);
+}
+
+const char* normalLawName(NormalLaw law) {
+  return law == NormalLaw::HertzTsujiClamped ? "hertz_tsuji_clamped" : "hertz_tsuji";
+}
+
+NormalLaw normalLawFromName(const std::string& name, const std::string& field) {
+  for (NormalLaw law : {NormalLaw::HertzTsuji, NormalLaw::HertzTsujiClamped})
+    if (name == normalLawName(law)) return law;
+  throw SetupError(field + " must be hertz_tsuji or hertz_tsuji_clamped, got '" + name + "'");
 }
 
 MaterialId MaterialTable::add(const Material& m) {
@@ -91,7 +103,8 @@ void MaterialTable::finalize() {
       p.effectiveShear =
           1.0 / (2 * (2 - ma.poissonRatio) * (1 + ma.poissonRatio) / ma.youngsModulus +
                  2 * (2 - mb.poissonRatio) * (1 + mb.poissonRatio) / mb.youngsModulus);
-      p.dampingFactor = 2.0 * std::sqrt(5.0 / 6.0) * std::abs(dampingBeta(in.restitution));
+      p.dampingFactor = dampingFactorFor(in.restitution, law_);
+      if (law_ == NormalLaw::HertzTsujiClamped) p.normalFloor = 0.0;
       p.normalDamping = p.dampingFactor * std::sqrt(2.0 * p.effectiveYoungs);
       p.tangentialDamping = p.dampingFactor * std::sqrt(8.0 * p.effectiveShear);
       p.staticFriction = in.staticFriction;

@@ -1,5 +1,6 @@
 #pragma once
 /// Materials, pair interactions and the pre-computed contact parameters (PHYSICS.md sections 1-3).
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -22,17 +23,35 @@ struct Interaction {
   double rollingFriction = 0.04;  ///< constant directional torque coefficient mu_r
 };
 
+/// The normal force law of every contact of a world (PHYSICS.md section 2).
+enum class NormalLaw {
+  /// EDEM's Hertz-Mindlin as documented: Fn = 4/3 E* sqrt(R*) d^1.5 - c_n vn with Tsuji's damping
+  /// and no clamp, so that the measured restitution is the input; near the end of a damped
+  /// contact Fn is briefly attractive (reported as its magnitude).
+  HertzTsuji,
+  /// The same with the total normal force clamped at zero (no attraction; LIGGGHTS' limitForce);
+  /// its damping is solved at set-up (dampingFactorFor) so that it too measures the input.
+  HertzTsujiClamped,
+};
+/// "hertz_tsuji" or "hertz_tsuji_clamped".
+const char* normalLawName(NormalLaw law);
+/// The law by name; throws SetupError naming `field` and the allowed names.
+NormalLaw normalLawFromName(const std::string& name, const std::string& field = "normal_law");
+
 /// Everything the contact kernels need for one material pair, computed once at set-up.
 struct ContactParams {
   double effectiveYoungs = 0;  ///< E*, Pa
   double effectiveShear = 0;   ///< G*, Pa
-  double dampingFactor = 0;    ///< 2 sqrt(5/6) |beta|, from the restitution
+  double dampingFactor = 0;    ///< D of c_n = D sqrt(Sn m*): dampingFactorFor(restitution, law)
   // the damping coefficients without their sqrt(sqrt(R* d) m*) factor, which the kernel takes
   // once for both: c_n = dampingFactor sqrt(S_n m*) with S_n = 2 E* sqrt(R* d), likewise c_t
   double normalDamping = 0;      ///< dampingFactor sqrt(2 E*)
   double tangentialDamping = 0;  ///< dampingFactor sqrt(8 G*)
   double staticFriction = 0;
   double rollingFriction = 0;
+  /// The least total normal force along the normal, N: 0 under HertzTsujiClamped, -infinity
+  /// (no clamp) under HertzTsuji. A lane parameter, so that the kernels select without a branch.
+  double normalFloor = -std::numeric_limits<double>::infinity();
 };
 
 /// Checks a material and throws SetupError naming `field` (e.g. "materials[0].poisson_ratio").
@@ -51,6 +70,9 @@ class MaterialTable {
   [[nodiscard]] const Material& material(MaterialId id) const { return materials_.at(id); }
   [[nodiscard]] std::size_t size() const { return materials_.size(); }
   [[nodiscard]] const Interaction& interaction(MaterialId a, MaterialId b) const;
+  /// The normal law of every pair (default HertzTsuji); call before finalize.
+  void setNormalLaw(NormalLaw law) { law_ = law; }
+  [[nodiscard]] NormalLaw normalLaw() const { return law_; }
   [[nodiscard]] bool hasInteraction(MaterialId a, MaterialId b) const;
   /// Pre-computes the pair table; call after the last add/setInteraction. Pairs without an
   /// interaction are left empty (the simulation refuses them if they can touch).
@@ -65,6 +87,7 @@ class MaterialTable {
   std::vector<Interaction> interactions_;  // n x n, symmetric
   std::vector<bool> interactionSet_;
   std::vector<ContactParams> params_;
+  NormalLaw law_ = NormalLaw::HertzTsuji;
 };
 
 }  // namespace pelletdem::solver

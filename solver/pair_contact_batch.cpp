@@ -14,7 +14,8 @@ inline double dot3(double ax, double ay, double az, double bx, double by, double
 // force, the tangential spring rotated into the tangent plane and advanced, the tangential force
 // on the Coulomb limit when sliding. Every branch a select, for `omp simd`.
 struct LaneForce {
-  double fnRaw, fn;          // before and after the clamp at 0, N
+  double fn;                 // along the normal after the law's floor (signed), N
+  double fnMag;              // |fn|, N
   double ftx, fty, ftz;      // tangential force, N
   double ft2;                // |Ft|^2 as the scalar kernel reports it, N^2
   double limit;              // mu_s |Fn|, N
@@ -26,15 +27,17 @@ __attribute__((always_inline)) inline LaneForce hertzMindlinLane(double nx, doub
                                                                  double sy, double sz, double effRadius,
                                                                  double effMass, double youngs, double normalDamping,
                                                                  double shear, double tangentialDamping,
-                                                                 double staticFriction, double hdt) {
+                                                                 double staticFriction, double normalFloor,
+                                                                 double hdt) {
   LaneForce o;
-  // normal force: Fn = 4/3 E* sqrt(R*) d^3/2 - c_n v_n, clamped at 0
+  // normal force: Fn = 4/3 E* sqrt(R*) d^3/2 - c_n v_n, at least the law's floor (0 or -inf)
   const double sqrtRd = std::sqrt(effRadius * overlap);
   const double fnElastic = (4.0 / 3.0) * youngs * sqrtRd * overlap;
   const double vn = dot3(rvx, rvy, rvz, nx, ny, nz);  // > 0 separating
   const double dampRoot = std::sqrt(sqrtRd * effMass);
-  o.fnRaw = fnElastic - normalDamping * dampRoot * vn;
-  o.fn = o.fnRaw < 0 ? 0.0 : o.fnRaw;
+  const double fnRaw = fnElastic - normalDamping * dampRoot * vn;
+  o.fn = fnRaw < normalFloor ? normalFloor : fnRaw;
+  o.fnMag = std::abs(o.fn);
 
   // tangential spring: rotated into the tangent plane keeping its length, then advanced
   const double len0sq = dot3(sx, sy, sz, sx, sy, sz);
@@ -54,7 +57,7 @@ __attribute__((always_inline)) inline LaneForce hertzMindlinLane(double nx, doub
   const double st = 8.0 * shear * sqrtRd;
   const double ct = tangentialDamping * dampRoot;
   double ftx = -st * sx - ct * vtx, fty = -st * sy - ct * vty, ftz = -st * sz - ct * vtz;
-  const double limit = staticFriction * o.fn;
+  const double limit = staticFriction * o.fnMag;
   const double ft2 = dot3(ftx, fty, ftz, ftx, fty, ftz);
   // gross sliding: the force on the Coulomb limit, the spring carrying exactly that force
   const bool sliding = ft2 > limit * limit;
@@ -75,22 +78,22 @@ __attribute__((always_inline)) inline LaneForce hertzMindlinLane(double nx, doub
   return o;
 }
 
-// Rolling friction on i (HertzMindlin::rollingTorqueCapped with lever `lever`): none (the
-// scalar kernel's Vec3::Zero(): +0 in every component) without rotation, rolling friction or
-// normal force. Every operation is computed in every lane, then selected: conditional divisions
+// Rolling friction on i (HertzMindlin::rollingTorqueCapped with lever `lever`, `fn` = |Fn|):
+// none (the scalar kernel's Vec3::Zero(): +0 in every component) without rotation, rolling
+// friction or normal force. Every operation is computed in every lane, then selected: conditional divisions
 // or roots would be branches, and a branch keeps the loop from being vectorised.
 struct LaneVector {
   double x, y, z;
 };
-__attribute__((always_inline)) inline LaneVector rollingLane(double rox, double roy, double roz, double fnRaw,
-                                                             double fn, double lever, double mur, double cap) {
+__attribute__((always_inline)) inline LaneVector rollingLane(double rox, double roy, double roz, double fn,
+                                                             double lever, double mur, double cap) {
   const double w2 = dot3(rox, roy, roz, rox, roy, roz);
   const double mag = mur * fn * lever;
   const bool capped = mag * mag > w2 * cap * cap;
   const double free = -mag / std::sqrt(w2);
   const double coef = capped ? -cap : free;
   const double cx = coef * rox, cy = coef * roy, cz = coef * roz;
-  const bool rolls = w2 > 0, resists = mur > 0, pressed = fnRaw > 0;  // (fn > 0 exactly then)
+  const bool rolls = w2 > 0, resists = mur > 0, pressed = fn > 0;
   return {rolls ? (resists ? (pressed ? cx : 0.0) : 0.0) : 0.0, rolls ? (resists ? (pressed ? cy : 0.0) : 0.0) : 0.0,
           rolls ? (resists ? (pressed ? cz : 0.0) : 0.0) : 0.0};
 }
@@ -120,18 +123,21 @@ __attribute__((always_inline)) inline void evaluateLanes(PairContactBatch& b, in
 
     const LaneForce c = hertzMindlinLane(nx, ny, nz, overlap, rvx, rvy, rvz, b.sx[l], b.sy[l], b.sz[l],
                                          b.effRadius[l], b.effMass[l], b.youngs[l], b.normalDamping[l], b.shear[l],
-                                         b.tangentialDamping[l], b.staticFriction[l], hdt);
+                                         b.tangentialDamping[l], b.staticFriction[l], b.normalFloor[l], hdt);
     b.sx[l] = c.sx;
     b.sy[l] = c.sy;
     b.sz[l] = c.sz;
     b.ft2[l] = c.ft2;
-    b.fn[l] = c.fn;
+    b.fn[l] = c.fnMag;
+    b.ftx[l] = c.ftx;
+    b.fty[l] = c.fty;
+    b.ftz[l] = c.ftz;
     const double fx = c.fn * nx + c.ftx, fy = c.fn * ny + c.fty, fz = c.fn * nz + c.ftz;
     b.fx[l] = fx;
     b.fy[l] = fy;
     b.fz[l] = fz;
 
-    const LaneVector rl = rollingLane(rox, roy, roz, c.fnRaw, c.fn, li, b.rollingFriction[l], b.rollCapRate[l]);
+    const LaneVector rl = rollingLane(rox, roy, roz, c.fnMag, li, b.rollingFriction[l], b.rollCapRate[l]);
     // torques about the centres: armI x f + tau on i, armJ x (-f) - tau lj/li on j
     b.tix[l] = (aiy * fz - aiz * fy) + rl.x;
     b.tiy[l] = (aiz * fx - aix * fz) + rl.y;
@@ -152,11 +158,12 @@ __attribute__((always_inline)) inline void evaluateWallLanes(WallContactBatch& b
     const double nx = b.nx[l], ny = b.ny[l], nz = b.nz[l];
     const LaneForce c = hertzMindlinLane(nx, ny, nz, b.overlap[l], b.rvx[l], b.rvy[l], b.rvz[l], b.sx[l], b.sy[l],
                                          b.sz[l], b.effRadius[l], b.effMass[l], b.youngs[l], b.normalDamping[l],
-                                         b.shear[l], b.tangentialDamping[l], b.staticFriction[l], hdt);
+                                         b.shear[l], b.tangentialDamping[l], b.staticFriction[l], b.normalFloor[l],
+                                         hdt);
     b.sx[l] = c.sx;
     b.sy[l] = c.sy;
     b.sz[l] = c.sz;
-    b.fn[l] = c.fn;
+    b.fn[l] = c.fnMag;
     b.ft[l] = c.sliding ? c.limit : std::sqrt(c.ft2);
     const double fx = c.fn * nx + c.ftx, fy = c.fn * ny + c.fty, fz = c.fn * nz + c.ftz;
     b.fx[l] = fx;
@@ -167,7 +174,7 @@ __attribute__((always_inline)) inline void evaluateWallLanes(WallContactBatch& b
     b.ty[l] = lz * fx - lx * fz;
     b.tz[l] = lx * fy - ly * fx;
     const double lever = std::sqrt(dot3(lx, ly, lz, lx, ly, lz));
-    const LaneVector rl = rollingLane(b.rox[l], b.roy[l], b.roz[l], c.fnRaw, c.fn, lever, b.rollingFriction[l],
+    const LaneVector rl = rollingLane(b.rox[l], b.roy[l], b.roz[l], c.fnMag, lever, b.rollingFriction[l],
                                       b.rollInertia[l] / timeStep);
     b.rx[l] = rl.x;
     b.ry[l] = rl.y;

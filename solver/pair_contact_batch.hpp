@@ -30,12 +30,13 @@ struct PairContactBatch {
   alignas(64) double effRadius[kLanes], effMass[kLanes], rollCapRate[kLanes];  ///< R* m, m* kg, kg m^2/s
   // the pair's ContactParams
   alignas(64) double youngs[kLanes], normalDamping[kLanes], shear[kLanes], tangentialDamping[kLanes];
-  alignas(64) double staticFriction[kLanes], rollingFriction[kLanes];
+  alignas(64) double staticFriction[kLanes], rollingFriction[kLanes], normalFloor[kLanes];
   // outputs
   alignas(64) double fx[kLanes], fy[kLanes], fz[kLanes];     ///< force on i (j gets -f), N
+  alignas(64) double ftx[kLanes], fty[kLanes], ftz[kLanes];  ///< its tangential part, N
   alignas(64) double tix[kLanes], tiy[kLanes], tiz[kLanes];  ///< torque on i about its centre, N m
   alignas(64) double tjx[kLanes], tjy[kLanes], tjz[kLanes];  ///< torque on j about its centre, N m
-  alignas(64) double fn[kLanes];   ///< |Fn| >= 0, N
+  alignas(64) double fn[kLanes];   ///< |Fn|, N
   alignas(64) double ft2[kLanes];  ///< |Ft|^2, N^2
 };
 
@@ -61,6 +62,7 @@ inline void putContactParams(Batch& b, int l, const ContactParams& p) {
   b.tangentialDamping[l] = p.tangentialDamping;
   b.staticFriction[l] = p.staticFriction;
   b.rollingFriction[l] = p.rollingFriction;
+  b.normalFloor[l] = p.normalFloor;
 }
 
 /// Sphere-wall contacts, a batch at a time: HertzMindlin::evaluate, the force on the sphere
@@ -79,12 +81,12 @@ struct WallContactBatch {
   alignas(64) double effRadius[kLanes], effMass[kLanes];     ///< the sphere's radius (m) and body mass (kg)
   alignas(64) double rollInertia[kLanes];                    ///< inertia resisting rolling, kg m^2
   alignas(64) double youngs[kLanes], normalDamping[kLanes], shear[kLanes], tangentialDamping[kLanes];
-  alignas(64) double staticFriction[kLanes], rollingFriction[kLanes];
+  alignas(64) double staticFriction[kLanes], rollingFriction[kLanes], normalFloor[kLanes];
   // outputs
   alignas(64) double fx[kLanes], fy[kLanes], fz[kLanes];     ///< force on the sphere, N
   alignas(64) double tx[kLanes], ty[kLanes], tz[kLanes];     ///< its moment (l x f) about the centre, N m
   alignas(64) double rx[kLanes], ry[kLanes], rz[kLanes];     ///< rolling-friction torque, N m
-  alignas(64) double fn[kLanes];                             ///< |Fn| >= 0, N
+  alignas(64) double fn[kLanes];                             ///< |Fn|, N
   alignas(64) double ft[kLanes];                             ///< |Ft|, N
   std::uint32_t slot[kLanes];                                ///< the caller's, untouched
 };

@@ -5,6 +5,7 @@
 #include <numbers>
 #include <sstream>
 
+#include "solver/normal_impact.hpp"
 #include "solver/simulation.hpp"
 
 namespace pelletdem::solver {
@@ -30,8 +31,9 @@ void require(bool ok, const FieldNamer& name, std::string_view field, const std:
 bool finite(double v) { return std::isfinite(v); }
 
 /// E*, G* ... of the pair as the solver's own material table computes them.
-ContactParams pairParams(const Material& a, const Material& b, const Interaction& in) {
+ContactParams pairParams(const Material& a, const Material& b, const Interaction& in, NormalLaw law) {
   MaterialTable t;
+  t.setNormalLaw(law);
   const MaterialId ia = t.add(a), ib = t.add(b);
   t.setInteraction(ia, ia, in);
   t.setInteraction(ia, ib, in);
@@ -78,7 +80,7 @@ ImpactRecord simulateImpact(const ImpactSetup& s) {
 
   ImpactRecord r;
   const ContactParams p =
-      pairParams(s.a.material, sphereTarget ? s.b->material : s.wall, s.interaction);
+      pairParams(s.a.material, sphereTarget ? s.b->material : s.wall, s.interaction, s.normalLaw);
   r.massA = sphereMass(s.a);
   r.massB = sphereTarget ? sphereMass(*s.b) : 0.0;
   const double ra = s.a.radius, rb = sphereTarget ? s.b->radius : 0.0;
@@ -94,10 +96,12 @@ ImpactRecord simulateImpact(const ImpactSetup& s) {
   const double dt = s.timeStep > 0 ? s.timeStep : h.contactDuration / 1000.0;
   r.timeStep = dt;
 
-  // start a few steps before the touch; run at most 20 elastic contact times
+  // start a few steps before the touch; run at most 20 contact times (the damped contact's:
+  // a heavily damped one lasts a few elastic ones)
   constexpr int kApproachSteps = 5;
   const double gap = vn * dt * kApproachSteps;
-  const double tMax = gap / vn + 20.0 * h.contactDuration;
+  const double contactTime = h.contactDuration * std::max(1.0, scaleFreeImpact(p.dampingFactor, s.normalLaw).durationRatio);
+  const double tMax = gap / vn + 20.0 * contactTime;
   const auto maxSteps = static_cast<std::uint64_t>(std::ceil(tMax / dt)) + 10;
   const double vmax = std::max(s.a.velocity.norm(), vb0.norm());
   const double travel = vmax * tMax;
@@ -110,6 +114,7 @@ ImpactRecord simulateImpact(const ImpactSetup& s) {
   cfg.domainMax = Vec3::Constant(half);
   cfg.threads = 1;
   Simulation sim(cfg);
+  sim.materials().setNormalLaw(s.normalLaw);
   const MaterialId ma = sim.materials().add(s.a.material);
   const MaterialId mo = sim.materials().add(sphereTarget ? s.b->material : s.wall);
   sim.materials().setInteraction(ma, ma, s.interaction);
@@ -144,14 +149,15 @@ ImpactRecord simulateImpact(const ImpactSetup& s) {
       started = true;
       ++r.contactSteps;
       r.maxNormalForce = std::max(r.maxNormalForce, fn);
-    } else if (started) {
-      ended = true;  // no force left: with no gravity the bodies now fly apart unchanged
+    }
+    if (started && contacts == 0) {
+      ended = true;  // apart: with no gravity the bodies now fly on unchanged
       break;
     }
   }
   if (!ended)
-    throw SimulationError("impact: the contact had not ended after 20 Hertz contact times (" +
-                          fmt(20.0 * h.contactDuration) + " s)");
+    throw SimulationError("impact: the contact had not ended after 20 contact times (" +
+                          fmt(20.0 * contactTime) + " s)");
   r.contactDuration = static_cast<double>(r.contactSteps) * dt;
   r.velocityA = sim.bodies().velocity[ba];
   r.omegaA = sim.bodies().angularVelocity[ba];
@@ -199,9 +205,10 @@ ImpactProbeResult runImpactProbe(const ImpactProbeSpec& s, const FieldNamer& nam
     setup.b = ImpactSphere{s.radius, sphere, Vec3::Zero(), Vec3::Zero()};
   setup.wall = Material{"probe_wall", 7800.0, s.wallYoungs.value_or(kRigidYoungs), s.wallPoisson};
   setup.interaction = Interaction{s.restitution, s.friction, s.rollingFriction};
+  setup.normalLaw = s.normalLaw;
 
   // the time step must resolve the contact (>= 20 steps) and keep the run short (<= 1e6 steps)
-  const ContactParams p = pairParams(sphere, setup.b ? sphere : setup.wall, setup.interaction);
+  const ContactParams p = pairParams(sphere, setup.b ? sphere : setup.wall, setup.interaction, s.normalLaw);
   const double m = sphereMass(setup.a);
   const double rs = setup.b ? s.radius / 2 : s.radius, ms = setup.b ? m / 2 : m;
   const HertzImpact h = hertzImpact(p.effectiveYoungs, rs, ms, out.incidentNormalSpeed);
@@ -255,7 +262,7 @@ RollProbeResult runRollProbe(const RollProbeSpec& s, const FieldNamer& name) {
   const Material sphere{"probe_sphere", s.density, s.youngs, s.poisson};
   const Material wall{"probe_wall", 7800.0, s.wallYoungs.value_or(kRigidYoungs), s.wallPoisson};
   const Interaction in{s.restitution, s.friction, s.rollingFriction};
-  const ContactParams p = pairParams(sphere, wall, in);
+  const ContactParams p = pairParams(sphere, wall, in, NormalLaw::HertzTsuji);
   const double r = s.radius;
   const double m = s.density * 4.0 / 3.0 * std::numbers::pi * r * r * r;
   const double decel = 5.0 / 7.0 * s.rollingFriction * s.gravity;

@@ -37,6 +37,7 @@ struct ImpactSetup {
   std::optional<ImpactSphere> b;
   Material wall{"rigid_wall", 7800.0, kRigidYoungs, 0.3};  ///< used without `b`
   Interaction interaction{1.0, 0.0, 0.0};                  ///< a-b or a-wall
+  NormalLaw normalLaw = NormalLaw::HertzTsuji;
   double timeStep = 0;  ///< s; 0: the elastic Hertz contact time / 1000
 };
 
@@ -45,7 +46,7 @@ struct ImpactRecord {
   double timeStep = 0;         ///< s
   std::uint64_t steps = 0;     ///< steps run in all
   std::uint64_t contactSteps = 0;
-  double contactDuration = 0;  ///< s, steps with a positive normal force x dt
+  double contactDuration = 0;  ///< s, steps with a normal force (|Fn| > 0) x dt
   double maxOverlap = 0;       ///< m
   double maxNormalForce = 0;   ///< N
   int maxContacts = 0;         ///< most wall contacts (or pair contacts) seen at once
@@ -57,7 +58,7 @@ struct ImpactRecord {
   double effectiveMass = 0;     ///< m*, kg
 };
 
-/// Runs one collision until its contact force has dropped to zero (the bodies then fly apart
+/// Runs one collision until the bodies no longer touch (with no gravity they then fly apart
 /// freely). Throws SetupError if the spheres do not approach along z, SimulationError if the
 /// contact has not ended after 20 elastic contact times.
 ImpactRecord simulateImpact(const ImpactSetup& setup);
@@ -87,6 +88,7 @@ struct ImpactProbeSpec {
   std::optional<double> wallYoungs;  ///< Pa; unset: rigid wall
   double wallPoisson = 0.3;          ///< (-1, 0.5)
   std::optional<double> timeStep;    ///< s; unset: Hertz contact time / 1000
+  NormalLaw normalLaw = NormalLaw::HertzTsuji;
 };
 
 /// `pelletdem probe impact` output. For a sphere target the rebound speeds are relative

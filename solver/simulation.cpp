@@ -766,6 +766,7 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
   pairTorqueJ_.resize(np);
   pairFn_.resize(np);
   pairFt2_.resize(np);
+  pairFtVector_.resize(np);
   threadPairsTeam_ = 0;  // the threads' cross pairs are those of the old lists
   // reverse incidence: pairs in which each sphere is the j side, in ascending k (a counting
   // sort). Each thread counts and places the pairs of its own range of j, reading all the pairs
@@ -1393,6 +1394,7 @@ inline void Simulation::keepPairContact(const PairContactBatch& b, int l, std::u
   pairSpring_[k] = Vec3(b.sx[l], b.sy[l], b.sz[l]);
   pairFn_[k] = b.fn[l];
   pairFt2_[k] = b.ft2[l];
+  if (recordVectors_) pairFtVector_[k] = Vec3(b.ftx[l], b.fty[l], b.ftz[l]);
 }
 
 void Simulation::wallForces(std::size_t slo, std::size_t shi, WallWork& work) {
@@ -2452,6 +2454,7 @@ void Simulation::rebuildOrReorder() {
 void Simulation::step() {
   takeThreadBudget();
   prepare();
+  if (recordVectorsAlways_) recordVectors_ = true;
   const double dt = config_.timeStep;
   // every kBalanceEvery-th step is timed for the load balance, as in the batch
   const bool timed = teamSize() > 1 && stepCount_ % kBalanceEvery == 0;
@@ -2464,6 +2467,8 @@ void Simulation::step() {
   if (rebuildDue(moved)) rebuildOrReorder();
   forcePass(0.5 * dt, timed && rebuilds_ == rebuildsBefore);
   if (escapeFlag_.exchange(false, std::memory_order_relaxed)) handleEscapes();
+  if (recordVectors_) vectorsStep_ = stepCount_;
+  recordVectors_ = false;
   if (stepHook_) stepHook_(*this);
   runTimedHook();
 }
@@ -2667,11 +2672,17 @@ RunResult Simulation::run(double endTime, double sampleInterval, StepObserver* o
       break;
     }
     takeThreadBudget();
-    if (canBatch()) {
-      // up to the step that reaches the next sample (or the end, or a cancel): as many step()s
-      r.steps += advanceBatchTrialled(~std::uint64_t{0}, endTime, observer ? nextSample : 1e300, cancel);
+    // The step that reaches a sample keeps the contacts' tangential force vectors for the
+    // observer: it runs on its own (step(), the batch's arithmetic to the bit), the batch stops
+    // one step before it. (The same expression as the batch's stop: no rounding between them.)
+    const double beforeSample = nextSample - dt;
+    const bool samplesNext = observer && time_ >= beforeSample - 0.5 * dt;
+    if (canBatch() && !samplesNext) {
+      // up to the step before the one that reaches the next sample (or the end, or a cancel)
+      r.steps += advanceBatchTrialled(~std::uint64_t{0}, endTime, observer ? beforeSample : 1e300, cancel);
       runTimedHook();
     } else {
+      recordVectors_ = samplesNext;
       step();
       ++r.steps;
     }

@@ -306,6 +306,21 @@ class Simulation {
       for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k)
         if (pairActive_[k]) f(static_cast<SphereIndex>(i), pairJ_[k], pairFn_[k], std::sqrt(pairFt2_[k]));
   }
+  /// Sphere-sphere contacts currently touching with the tangential force on i as a vector:
+  /// calls f(i, j, normalForce, tangentialForce). Pre: contactVectorsCurrent().
+  template <class F>
+  void forEachPairContactVector(F&& f) const {
+    for (std::size_t i = 0; i + 1 < pairStart_.size(); ++i)
+      for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k)
+        if (pairActive_[k]) f(static_cast<SphereIndex>(i), pairJ_[k], pairFn_[k], pairFtVector_[k]);
+  }
+  /// Whether the pair contacts' tangential force vectors are those of the last step: they are
+  /// kept only in steps that record them (a step that reaches a sample of run(), or every step
+  /// while setRecordContactVectors(true)), not in the hot loop of every step.
+  [[nodiscard]] bool contactVectorsCurrent() const { return vectorsStep_ == stepCount_ && stepCount_ > 0; }
+  /// Keeps the pair contacts' tangential force vectors in every step from now on (tests; run()
+  /// records the steps that reach its samples by itself).
+  void setRecordContactVectors(bool on) { recordVectorsAlways_ = on; }
   /// Wall contacts of sphere i.
   [[nodiscard]] int wallContactCount(SphereIndex i) const {
     return i < wallCount_.size() ? wallCount_[i] : 0;  // spheres added since the last force pass have none
@@ -541,7 +556,7 @@ class Simulation {
   std::uint64_t advanceBatch(std::uint64_t maxSteps, double endTime, double nextSample,
                              const std::atomic<bool>* cancel);
   [[nodiscard]] bool canBatch() const {
-    return !stepHook_ && prepared_ && !forceRebuild_ && positionAtRebuild_.size() == spheres_.size();
+    return !stepHook_ && !recordVectorsAlways_ && prepared_ && !forceRebuild_ && positionAtRebuild_.size() == spheres_.size();
   }
   void takeThreadBudget();  // the thread count of the next step from config_.threadBudget
   void rebuildOrReorder();  // a due rebuild, every reorderEveryRebuilds-th as a spatial reorder
@@ -715,6 +730,11 @@ class Simulation {
   MaterialId pairMaterial_ = kMixedMaterials;  // every sphere's material at the last rebuild, or kMixedMaterials
   std::vector<Vec3> pairForce_, pairTorqueI_, pairTorqueJ_;
   std::vector<double> pairFn_, pairFt2_;  // |Fn|, |Ft|^2 (the root when reported: forEachPairContact)
+  // the tangential force on i, kept only in the steps that record it (recordVectors_): a sample's
+  // statistics need it, the step loop does not
+  std::vector<Vec3> pairFtVector_;
+  bool recordVectors_ = false, recordVectorsAlways_ = false;
+  std::uint64_t vectorsStep_ = 0;  // the step whose vectors pairFtVector_ holds (0: none)
   // what a pair's contact needs of its two spheres and bodies, fixed between rebuilds (computed
   // with them, as the contact kernel computed them: the same bits, without three divisions a contact)
   struct PairConstants {

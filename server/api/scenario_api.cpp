@@ -268,6 +268,7 @@ v1::Scenario completeFrom(const sc::ScenarioSpec& s, const v1::Scenario& in) {
   c.set_name(s.name);
   c.set_pellet_model(s.pelletModel);
   c.set_pellet_material(s.pelletMaterial);
+  c.set_normal_law(solver::normalLawName(s.normalLaw));
   for (const auto& m : s.materials) {
     auto* pm = c.add_materials();
     pm->set_name(m.name);
@@ -464,6 +465,14 @@ PreparedScenario prepareScenario(const v1::Scenario& in) {
     if (std::find(names.begin(), names.end(), in.pellet_model()) == names.end())
       fail(P + "pellet_model", "must be one of " + joined(names) + "; got '" + in.pellet_model() + "'");
     s.pelletModel = in.pellet_model();
+  }
+
+  if (in.has_normal_law()) {
+    try {
+      s.normalLaw = solver::normalLawFromName(in.normal_law(), P + "normal_law");
+    } catch (const solver::SetupError&) {
+      fail(P + "normal_law", "must be hertz_tsuji or hertz_tsuji_clamped, got '" + in.normal_law().substr(0, 80) + "'");
+    }
   }
 
   // materials: merged by name into the defaults
@@ -844,6 +853,20 @@ v1::GetComparisonTableResponse comparisonTable(const std::vector<StoredRun>& run
     row.set_tangential_ci95_high(r.summary->tangential.high);
     row.set_tangential_to_normal(r.summary->tangentialToNormal);
     row.set_finished_at(r.finishedAt);
+    const auto& x = r.summary->extras;
+    auto extra = [&](const char* name) {
+      const auto f = x.find(name);
+      return f == x.end() ? 0.0 : f->second;
+    };
+    row.set_domain_mean_normal_force(extra("domain_mean_normal_force"));
+    row.set_domain_normal_ci95_low(extra("domain_normal_ci95_low"));
+    row.set_domain_normal_ci95_high(extra("domain_normal_ci95_high"));
+    row.set_domain_mean_tangential_force(extra("domain_mean_tangential_force"));
+    row.set_touching_mean_normal_force(extra("touching_mean_normal_force"));
+    row.set_touching_fraction(extra("touching_fraction"));
+    row.set_tangential_vector_mean(extra("tangential_vector_mean"));
+    row.set_tangential_to_normal_vector(extra("tangential_to_normal_vector"));
+    for (const auto& [name, value] : x) (*row.mutable_summary())[name] = value;
     keys.emplace_back(order(kindNames(), r.scenarioKind), order(solver::pelletModelNames(), r.pelletModel),
                       order(chuteTypes(), r.chuteType), row.parameters(), r.finishedAt, rows.size());
     rows.push_back(std::move(row));
@@ -863,9 +886,13 @@ v1::GetComparisonTableResponse comparisonTable(const std::vector<StoredRun>& run
   }
   if (ref) {
     resp.set_reference_run_id(ref->run_id());
-    const double base = ref->mean_normal_force();
-    if (base > 0)
-      for (auto& row : *resp.mutable_rows()) row.set_ratio_to_can(row.mean_normal_force() / base);
+    const double base = ref->mean_normal_force(), domain = ref->domain_mean_normal_force(),
+                 touching = ref->touching_mean_normal_force();
+    for (auto& row : *resp.mutable_rows()) {
+      if (base > 0) row.set_ratio_to_can(row.mean_normal_force() / base);
+      if (domain > 0) row.set_domain_ratio_to_can(row.domain_mean_normal_force() / domain);
+      if (touching > 0) row.set_touching_ratio_to_can(row.touching_mean_normal_force() / touching);
+    }
   }
   return resp;
 }

@@ -1,5 +1,6 @@
 #include "server/store/results_store.hpp"
 
+#include "solver/scenarios/chutes.hpp"
 #include "solver/state_archive.hpp"
 
 #include <fcntl.h>
@@ -251,7 +252,8 @@ const std::set<std::string>& reservedSummaryAttributes() {
   return names;
 }
 
-/// One column of /timeseries: a ForceSample field with its HDF5 file type and units.
+/// One column of /timeseries: a ForceSample field (or one element of a per-zone array) with its
+/// HDF5 file type and units.
 struct Column {
   const char* name;
   const char* units;
@@ -259,6 +261,15 @@ struct Column {
   double solver::ForceSample::*f64 = nullptr;
   std::uint32_t solver::ForceSample::*u32 = nullptr;
   std::uint64_t solver::ForceSample::*u64 = nullptr;
+  // per-zone columns: element `zone` of these arrays; written only when some sample has a pellet
+  // in a zone (chutes)
+  std::array<double, solver::kMaxZones> solver::ForceSample::*f64Zone = nullptr;
+  std::array<std::uint32_t, solver::kMaxZones> solver::ForceSample::*u32Zone = nullptr;
+  int zone = -1;
+  [[nodiscard]] double f64Of(const solver::ForceSample& s) const { return zone >= 0 ? (s.*f64Zone)[zone] : s.*f64; }
+  [[nodiscard]] std::uint32_t u32Of(const solver::ForceSample& s) const { return zone >= 0 ? (s.*u32Zone)[zone] : s.*u32; }
+  void setF64(solver::ForceSample& s, double v) const { (zone >= 0 ? (s.*f64Zone)[zone] : s.*f64) = v; }
+  void setU32(solver::ForceSample& s, std::uint32_t v) const { (zone >= 0 ? (s.*u32Zone)[zone] : s.*u32) = v; }
 };
 
 Column f64Column(const char* name, const char* units, double solver::ForceSample::*m) {
@@ -273,22 +284,62 @@ Column u64Column(const char* name, const char* units, std::uint64_t solver::Forc
 
 const std::vector<Column>& columns() {
   using S = solver::ForceSample;
-  static const std::vector<Column> c = {
-      f64Column("time", "s", &S::time),
-      f64Column("mean_normal_force", "N", &S::meanNormalForce),
-      f64Column("mean_tangential_force", "N", &S::meanTangentialForce),
-      u32Column("particles", "1", &S::particles),
-      u32Column("contacts", "1", &S::contacts),
-      f64Column("mean_contact_normal_force", "N", &S::meanContactNormalForce),
-      f64Column("contact_normal_p50", "N", &S::contactNormalP50),
-      f64Column("contact_normal_p95", "N", &S::contactNormalP95),
-      f64Column("contact_normal_p99", "N", &S::contactNormalP99),
-      f64Column("contact_normal_max", "N", &S::contactNormalMax),
-      f64Column("mean_angular_velocity", "rad/s", &S::meanAngularVelocity),
-      u64Column("broken_bonds", "1", &S::brokenBonds),
-      f64Column("kinetic_energy", "J", &S::kineticEnergy),
-  };
+  static const std::vector<std::string> zoneNames = [] {
+    std::vector<std::string> n;
+    for (const auto& z : solver::scenarios::chuteZoneNames()) {
+      n.push_back("zone_" + z + "_pellets");
+      n.push_back("zone_" + z + "_mean_normal_force");
+    }
+    return n;
+  }();
+  static const std::vector<Column> c = [] {
+    std::vector<Column> v = {
+        f64Column("time", "s", &S::time),
+        f64Column("mean_normal_force", "N", &S::meanNormalForce),
+        f64Column("mean_tangential_force", "N", &S::meanTangentialForce),
+        u32Column("particles", "1", &S::particles),
+        u32Column("contacts", "1", &S::contacts),
+        f64Column("mean_contact_normal_force", "N", &S::meanContactNormalForce),
+        f64Column("contact_normal_p50", "N", &S::contactNormalP50),
+        f64Column("contact_normal_p95", "N", &S::contactNormalP95),
+        f64Column("contact_normal_p99", "N", &S::contactNormalP99),
+        f64Column("contact_normal_max", "N", &S::contactNormalMax),
+        f64Column("mean_angular_velocity", "rad/s", &S::meanAngularVelocity),
+        u64Column("broken_bonds", "1", &S::brokenBonds),
+        f64Column("kinetic_energy", "J", &S::kineticEnergy),
+        u32Column("domain_particles", "1", &S::domainParticles),
+        f64Column("domain_mean_normal_force", "N", &S::domainMeanNormalForce),
+        f64Column("domain_mean_tangential_force", "N", &S::domainMeanTangentialForce),
+        f64Column("tangential_vector_mean", "N", &S::tangentialVectorMean),
+        f64Column("touching_mean_normal_force", "N", &S::touchingMeanNormalForce),
+        f64Column("touching_mean_tangential_force", "N", &S::touchingMeanTangentialForce),
+        f64Column("touching_fraction", "1", &S::touchingFraction),
+        f64Column("mobilisation_mean", "1", &S::mobilisationMean),
+        f64Column("coulomb_fraction", "1", &S::coulombFraction),
+    };
+    for (int z = 0; z < solver::kMaxZones; ++z) {
+      Column pellets{zoneNames[2 * z].c_str(), "1", Column::Kind::U32};
+      pellets.u32Zone = &S::zonePellets;
+      pellets.zone = z;
+      Column force{zoneNames[2 * z + 1].c_str(), "N", Column::Kind::F64};
+      force.f64Zone = &S::zoneMeanNormalForce;
+      force.zone = z;
+      v.push_back(pellets);
+      v.push_back(force);
+    }
+    return v;
+  }();
   return c;
+}
+
+/// Whether a column goes into a file: every plain one; a zone's when some sample has a pellet in
+/// a zone (chutes).
+bool columnUsed(const Column& c, const std::vector<solver::ForceSample>& ts) {
+  if (c.zone < 0) return true;
+  for (const auto& s : ts)
+    for (std::uint32_t n : s.zonePellets)
+      if (n > 0) return true;
+  return false;
 }
 
 void writeColumn(hid_t group, const Column& c, const std::vector<solver::ForceSample>& ts) {
@@ -305,11 +356,11 @@ void writeColumn(hid_t group, const Column& c, const std::vector<solver::ForceSa
     herr_t r = -1;
     if (c.kind == Column::Kind::F64) {
       std::vector<double> v(n);
-      for (std::size_t i = 0; i < n; ++i) v[i] = ts[i].*c.f64;
+      for (std::size_t i = 0; i < n; ++i) v[i] = c.f64Of(ts[i]);
       r = H5Dwrite(ds.get(), memType, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
     } else if (c.kind == Column::Kind::U32) {
       std::vector<std::uint32_t> v(n);
-      for (std::size_t i = 0; i < n; ++i) v[i] = ts[i].*c.u32;
+      for (std::size_t i = 0; i < n; ++i) v[i] = c.u32Of(ts[i]);
       r = H5Dwrite(ds.get(), memType, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
     } else {
       std::vector<std::uint64_t> v(n);
@@ -341,11 +392,11 @@ void readColumn(hid_t group, const Column& c, std::vector<solver::ForceSample>& 
   if (c.kind == Column::Kind::F64) {
     std::vector<double> v(n);
     check(H5Dread(ds.get(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), what);
-    for (std::size_t i = 0; i < n; ++i) ts[i].*c.f64 = v[i];
+    for (std::size_t i = 0; i < n; ++i) c.setF64(ts[i], v[i]);
   } else if (c.kind == Column::Kind::U32) {
     std::vector<std::uint32_t> v(n);
     check(H5Dread(ds.get(), H5T_NATIVE_UINT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), what);
-    for (std::size_t i = 0; i < n; ++i) ts[i].*c.u32 = v[i];
+    for (std::size_t i = 0; i < n; ++i) c.setU32(ts[i], v[i]);
   } else {
     std::vector<std::uint64_t> v(n);
     check(H5Dread(ds.get(), H5T_NATIVE_UINT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), what);
@@ -502,7 +553,8 @@ void writeFile(const fs::path& path, const StoredRun& run) {
   {
     Handle ts = check(H5Gcreate2(root, "timeseries", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
                       H5Gclose, "cannot create /timeseries");
-    for (const auto& c : columns()) writeColumn(ts.get(), c, run.timeseries);
+    for (const auto& c : columns())
+      if (columnUsed(c, run.timeseries)) writeColumn(ts.get(), c, run.timeseries);
   }
   if (run.summary) writeSummary(root, *run.summary);
   if (!run.snapshots.empty()) writeSnapshots(root, run.snapshots);

@@ -22,14 +22,6 @@ void orientOutward(TriangleMesh& m) {
   if (m.signedVolume() < 0)
     for (auto& t : m.triangles) std::swap(t[1], t[2]);
 }
-std::vector<V2> arc(const V2& c, double r, double fromDeg, double toDeg, int n) {
-  std::vector<V2> p;
-  for (int k = 0; k <= n; ++k) {
-    const double a = (fromDeg + (toDeg - fromDeg) * k / n) * std::numbers::pi / 180.0;
-    p.emplace_back(c.x() + r * std::cos(a), c.y() + r * std::sin(a));
-  }
-  return p;
-}
 }  // namespace
 
 TriangleMesh thickProfile(const std::vector<V2>& pl, double thickness, double y0, double y1) {
@@ -151,41 +143,20 @@ std::vector<ChutePart> chuteParts(const ChuteSpec& s) {
   const double H = s.dropHeight, t = 0.01;
   std::vector<ChutePart> parts;
   auto add = [&](std::string name, TriangleMesh m) { parts.push_back({std::move(name), std::move(m), false, {}}); };
-  // Positions scale with the drop height where they describe the fall (H = 4.7 m by default).
-  const double k = H / 4.7;
   switch (s.type) {
-    case ChuteType::Rockbox: {
-      // impact wall at x = 1.2 m with a rock box: shelf 0.6 m deep at 0.55 H, lip 0.15 m
-      const double xb = 1.2, zs = 0.55 * H;
-      add("rockbox", thickProfile({{xb, H + 0.3}, {xb, zs}, {xb - 0.6, zs}, {xb - 0.6, zs + 0.15}}, t, y0, y1));
-      add("front_wall", thickProfile({{-0.5, H + 0.6}, {xb - 0.2, H + 0.6}}, t, y0, y1));  // roof
-      break;
-    }
-    case ChuteType::Sloped: {
-      // a 45 deg face below the trajectory from (1.2, 0.75 H) down to 0.3 m above the receiving
-      // belt: the stream meets it at a glancing ~18 deg (near x = 3.2 m for H = 4.7 m) and slides
-      // straight onto the belt in the belt's direction (listed bottom-up: thickness underneath)
-      add("slope", thickProfile({{1.2 + 0.75 * H - 0.3, 0.3}, {1.2, 0.75 * H}}, t, y0, y1));
-      break;
-    }
+    case ChuteType::Rockbox:
+    case ChuteType::Sloped:
     case ChuteType::Hood:
-    case ChuteType::HoodSpoon: {
-      // hood: arc of radius 1.3 m about (0, H - 1.1 m) from 60 to 0 deg, then vertical to 1.3 m
-      std::vector<V2> hood = arc({0.0, H - 1.1}, 1.3, 60, 0, 24);
-      hood.emplace_back(1.3, 1.3 * k);
-      add("hood", thickProfile(hood, t, y0, y1));
-      if (s.type == ChuteType::HoodSpoon) {
-        // spoon: arc of radius 1.2 m about (2.04, 1.5 m) from 210 to 265 deg: receives the
-        // falling stream at ~49 deg and lays it onto the belt at ~5 deg in the belt's direction
-        std::vector<V2> spoon = arc({2.039, 1.5 * k}, 1.2, 210, 265, 20);
-        std::reverse(spoon.begin(), spoon.end());
-        add("spoon", thickProfile(spoon, t, y0, y1));
-      }
+    case ChuteType::HoodSpoon:
+      // designed against the stream (chute_layout.hpp): profiles extruded across the belt
+      for (const ChuteSurface& surface : chuteLayout(s).surfaces) add(surface.name, thickProfile(surface.profile, t, y0, y1));
       break;
-    }
     case ChuteType::Tralix: {
       const Vec3 axis(kHelixX, kHelixRc, 0);
-      const double zTop = H - 0.5, zEnd = 0.45, pitch = (zTop - zEnd) / kHelixTurns;
+      // the trough starts under the stream 1.0 m past the pulley (the start point is at
+      // x = kHelixX), tangent to it, and ends 0.3 m over the receiving belt: it spans the drop
+      const double zTop = H - 0.3 - 0.5 * dischargeTrajectory(s).bedDepth, zEnd = 0.3;
+      const double pitch = (zTop - zEnd) / kHelixTurns;
       const double a0 = -std::numbers::pi / 2;
       add("helix_floor", helixSweep(axis, kHelixInner, kHelixOuter, -0.02, 0.0, a0, kHelixTurns, zTop, pitch, 48));
       add("helix_outer", helixSweep(axis, kHelixOuter, kHelixOuter + 0.02, -0.02, kHelixWall, a0, kHelixTurns, zTop, pitch, 48));
@@ -258,7 +229,42 @@ Region chuteRegion(const ChuteSpec& s) {
   return r;
 }
 
-double detectSteadyStart(const std::vector<ForceSample>& samples, double window, double tolerance) {
+const std::vector<std::string>& chuteZoneNames() {
+  static const std::vector<std::string> names = {"feed_belt", "free_fall", "chute", "landing", "receiving_belt"};
+  return names;
+}
+
+ZoneRules chuteZones(const ChuteSpec& spec, const std::vector<ChutePart>& parts) {
+  // wall roles (bits 0-3) and zones (feed_belt 0, free_fall 1, chute 2, landing 3, receiving_belt 4)
+  constexpr std::uint32_t kFeed = 1, kChute = 2, kReceiving = 4, kSide = 8;
+  enum Zone { FeedBelt, FreeFall, ChuteZone, Landing, ReceivingBelt };
+  ZoneRules z;
+  z.names = chuteZoneNames();
+  z.unsupportedZone = FreeFall;
+  for (const auto& p : parts) {
+    std::uint32_t role = kChute;
+    if (p.name == "feed_belt" || p.name == "head_pulley" || p.name == "feed_skirt") role = kFeed;
+    else if (p.name == "receiving_belt" || p.name == "receiving_skirt") role = kReceiving;
+    else if (p.name == "side_wall") role = kSide;
+    z.wallRoles.push_back(role);
+  }
+  const double landingEnd = chuteLayout(spec).landingEnd;
+  constexpr double kBeltBand = 0.3;  // m above the receiving belt: a side wall's contact there is the belt's
+  z.resolve = [landingEnd](std::uint32_t bits, const Vec3& c) -> int {
+    const auto seen = [bits](std::uint32_t role, Zone zone) { return (bits & (role | ZoneRules::zoneBit(zone))) != 0; };
+    const int onBelt = c.x() < landingEnd ? Landing : ReceivingBelt;
+    if (seen(kChute, ChuteZone)) return ChuteZone;
+    if (seen(kReceiving, Landing) || (bits & ZoneRules::zoneBit(ReceivingBelt))) return onBelt;
+    if (seen(kFeed, FeedBelt)) return FeedBelt;
+    // only side walls: by place
+    if (c.x() < 0) return FeedBelt;
+    return c.z() < kBeltBand ? onBelt : ChuteZone;
+  };
+  return z;
+}
+
+double detectSteadyStart(const std::vector<ForceSample>& samples, double window, double tolerance,
+                         double ForceSample::*field) {
   if (samples.empty()) return 0;
   const double tEnd = samples.back().time;
   auto meanOver = [&](double a, double b) {
@@ -266,7 +272,7 @@ double detectSteadyStart(const std::vector<ForceSample>& samples, double window,
     int n = 0;
     for (const auto& x : samples)
       if (x.time > a && x.time <= b) {
-        s += x.meanNormalForce;
+        s += x.*field;
         ++n;
       }
     return n ? s / n : 0.0;
@@ -487,34 +493,21 @@ ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObs
 
   ScenarioResult r;
   r.warnings = sim.checkTimeStep(std::sqrt(2 * 9.81 * c.dropHeight) + c.beltSpeed).warnings;
-  SeriesObserver obs(r, out, chuteRegion(c), 0.0, c.duration, p0, p1, spec.snapshotInterval);
-  // the whole domain too, sampled alongside
-  struct Both : StepObserver {
-    SeriesObserver& chute;
-    std::vector<ForceSample>& domain;
-    Both(SeriesObserver& c, std::vector<ForceSample>& d) : chute(c), domain(d) {}
-    void onSample(const Simulation& s) override {
-      domain.push_back(measureForces(s, Region{}));  // first: a checkpoint in chute's holds it
-      chute.onSample(s);
-    }
-  };
-  std::vector<ForceSample> domainSeries;
-  Both both(obs, domainSeries);
+  const ZoneRules zones = chuteZones(c, parts);
+  SeriesObserver obs(r, out, chuteRegion(c), 0.0, c.duration, p0, p1, spec.snapshotInterval, &zones);
   obs.enableCheckpoints([&](const Simulation& s, StateWriter& w) {
     saveOuter(w);
     feeder->save(w);
     s.saveState(w);
-    w.values(domainSeries);
     obs.saveSeries(w);
   });
   if (resume) {
     feeder->load(*resume);
     sim.loadState(*resume);
-    resume->values(domainSeries);
     obs.loadSeries(*resume, reportedBefore);
     if (!resume->atEnd()) throw CheckpointError("checkpoint has trailing bytes");
   }
-  const RunResult rr = sim.run(c.duration, spec.outputInterval, &both, cancel, 0.0);
+  const RunResult rr = sim.run(c.duration, spec.outputInterval, &obs, cancel, 0.0);
   r.cancelled = rr.cancelled;
   sim.removeEscapedBodies();  // (those that left since the last rebuild: not in the counts)
   r.steps = sim.stepCount();
@@ -522,10 +515,14 @@ ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObs
   r.spheres = static_cast<std::uint32_t>(sim.spheres().size());
   r.sampleMassKg = feeder->insertedMass();
   const double window = c.steadyStart >= 0 ? c.steadyStart : detectSteadyStart(r.samples);
-  r.summary = summarizeSamples(r.samples, window);
-  const ForceSummary dom = summarizeSamples(domainSeries, window);
-  r.summary.extras["domain_mean_normal_force"] = dom.normal.mean;
-  r.summary.extras["domain_mean_tangential_force"] = dom.tangential.mean;
+  r.summary = summarizeSamples(r.samples, window, &zones);
+  // residence time in each zone (Little's law: the mean number of pellets in it over the
+  // pellets fed per second)
+  const double pelletsPerSecond = feeder->feedTime() > 0 ? static_cast<double>(feeder->count()) / feeder->feedTime() : 0.0;
+  for (const auto& name : zones.names) {
+    const double n = r.summary.extras["zone_" + name + "_pellets"];
+    r.summary.extras["zone_" + name + "_residence_time"] = pelletsPerSecond > 0 ? n / pelletsPerSecond : 0.0;
+  }
   r.summary.extras["inserted_mass_kg"] = feeder->insertedMass();
   r.summary.extras["feed_time_s"] = feeder->feedTime();
   r.summary.extras["inserted_pellets"] = static_cast<double>(feeder->count());

@@ -9,6 +9,7 @@
 
 #include "solver/mesh.hpp"
 #include "solver/pellet_models.hpp"
+#include "solver/scenarios/chute_layout.hpp"
 #include "solver/scenarios/scenario.hpp"
 #include "solver/scenarios/scenario_run.hpp"
 
@@ -87,11 +88,20 @@ FeedInsertion feedInsertion(const ChuteSpec& spec, const PelletModel& model, dou
 /// why. The one check of it, at the API boundary and in runChute.
 std::optional<std::string> feedLengthProblem(const ScenarioSpec& spec);
 
-/// Steady state of a series (documented rule): the first time t at which the means of the
-/// windows [t, t + w] and [t + w, t + 2w] (w = 0.25 s) differ by less than 5 % and stay so for
-/// every later such pair; if none, the last 40 % of the series.
+/// Steady state of a series (documented rule): the first time t at which the means of `field`
+/// (default: the domain's mean compressive force, the paper's statistic) over the windows
+/// [t, t + w] and [t + w, t + 2w] (w = 0.25 s) differ by less than 5 % and stay so for every
+/// later such pair; if none, the last 40 % of the series.
 double detectSteadyStart(const std::vector<ForceSample>& samples, double window = 0.25,
-                         double tolerance = 0.05);
+                         double tolerance = 0.05,
+                         double ForceSample::*field = &ForceSample::domainMeanNormalForce);
+
+/// The chute's zones (PHYSICS.md section 8; docs/physics.md "Zones"): feed_belt, free_fall,
+/// chute, landing, receiving_belt, from the parts of `parts` (transferParts) that a pellet's
+/// contact network reaches and where it is.
+ZoneRules chuteZones(const ChuteSpec& spec, const std::vector<ChutePart>& parts);
+/// The chutes' zone names in zone order (/timeseries/zone_<name>_*, summary zone_<name>_*).
+const std::vector<std::string>& chuteZoneNames();
 
 ScenarioResult runChute(const ScenarioSpec& spec, RunObserver* out, const std::atomic<bool>* cancel,
                         const std::string* resumeFrom = nullptr);

@@ -102,6 +102,7 @@ struct ScenarioSpec {
   std::string name;
   std::string pelletModel = "simple";
   std::string pelletMaterial = "pellet";
+  NormalLaw normalLaw = NormalLaw::HertzTsuji;  ///< every contact's normal law (PHYSICS.md section 2)
   std::vector<Material> materials;          ///< default: pellet and steel (paper Table 2)
   std::vector<InteractionSpec> interactions;  ///< default: pellet-pellet, pellet-steel
   BondParams bond;

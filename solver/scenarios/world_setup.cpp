@@ -8,6 +8,7 @@ namespace pelletdem::solver::scenarios {
 
 void addMaterials(Simulation& sim, const ScenarioSpec& spec) {
   if (spec.materials.empty()) throw SetupError("scenario.materials must not be empty");
+  sim.materials().setNormalLaw(spec.normalLaw);
   for (std::size_t i = 0; i < spec.materials.size(); ++i) {
     validateMaterial(spec.materials[i], "scenario.materials[" + std::to_string(i) + "]");
     sim.materials().add(spec.materials[i]);
@@ -63,7 +64,7 @@ ParticleSnapshot takeSnapshot(const Simulation& sim, double t0) {
 }
 
 void SeriesObserver::onSample(const Simulation& sim) {
-  ForceSample s = measureForces(sim, region_);
+  ForceSample s = measureForces(sim, region_, zones_);
   s.time -= t0_;
   result_.samples.push_back(s);
   // samples fall on whole steps, so their spacing jitters by up to a step: a little slack

@@ -22,10 +22,12 @@ class SeriesObserver : public StepObserver {
  public:
   /// `snapshotInterval` > 0: a ParticleSnapshot into result.snapshots at the first sample and
   /// then at the first sample at least that long after the previous one (s).
+  /// `zones`: optional, kept by the caller for the observer's life.
   SeriesObserver(ScenarioResult& result, RunObserver* out, Region region, double t0, double tEnd,
-                 double progress0, double progress1 = 1.0, double snapshotInterval = 0)
-      : result_(result), out_(out), region_(region), t0_(t0), tEnd_(tEnd), p0_(progress0), p1_(progress1),
-        snapshotInterval_(snapshotInterval) {}
+                 double progress0, double progress1 = 1.0, double snapshotInterval = 0,
+                 const ZoneRules* zones = nullptr)
+      : result_(result), out_(out), region_(region), zones_(zones), t0_(t0), tEnd_(tEnd), p0_(progress0),
+        p1_(progress1), snapshotInterval_(snapshotInterval) {}
   void onSample(const Simulation& sim) override;
 
   /// After each sample, if the run's observer says a checkpoint is due, `write` saves the
@@ -42,6 +44,7 @@ class SeriesObserver : public StepObserver {
   ScenarioResult& result_;
   RunObserver* out_;
   Region region_;
+  const ZoneRules* zones_;
   double t0_, tEnd_, p0_, p1_;
   double snapshotInterval_ = 0, nextSnapshot_ = 0;
   std::size_t snapshotSpheres_ = 0;

@@ -43,8 +43,9 @@ double sphereMass(const Mat& m, double r) { return m.density * 4.0 / 3.0 * kPi *
 
 /// Sphere against the rigid plane through the CLI's code path.
 ImpactProbeResult wallImpact(const Mat& m, double radius, double e, double mu, double speed,
-                             double angleDeg = 0, double spin = 0) {
+                             double angleDeg = 0, double spin = 0, NormalLaw law = NormalLaw::HertzTsuji) {
   ImpactProbeSpec s;
+  s.normalLaw = law;
   s.radius = radius;
   s.density = m.density;
   s.youngs = m.youngs;
@@ -142,37 +143,23 @@ TEST(ChungOoi, Test2_ElasticNormalImpactWithRigidPlane) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Test 3: normal impact on a rigid plane with restitution 0.2 ... 1.0 (R 0.0025 m, 3.9 m/s).
-// Measured restitution vs input (EDEM's damping, PHYSICS.md section 2, with the normal force
-// clamped at zero):
-//   input     0.02    0.2     0.4     0.6     0.8     1.0
-//   measured  0.1853  0.3248  0.4720  0.6323  0.8081  1.0000
-// Both materials give the same curve (the model is scale-free) and it does not depend on the
-// impact speed. The measured value is above the input at low e because the clamp (no cohesion)
-// lets the sphere leave before the damped spring would have pulled it back; the beta formula
-// is exact only for a linear spring without the clamp (Thornton et al. 2013 give a corrected
-// beta for this case). This is the specified model (EDEM's), so the curve is documented, not
-// changed: with the paper's e = 0.02 the pellets rebound with about 0.19.
-// Tolerance: measured within 0.002 of the documented curve (regression), never below the input;
-// velocity independence over 0.39 ... 39 m/s within 0.1 %.
-TEST(ChungOoi, Test3_RestitutionCurveAndVelocityIndependence) {
-  struct Point {
-    double input, measured;
-  };
-  const Point curve[] = {{0.02, 0.1853}, {0.2, 0.3248}, {0.4, 0.4720},
-                         {0.6, 0.6323},  {0.8, 0.8081}, {1.0, 1.0000}};
-  for (const Mat& m : {kAlOxide, kCastIron}) {
-    for (const Point& p : curve) {
-      const double measured = wallImpact(m, 0.0025, p.input, 0.0, 3.9).restitution;
-      std::printf("[test3 %s] input %.2f measured %.5f\n", m.name, p.input, measured);
-      EXPECT_NEAR(measured, p.measured, 0.002) << m.name << " e=" << p.input;
-      EXPECT_GE(measured, p.input - 1e-6) << m.name << " e=" << p.input;
-      for (double v : {0.39, 39.0}) {
-        const double other = wallImpact(m, 0.0025, p.input, 0.0, v).restitution;
-        EXPECT_LT(relErr(other, measured), 1e-3) << m.name << " e=" << p.input << " v=" << v;
+// Test 3: normal impact on a rigid plane with restitution 0.02 ... 1.0 (R 0.0025 m, 3.9 m/s).
+// The restitution in a scenario is the measured one (PHYSICS.md section 2): EDEM's law (Tsuji's
+// damping, no clamp) measures its input, and the clamped law's damping is solved at set-up
+// (dampingFactorFor) so that it does too. Both materials, both laws; within 1 % of the input
+// (VERIFICATION.md allows 2 %), and independent of the impact speed (0.39 ... 39 m/s) within 0.1 %.
+TEST(ChungOoi, Test3_RestitutionEqualsTheInputAndIsIndependentOfSpeed) {
+  for (NormalLaw law : {NormalLaw::HertzTsuji, NormalLaw::HertzTsujiClamped})
+    for (const Mat& m : {kAlOxide, kCastIron})
+      for (double input : {0.02, 0.2, 0.4, 0.6, 0.8, 1.0}) {
+        const double measured = wallImpact(m, 0.0025, input, 0.0, 3.9, 0, 0, law).restitution;
+        std::printf("[test3 %s %s] input %.2f measured %.5f\n", normalLawName(law), m.name, input, measured);
+        EXPECT_NEAR(measured / input, 1.0, 0.01) << normalLawName(law) << " " << m.name << " e=" << input;
+        for (double v : {0.39, 39.0}) {
+          const double other = wallImpact(m, 0.0025, input, 0.0, v, 0, 0, law).restitution;
+          EXPECT_LT(relErr(other, measured), 1e-3) << m.name << " e=" << input << " v=" << v;
+        }
       }
-    }
-  }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -261,12 +248,24 @@ TEST(ChungOoi, Test5_ObliqueImpactConstantNormalSpeed) {
 // vt' = mu (1 + e) vn, w' = w0 - 5/2 mu (1 + e) vn / R, within 1 % (e the measured restitution).
 // Below the threshold the contact sticks: the rebound contact-point speed is well below the
 // incident w0 R (documented: less than 30 % of it).
+// The closed forms assume a normal force that never pulls: they hold for the clamped law. Under
+// EDEM's law (no clamp) the end of the damped contact is attractive and Coulomb's limit acts on
+// |Fn| (as LIGGGHTS' does), so the sliding impulse exceeds mu (1 + e) m vn by mu times the
+// attractive impulse: checked to lie within [1, 1.1] of the closed form (sliedExtra).
+double sliedExtra(double measured, double closed) { return measured / closed; }
+
 TEST(ChungOoi, Test6_ObliqueImpactVaryingSpin) {
-  double worstV = 0, worstW = 0;  // worst closed-form errors (sliding regime)
+  double worstV = 0, worstW = 0;  // worst closed-form errors (sliding regime, clamped law)
   const double r = 0.1, vn = 0.2, mu = 0.4, e = 0.5;
   for (const Mat& m : {kAlAlloy, kNylon}) {
     for (double w0 : {0.5, 1.0, 2.0, 6.0, 10.0, 20.0}) {
-      const ImpactProbeResult res = wallImpact(m, r, e, mu, vn, 0.0, w0);
+      const ImpactProbeResult free = wallImpact(m, r, e, mu, vn, 0.0, w0);
+      if (w0 * r > 3.5 * mu * (vn + free.reboundNormalSpeed) * 1.05) {
+        const double x = sliedExtra(free.reboundTangentialSpeed, mu * (vn + free.reboundNormalSpeed));
+        EXPECT_GE(x, 1.0) << m.name << " w0 " << w0;
+        EXPECT_LT(x, 1.1) << m.name << " w0 " << w0;
+      }
+      const ImpactProbeResult res = wallImpact(m, r, e, mu, vn, 0.0, w0, NormalLaw::HertzTsujiClamped);
       const double impulse = mu * (vn + res.reboundNormalSpeed);
       std::printf("[test6 %s] w0 %.2f  vt' %.5f  w' %.5f  contact slip' %.5f (incident %.5f)\n",
                   m.name, w0, res.reboundTangentialSpeed, res.reboundAngularSpeed,
@@ -299,6 +298,7 @@ TEST(ChungOoi, Test7_TwoSpheresWithSpin) {
     for (double w0 : {0.175, 1.0, 5.0, 10.0, 22.0}) {
       ImpactSetup s;
       s.interaction = Interaction{e, mu, 0.0};
+      s.normalLaw = NormalLaw::HertzTsujiClamped;  // the closed forms' normal force never pulls (test 6)
       // (a) a above b; w_a = +w0 y, w_b = -w0 y: contact-point velocities -w0 R x for both
       s.a = ImpactSphere{r, material(m), Vec3(0, 0, -v), Vec3(0, w0, 0)};
       s.b = ImpactSphere{r, material(m), Vec3(0, 0, v), Vec3(0, -w0, 0)};
@@ -337,12 +337,13 @@ TEST(ChungOoi, Test8_SphereOnLargeSphereTendsToWall) {
   auto onSphere = [&](double k, double w0) {
     ImpactSetup s;
     s.interaction = Interaction{e, mu, 0.0};
+    s.normalLaw = NormalLaw::HertzTsujiClamped;  // as test 6's closed forms
     s.a = ImpactSphere{r, material(kAlAlloy), Vec3(0, 0, -vn), Vec3(0, w0, 0)};
     s.b = ImpactSphere{k * r, material(heavy), Vec3::Zero(), Vec3::Zero()};
     return simulateImpact(s);
   };
   for (double w0 : {1.0, 2.0, 6.0, 10.0, 20.0}) {
-    const ImpactProbeResult wall = wallImpact(kAlAlloy, r, e, mu, vn, 0.0, w0);
+    const ImpactProbeResult wall = wallImpact(kAlAlloy, r, e, mu, vn, 0.0, w0, NormalLaw::HertzTsujiClamped);
     const ImpactRecord k5 = onSphere(5, w0), k2 = onSphere(2, w0);
     const double d5 = std::abs(k5.omegaA.y() - wall.reboundAngularSpeed);
     const double d2 = std::abs(k2.omegaA.y() - wall.reboundAngularSpeed);

@@ -217,7 +217,7 @@ TEST(SteadyState, DetectsTheStartOfAPlateau) {
   for (int k = 1; k <= 300; ++k) {
     ForceSample x;
     x.time = 0.01 * k;
-    x.meanNormalForce = x.time < 1.0 ? x.time : 1.0 + 0.01 * ((k % 2) ? 1 : -1);
+    x.domainMeanNormalForce = x.time < 1.0 ? x.time : 1.0 + 0.01 * ((k % 2) ? 1 : -1);
     s.push_back(x);
   }
   const double t = detectSteadyStart(s);

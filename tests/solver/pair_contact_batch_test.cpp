@@ -7,6 +7,7 @@
 
 #include <bit>
 #include <cstdint>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -24,8 +25,9 @@ struct Lane {
 };
 
 struct Expected {
-  Vec3 f, torqueI, torqueJ, spring;
+  Vec3 f, torqueI, torqueJ, spring, ft;
   double fn, ft2;
+  bool attractive;
 };
 
 // One pair contact as the simulation assembled it before the batch kernel: arms from the
@@ -49,12 +51,14 @@ Expected scalarContact(const Lane& c, double hdt) {
   const ContactForce cf = HertzMindlin::evaluate(kin, c.p, hdt, e.spring);
   e.f = cf.normalForce * nrm + cf.tangentialForce;
   const double li = c.ri - 0.5 * overlap, lj = c.rj - 0.5 * overlap;
-  const Vec3 tau = HertzMindlin::rollingTorqueCapped(kin.relOmega, cf.normalForce, li, c.p.rollingFriction,
+  const Vec3 tau = HertzMindlin::rollingTorqueCapped(kin.relOmega, cf.normalMagnitude, li, c.p.rollingFriction,
                                                      c.rollCapRate);
   e.torqueI = armI.cross(e.f) + tau;
   e.torqueJ = armJ.cross(-e.f) - tau * (li > 0 ? (lj == li ? 1.0 : lj / li) : 1.0);
-  e.fn = cf.normalForce;
+  e.fn = cf.normalMagnitude;
   e.ft2 = cf.tangentialSquared;
+  e.ft = cf.tangentialForce;
+  e.attractive = cf.normalForce < 0;
   return e;
 }
 
@@ -103,7 +107,9 @@ std::vector<Lane> lanes(std::size_t count) {
     c.p.tangentialDamping = 0.5 * std::sqrt(8 * c.p.effectiveShear);
     c.p.staticFriction = (q % 2 == 0) ? 0.05 : 0.8;  // mostly sliding, mostly sticking
     c.p.rollingFriction = (q % 6 == 4) ? 0.0 : 0.03;
-    if (q % 13 == 6) c.vi = c.vj + c.d.normalized() * 50.0;  // separating fast: Fn clamped to 0
+    if (q % 13 == 6) c.vi = c.vj + c.d.normalized() * 50.0;  // separating fast: Fn < 0 or clamped to 0
+    // both normal laws: clamped at 0 (HertzTsujiClamped) or not at all (HertzTsuji)
+    c.p.normalFloor = (q % 3 == 1) ? 0.0 : -std::numeric_limits<double>::infinity();
     out.push_back(c);
   }
   return out;
@@ -111,12 +117,12 @@ std::vector<Lane> lanes(std::size_t count) {
 
 void expectSameBits(const PairContactBatch& b, int l, const Expected& e, int lane) {
   const double got[] = {b.fx[l], b.fy[l], b.fz[l], b.tix[l], b.tiy[l], b.tiz[l], b.tjx[l], b.tjy[l],
-                        b.tjz[l], b.sx[l], b.sy[l], b.sz[l], b.fn[l], b.ft2[l]};
+                        b.tjz[l], b.sx[l], b.sy[l], b.sz[l], b.fn[l], b.ft2[l], b.ftx[l], b.fty[l], b.ftz[l]};
   const double want[] = {e.f.x(), e.f.y(), e.f.z(), e.torqueI.x(), e.torqueI.y(), e.torqueI.z(),
                          e.torqueJ.x(), e.torqueJ.y(), e.torqueJ.z(), e.spring.x(), e.spring.y(),
-                         e.spring.z(), e.fn, e.ft2};
-  const char* names[] = {"fx", "fy", "fz", "tix", "tiy", "tiz", "tjx", "tjy", "tjz", "sx", "sy", "sz", "fn", "ft2"};
-  for (int q = 0; q < 14; ++q) EXPECT_EQ(bits(got[q]), bits(want[q])) << "lane " << lane << " " << names[q] << ": " << got[q] << " vs " << want[q];
+                         e.spring.z(), e.fn, e.ft2, e.ft.x(), e.ft.y(), e.ft.z()};
+  const char* names[] = {"fx", "fy", "fz", "tix", "tiy", "tiz", "tjx", "tjy", "tjz", "sx", "sy", "sz", "fn", "ft2", "ftx", "fty", "ftz"};
+  for (int q = 0; q < 17; ++q) EXPECT_EQ(bits(got[q]), bits(want[q])) << "lane " << lane << " " << names[q] << ": " << got[q] << " vs " << want[q];
 }
 
 void checkPath(void (*kernel)(PairContactBatch&, int, double), double hdt) {
@@ -124,7 +130,7 @@ void checkPath(void (*kernel)(PairContactBatch&, int, double), double hdt) {
   // batches of every fill: full ones, and a last one with a remainder
   PairContactBatch b;
   std::size_t q = 0;
-  int sliding = 0, capped = 0, clamped = 0;
+  int sliding = 0, capped = 0, clamped = 0, attractive = 0;
   while (q < all.size()) {
     const int n = static_cast<int>(std::min<std::size_t>(PairContactBatch::kLanes, all.size() - q));
     for (int l = 0; l < n; ++l) put(b, l, all[q + l]);
@@ -135,6 +141,7 @@ void checkPath(void (*kernel)(PairContactBatch&, int, double), double hdt) {
       expectSameBits(b, l, e, static_cast<int>(q + l));
       if (e.fn > 0 && e.ft2 == (c.p.staticFriction * e.fn) * (c.p.staticFriction * e.fn)) ++sliding;
       if (e.fn == 0) ++clamped;
+      if (e.attractive) ++attractive;
       if (c.rollCapRate < 1e-6 && c.p.rollingFriction > 0 && e.fn > 0) ++capped;
     }
     q += static_cast<std::size_t>(n);
@@ -142,6 +149,7 @@ void checkPath(void (*kernel)(PairContactBatch&, int, double), double hdt) {
   // the branches were visited
   EXPECT_GT(sliding, 5);
   EXPECT_GT(clamped, 0);
+  EXPECT_GT(attractive, 0);
   EXPECT_GT(capped, 3);
 }
 
@@ -196,7 +204,7 @@ void checkWallPath(void (*kernel)(WallContactBatch&, int, double, double), doubl
   const std::vector<WallLane> all = wallLanes(3 * WallContactBatch::kLanes + 7);
   WallContactBatch b;
   std::size_t q = 0;
-  int sliding = 0, capped = 0, clamped = 0;
+  int sliding = 0, capped = 0, clamped = 0, attractive = 0;
   while (q < all.size()) {
     const int n = static_cast<int>(std::min<std::size_t>(WallContactBatch::kLanes, all.size() - q));
     for (int l = 0; l < n; ++l) {
@@ -224,23 +232,25 @@ void checkWallPath(void (*kernel)(WallContactBatch&, int, double, double), doubl
       const ContactForce cf = HertzMindlin::evaluate(kin, c.p, hdt, spring);
       const Vec3 f = cf.normalForce * c.normal + cf.tangentialForce;
       const Vec3 moment = c.lever.cross(f);
-      const Vec3 rolling = HertzMindlin::rollingTorque(c.relOmega, cf.normalForce, c.lever.norm(),
+      const Vec3 rolling = HertzMindlin::rollingTorque(c.relOmega, cf.normalMagnitude, c.lever.norm(),
                                                        c.p.rollingFriction, c.inertia, timeStep);
       const double got[] = {b.fx[l], b.fy[l], b.fz[l], b.tx[l], b.ty[l], b.tz[l], b.rx[l], b.ry[l],
                             b.rz[l], b.sx[l], b.sy[l], b.sz[l], b.fn[l], b.ft[l]};
       const double want[] = {f.x(), f.y(), f.z(), moment.x(), moment.y(), moment.z(), rolling.x(), rolling.y(),
-                             rolling.z(), spring.x(), spring.y(), spring.z(), cf.normalForce, cf.tangentialMagnitude};
+                             rolling.z(), spring.x(), spring.y(), spring.z(), cf.normalMagnitude, cf.tangentialMagnitude};
       const char* names[] = {"fx", "fy", "fz", "tx", "ty", "tz", "rx", "ry", "rz", "sx", "sy", "sz", "fn", "ft"};
       for (int k = 0; k < 14; ++k)
         EXPECT_EQ(bits(got[k]), bits(want[k])) << "lane " << q + l << " " << names[k] << ": " << got[k] << " vs " << want[k];
-      if (cf.sliding && cf.normalForce > 0) ++sliding;
+      if (cf.sliding && cf.normalMagnitude > 0) ++sliding;
       if (cf.normalForce == 0) ++clamped;
+      if (cf.normalForce < 0) ++attractive;
       if (rolling.squaredNorm() > 0 && rolling == (-c.inertia / timeStep) * c.relOmega) ++capped;
     }
     q += static_cast<std::size_t>(n);
   }
   EXPECT_GT(sliding, 5);
   EXPECT_GT(clamped, 0);
+  EXPECT_GT(attractive, 0);
   EXPECT_GT(capped, 3);
 }
 

@@ -64,6 +64,19 @@ ForceSample sample(int i) {
   s.meanAngularVelocity = 3.0 + 0.01 * i;
   s.brokenBonds = 5'000'000'000ULL + i;  // beyond 32 bits
   s.kineticEnergy = 0.125 * (i + 1);
+  s.domainParticles = 100 + i;
+  s.domainMeanNormalForce = 0.5 + i;
+  s.domainMeanTangentialForce = 0.0625 + i;
+  s.tangentialVectorMean = 0.03125 * (i + 1);
+  s.touchingMeanNormalForce = 1.5 + i;
+  s.touchingMeanTangentialForce = 0.1875 + i;
+  s.touchingFraction = 0.25;
+  s.mobilisationMean = 0.375;
+  s.coulombFraction = 0.0625;
+  for (int z = 0; z < pelletdem::solver::kMaxZones; ++z) {
+    s.zonePellets[z] = static_cast<std::uint32_t>(10 * z + i);
+    s.zoneMeanNormalForce[z] = 0.25 * z + i;
+  }
   return s;
 }
 
@@ -270,6 +283,26 @@ TEST_F(StoreTest, LayoutMatchesTheContractReadWithTheRawCApi) {
       {"mean_angular_velocity", "rad/s", H5T_FLOAT, [](const ForceSample& s) { return s.meanAngularVelocity; }},
       {"broken_bonds", "1", H5T_INTEGER, [](const ForceSample& s) { return double(s.brokenBonds); }},
       {"kinetic_energy", "J", H5T_FLOAT, [](const ForceSample& s) { return s.kineticEnergy; }},
+      {"domain_particles", "1", H5T_INTEGER, [](const ForceSample& s) { return double(s.domainParticles); }},
+      {"domain_mean_normal_force", "N", H5T_FLOAT, [](const ForceSample& s) { return s.domainMeanNormalForce; }},
+      {"domain_mean_tangential_force", "N", H5T_FLOAT, [](const ForceSample& s) { return s.domainMeanTangentialForce; }},
+      {"tangential_vector_mean", "N", H5T_FLOAT, [](const ForceSample& s) { return s.tangentialVectorMean; }},
+      {"touching_mean_normal_force", "N", H5T_FLOAT, [](const ForceSample& s) { return s.touchingMeanNormalForce; }},
+      {"touching_mean_tangential_force", "N", H5T_FLOAT, [](const ForceSample& s) { return s.touchingMeanTangentialForce; }},
+      {"touching_fraction", "1", H5T_FLOAT, [](const ForceSample& s) { return s.touchingFraction; }},
+      {"mobilisation_mean", "1", H5T_FLOAT, [](const ForceSample& s) { return s.mobilisationMean; }},
+      {"coulomb_fraction", "1", H5T_FLOAT, [](const ForceSample& s) { return s.coulombFraction; }},
+      // a chute's zones (the run here has pellets in them)
+      {"zone_feed_belt_pellets", "1", H5T_INTEGER, [](const ForceSample& s) { return double(s.zonePellets[0]); }},
+      {"zone_feed_belt_mean_normal_force", "N", H5T_FLOAT, [](const ForceSample& s) { return s.zoneMeanNormalForce[0]; }},
+      {"zone_free_fall_pellets", "1", H5T_INTEGER, [](const ForceSample& s) { return double(s.zonePellets[1]); }},
+      {"zone_free_fall_mean_normal_force", "N", H5T_FLOAT, [](const ForceSample& s) { return s.zoneMeanNormalForce[1]; }},
+      {"zone_chute_pellets", "1", H5T_INTEGER, [](const ForceSample& s) { return double(s.zonePellets[2]); }},
+      {"zone_chute_mean_normal_force", "N", H5T_FLOAT, [](const ForceSample& s) { return s.zoneMeanNormalForce[2]; }},
+      {"zone_landing_pellets", "1", H5T_INTEGER, [](const ForceSample& s) { return double(s.zonePellets[3]); }},
+      {"zone_landing_mean_normal_force", "N", H5T_FLOAT, [](const ForceSample& s) { return s.zoneMeanNormalForce[3]; }},
+      {"zone_receiving_belt_pellets", "1", H5T_INTEGER, [](const ForceSample& s) { return double(s.zonePellets[4]); }},
+      {"zone_receiving_belt_mean_normal_force", "N", H5T_FLOAT, [](const ForceSample& s) { return s.zoneMeanNormalForce[4]; }},
   };
   H5G_info_t info;
   ASSERT_GE(H5Gget_info(ts, &info), 0);
