@@ -139,7 +139,7 @@ std::vector<int> assignZones(const ZoneRules& rules, const std::vector<std::uint
     frontier.swap(next);
   }
   for (std::uint32_t p = 0; p < np; ++p)
-    if (present[p] && zone[p] < 0) zone[p] = rules.unsupportedZone;
+    if (present[p] && zone[p] < 0) zone[p] = rules.resolve(0, centre[p]);
   return zone;
 }
 }  // namespace

@@ -57,13 +57,12 @@ struct ForceSample {
 /// touching none takes the zones of the pellets it touches, in rounds outwards (the contact
 /// network: a bed resting on a chute's ledge is the chute's, a stream on a belt the belt's),
 /// and `resolve` turns the bits seen and the pellet's centre into its zone. A pellet that
-/// reaches no wall through contacts is in `unsupportedZone` (in flight).
+/// reaches no wall through contacts (in flight) is resolved with no bits (0): by where it is.
 struct ZoneRules {
   std::vector<std::string> names;       ///< at most kMaxZones
   std::vector<std::uint32_t> wallRoles;  ///< per wall id: its role bits (resolve's to read)
   /// (role or zone bits seen, centre of mass m) -> zone in [0, names.size())
   std::function<int(std::uint32_t bits, const Vec3& centre)> resolve;
-  int unsupportedZone = 0;
   /// The bit a pellet of zone z passes to the pellets it touches (1 << (16 + z): apart from the
   /// walls' role bits, which use the low 16).
   static constexpr std::uint32_t zoneBit(int z) { return 1u << (16 + z); }

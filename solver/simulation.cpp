@@ -1,5 +1,7 @@
 #include "solver/simulation.hpp"
 
+#include "solver/normal_impact.hpp"
+
 #include "solver/body_drift_batch.hpp"
 #include "solver/pair_contact_batch.hpp"
 #include "solver/pair_search_kernel.hpp"
@@ -2772,17 +2774,29 @@ TimeStepReport Simulation::checkTimeStep(double impactSpeed) const {
       << " % of the Rayleigh time " << tr << " s (recommended <= 40 %, 20 % for dense packings)";
     r.warnings.push_back(s.str());
   }
-  // Hertz contact time of the smallest sphere against its own material at impactSpeed
-  const Material& m = materials_.material(spheres_.material[smallest]);
-  const double estar = m.youngsModulus / (2 * (1 - m.poissonRatio * m.poissonRatio));
+  // The contact of the smallest sphere at impactSpeed, against its own kind and against each
+  // wall material in use, whichever is shortest: the elastic Hertz time times the damped
+  // contact's duration ratio (the scale-free impact of the pair's damping)
+  const MaterialId mat = spheres_.material[smallest];
   const double rad = spheres_.radius[smallest];
   const double mass = bodies_.mass[spheres_.body[smallest]];
-  const double rstar = rad / 2, mstar = mass / 2;
-  r.hertzContactTime = 2.868 * std::pow(mstar * mstar / (rstar * estar * estar * impactSpeed), 0.2);
+  r.hertzContactTime = 1e300;
+  MaterialTable table = materials_;  // (the world may not be prepared yet: its pair table then is not)
+  table.finalize();
+  auto consider = [&](MaterialId other, double rstar, double mstar) {
+    if (!table.hasInteraction(mat, other)) return;
+    const ContactParams& p = table.params(mat, other);
+    if (!(p.effectiveYoungs > 0)) return;
+    const double elastic = 2.868 * std::pow(mstar * mstar / (rstar * p.effectiveYoungs * p.effectiveYoungs * impactSpeed), 0.2);
+    r.hertzContactTime = std::min(r.hertzContactTime, elastic * scaleFreeImpact(p.dampingFactor, materials_.normalLaw()).durationRatio);
+  };
+  consider(mat, rad / 2, mass / 2);
+  for (const Wall& w : walls_) consider(w.material, rad, mass);
+  if (r.hertzContactTime >= 1e300) return r;
   r.stepsPerContact = r.hertzContactTime / config_.timeStep;
   if (r.stepsPerContact < 20) {
     std::ostringstream s;
-    s << "Hertz contact time " << r.hertzContactTime << " s at " << impactSpeed << " m/s spans only "
+    s << "a contact at " << impactSpeed << " m/s lasts " << r.hertzContactTime << " s (damped Hertz) and spans only "
       << r.stepsPerContact << " steps (want >= 20)";
     r.warnings.push_back(s.str());
   }

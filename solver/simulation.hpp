@@ -182,7 +182,7 @@ struct ArchivedAsBytes<GridGeometry> : std::true_type {};
 struct TimeStepReport {
   double rayleighTime = 0;        ///< s, of the smallest sphere
   double fractionOfRayleigh = 0;  ///< dt / T_R
-  double hertzContactTime = 0;    ///< s, at `impactSpeed`
+  double hertzContactTime = 0;    ///< s, the shortest damped contact at `impactSpeed` (pair or wall)
   double stepsPerContact = 0;
   std::vector<std::string> warnings;
 };

@@ -138,6 +138,17 @@ SlideResult slideAlong(const std::vector<V2>& path, double v0, double mu, bool u
   return r;
 }
 
+HelixLayout helixLayout(const ChuteSpec& c) {
+  HelixLayout x;
+  const double width = std::max(0.5, c.beltWidth + 0.1);
+  x.centreRadius = std::max(0.8, 0.5 * width + 0.3);
+  x.inner = x.centreRadius - 0.5 * width;
+  x.outer = x.centreRadius + 0.5 * width;
+  x.axisY = x.centreRadius;
+  x.zTop = c.dropHeight - 0.3 - 0.5 * dischargeTrajectory(c).bedDepth;
+  return x;
+}
+
 ChuteLayout chuteLayout(const ChuteSpec& c) {
   ChuteLayout L;
   L.trajectory = dischargeTrajectory(c);
@@ -154,6 +165,7 @@ ChuteLayout chuteLayout(const ChuteSpec& c) {
           " >= 1 means at the top");
   // the stream's centre line in flight, for the figure (cut where it meets a surface)
   auto flight = [&](double xEnd) {
+    L.flightEnd = xEnd;
     std::vector<V2> p;
     const Parabola mid{0.5 * (lower.p0 + upper.p0), d.velocity};
     for (int i = 0; i <= 40; ++i) {
@@ -186,11 +198,16 @@ ChuteLayout chuteLayout(const ChuteSpec& c) {
       const double xt = lower.xAtSlope(angle), zt = lower.z(xt);
       const double zEnd = 0.3;
       const double xEnd = xt + (zt - zEnd) / std::tan(angle);
-      L.surfaces.push_back({"slope", {{xEnd, zEnd}, {xt, zt}}});  // bottom-up: thickness underneath
+      // a lead-in under the stream before the tangent point (a chord from 0.1 m below the lower
+      // edge 0.6 m upstream: under the parabola all along), so that pellets below the nominal
+      // edge (those the pulley carried a little way round) land on the plate, not behind it
+      const double xq = std::max(0.5 * xt, xt - 0.6), zq = lower.z(xq) - 0.1;
+      L.surfaces.push_back({"slope", {{xEnd, zEnd}, {xt, zt}, {xq, zq}}});  // bottom-up: thickness underneath
       dim("plate_angle", 45.0, "deg", "twice the pellet-steel friction angle (" + fmt(std::atan(mu) / kDeg) + " deg): the bed keeps sliding");
       dim("plate_top_x", xt, "m", "where the stream's lower edge falls at 45 deg: the plate is tangent to it there");
       dim("plate_top_z", zt, "m", fmt(H - zt) + " m below the belt: the stream meets the plate " + fmt(xt) + " m past the pulley");
       dim("plate_end_z", zEnd, "m", "clears the receiving belt's bed (" + fmt(h) + " m) with room for the stream");
+      dim("lead_in_x", xq, "m", "the plate's lead-in starts here, 0.1 m under the stream's lower edge, and meets the plate at its tangent point");
       const V2 vt = lower.velocityAt(xt);
       const SlideResult s = slideAlong({{xt, zt}, {xEnd, zEnd}}, vt.norm(), mu, false);
       dim("plate_exit_speed", s.exitSpeed, "m/s", "the bed sliding 45 deg down the plate (mu " + fmt(mu) + ")");
@@ -318,8 +335,15 @@ ChuteLayout chuteLayout(const ChuteSpec& c) {
       break;
     }
     case ChuteType::Tralix: {
-      dim("helix_top_z", H - 0.3 - 0.5 * h, "m", "the trough starts under the stream 1.0 m past the pulley, tangent to it");
-      dim("helix_end_z", 0.3, "m", "the trough's end 0.3 m over the receiving belt, tangent to it");
+      const HelixLayout x = helixLayout(c);
+      dim("helix_top_z", x.zTop, "m", "the trough starts under the stream 1.0 m past the pulley, tangent to it");
+      dim("helix_end_z", x.zEnd, "m", "the trough's end 0.3 m over the receiving belt, tangent to it");
+      dim("helix_floor_width", x.outer - x.inner, "m", "the belt's width + 0.1 m (at least 0.5 m): the whole stream lands in it");
+      dim("helix_centre_radius", x.centreRadius, "m", "0.8 m, or half the floor + 0.3 m for a wider trough");
+      const double pitch = (x.zTop - x.zEnd) / x.turns;
+      dim("helix_outer_slope", std::atan(pitch / (2 * std::numbers::pi * x.outer)) / kDeg, "deg",
+          "the floor's slope at the outer wall, where the stream runs (two turns): above the pellet-steel friction angle " +
+              fmt(std::atan(mu) / kDeg) + " deg");
       L.streamPath = flight(1.0);
       arrive({1.0, 0.3}, V2(v, -1.0));
       break;
@@ -372,7 +396,7 @@ std::string chuteFigureSvg(const ChuteSpec& c, const ChuteLayout& L) {
   for (bool up : {false, true}) {
     std::vector<V2> e;
     for (int i = 0; i <= 60; ++i) {
-      const double x = d.release.x() + (L.arrivalX + 0.5 - d.release.x()) * i / 60.0;
+      const double x = d.release.x() + (L.flightEnd - d.release.x()) * i / 60.0;
       const double z = up ? d.upperZ(x) : d.lowerZ(x);
       if (z < 0) break;
       e.emplace_back(x, z);
@@ -387,7 +411,7 @@ std::string chuteFigureSvg(const ChuteSpec& c, const ChuteLayout& L) {
   double y = height + 18;
   o << "<text x=\"8\" y=\"" << y << "\" font-weight=\"bold\">" << chuteTypeName(c.type) << ": drop " << c.dropHeight
     << " m, belts " << c.beltSpeed << " m/s, " << c.massFlowRate << " t/h over " << c.beltWidth
-    << " m (solid: stream path; dashed: its edges in flight)</text>\n";
+    << " m (solid: the stream's path; dashed: its edges in flight off the pulley)</text>\n";
   for (const auto& dm : L.dimensions) {
     y += 18;
     o << "<text x=\"8\" y=\"" << y << "\">" << dm.name << " = " << fmt(dm.value, 4) << " " << dm.units << ": "

@@ -67,7 +67,21 @@ struct ChuteLayout {
   std::vector<LayoutDimension> dimensions;
   /// The stream's path for the figure: flight from the pulley, then along the surfaces.
   std::vector<Eigen::Vector2d> streamPath;
+  double flightEnd = 0;  ///< x, m, where the stream's free flight off the pulley ends
 };
+
+/// The Tralix's trough (our layout; the paper gives only the 11.2 m drop): two turns of a helical
+/// trough whose floor takes the whole belt's stream (belt width + 0.1 m, at least 0.5 m wide)
+/// and whose centre line has radius max(0.8 m, half the width + 0.3 m); it starts under the
+/// stream 1.0 m past the pulley and ends 0.3 m over the receiving belt, both tangent to +x at
+/// x = 1.0 m, so it spans the drop.
+struct HelixLayout {
+  double axisX = 1.0, axisY = 0;  ///< m (axisY = centreRadius)
+  double centreRadius = 0.8, inner = 0.55, outer = 1.05, wallHeight = 0.35;  ///< m
+  double turns = 2.0;
+  double zTop = 0, zEnd = 0.3;  ///< m, the floor's start and end heights
+};
+HelixLayout helixLayout(const ChuteSpec& spec);
 
 /// The layout of spec.type at spec's drop height, belt speed, rate and width (custom: the
 /// trajectory only).

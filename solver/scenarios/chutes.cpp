@@ -110,13 +110,6 @@ TriangleMesh helixSweep(const Vec3& axis, double r0, double r1, double dz0, doub
   return m;
 }
 
-// Tralix layout (our choice; the paper gives only the 11.2 m drop): trough centre line radius
-// 0.8 m, floor from r = 0.55 to 1.05 m, walls 0.35 m high, 2 turns; axis at (1.0, 0.8) so that
-// the trough starts and ends tangent to +x at (1.0, 0). Two turns make the floor 38 deg steep at
-// the outer wall, where the stream runs (4 turns gave 21 deg there, below the pellets' friction
-// angle of 22 deg: the trough filled up and nothing came out in 3.5 s).
-constexpr double kHelixRc = 0.8, kHelixInner = 0.55, kHelixOuter = 1.05, kHelixWall = 0.35;
-constexpr double kHelixTurns = 2.0, kHelixX = 1.0;
 }  // namespace
 
 ChuteType chuteTypeFromName(const std::string& n) {
@@ -140,7 +133,7 @@ std::pair<double, double> acrossBelt(const ChuteSpec& s) {
 
 std::vector<ChutePart> chuteParts(const ChuteSpec& s) {
   const auto [y0, y1] = acrossBelt(s);
-  const double H = s.dropHeight, t = 0.01;
+  const double t = 0.01;
   std::vector<ChutePart> parts;
   auto add = [&](std::string name, TriangleMesh m) { parts.push_back({std::move(name), std::move(m), false, {}}); };
   switch (s.type) {
@@ -152,15 +145,14 @@ std::vector<ChutePart> chuteParts(const ChuteSpec& s) {
       for (const ChuteSurface& surface : chuteLayout(s).surfaces) add(surface.name, thickProfile(surface.profile, t, y0, y1));
       break;
     case ChuteType::Tralix: {
-      const Vec3 axis(kHelixX, kHelixRc, 0);
-      // the trough starts under the stream 1.0 m past the pulley (the start point is at
-      // x = kHelixX), tangent to it, and ends 0.3 m over the receiving belt: it spans the drop
-      const double zTop = H - 0.3 - 0.5 * dischargeTrajectory(s).bedDepth, zEnd = 0.3;
-      const double pitch = (zTop - zEnd) / kHelixTurns;
+      // (chute_layout.hpp: helixLayout) the start at angle -90 deg about the axis, tangent to +x
+      const HelixLayout x = helixLayout(s);
+      const Vec3 axis(x.axisX, x.axisY, 0);
+      const double pitch = (x.zTop - x.zEnd) / x.turns;
       const double a0 = -std::numbers::pi / 2;
-      add("helix_floor", helixSweep(axis, kHelixInner, kHelixOuter, -0.02, 0.0, a0, kHelixTurns, zTop, pitch, 48));
-      add("helix_outer", helixSweep(axis, kHelixOuter, kHelixOuter + 0.02, -0.02, kHelixWall, a0, kHelixTurns, zTop, pitch, 48));
-      add("helix_inner", helixSweep(axis, kHelixInner - 0.02, kHelixInner, -0.02, kHelixWall, a0, kHelixTurns, zTop, pitch, 48));
+      add("helix_floor", helixSweep(axis, x.inner, x.outer, -0.02, 0.0, a0, x.turns, x.zTop, pitch, 48));
+      add("helix_outer", helixSweep(axis, x.outer, x.outer + 0.02, -0.02, x.wallHeight, a0, x.turns, x.zTop, pitch, 48));
+      add("helix_inner", helixSweep(axis, x.inner - 0.02, x.inner, -0.02, x.wallHeight, a0, x.turns, x.zTop, pitch, 48));
       break;
     }
     case ChuteType::Custom: {
@@ -219,8 +211,9 @@ Region chuteRegion(const ChuteSpec& s) {
   const bool helix = s.type == ChuteType::Tralix;
   // with periodic sides every pellet of the slice counts (its centre may stick out a little)
   const auto [y0, y1] = acrossBelt(s);
-  r.min = Vec3(0.02, helix ? -0.5 : y0, 0.1);
-  r.max = Vec3(helix ? 2.2 : 3.2, helix ? 2.1 : y1, s.dropHeight - 0.05);
+  const HelixLayout hx = helixLayout(s);
+  r.min = Vec3(0.02, helix ? -(hx.outer - hx.centreRadius) - 0.1 : y0, 0.1);
+  r.max = Vec3(helix ? hx.axisX + hx.outer + 0.1 : 3.2, helix ? hx.axisY + hx.outer + 0.1 : y1, s.dropHeight - 0.05);
   // and as far along the belt as the chute reaches (the sloped face ends at x = 4.4 m: the
   // stream meets it near 3.25 m, which a region ending at 3.2 m left out)
   if (!helix)
@@ -240,7 +233,6 @@ ZoneRules chuteZones(const ChuteSpec& spec, const std::vector<ChutePart>& parts)
   enum Zone { FeedBelt, FreeFall, ChuteZone, Landing, ReceivingBelt };
   ZoneRules z;
   z.names = chuteZoneNames();
-  z.unsupportedZone = FreeFall;
   for (const auto& p : parts) {
     std::uint32_t role = kChute;
     if (p.name == "feed_belt" || p.name == "head_pulley" || p.name == "feed_skirt") role = kFeed;
@@ -256,6 +248,8 @@ ZoneRules chuteZones(const ChuteSpec& spec, const std::vector<ChutePart>& parts)
     if (seen(kChute, ChuteZone)) return ChuteZone;
     if (seen(kReceiving, Landing) || (bits & ZoneRules::zoneBit(ReceivingBelt))) return onBelt;
     if (seen(kFeed, FeedBelt)) return FeedBelt;
+    // in flight over the feed belt (the feeder's batches landing): the feed belt's
+    if (bits == 0) return c.x() < 0 ? FeedBelt : FreeFall;
     // only side walls: by place
     if (c.x() < 0) return FeedBelt;
     return c.z() < kBeltBand ? onBelt : ChuteZone;
@@ -288,16 +282,39 @@ double detectSteadyStart(const std::vector<ForceSample>& samples, double window,
   return tEnd - 0.4 * (tEnd - samples.front().time);
 }
 
-FeederLattice feederLattice(const ChuteSpec& c, double boundingRadius) {
+FeederLattice feederLattice(const ChuteSpec& c, double boundingRadius, double thickness) {
   FeederLattice out;
-  const double rb = boundingRadius + 0.0005;
+  const double rb = boundingRadius + 0.0005;  // horizontal: a pellet at any azimuth fits its cell
+  const double dz = thickness + 0.001;
   const double len = 0.3;  // m of belt filled per batch
   out.interval = len / c.beltSpeed;
-  const Vec3 lo(-c.feedLength + 0.02, -c.beltWidth / 2, c.dropHeight + 0.002);
-  const Vec3 hi(-c.feedLength + 0.02 + len, c.beltWidth / 2, c.dropHeight + 0.002 + 0.6);
-  out.slots = latticeSlots(lo, hi, 2 * rb, rb + 0.0005);
-  while (out.layerSize < out.slots.size() && out.slots[out.layerSize].z() == out.slots[0].z()) ++out.layerSize;
+  const double x0 = -c.feedLength + 0.02 + rb, y0 = -c.beltWidth / 2 + rb;
+  const int nx = std::max(1, static_cast<int>(std::floor((len - 2 * rb) / (2 * rb))) + 1);
+  const int ny = std::max(1, static_cast<int>(std::floor((c.beltWidth - 2 * rb) / (2 * rb))) + 1);
+  // centred across the belt; the first layer's pellets 1 mm over the belt
+  const double yc = y0 + 0.5 * ((c.beltWidth - 2 * rb) - (ny - 1) * 2 * rb);
+  const int nz = static_cast<int>(std::floor(0.6 / dz));
+  for (int k = 0; k < nz; ++k)
+    for (int i = 0; i < nx; ++i)
+      for (int j = 0; j < ny; ++j)
+        out.slots.emplace_back(x0 + 2 * rb * i, yc + 2 * rb * j, c.dropHeight + 0.001 + 0.5 * thickness + dz * k);
+  out.layerSize = static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny);
   return out;
+}
+
+double lyingThickness(const PelletModel& model) {
+  double r = 0;
+  for (const auto& v : model.variants)
+    for (const auto& sp : v.spheres) r = std::max(r, std::hypot(sp.centre.x(), sp.centre.y()) + sp.radius);
+  return 2 * r;
+}
+
+Quat lyingFlatOrientation(std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(0.0, 2 * std::numbers::pi);
+  const double azimuth = u(rng), roll = u(rng);
+  return (Eigen::AngleAxisd(azimuth, Vec3::UnitZ()) * Eigen::AngleAxisd(0.5 * std::numbers::pi, Vec3::UnitY()) *
+          Eigen::AngleAxisd(roll, Vec3::UnitZ()))
+      .normalized();
 }
 
 FeedInsertion feedInsertion(const ChuteSpec& c, const PelletModel& model, double density) {
@@ -308,7 +325,7 @@ FeedInsertion feedInsertion(const ChuteSpec& c, const PelletModel& model, double
     boundingRadius = std::max(boundingRadius, t.boundingRadius);
     pelletsPerKg += v.massFraction / t.mass;
   }
-  const FeederLattice lattice = feederLattice(c, boundingRadius);
+  const FeederLattice lattice = feederLattice(c, boundingRadius, lyingThickness(model));
   if (lattice.layerSize == 0) return out;
   out.pelletsPerBatch = c.massFlowRate * 1000.0 / 3600.0 * lattice.interval * pelletsPerKg;
   out.layers = static_cast<int>(std::ceil(out.pelletsPerBatch / static_cast<double>(lattice.layerSize)));
@@ -354,7 +371,7 @@ class BeltFeeder {
  public:
   BeltFeeder(const ChuteSpec& c, PelletSample sample, std::uint64_t seed)
       : spec_(c), sample_(std::move(sample)), rng_(seed), massRate_(c.massFlowRate * 1000.0 / 3600.0) {
-    FeederLattice lattice = feederLattice(c, sample_.boundingRadius);
+    FeederLattice lattice = feederLattice(c, sample_.boundingRadius, lyingThickness(sample_.model));
     interval_ = lattice.interval;
     slots_ = std::move(lattice.slots);
     layerSize_ = std::max<std::size_t>(lattice.layerSize, 1);
@@ -378,7 +395,7 @@ class BeltFeeder {
       }
       const Vec3& at = slots_[order_[slot % layerSize_]];
       ++slot;
-      addPellet(sim, sample_, v, at, randomOrientation(rng_), Vec3(spec_.beltSpeed, 0, 0));
+      addPellet(sim, sample_, v, at, lyingFlatOrientation(rng_), Vec3(spec_.beltSpeed, 0, 0));
       inserted_ += sample_.variantMass[v];
       variantMass_[v] += sample_.variantMass[v];
       ++count_;

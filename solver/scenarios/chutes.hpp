@@ -4,6 +4,7 @@
 /// force statistics and steady-state detection.
 #include <atomic>
 #include <optional>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -51,18 +52,27 @@ Region chuteRegion(const ChuteSpec& spec);
 ChuteType chuteTypeFromName(const std::string& name);
 
 /// The feeder's lattice over the feed belt: each batch fills 0.3 m of belt (interval = 0.3 m /
-/// belt speed) with pellets on a cubic lattice of one bounding-sphere diameter, layer by layer
-/// from the belt up (layerSize slots a layer, z-major).
+/// belt speed) with pellets lying flat (their axis horizontal, at a random azimuth and roll), on
+/// a lattice of one bounding-sphere diameter along and across the belt and one pellet thickness
+/// (`thickness`, m) plus 1 mm in height, layer by layer from the belt up (layerSize slots a
+/// layer, z-major). Lying flat, a layer is a pellet's thickness, not its length: the stack of a
+/// batch is half as tall as a cubic lattice's and its top pellets fall half as far.
 struct FeederLattice {
   std::vector<Vec3> slots;  ///< m
   std::size_t layerSize = 0;
   double interval = 0;      ///< s between batches
 };
-FeederLattice feederLattice(const ChuteSpec& spec, double boundingRadius);
+FeederLattice feederLattice(const ChuteSpec& spec, double boundingRadius, double thickness);
+/// A pellet model's thickness lying flat (twice the largest distance of a sphere's surface from
+/// the pellet's axis, the model frame's z), m.
+double lyingThickness(const PelletModel& model);
+/// A pellet lying flat: its axis (the model frame's z) horizontal at a random azimuth, rolled
+/// about it at random.
+Quat lyingFlatOrientation(std::mt19937_64& rng);
 
 /// How a rate stacks on the feed belt. A batch's pellets fill layers of the lattice; at a high
-/// rate per metre of belt width the stack is tall (the lattice holds ~10 % solid, the bed on
-/// the belt ~55 %), and its top pellets fall for a while, carried along at belt speed. They must
+/// rate per metre of belt width the stack is tall (the lattice of lying pellets holds ~30 %
+/// solid, the bed on the belt ~55 %), and its top pellets fall for a while, carried along at belt speed. They must
 /// land, and settle over kFeedSettleLength, before the head pulley, or the stream leaves in
 /// pulses, one per batch (every quantity of a run then oscillates at 1 / interval).
 struct FeedInsertion {

@@ -2,7 +2,19 @@
 
 #include "solver/scenarios/chutes.hpp"
 
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
 namespace pelletdem::solver::scenarios {
+
+namespace {
+std::string fmtWidth(double w) {
+  std::ostringstream o;
+  o << w;
+  return o.str();
+}
+}  // namespace
 
 Fidelity fidelityFromName(const std::string& name) {
   if (name == "quick") return Fidelity::Quick;
@@ -20,29 +32,35 @@ void applyFidelity(ScenarioSpec& s, Fidelity f) {
       s.settleTime = quick ? 0.6 : 0.8;
       s.steadyStart = -1;               // one rotation
       break;
-    case ScenarioKind::Chute:
-      if (s.chute.type == ChuteType::Tralix) s.chute.dropHeight = 11.2;
+    case ScenarioKind::Chute: {
+      ChuteSpec& c = s.chute;
+      if (c.type == ChuteType::Tralix) c.dropHeight = 11.2;
+      // the paper's rate per metre of belt width (1044 t/h over 1.2 m: 242 kg/s per m) at every
+      // fidelity; a drop chute runs as a slice of the belt with periodic sides, the Tralix (a
+      // helix does not repeat across the belt) between side walls
+      const double ratePerWidth = 1044.0 / 1.2;  // t/h per m
+      const bool slice = chuteRepeatsAcrossBelt(c.type);
       if (quick) {
-        // a 0.15 m slice of the belt with periodic sides (side walls for the Tralix, which does
-        // not repeat across the belt) at 10 t/h (8 % of the paper's rate per metre of belt
-        // width), short belts (1.0 m feed: the least its batches need is 0.72-0.90 m), 2.5 s (3.5 s for the 11.2 m Tralix), one replicate
-        s.chute.beltWidth = 0.15;
-        s.chute.periodicSides = chuteRepeatsAcrossBelt(s.chute.type);
-        s.chute.massFlowRate = 10.0;
-        s.chute.feedLength = 1.0;  // (each batch lands and settles before the head: feedInsertion)
-        s.chute.receivingLength = 2.5;
-        s.chute.duration = s.chute.type == ChuteType::Tralix ? 3.5 : 2.5;
-        s.chute.replicates = 1;
+        c.beltWidth = slice ? kQuickSliceWidth : 0.2;
+        c.duration = c.type == ChuteType::Tralix ? 6.0 : 4.0;
+        c.replicates = 1;
       } else {
-        s.chute.beltWidth = 1.2;
-        s.chute.periodicSides = false;  // the whole belt between the chute's side walls
-        s.chute.massFlowRate = 1044.0;
-        s.chute.feedLength = 2.0;
-        s.chute.receivingLength = 5.0;
-        s.chute.duration = 5.0;
-        s.chute.replicates = 2;  // the paper ran each chute twice
+        c.beltWidth = slice ? kPaperSliceWidth : 1.2;
+        c.duration = c.type == ChuteType::Tralix ? 8.0 : 5.0;
+        c.replicates = 2;  // the paper ran each chute twice
       }
+      c.periodicSides = slice;
+      c.massFlowRate = ratePerWidth * c.beltWidth;
+      // belts as long as the stream needs: the feeder's batches land and settle before the head
+      // pulley (feedInsertion), the receiving belt holds the landing zone and 0.5 m past it
+      // (for every pellet model: a scenario may name its model after the preset)
+      double feed = 1.0;
+      for (const std::string& model : pelletModelNames())
+        feed = std::max(feed, feedInsertion(c, makePelletModel(model), kDesignPelletDensity).minFeedLength);
+      c.feedLength = std::ceil(10.0 * feed) / 10.0;
+      c.receivingLength = std::max(2.5, std::ceil(10.0 * chuteLayout(c).minReceivingLength) / 10.0);
       break;
+    }
     case ScenarioKind::LedgeTest:
       s.ledgeTest.flowTime = quick ? 2.0 : 2.5;
       break;
@@ -58,14 +76,20 @@ void applyFidelity(ScenarioSpec& s, Fidelity f) {
 }
 
 std::string fidelityDescription(ScenarioKind kind, Fidelity f) {
-  if (f == Fidelity::Paper) return "";
+  if (f == Fidelity::Paper)
+    return kind == ScenarioKind::Chute
+               ? "paper: drop chutes on a " + fmtWidth(kPaperSliceWidth) +
+                     " m slice of the 1.2 m belt with periodic sides at the paper's rate per metre of width "
+                     "(870 t/h per m), the Tralix at 1.2 m and 1044 t/h; 5 s (Tralix 8 s), two replicates"
+               : "";
   switch (kind) {
     case ScenarioKind::TumblingCan:
       return "quick: 2 s of rotation (1.7 rotations) instead of 30 s; average over the 0.8 s after the first rotation";
     case ScenarioKind::Chute:
-      return "quick: 0.15 m belt slice with periodic sides (the Tralix between side walls) at 10 t/h (paper: 1.2 m at 1044 t/h, i.e. 8 % of "
-             "the rate per metre of width: a sparser stream), 1.0 m feed and 2.5 m receiving belt, 2.5 s "
-             "(Tralix 3.5 s), one replicate";
+      return "quick: the paper's rate per metre of belt width (870 t/h per m) on a " +
+             fmtWidth(kQuickSliceWidth) + " m slice with periodic sides (the Tralix: 0.2 m between side walls; paper "
+             "preset: " + fmtWidth(kPaperSliceWidth) + " m slices, the Tralix at 1.2 m), 4 s (Tralix 6 s) instead of 5 s (8 s), "
+             "one replicate instead of two";
     case ScenarioKind::LedgeTest: return "quick: 2.0 s of flow after the door opens (paper preset 2.5 s)";
     case ScenarioKind::LiftingCan:
       return "quick: the can lifted 0.17 m (25 mm above the fill) instead of 0.25 m, 0.5 s of rest after the lift "

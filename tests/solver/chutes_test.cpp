@@ -162,14 +162,16 @@ TEST(ChuteRun, PeriodicSidesOnlyForChutesThatRepeatAcrossTheBelt) {
   }
 }
 
-// A short quick-fidelity hood run: the inserted mass per second matches the requested rate
-// within 2 %, pellets that leave the domain are removed and counted, and the counts balance.
+// A short, sparse sloped run on the quick preset's slice: the inserted mass per second matches
+// the requested rate within 2 %, pellets that leave the domain are removed and counted, and the
+// counts balance.
 TEST(ChuteRun, InsertionRateAndRemovalBalance) {
   ScenarioSpec spec = defaultScenario(ScenarioKind::Chute);
   spec.chute.type = ChuteType::Sloped;
   applyFidelity(spec, Fidelity::Quick);
+  spec.chute.massFlowRate = 10;  // t/h (a sixth of the preset's: a short test)
   spec.chute.duration = 1.6;
-  spec.chute.receivingLength = 1.0;  // pellets reach its end and leave within the run
+  spec.chute.receivingLength = 1.0;  // the stream lands past its end and leaves within the run
   spec.threads = 1;
   const ScenarioResult r = runScenario(spec);
   const auto& e = r.summary.extras;
@@ -197,8 +199,10 @@ TEST(ChuteRun, FeedBeltMustLetEachBatchLandBeforeTheHead) {
       EXPECT_GE(ins.layers, 1);
     }
   applyFidelity(spec, Fidelity::Quick);
-  const FeedInsertion sparse = feedInsertion(spec.chute, makePelletModel("simple"), 1389);
   spec.chute.beltWidth = 0.1;
+  spec.chute.feedLength = 1.0;
+  spec.chute.massFlowRate = 10;
+  const FeedInsertion sparse = feedInsertion(spec.chute, makePelletModel("simple"), 1389);
   spec.chute.massFlowRate = 87;  // the paper's 1044 t/h per 1.2 m
   const FeedInsertion dense = feedInsertion(spec.chute, makePelletModel("simple"), 1389);
   EXPECT_LE(sparse.layers, 2);

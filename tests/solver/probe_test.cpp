@@ -68,6 +68,33 @@ TEST(Probe, RestitutionIndependentOfImpactSpeed) {
   }
 }
 
+// The restitution asked for is the one measured (PHYSICS.md section 2): the paper's pellet on
+// steel and on a pellet, e = 0.02, 0.5, 0.9 at 0.5 and 15 m/s, under EDEM's law (no clamp) and
+// the clamped one (damping solved at set-up), within 2 % of the input (the probe's time step:
+// 1/1000 of the contact).
+TEST(Probe, MeasuredRestitutionEqualsTheInputForBothNormalLaws) {
+  for (NormalLaw law : {NormalLaw::HertzTsuji, NormalLaw::HertzTsujiClamped})
+    for (auto target : {ImpactProbeSpec::Target::Wall, ImpactProbeSpec::Target::Sphere})
+      for (double e : {0.02, 0.5, 0.9})
+        for (double v : {0.5, 15.0}) {
+          ImpactProbeSpec s;
+          s.radius = 0.006;
+          s.density = 1389;
+          s.youngs = 1e8;
+          s.poisson = 0.1;
+          s.restitution = e;
+          s.friction = 0.4;
+          s.target = target;
+          s.wallYoungs = 7e10;
+          s.speed = v;
+          s.normalLaw = law;
+          const double m = runImpactProbe(s).restitution;
+          std::printf("[restitution] %s %s e_in %.2f v %4.1f m/s: measured %.5f\n", normalLawName(law),
+                      target == ImpactProbeSpec::Target::Wall ? "wall" : "sphere", e, v, m);
+          EXPECT_NEAR(m / e, 1.0, 0.02) << normalLawName(law) << " e " << e << " v " << v;
+        }
+}
+
 // Bad probe input fails with one line naming the field and its allowed range; nothing runs.
 TEST(Probe, BadInputNamesTheFieldAndRange) {
   ImpactProbeSpec good;
