@@ -108,7 +108,7 @@ void runPlot(const PlotOptions& o) {
 
   if (!cans.empty()) {
     std::ofstream dat(dir / "figure7.dat");
-    dat << "# index label mean_normal_force_N ci95_low_N ci95_high_N run_id\n";
+    dat << "# index label domain_mean_normal_force_N ci95_low_N ci95_high_N region_mean_normal_force_N run_id\n";
     for (std::size_t i = 0; i < cans.size(); ++i) {
       const auto& r = cans[i];
       const bool duplicate = std::count_if(cans.begin(), cans.end(), [&](const auto& c) {
@@ -117,13 +117,13 @@ void runPlot(const PlotOptions& o) {
       std::string label = r.pellet_model();
       if (duplicate) label += " (" + r.parameters() + ")";
       std::replace(label.begin(), label.end(), '_', ' ');
-      dat << fmt::format("{} {} {:.9g} {:.9g} {:.9g} {}\n", i, gnuplotString(label), r.mean_normal_force(),
-                         r.normal_ci95_low(), r.normal_ci95_high(), r.run_id());
+      dat << fmt::format("{} {} {:.9g} {:.9g} {:.9g} {:.9g} {}\n", i, gnuplotString(label), r.domain_mean_normal_force(),
+                         r.domain_normal_ci95_low(), r.domain_normal_ci95_high(), r.mean_normal_force(), r.run_id());
     }
     for (const auto& [ext, term] : terms) {
       script += term + "\nset output " + gnuplotString((dir / ("figure7." + ext)).string()) + "\n";
       script +=
-          "set title 'Tumbling can: mean compressive force per pellet (95 % CI)'\n"
+          "set title 'Tumbling can: mean compressive force per pellet, every pellet (95 % CI)'\n"
           "set ylabel 'mean compressive force [N]'\nset yrange [0:*]\nset xrange [-0.6:" +
           std::to_string(cans.size()) + "-0.4]\n"
           "set style fill solid 0.5 border -1\nset boxwidth 0.6\nset grid ytics\nunset key\n"
@@ -140,22 +140,23 @@ void runPlot(const PlotOptions& o) {
       const auto& r = chutes[i];
       const fs::path file = dir / ("figure8_" + r.chute_type() + "_" + std::to_string(i) + ".dat");
       std::ofstream dat(file);
-      dat << "# time_s mean_normal_force_N mean_tangential_force_N particles  run " << r.run_id() << "\n";
+      dat << "# time_s domain_mean_normal_force_N domain_mean_tangential_force_N domain_particles "
+             "region_mean_normal_force_N  run " << r.run_id() << "\n";
       for (const auto& s : timeSeries(remote, r.run_id()))
-        dat << fmt::format("{:.6g} {:.9g} {:.9g} {}\n", s.time(), s.mean_normal_force(),
-                           s.mean_tangential_force(), s.particles());
+        dat << fmt::format("{:.6g} {:.9g} {:.9g} {} {:.9g}\n", s.time(), s.domain_mean_normal_force(),
+                           s.domain_mean_tangential_force(), s.domain_particles(), s.mean_normal_force());
       std::string title = r.chute_type();
       std::replace(title.begin(), title.end(), '_', ' ');
       plot += (plot.empty() ? "" : ", ") + gnuplotString(file.string()) + " using 1:2 with lines lw 1.5 title " +
               gnuplotString(title);
     }
     if (reference)
-      plot += fmt::format(", {:.9g} with lines dt 2 lc rgb 'black' title {}", reference->mean_normal_force(),
+      plot += fmt::format(", {:.9g} with lines dt 2 lc rgb 'black' title {}", reference->domain_mean_normal_force(),
                           gnuplotString("tumbling can (" + reference->pellet_model() + ")"));
     for (const auto& [ext, term] : terms) {
       script += term + "\nset output " + gnuplotString((dir / ("figure8." + ext)).string()) + "\n";
       script +=
-          "set title 'Transfer chutes: mean compressive force per pellet in the chute region'\n"
+          "set title 'Transfer chutes: mean compressive force per pellet, every pellet in the simulation'\n"
           "set xlabel 'time [s]'\nset ylabel 'mean compressive force [N]'\nset yrange [0:*]\n"
           "set grid\nset key top left\nplot " + plot + "\nunset output\nreset\n";
       written.push_back((dir / ("figure8." + ext)).string());

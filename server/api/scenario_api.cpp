@@ -735,6 +735,22 @@ v1::ForceSample toProto(const solver::ForceSample& s) {
   p.set_mean_angular_velocity(s.meanAngularVelocity);
   p.set_broken_bonds(s.brokenBonds);
   p.set_kinetic_energy(s.kineticEnergy);
+  p.set_domain_particles(s.domainParticles);
+  p.set_domain_mean_normal_force(s.domainMeanNormalForce);
+  p.set_domain_mean_tangential_force(s.domainMeanTangentialForce);
+  p.set_tangential_vector_mean(s.tangentialVectorMean);
+  p.set_touching_mean_normal_force(s.touchingMeanNormalForce);
+  p.set_touching_mean_tangential_force(s.touchingMeanTangentialForce);
+  p.set_touching_fraction(s.touchingFraction);
+  p.set_mobilisation_mean(s.mobilisationMean);
+  p.set_coulomb_fraction(s.coulombFraction);
+  bool zoned = false;
+  for (std::uint32_t n : s.zonePellets) zoned = zoned || n > 0;
+  if (zoned)
+    for (int z = 0; z < solver::kMaxZones; ++z) {
+      p.add_zone_pellets(s.zonePellets[z]);
+      p.add_zone_mean_normal_force(s.zoneMeanNormalForce[z]);
+    }
   return p;
 }
 

@@ -140,7 +140,7 @@ SlideResult slideAlong(const std::vector<V2>& path, double v0, double mu, bool u
 
 HelixLayout helixLayout(const ChuteSpec& c) {
   HelixLayout x;
-  const double width = std::max(0.5, c.beltWidth + 0.1);
+  const double width = c.beltWidth + 0.1;
   x.centreRadius = std::max(0.8, 0.5 * width + 0.3);
   x.inner = x.centreRadius - 0.5 * width;
   x.outer = x.centreRadius + 0.5 * width;
@@ -219,13 +219,16 @@ ChuteLayout chuteLayout(const ChuteSpec& c) {
     case ChuteType::Hood:
     case ChuteType::HoodSpoon: {
       // hood: an arc of radius R over the stream, tangent to its upper edge where that edge
-      // falls at 20 deg (high on the curve), turning it down to vertical; a straight lead-in
-      // along the tangent before it (the arc itself would cut into the stream there)
+      // falls at 20 deg (high on the curve), turning it down to vertical; before it a straight
+      // lead-in along the tangent back over the pulley's axis (the arc itself would cut into the
+      // stream there) and a roof 0.5 m further back at its height, so that what flies above the
+      // stream (pellets thrown up as the bed goes over the pulley) stays inside the hood
       const double phi = 20.0 * kDeg, R = 1.3;
       const double xp = upper.xAtSlope(phi), zp = upper.z(xp);
       const V2 P(xp, zp), dir(std::cos(phi), -std::sin(phi)), n(-std::sin(phi), -std::cos(phi));
       const V2 C = P + R * n;
-      std::vector<V2> arc{P - 0.4 * dir};
+      const V2 overAxis = P - (xp / dir.x()) * dir;  // the tangent line at x = 0
+      std::vector<V2> arc{overAxis - V2(0.5, 0.0), overAxis};
       for (int deg = 20; deg <= 90; deg += 2) {
         const double psi = deg * kDeg;
         arc.push_back(C + R * V2(std::sin(psi), std::cos(psi)));
@@ -238,10 +241,12 @@ ChuteLayout chuteLayout(const ChuteSpec& c) {
                                      fmt(radiusOfStream) + " m): the stream presses on the hood from there on");
       dim("hood_tangent_x", xp, "m", "where the stream's upper edge falls at 20 deg: the hood takes it tangentially, high on its curve");
       dim("hood_tangent_z", zp, "m", fmt(H - zp) + " m below the feed belt");
+      dim("hood_roof_z", overAxis.y(), "m", "the lead-in's height over the pulley's axis (" + fmt(overAxis.y() - H - h) +
+                                                " m over the stream's top), the roof at it back to x = -0.5 m");
       dim("hood_vertical_x", xv, "m", "the arc turned through 70 deg to vertical");
       // the hood (without its lead-in) down to zEnd, and the speed of the bed sliding under it
       auto hoodTo = [&](double zEnd) {
-        std::vector<V2> onHood(arc.begin() + 1, arc.end());
+        std::vector<V2> onHood(arc.begin() + 2, arc.end());
         onHood.emplace_back(xv, zEnd);
         return onHood;
       };
@@ -338,7 +343,7 @@ ChuteLayout chuteLayout(const ChuteSpec& c) {
       const HelixLayout x = helixLayout(c);
       dim("helix_top_z", x.zTop, "m", "the trough starts under the stream 1.0 m past the pulley, tangent to it");
       dim("helix_end_z", x.zEnd, "m", "the trough's end 0.3 m over the receiving belt, tangent to it");
-      dim("helix_floor_width", x.outer - x.inner, "m", "the belt's width + 0.1 m (at least 0.5 m): the whole stream lands in it");
+      dim("helix_floor_width", x.outer - x.inner, "m", "the belt's width + 0.1 m: the whole stream lands in it");
       dim("helix_centre_radius", x.centreRadius, "m", "0.8 m, or half the floor + 0.3 m for a wider trough");
       const double pitch = (x.zTop - x.zEnd) / x.turns;
       dim("helix_outer_slope", std::atan(pitch / (2 * std::numbers::pi * x.outer)) / kDeg, "deg",

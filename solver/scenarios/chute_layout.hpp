@@ -71,10 +71,11 @@ struct ChuteLayout {
 };
 
 /// The Tralix's trough (our layout; the paper gives only the 11.2 m drop): two turns of a helical
-/// trough whose floor takes the whole belt's stream (belt width + 0.1 m, at least 0.5 m wide)
-/// and whose centre line has radius max(0.8 m, half the width + 0.3 m); it starts under the
+/// trough whose floor takes the whole belt's stream (belt width + 0.1 m) and whose centre line
+/// has radius max(0.8 m, half the width + 0.3 m); it starts under the
 /// stream 1.0 m past the pulley and ends 0.3 m over the receiving belt, both tangent to +x at
-/// x = 1.0 m, so it spans the drop.
+/// x = 1.0 m, so it spans the drop. The outer wall reaches the turn above (a casing); the inner
+/// wall is wallHeight high.
 struct HelixLayout {
   double axisX = 1.0, axisY = 0;  ///< m (axisY = centreRadius)
   double centreRadius = 0.8, inner = 0.55, outer = 1.05, wallHeight = 0.35;  ///< m

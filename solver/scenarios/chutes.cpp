@@ -151,7 +151,10 @@ std::vector<ChutePart> chuteParts(const ChuteSpec& s) {
       const double pitch = (x.zTop - x.zEnd) / x.turns;
       const double a0 = -std::numbers::pi / 2;
       add("helix_floor", helixSweep(axis, x.inner, x.outer, -0.02, 0.0, a0, x.turns, x.zTop, pitch, 48));
-      add("helix_outer", helixSweep(axis, x.outer, x.outer + 0.02, -0.02, x.wallHeight, a0, x.turns, x.zTop, pitch, 48));
+      // the outer wall reaches the turn above (a helix in its casing: the stream, pressed
+      // outwards at ~3 g where it enters, cannot climb out), to a 5 mm slit under it (one turn's
+      // band must not share the next one's edge: each is a closed solid of its own)
+      add("helix_outer", helixSweep(axis, x.outer, x.outer + 0.02, -0.02, pitch - 0.025, a0, x.turns, x.zTop, pitch, 48));
       add("helix_inner", helixSweep(axis, x.inner - 0.02, x.inner, -0.02, x.wallHeight, a0, x.turns, x.zTop, pitch, 48));
       break;
     }

@@ -41,12 +41,12 @@ void applyFidelity(ScenarioSpec& s, Fidelity f) {
       const double ratePerWidth = 1044.0 / 1.2;  // t/h per m
       const bool slice = chuteRepeatsAcrossBelt(c.type);
       if (quick) {
-        c.beltWidth = slice ? kQuickSliceWidth : 0.2;
-        c.duration = c.type == ChuteType::Tralix ? 6.0 : 4.0;
+        c.beltWidth = kQuickSliceWidth;  // (the Tralix: the same strip of belt into a trough 0.1 m wider)
+        c.duration = c.type == ChuteType::Tralix ? 8.0 : 4.0;  // (the stream takes ~4.5 s down the helix)
         c.replicates = 1;
       } else {
         c.beltWidth = slice ? kPaperSliceWidth : 1.2;
-        c.duration = c.type == ChuteType::Tralix ? 8.0 : 5.0;
+        c.duration = c.type == ChuteType::Tralix ? 10.0 : 5.0;
         c.replicates = 2;  // the paper ran each chute twice
       }
       c.periodicSides = slice;
@@ -80,16 +80,16 @@ std::string fidelityDescription(ScenarioKind kind, Fidelity f) {
     return kind == ScenarioKind::Chute
                ? "paper: drop chutes on a " + fmtWidth(kPaperSliceWidth) +
                      " m slice of the 1.2 m belt with periodic sides at the paper's rate per metre of width "
-                     "(870 t/h per m), the Tralix at 1.2 m and 1044 t/h; 5 s (Tralix 8 s), two replicates"
+                     "(870 t/h per m), the Tralix at 1.2 m and 1044 t/h; 5 s (Tralix 10 s), two replicates"
                : "";
   switch (kind) {
     case ScenarioKind::TumblingCan:
       return "quick: 2 s of rotation (1.7 rotations) instead of 30 s; average over the 0.8 s after the first rotation";
     case ScenarioKind::Chute:
       return "quick: the paper's rate per metre of belt width (870 t/h per m) on a " +
-             fmtWidth(kQuickSliceWidth) + " m slice with periodic sides (the Tralix: 0.2 m between side walls; paper "
-             "preset: " + fmtWidth(kPaperSliceWidth) + " m slices, the Tralix at 1.2 m), 4 s (Tralix 6 s) instead of 5 s (8 s), "
-             "one replicate instead of two";
+             fmtWidth(kQuickSliceWidth) + " m slice with periodic sides (the Tralix: the same strip of belt between "
+             "side walls into a trough 0.1 m wider; paper preset: " + fmtWidth(kPaperSliceWidth) +
+             " m slices, the Tralix at 1.2 m), 4 s (Tralix 8 s) instead of 5 s (10 s), one replicate instead of two";
     case ScenarioKind::LedgeTest: return "quick: 2.0 s of flow after the door opens (paper preset 2.5 s)";
     case ScenarioKind::LiftingCan:
       return "quick: the can lifted 0.17 m (25 mm above the fill) instead of 0.25 m, 0.5 s of rest after the lift "

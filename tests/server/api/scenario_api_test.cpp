@@ -114,7 +114,7 @@ const BadCase kBad[] = {
     {"NegativeBeltSpeed", R"({"chute": {"type": "rockbox", "beltSpeed": -4}})", "scenario.chute.belt_speed",
      "must be > 0, got -4"},
     {"FeedBeltTooShortForTheRate",
-     R"({"fidelity": "quick", "chute": {"type": "hood", "beltWidth": 0.1, "massFlowRate": 87}})",
+     R"({"fidelity": "quick", "chute": {"type": "hood", "beltWidth": 0.1, "massFlowRate": 87, "feedLength": 1}})",
      "scenario.chute.feed_length", " m for mass_flow_rate 87 t/h over belt_width 0.1 m at belt_speed 4 m/s (got 1)"},
     {"LedgeFillAboveDoor", R"({"ledgeTest": {"doorHeight": 0.2, "fillHeight": 0.25}})",
      "scenario.ledge_test.fill_height", "must be < 0.2, got 0.25"},
@@ -266,7 +266,7 @@ TEST(PrepareScenario, FidelityPresetSitsBetweenDefaultsAndFieldsGiven) {
   EXPECT_EQ(tx.spec.chute.dropHeight, 11.2);
   EXPECT_EQ(tx.spec.chute.replicates, 2);
   EXPECT_FALSE(tx.spec.chute.periodicSides);  // the helix needs its side walls
-  // quick drop chutes are periodic slices, the paper's are whole belts; a scenario may choose
+  // drop chutes are periodic slices at both fidelities (the Tralix is not); a scenario may choose
   const auto hood = api::prepareScenario(api::parseScenarioJson(R"({"fidelity": "quick", "chute": {"type": "hood"}})"));
   EXPECT_TRUE(hood.spec.chute.periodicSides);
   EXPECT_TRUE(hood.complete.chute().periodic_sides());
@@ -276,8 +276,9 @@ TEST(PrepareScenario, FidelityPresetSitsBetweenDefaultsAndFieldsGiven) {
   EXPECT_NE(api::fidelityNote(api::parseScenarioJson(R"({"fidelity": "quick", "chute": {"type": "hood", "periodicSides": false}})"))
                 .find("kept as given: chute.periodic_sides"),
             std::string::npos);
-  EXPECT_FALSE(api::prepareScenario(api::parseScenarioJson(R"({"fidelity": "paper", "chute": {"type": "hood"}})"))
-                   .spec.chute.periodicSides);
+  const auto paper = api::prepareScenario(api::parseScenarioJson(R"({"fidelity": "paper", "chute": {"type": "hood"}})"));
+  EXPECT_TRUE(paper.spec.chute.periodicSides);
+  EXPECT_NEAR(paper.spec.chute.massFlowRate / paper.spec.chute.beltWidth, 1044.0 / 1.2, 1e-9);  // the paper's rate per metre
 }
 
 TEST(ApplyInteractionOverrides, SetsEveryPelletPair) {
