@@ -367,7 +367,11 @@ std::string chuteFigureSvg(const ChuteSpec& c, const ChuteLayout& L) {
   for (const auto& s : L.surfaces)
     for (const auto& p : s.profile) x1 = std::max(x1, p.x() + 0.3);
   const double scale = 900.0 / (x1 - x0);
-  const double width = 900, height = (z1 - z0) * scale, caption = 18.0 * (L.dimensions.size() + 3);
+  // the caption's longest line decides the width (~6.6 px a character at 12 px sans)
+  std::size_t longest = 90;
+  for (const auto& dm : L.dimensions) longest = std::max(longest, dm.name.size() + dm.reason.size() + 24);
+  const double width = std::max(900.0, 6.6 * static_cast<double>(longest)), height = (z1 - z0) * scale,
+               caption = 18.0 * (L.dimensions.size() + 4);
   auto px = [&](double x) { return (x - x0) * scale; };
   auto pz = [&](double z) { return (z1 - z) * scale; };
   std::ostringstream o;
@@ -417,6 +421,9 @@ std::string chuteFigureSvg(const ChuteSpec& c, const ChuteLayout& L) {
   o << "<text x=\"8\" y=\"" << y << "\" font-weight=\"bold\">" << chuteTypeName(c.type) << ": drop " << c.dropHeight
     << " m, belts " << c.beltSpeed << " m/s, " << c.massFlowRate << " t/h over " << c.beltWidth
     << " m (solid: the stream's path; dashed: its edges in flight off the pulley)</text>\n";
+  y += 18;
+  o << "<text x=\"8\" y=\"" << y << "\">zones: feed belt, landing and receiving belt by place (shaded); chute: "
+       "pellets touching the chute, directly or through other pellets; free fall: touching nothing past the pulley</text>\n";
   for (const auto& dm : L.dimensions) {
     y += 18;
     o << "<text x=\"8\" y=\"" << y << "\">" << dm.name << " = " << fmt(dm.value, 4) << " " << dm.units << ": "
