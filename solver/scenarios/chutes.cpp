@@ -512,7 +512,8 @@ ScenarioResult runChuteOnce(const ScenarioSpec& spec, std::uint64_t seed, RunObs
   if (!resume) (*feeder)(sim);  // the first batch at t = 0
 
   ScenarioResult r;
-  r.warnings = sim.checkTimeStep(std::sqrt(2 * 9.81 * c.dropHeight) + c.beltSpeed).warnings;
+  // the fastest impact: the stream off the belt falling the whole drop (~10.4 m/s at 4.7 m, 4 m/s)
+  r.warnings = sim.checkTimeStep(std::sqrt(2 * 9.81 * c.dropHeight + c.beltSpeed * c.beltSpeed)).warnings;
   const ZoneRules zones = chuteZones(c, parts);
   SeriesObserver obs(r, out, chuteRegion(c), 0.0, c.duration, p0, p1, spec.snapshotInterval, &zones);
   obs.enableCheckpoints([&](const Simulation& s, StateWriter& w) {

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "solver/probe.hpp"
+#include "solver/simulation.hpp"
 
 using namespace pelletdem::solver;
 
@@ -93,6 +94,45 @@ TEST(Probe, MeasuredRestitutionEqualsTheInputForBothNormalLaws) {
                       target == ImpactProbeSpec::Target::Wall ? "wall" : "sphere", e, v, m);
           EXPECT_NEAR(m / e, 1.0, 0.02) << normalLawName(law) << " e " << e << " v " << v;
         }
+}
+
+// The time-step check's contact duration is the damped one the solver produces: a pellet
+// sphere on steel at e = 0.02 and 3 m/s lasts what the probe measures (within 2 %), 2.2 times
+// the elastic Hertz time; the paper's 1.73e-5 s resolves it in >= 20 steps (36), a step of 1/18
+// of it does not and is warned about.
+TEST(Probe, TimeStepCheckUsesTheDampedContactDuration) {
+  ImpactProbeSpec s;
+  s.radius = 0.006;
+  s.density = 1389;
+  s.youngs = 1e8;
+  s.poisson = 0.1;
+  s.restitution = 0.02;
+  s.friction = 0.4;
+  s.wallYoungs = 7e10;
+  s.speed = 3.0;
+  const ImpactProbeResult probe = runImpactProbe(s);
+  for (const double dt : {1.73e-5, probe.record.contactDuration / 18}) {
+    SimulationConfig c;
+    c.timeStep = dt;
+    Simulation sim(c);
+    const MaterialId pellet = sim.materials().add({"pellet", 1389, 1e8, 0.1});
+    const MaterialId steel = sim.materials().add({"steel", 7800, 7e10, 0.3});
+    const Interaction in{0.02, 0.4, 0.0};
+    sim.materials().setInteraction(pellet, pellet, in);
+    sim.materials().setInteraction(pellet, steel, in);
+    sim.materials().setInteraction(steel, steel, in);
+    TriangleMesh floor;
+    floor.addQuad(Vec3(-1, -1, 0), Vec3(1, -1, 0), Vec3(1, 1, 0), Vec3(-1, 1, 0));
+    sim.addWall("floor", floor, steel);
+    sim.addSphere(Vec3(0, 0, 0.5), 0.006, pellet);
+    const TimeStepReport r = sim.checkTimeStep(3.0);
+    std::printf("[time step] dt %.3g s: contact %.4g s (probe %.4g s, elastic %.4g s), %.1f steps, %zu warnings\n", dt,
+                r.hertzContactTime, probe.record.contactDuration, probe.hertz.contactDuration, r.stepsPerContact,
+                r.warnings.size());
+    EXPECT_NEAR(r.hertzContactTime / probe.record.contactDuration, 1.0, 0.02);
+    EXPECT_GT(r.hertzContactTime / probe.hertz.contactDuration, 2.0);
+    EXPECT_EQ(r.warnings.size(), r.stepsPerContact < 20 ? 1u : 0u);
+  }
 }
 
 // Bad probe input fails with one line naming the field and its allowed range; nothing runs.
