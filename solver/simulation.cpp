@@ -1,8 +1,7 @@
 #include "solver/simulation.hpp"
 
-#include "solver/normal_impact.hpp"
-
 #include "solver/body_drift_batch.hpp"
+#include "solver/normal_impact.hpp"
 #include "solver/pair_contact_batch.hpp"
 #include "solver/pair_search_kernel.hpp"
 #include "solver/rigid_rotation.hpp"

@@ -257,6 +257,7 @@ void checkChute(const v1::Chute& c, sc::ChuteSpec& t, sc::ScenarioSpec& s) {
   checkWallMaterial(s, f + "wall_material", c.has_wall_material(), c.wall_material(), t.wallMaterial);
   checkWallMaterial(s, f + "belt_material", c.has_belt_material(), c.belt_material(), t.beltMaterial);
   // the feeder's batches must land and settle before the head pulley (t is s.chute)
+  if (const auto problem = sc::sliceWidthProblem(s)) fail(f + "belt_width", *problem);
   if (const auto problem = sc::feedLengthProblem(s)) fail(f + "feed_length", *problem);
 }
 

@@ -344,6 +344,27 @@ FeedInsertion feedInsertion(const ChuteSpec& c, const PelletModel& model, double
   return out;
 }
 
+std::optional<std::string> sliceWidthProblem(const ScenarioSpec& spec) {
+  const ChuteSpec& c = spec.chute;
+  if (!c.periodicSides) return std::nullopt;
+  double length = 0, radius = 0;
+  const PelletModel model = makePelletModel(spec.pelletModel);
+  for (const auto& v : model.variants)
+    for (const auto& sp : v.spheres) {
+      length = std::max(length, 2 * (std::abs(sp.centre.z()) + sp.radius));
+      radius = std::max(radius, sp.radius);
+    }
+  const double cells = 3 * (2 * radius + kChuteSkinPerRadius * radius);
+  const double least = std::max(2 * length, cells);
+  if (c.beltWidth >= least) return std::nullopt;
+  std::ostringstream m;
+  m.precision(4);
+  m << "must be >= " << least << " m with periodic_sides for pellet_model " << spec.pelletModel << " (got "
+    << c.beltWidth << "): the slice must hold two pellet lengths (" << 2 * length << " m) and three neighbour cells ("
+    << cells << " m)";
+  return m.str();
+}
+
 std::optional<std::string> feedLengthProblem(const ScenarioSpec& spec) {
   const ChuteSpec& c = spec.chute;
   double density = 0;
@@ -605,6 +626,7 @@ ScenarioResult runChute(const ScenarioSpec& spec, RunObserver* out, const std::a
                                  "the belt; chute_type ") + chuteTypeName(c.type) + " needs side walls (periodic_sides false)");
   if (!(c.feedLength >= 0.5 && c.receivingLength >= 1.0))
     throw SetupError("scenario.chute: feed_length must be >= 0.5 m and receiving_length >= 1 m");
+  if (const auto problem = sliceWidthProblem(spec)) throw SetupError("scenario.chute.belt_width " + *problem);
   if (const auto problem = feedLengthProblem(spec)) throw SetupError("scenario.chute.feed_length " + *problem);
   if (out) out->onPhase("flow");
   ScenarioResult total;

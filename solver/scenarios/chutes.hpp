@@ -98,6 +98,12 @@ FeedInsertion feedInsertion(const ChuteSpec& spec, const PelletModel& model, dou
 /// why. The one check of it, at the API boundary and in runChute.
 std::optional<std::string> feedLengthProblem(const ScenarioSpec& spec);
 
+/// Whether a periodic slice (spec.chute.periodic_sides) is too narrow for its pellets: it must
+/// hold two pellet lengths side by side across it, and three neighbour-grid cells (the solver's
+/// least period: 3 x (the largest sphere's diameter + the chutes' skin)). Then what the field
+/// belt_width is told after its name. The one check of it, at the API boundary and in runChute.
+std::optional<std::string> sliceWidthProblem(const ScenarioSpec& spec);
+
 /// Steady state of a series (documented rule): the first time t at which the means of `field`
 /// (default: the domain's mean compressive force, the paper's statistic) over the windows
 /// [t, t + w] and [t + w, t + 2w] (w = 0.25 s) differ by less than 5 % and stay so for every
