@@ -36,6 +36,12 @@ if(PELLETDEM_FUZZ AND PELLETDEM_WITH_SERVER)
   set_tests_properties(scenario_fuzz PROPERTIES TIMEOUT 300 PROCESSORS 1)
 endif()
 
+# The paper's findings judged against a comparison table (examples/python/paper_verdict.py).
+if(Python3_Interpreter_FOUND)
+  add_test(NAME python_verdict_test COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_verdict.py)
+  set_tests_properties(python_verdict_test PROPERTIES TIMEOUT 60)
+endif()
+
 # The manual names every scenario field and every CLI / pelletdemd command and option.
 if(Python3_Interpreter_FOUND AND TARGET pelletdem AND TARGET pelletdemd)
   add_test(NAME docs_manual
