@@ -16,7 +16,7 @@ namespace {
 void checkRunId(const std::string& id, const std::string& field = "run_id") {
   if (!ResultsStore::validRunId(id))
     throw api::ValidationError(field, "must be 1-64 characters of [A-Za-z0-9_-], got '" +
-                                          id.substr(0, 80) + "'");
+                                          api::printable(id) + "'");
 }
 
 /// Runs `f`, mapping the errors of the layers below to status codes.

@@ -797,7 +797,10 @@ void Simulation::rebuildNeighbors(const std::vector<std::uint32_t>* newToOld) {
 
   // walls: bin triangles into the cells they can reach (static walls once, moving walls at every
   // rebuild), then each sphere collects the candidates of its own cell
-  if (staticBinsDirty_) {
+  // (before any sphere exists the cell size is a placeholder of 1e-6 m: binning the walls
+  // into such cells would take the memory and time of billions of cells; they are binned at the
+  // first rebuild with spheres)
+  if (staticBinsDirty_ && maxRadius_ > 0) {
     // fixed walls in world coordinates; moving walls once each in their rest frame (a sphere is
     // looked up at its position relative to the wall), so rigid motion never needs rebinning
     std::vector<WallId> fixed;

@@ -159,8 +159,10 @@ std::vector<ChutePart> chuteParts(const ChuteSpec& s) {
       break;
     }
     case ChuteType::Custom: {
-      if (s.customStlPath.empty()) throw SetupError("scenario.chute.custom_stl_path is required for chute_type custom");
-      TriangleMesh m = readStl(s.customStlPath);
+      if (s.customStlPath.empty() && s.customStlData.empty())
+        throw SetupError("scenario.chute.custom_stl_path is required for chute_type custom");
+      TriangleMesh m = s.customStlData.empty() ? readStl(s.customStlPath)
+                                               : readStlFromString(s.customStlData, "scenario.chute.custom_stl_path");
       if (!m.isClosed())
         throw SetupError("scenario.chute.custom_stl_path: the STL is not a closed surface (every edge must be shared by two triangles)");
       orientOutward(m);

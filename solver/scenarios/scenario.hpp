@@ -93,6 +93,9 @@ struct ChuteSpec {
   /// (rockbox, sloped, hood, hood_spoon): a helix or a custom STL does not repeat across the belt.
   bool periodicSides = false;
   std::string customStlPath;    ///< type Custom: a closed STL of the chute (m)
+  /// type Custom: the STL's bytes, read by the caller (the server opens the file without
+  /// following links); empty: the solver reads customStlPath itself
+  std::string customStlData;
   std::string wallMaterial = "steel";
   std::string beltMaterial = "steel";  ///< paper Table 2 gives only steel walls
 };

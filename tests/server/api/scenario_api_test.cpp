@@ -4,10 +4,16 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <limits>
 
 #include "server/api/scenario_api.hpp"
+#include "solver/mesh.hpp"
+#include "solver/scenarios/chutes.hpp"
 #include "solver/scenarios/fidelity.hpp"
 
 using namespace pelletdem;
@@ -31,7 +37,11 @@ const BadCase kBad[] = {
     {"NegativeBondRadius", R"({"bond": {"radius": -0.001}, "tumblingCan": {}})", "scenario.bond.radius",
      "must be > 0, got -0.001"},
     {"NegativeCanWidth", R"({"tumblingCan": {"width": -0.3}})", "scenario.tumbling_can.width", "must be > 0.05"},
-    {"ZeroTimeStep", R"({"timeStep": 0, "tumblingCan": {}})", "scenario.time_step", "must be > 0, got 0"},
+    {"ZeroTimeStep", R"({"timeStep": 0, "tumblingCan": {}})", "scenario.time_step", "must be >= 1e-08, got 0"},
+    {"SubnormalTimeStep", R"({"timeStep": 1e-320, "tumblingCan": {}})", "scenario.time_step",
+     "must be >= 1e-08, got 1e-320"},
+    {"SubnormalSettleTime", R"({"settleTime": 1e-320, "tumblingCan": {}})", "scenario.settle_time",
+     "must be 0 or a normal number (at least 2.2250738585072014e-308 in magnitude), got 1e-320"},
     {"HugeTimeStep", R"({"timeStep": 0.01, "tumblingCan": {}})", "scenario.time_step", "must be < 0.001"},
     {"UnknownPelletModel", R"({"pelletModel": "cube", "tumblingCan": {}})", "scenario.pellet_model",
      "must be one of simple, simple_bonded, advanced"},
@@ -62,7 +72,7 @@ const BadCase kBad[] = {
     {"PoissonHalf", R"({"materials": [{"name": "pellet", "poissonRatio": 0.5}], "tumblingCan": {}})",
      "scenario.materials[0].poisson_ratio", "must be < 0.5, got 0.5"},
     {"NegativeDensity", R"({"materials": [{"name": "pellet", "density": -1389}], "tumblingCan": {}})",
-     "scenario.materials[0].density", "must be > 0, got -1389"},
+     "scenario.materials[0].density", "must be >= 1, got -1389"},
     {"NewMaterialIncomplete", R"({"materials": [{"name": "oak", "youngsModulus": 1e10,
        "poissonRatio": 0.3}], "tumblingCan": {}})",
      "scenario.materials[0].density", "is required for the new material 'oak'"},
@@ -105,14 +115,22 @@ const BadCase kBad[] = {
     {"CustomChuteWithoutStl", R"({"chute": {"type": "custom"}})", "scenario.chute.custom_stl_path",
      "must be the absolute path of an .stl file"},
     {"CustomChuteMissingStl", R"({"chute": {"type": "custom", "customStlPath": "/nonexistent/c.stl"}})",
-     "scenario.chute.custom_stl_path", "names no readable file"},
+     "scenario.chute.custom_stl_path", "names no regular file the server can read without following a symbolic link"},
+    {"CustomChuteRelativeStl", R"({"chute": {"type": "custom", "customStlPath": "c.stl"}})",
+     "scenario.chute.custom_stl_path", "must be the absolute path of an .stl file, got 'c.stl'"},
+    {"CustomChuteDotDot", R"({"chute": {"type": "custom", "customStlPath": "/tmp/../etc/c.stl"}})",
+     "scenario.chute.custom_stl_path", "must not contain '..'"},
     {"ChuteReplicates", R"({"chute": {"type": "sloped", "replicates": 11}})", "scenario.chute.replicates",
      "must be <= 10, got 11"},
     {"MissingChuteType", R"({"chute": {}})", "scenario.chute.type", "got ''"},
     {"PeriodicTralix", R"({"chute": {"type": "tralix", "periodicSides": true}})", "scenario.chute.periodic_sides",
      "must be false for type tralix: only rockbox, sloped, hood and hood_spoon repeat across the belt"},
     {"NegativeBeltSpeed", R"({"chute": {"type": "rockbox", "beltSpeed": -4}})", "scenario.chute.belt_speed",
-     "must be > 0, got -4"},
+     "must be >= 0.1, got -4"},
+    {"TinyMassFlowRate", R"({"fidelity": "quick", "chute": {"type": "hood", "massFlowRate": 0.01}})",
+     "scenario.chute.mass_flow_rate", "must be >= 0.1"},
+    {"SubnormalMassFlowRate", R"({"fidelity": "quick", "chute": {"type": "hood", "massFlowRate": 1e-320}})",
+     "scenario.chute.mass_flow_rate", "must be 0 or a normal number (at least 2.2250738585072014e-308 in magnitude), got 1e-320"},
     {"FeedBeltTooShortForTheRate",
      R"({"fidelity": "quick", "chute": {"type": "hood", "beltWidth": 0.1, "massFlowRate": 87, "feedLength": 1}})",
      "scenario.chute.feed_length", " m for mass_flow_rate 87 t/h over belt_width 0.1 m at belt_speed 4 m/s (got 1)"},
@@ -133,6 +151,26 @@ const BadCase kBad[] = {
      "must be >= 1, got 0"},
     {"BulkDensityUnderfill", R"({"bulkDensity": {"overfill": 0.5}})", "scenario.bulk_density.overfill",
      "must be >= 1, got 0.5"},
+    // ranges of the solver's own set-up checks: once accepted here, failed at set-up
+    {"BulkDensityOverfillAboveTheSolvers", R"({"bulkDensity": {"overfill": 4}})", "scenario.bulk_density.overfill",
+     "must be <= 3, got 4"},
+    {"BulkDensityExpectedDensityTooLow", R"({"bulkDensity": {"expectedBulkDensity": 20}})",
+     "scenario.bulk_density.expected_bulk_density", "must be > 50, got 20"},
+    {"BulkDensityTinyContainer", R"({"bulkDensity": {"diameter": 0.04}})", "scenario.bulk_density.diameter",
+     "must be > 0.05, got 0.04"},
+    {"LiftingCanLiftBelowTheFill", R"({"liftingCan": {"fillHeight": 0.145, "liftHeight": 0.1}})",
+     "scenario.lifting_can.lift_height", "must be >= fill_height + 0.01 m (0.155), got 0.1"},
+    {"LiftingCanShallowFill", R"({"liftingCan": {"fillHeight": 0.01}})", "scenario.lifting_can.fill_height",
+     "must be > 0.02, got 0.01"},
+    {"LedgeNarrowBox", R"({"ledgeTest": {"depth": 0.02}})", "scenario.ledge_test.depth", "must be > 0.03, got 0.02"},
+    {"SampleSmallerThanAPellet", R"({"sampleMass": 1e-30, "tumblingCan": {}})", "scenario.sample_mass",
+     "kg (one simple pellet), got 1e-30"},
+    {"SampleDoesNotFitTheCan", R"({"sampleMass": 10, "tumblingCan": {"width": 0.2, "height": 0.2, "depth": 0.1, "baffleLength": 0}})",
+     "scenario.sample_mass", "pellets, which do not fit the tumbling can (room for"},
+    {"MaxRunSecondsAboveTheServers", R"({"maxRunSeconds": 1e9, "tumblingCan": {}})", "scenario.max_run_seconds",
+     "must be <= 172800 (the server's --max-run-seconds), got 1000000000"},
+    {"ControlCharactersAreEscaped", R"({"pelletModel": "a\nFORGED", "tumblingCan": {}})", "scenario.pellet_model",
+     "got 'a\\nFORGED'"},
     {"UnknownFidelity", R"({"fidelity": "fast", "tumblingCan": {}})", "scenario.fidelity",
      "must be quick or paper, got 'fast'"},
     {"LongName", nullptr, "scenario.name", "must be at most 128 characters"},
@@ -172,9 +210,8 @@ TEST(PrepareScenario, OversizedStlIsRefused) {
     ADD_FAILURE() << "accepted";
   } catch (const ValidationError& e) {
     EXPECT_EQ(e.field(), "scenario.chute.custom_stl_path");
-    EXPECT_NE(std::string(e.what()).find("has 67108865 bytes; at most 67108864 (64 MiB) are allowed"),
-              std::string::npos)
-        << e.what();
+    EXPECT_NE(std::string(e.what()).find("names a file larger than the 64 MiB allowed"), std::string::npos) << e.what();
+    EXPECT_EQ(std::string(e.what()).find("67108865"), std::string::npos) << "the size is not told: " << e.what();
   }
   std::filesystem::remove(stl);
 }
@@ -369,6 +406,267 @@ TEST(RunState, NamesRoundTrip) {
   for (const char* n : {"QUEUED", "RUNNING", "SUCCEEDED", "FAILED", "CANCELLED", "INTERRUPTED"})
     EXPECT_EQ(api::runStateName(api::runStateFromName(n)), n);
   EXPECT_EQ(api::runStateFromName("bogus"), v1::RUN_STATE_UNSPECIFIED);
+}
+
+
+// ---- issue 35: admission by cost, no subnormal anywhere, files, escaping ----
+
+/// The smallest valid scenario that reaches `field` (a field of the kind's message, of a
+/// material, an interaction, the bond or the region).
+v1::Scenario baseFor(const google::protobuf::FieldDescriptor* kindField) {
+  v1::Scenario s;
+  if (!kindField) {
+    s.mutable_tumbling_can();
+  } else if (kindField->name() == "chute") {
+    s.set_fidelity("quick");
+    s.mutable_chute()->set_type("hood");
+  } else {
+    s.GetReflection()->MutableMessage(&s, kindField);
+  }
+  return s;
+}
+
+/// Every double field of the scenario schema, reached by reflection (a field added later is
+/// walked too): set to a subnormal number in a scenario that is valid otherwise, it is refused
+/// with that field's path.
+TEST(PrepareScenario, SubnormalIsRefusedInEveryNumericField) {
+  using FD = google::protobuf::FieldDescriptor;
+  const auto* scenario = v1::Scenario::descriptor();
+  int walked = 0;
+  // (message, path, how to reach it in a scenario)
+  std::function<void(const google::protobuf::Descriptor*, const std::string&, const FD*,
+                     const std::function<google::protobuf::Message*(v1::Scenario&)>&)>
+      walk = [&](const google::protobuf::Descriptor* d, const std::string& path, const FD* kind,
+                 const std::function<google::protobuf::Message*(v1::Scenario&)>& reach) {
+        for (int k = 0; k < d->field_count(); ++k) {
+          const FD* f = d->field(k);
+          const bool isKind = d == scenario && f->containing_oneof() != nullptr;
+          if (f->cpp_type() == FD::CPPTYPE_MESSAGE) {
+            const std::string sub = path + "." + f->name() + (f->is_repeated() ? "[0]" : "");
+            walk(f->message_type(), sub, isKind ? f : kind, [reach, f](v1::Scenario& s) {
+              google::protobuf::Message* m = reach(s);
+              const auto* r = m->GetReflection();
+              google::protobuf::Message* child = f->is_repeated() ? r->AddMessage(m, f) : r->MutableMessage(m, f);
+              // what the checks need around the field under test
+              if (f->message_type() == v1::Material::descriptor())
+                static_cast<v1::Material*>(child)->set_name("pellet");
+              if (f->message_type() == v1::Interaction::descriptor()) {
+                static_cast<v1::Interaction*>(child)->set_material_a("pellet");
+                static_cast<v1::Interaction*>(child)->set_material_b("pellet");
+              }
+              if (f->message_type() == v1::Region::descriptor()) {
+                auto* r2 = static_cast<v1::Region*>(child);
+                r2->mutable_min()->set_x(-1), r2->mutable_min()->set_y(-1), r2->mutable_min()->set_z(-1);
+                r2->mutable_max()->set_x(1), r2->mutable_max()->set_y(1), r2->mutable_max()->set_z(1);
+              }
+              return child;
+            });
+            continue;
+          }
+          if (f->cpp_type() != FD::CPPTYPE_DOUBLE && f->cpp_type() != FD::CPPTYPE_FLOAT) continue;
+          for (const double sub : {std::numeric_limits<double>::denorm_min(), 1e-310, -1e-320}) {
+            v1::Scenario s = baseFor(kind);
+            google::protobuf::Message* m = reach(s);
+            if (f->cpp_type() == FD::CPPTYPE_DOUBLE) {
+              if (f->is_repeated())
+                m->GetReflection()->AddDouble(m, f, sub);
+              else
+                m->GetReflection()->SetDouble(m, f, sub);
+            } else {
+              m->GetReflection()->SetFloat(m, f, static_cast<float>(sub));
+            }
+            const std::string want = path + "." + f->name() + (f->is_repeated() ? "[0]" : "");
+            try {
+              api::prepareScenario(s);
+              ADD_FAILURE() << want << " = " << sub << " accepted";
+            } catch (const ValidationError& e) {
+              EXPECT_EQ(e.field(), want) << e.what();
+              EXPECT_NE(std::string(e.what()).find("e-3"), std::string::npos) << "names the value: " << e.what();
+            }
+          }
+          ++walked;
+        }
+      };
+  walk(scenario, "scenario", nullptr, [](v1::Scenario& s) -> google::protobuf::Message* { return &s; });
+  EXPECT_GE(walked, 45);  // the numeric fields of the schema today
+}
+
+TEST(PrepareScenario, TinyRateChuteIsRefused) {
+  for (const char* rate : {"0.01", "1e-300"}) {
+    try {
+      api::prepareScenario(api::parseScenarioJson(std::string(R"({"fidelity": "quick", "chute": {"type": "hood", "massFlowRate": )") +
+                                                  rate + "}}"));
+      ADD_FAILURE() << rate << " t/h accepted";
+    } catch (const ValidationError& e) {
+      EXPECT_EQ(e.field(), "scenario.chute.mass_flow_rate") << e.what();
+      EXPECT_NE(std::string(e.what()).find("must be >= 0.1314 t/h (one simple pellet per 0.075 s batch"),
+                std::string::npos) << e.what();
+    }
+  }
+  // the least rate is the model's: a batch of 0.3 m of belt holds one pellet
+  const auto ok = api::prepareScenario(
+      api::parseScenarioJson(R"({"fidelity": "quick", "chute": {"type": "hood", "massFlowRate": 0.2}})"));
+  EXPECT_GE(ok.cost.pellets, 1);
+}
+
+TEST(PrepareScenario, ChuteSampleCapCountsTheChutesDuration) {
+  // 6e7 samples over the chute's 600 s (the top-level duration of 30 s gave 3e6 before: the cap
+  // looked at the wrong duration)
+  try {
+    api::prepareScenario(api::parseScenarioJson(
+        R"({"fidelity": "quick", "timeStep": 1e-5, "outputInterval": 1e-5, "chute": {"type": "hood", "duration": 600}})"));
+    ADD_FAILURE() << "accepted";
+  } catch (const api::CostLimitError& e) {
+    EXPECT_EQ(e.field(), "scenario.output_interval") << e.what();
+    EXPECT_NE(std::string(e.what()).find("gives 6e+07 samples (600 s measured every 1e-05 s); at most 1e+06"),
+              std::string::npos) << e.what();
+  }
+  // replicates count: 3 x 4e5 samples
+  try {
+    api::prepareScenario(api::parseScenarioJson(
+        R"({"fidelity": "quick", "outputInterval": 2e-5, "chute": {"type": "hood", "duration": 8, "replicates": 3}})"));
+    ADD_FAILURE() << "accepted";
+  } catch (const api::CostLimitError& e) {
+    EXPECT_NE(std::string(e.what()).find("x 3 replicates"), std::string::npos) << e.what();
+  }
+  // a can with the same numbers is refused as before
+  EXPECT_THROW(api::prepareScenario(api::parseScenarioJson(
+                   R"({"timeStep": 1e-5, "outputInterval": 1e-5, "duration": 600, "tumblingCan": {}})")),
+               api::CostLimitError);
+}
+
+TEST(PrepareScenario, CostLimitsNameTheFieldThatDrivesThem) {
+  api::AdmissionLimits tight;
+  tight.maxSpheres = 1e5;
+  try {
+    api::prepareScenario(api::parseScenarioJson(R"({"fidelity": "paper", "chute": {"type": "sloped"}})"), tight);
+    ADD_FAILURE() << "accepted";
+  } catch (const api::CostLimitError& e) {
+    EXPECT_EQ(e.field(), "scenario.chute.mass_flow_rate") << e.what();
+    EXPECT_NE(std::string(e.what()).find("spheres at once"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("(--max-spheres)"), std::string::npos) << e.what();
+  }
+  try {
+    api::prepareScenario(api::parseScenarioJson(R"({"timeStep": 1e-7, "duration": 600, "tumblingCan": {}})"));
+    ADD_FAILURE() << "accepted";
+  } catch (const api::CostLimitError& e) {
+    EXPECT_EQ(e.field(), "scenario.time_step") << e.what();
+    EXPECT_NE(std::string(e.what()).find("(--max-steps)"), std::string::npos) << e.what();
+  }
+  api::AdmissionLimits small;
+  small.maxRunMemory = 100e6;
+  try {
+    api::prepareScenario(api::parseScenarioJson(R"({"fidelity": "paper", "chute": {"type": "rockbox"}})"), small);
+    ADD_FAILURE() << "accepted";
+  } catch (const api::CostLimitError& e) {
+    EXPECT_NE(std::string(e.what()).find("(--max-run-memory)"), std::string::npos) << e.what();
+  }
+  // the paper's own set-ups pass the defaults
+  for (const char* ok : {R"({"tumblingCan": {}, "pelletModel": "advanced_bonded"})", R"({"fidelity": "paper", "chute": {"type": "tralix"}})",
+                         R"({"ledgeTest": {}})", R"({"liftingCan": {}})", R"({"bulkDensity": {}})"})
+    EXPECT_NO_THROW(api::prepareScenario(api::parseScenarioJson(ok))) << ok;
+}
+
+TEST(PrepareScenario, InteractionsBeyondTheLimitAreRefusedAndValidationIsLinear) {
+  // 64 materials and every pair of them (2080 interactions): the most the defaults allow
+  v1::Scenario s;
+  s.mutable_tumbling_can();
+  for (int k = 0; k < api::kMaxMaterials; ++k) {
+    auto* m = s.add_materials();
+    m->set_name(k < 2 ? (k == 0 ? "pellet" : "steel") : "m" + std::to_string(k));
+    m->set_density(1000), m->set_youngs_modulus(1e8), m->set_poisson_ratio(0.3);
+  }
+  for (int a = 0; a < api::kMaxMaterials; ++a)
+    for (int b = a; b < api::kMaxMaterials; ++b) {
+      auto* i = s.add_interactions();
+      i->set_material_a(s.materials(a).name());
+      i->set_material_b(s.materials(b).name());
+      i->set_static_friction(0.3);
+    }
+  ASSERT_EQ(s.interactions_size(), 2080);
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_NO_THROW(api::prepareScenario(s));
+  // (quadratic validation took 1 s for 16000 entries; this is well under a tenth of that)
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 1.0);
+  // 16000 entries: refused by count, before any is looked at
+  for (int k = s.interactions_size(); k < 16000; ++k) *s.add_interactions() = s.interactions(0);
+  try {
+    api::prepareScenario(s);
+    ADD_FAILURE() << "accepted";
+  } catch (const api::CostLimitError& e) {
+    EXPECT_EQ(e.field(), "scenario.interactions");
+    EXPECT_NE(std::string(e.what()).find("has 16000 entries; at most 2080 are allowed (--max-interactions)"),
+              std::string::npos) << e.what();
+  }
+  // and 65 materials by count too
+  auto* extra = s.add_materials();
+  extra->set_name("one_more");
+  EXPECT_THROW(api::prepareScenario(s), ValidationError);
+}
+
+/// A closed STL (the built-in hood as one mesh) in a fresh folder.
+struct StlFolder {
+  std::filesystem::path dir;
+  StlFolder() {
+    dir = std::filesystem::temp_directory_path() / ("pelletdem-stl-" + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir / "real");
+    sc::ChuteSpec hood;
+    hood.type = sc::ChuteType::Hood;
+    solver::writeStl(sc::chuteMesh(hood), (dir / "real" / "hood.stl").string());
+  }
+  ~StlFolder() { std::filesystem::remove_all(dir); }
+  std::string json(const std::filesystem::path& p) const {
+    return R"({"fidelity": "quick", "chute": {"type": "custom", "customStlPath": ")" + p.string() + R"("}})";
+  }
+};
+
+TEST(PrepareScenario, CustomStlIsOpenedWithoutFollowingLinks) {
+  StlFolder f;
+  const auto ok = api::prepareScenario(api::parseScenarioJson(f.json(f.dir / "real" / "hood.stl")));
+  EXPECT_FALSE(ok.spec.chute.customStlData.empty());  // read here, handed to the solver
+  // a link to a file the server can read, a link to the STL itself, a folder link on the way
+  { std::ofstream(f.dir / "secret") << "root:x:0:0:root:/root:/bin/bash\n"; }
+  std::filesystem::create_symlink(f.dir / "secret", f.dir / "secret.stl");
+  std::filesystem::create_symlink(f.dir / "real" / "hood.stl", f.dir / "link.stl");
+  std::filesystem::create_directory_symlink(f.dir / "real", f.dir / "linked");
+  for (const auto& p : {f.dir / "secret.stl", f.dir / "link.stl", f.dir / "linked" / "hood.stl"}) {
+    try {
+      api::prepareScenario(api::parseScenarioJson(f.json(p)));
+      ADD_FAILURE() << p << " accepted";
+    } catch (const ValidationError& e) {
+      EXPECT_EQ(e.field(), "scenario.chute.custom_stl_path");
+      EXPECT_NE(std::string(e.what()).find("without following a symbolic link"), std::string::npos) << e.what();
+    }
+  }
+  // a file that is no STL: the message tells nothing of its content or size
+  std::filesystem::copy_file(f.dir / "secret", f.dir / "secret2.stl");
+  try {
+    api::prepareScenario(api::parseScenarioJson(f.json(f.dir / "secret2.stl")));
+    ADD_FAILURE() << "accepted";
+  } catch (const ValidationError& e) {
+    const std::string w = e.what();
+    EXPECT_NE(w.find("does not hold a valid STL mesh"), std::string::npos) << w;
+    for (const char* leak : {"root", "bash", "33", "bytes"}) EXPECT_EQ(w.find(leak), std::string::npos) << w;
+  }
+  // --stl-dir: only files in that folder, resolved after opening
+  api::AdmissionLimits limits;
+  limits.stlDir = (f.dir / "real").string();
+  EXPECT_NO_THROW(api::prepareScenario(api::parseScenarioJson(f.json("hood.stl")), limits));
+  EXPECT_NO_THROW(api::prepareScenario(api::parseScenarioJson(f.json(f.dir / "real" / "hood.stl")), limits));
+  try {
+    api::prepareScenario(api::parseScenarioJson(f.json(f.dir / "secret2.stl")), limits);
+    ADD_FAILURE() << "accepted";
+  } catch (const ValidationError& e) {
+    EXPECT_NE(std::string(e.what()).find("must name a file in the server's --stl-dir"), std::string::npos) << e.what();
+  }
+  std::filesystem::create_symlink(f.dir / "secret2.stl", f.dir / "real" / "inside.stl");
+  EXPECT_THROW(api::prepareScenario(api::parseScenarioJson(f.json("inside.stl")), limits), ValidationError);
+}
+
+TEST(Printable, EscapesControlCharactersAndTruncates) {
+  EXPECT_EQ(api::printable("r-1\n2026-01-01 info FORGED"), "r-1\\n2026-01-01 info FORGED");
+  EXPECT_EQ(api::printable(std::string("a\0b\x1b[31m\xff", 9)), "a\\x00b\\x1b[31m\\xff");
+  EXPECT_EQ(api::printable(std::string(100, 'x'), 10), std::string(10, 'x') + "...");
 }
 
 }  // namespace
