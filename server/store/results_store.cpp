@@ -5,11 +5,17 @@
 
 #include <fcntl.h>
 #include <hdf5.h>
+#include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <array>
+#include <signal.h>
+
 #include <cerrno>
+#include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -28,13 +34,18 @@ namespace {
 // ---------------------------------------------------------------------------------------------
 // HDF5 plumbing
 
-/// Silences HDF5's own error stack printing (once per process): failures become StoreError.
+/// Silences HDF5's own error stack printing: failures become StoreError. Debian's HDF5 is
+/// built thread-safe, and then the automatic error printing is a setting of each thread's own
+/// stack: every thread that calls the store silences its own (a worker's failed write printed
+/// its whole stack on stderr, thousands of lines on a full disk).
 void silenceHdf5() {
   static std::once_flag once;
-  std::call_once(once, [] {
-    H5open();
+  std::call_once(once, [] { H5open(); });
+  thread_local bool silenced = false;
+  if (!silenced) {
     H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-  });
+    silenced = true;
+  }
 }
 
 /// One write at a time per process: the temporary name of a run is fixed by the contract.
@@ -79,7 +90,9 @@ class Handle {
   Closer close_ = nullptr;
 };
 
-/// The innermost message of the current HDF5 error stack ("" when empty).
+/// The innermost message of the current HDF5 error stack in one short line ("" when empty):
+/// the POSIX driver's "file write failed: time = ..., filename = ..., errno = 28, error message
+/// = 'No space left on device', ..." becomes "file write failed (No space left on device)".
 std::string hdf5Detail() {
   std::string detail;
   H5Ewalk2(
@@ -91,6 +104,15 @@ std::string hdf5Detail() {
       },
       &detail);
   H5Eclear2(H5E_DEFAULT);
+  const auto msg = detail.find("error message = '");
+  if (msg != std::string::npos) {
+    const auto from = msg + 17, to = detail.find('\'', msg + 17);
+    const std::string why = detail.substr(from, to == std::string::npos ? std::string::npos : to - from);
+    detail = detail.substr(0, std::min(detail.find(':'), detail.size())) + " (" + why + ")";
+  }
+  for (char& c : detail)
+    if (c == '\n' || c == '\r') c = ' ';
+  if (detail.size() > 300) detail = detail.substr(0, 300) + "...";
   return detail;
 }
 
@@ -404,6 +426,63 @@ void readColumn(hid_t group, const Column& c, std::vector<solver::ForceSample>& 
   }
 }
 
+/// Reads entries [from, from + n) of a column into ts[0, n) (ts sized by the caller).
+void readColumnRange(hid_t group, const Column& c, std::vector<solver::ForceSample>& ts, hsize_t from, hsize_t n,
+                     hsize_t total) {
+  const std::string what = std::string("cannot read /timeseries/") + c.name;
+  Handle ds = check(H5Dopen2(group, c.name, H5P_DEFAULT), H5Dclose, what);
+  Handle space = check(H5Dget_space(ds.get()), H5Sclose, what);
+  if (H5Sget_simple_extent_ndims(space.get()) != 1)
+    throw StoreError(std::string("/timeseries/") + c.name + " is not one-dimensional");
+  hsize_t len = 0;
+  check(H5Sget_simple_extent_dims(space.get(), &len, nullptr), what);
+  if (len != total)
+    throw StoreError(std::string("/timeseries/") + c.name + " has " + std::to_string(len) +
+                     " entries, /timeseries/time has " + std::to_string(total));
+  if (n == 0) return;
+  check(H5Sselect_hyperslab(space.get(), H5S_SELECT_SET, &from, nullptr, &n, nullptr), what);
+  Handle mem = check(H5Screate_simple(1, &n, nullptr), H5Sclose, what);
+  if (c.kind == Column::Kind::F64) {
+    std::vector<double> v(n);
+    check(H5Dread(ds.get(), H5T_NATIVE_DOUBLE, mem.get(), space.get(), H5P_DEFAULT, v.data()), what);
+    for (std::size_t i = 0; i < n; ++i) c.setF64(ts[i], v[i]);  // (a zone column: its element)
+  } else if (c.kind == Column::Kind::U32) {
+    std::vector<std::uint32_t> v(n);
+    check(H5Dread(ds.get(), H5T_NATIVE_UINT32, mem.get(), space.get(), H5P_DEFAULT, v.data()), what);
+    for (std::size_t i = 0; i < n; ++i) c.setU32(ts[i], v[i]);
+  } else {
+    std::vector<std::uint64_t> v(n);
+    check(H5Dread(ds.get(), H5T_NATIVE_UINT64, mem.get(), space.get(), H5P_DEFAULT, v.data()), what);
+    for (std::size_t i = 0; i < n; ++i) ts[i].*c.u64 = v[i];
+  }
+}
+
+/// Entries of /timeseries/time (0 without a series).
+hsize_t seriesLength(hid_t root) {
+  if (!hasLink(root, "timeseries")) return 0;
+  Handle ts = check(H5Gopen2(root, "timeseries", H5P_DEFAULT), H5Gclose, "cannot open /timeseries");
+  if (!hasLink(ts.get(), "time")) return 0;
+  Handle ds = check(H5Dopen2(ts.get(), "time", H5P_DEFAULT), H5Dclose, "cannot read /timeseries/time");
+  Handle space = check(H5Dget_space(ds.get()), H5Sclose, "cannot read /timeseries/time");
+  hsize_t n = 0;
+  if (H5Sget_simple_extent_ndims(space.get()) != 1) throw StoreError("/timeseries/time is not one-dimensional");
+  check(H5Sget_simple_extent_dims(space.get(), &n, nullptr), "cannot read /timeseries/time");
+  return n;
+}
+
+/// Samples [from, from + count) of the file's series (fewer at its end); `*total` its length.
+std::vector<solver::ForceSample> readSeriesRange(hid_t root, std::size_t from, std::size_t count, std::size_t* total) {
+  const hsize_t n = seriesLength(root);
+  if (total) *total = static_cast<std::size_t>(n);
+  if (from >= n || count == 0) return {};
+  const hsize_t take = std::min<hsize_t>(count, n - from);
+  std::vector<solver::ForceSample> out(take);
+  Handle ts = check(H5Gopen2(root, "timeseries", H5P_DEFAULT), H5Gclose, "cannot open /timeseries");
+  for (const auto& c : columns())
+    if (hasLink(ts.get(), c.name)) readColumnRange(ts.get(), c, out, from, take, n);
+  return out;
+}
+
 void writeSummary(hid_t file, const solver::ForceSummary& s) {
   Handle g = check(H5Gcreate2(file, "summary", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
                    "cannot create /summary");
@@ -562,7 +641,7 @@ void writeFile(const fs::path& path, const StoredRun& run) {
   if (!f.close()) fail("cannot close '" + file + "'");
 }
 
-StoredRun readFile(const fs::path& path) {
+StoredRun readFile(const fs::path& path, bool withSeries = true) {
   const std::string file = path.string();
   Handle f = check(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose,
                    "cannot open '" + file + "' (not an HDF5 file or unreadable)");
@@ -584,12 +663,19 @@ StoredRun readFile(const fs::path& path) {
     if (reservedRootAttributes().count(name)) continue;
     if (attributeClass(root, name) == H5T_STRING) run.attributes[name] = readStringAttr(root, name);
   }
-  if (hasLink(root, "timeseries")) {
+  if (!withSeries) {
+    // the count and the latest sample only (a server that starts on a large store)
+    std::size_t n = 0;
+    run.timeseries = readSeriesRange(root, 0, 0, &n);
+    if (n > 0) run.timeseries = readSeriesRange(root, n - 1, 1, &n);
+    run.sampleCount = n;
+  } else if (hasLink(root, "timeseries")) {
     Handle ts = check(H5Gopen2(root, "timeseries", H5P_DEFAULT), H5Gclose,
                       "cannot open /timeseries");
     if (hasLink(ts.get(), "time"))
       for (const auto& c : columns())
         if (hasLink(ts.get(), c.name)) readColumn(ts.get(), c, run.timeseries);
+    run.sampleCount = run.timeseries.size();
   }
   if (hasLink(root, "summary")) run.summary = readSummary(root);
   return run;
@@ -633,14 +719,83 @@ void requireValid(const std::string& runId) {
 
 // ---------------------------------------------------------------------------------------------
 
+namespace {
+/// Client text for a message: control characters and bytes >= 0x7f as \xNN, at most 80.
+std::string escaped(const std::string& text) {
+  std::string out;
+  for (std::size_t k = 0; k < text.size() && k < 80; ++k) {
+    const auto c = static_cast<unsigned char>(text[k]);
+    if (c < 0x20 || c >= 0x7f || c == '\\') {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\x%02x", c);
+      out += buf;
+    } else {
+      out += static_cast<char>(c);
+    }
+  }
+  return text.size() > 80 ? out + "..." : out;
+}
+}  // namespace
+
 InvalidRunId::InvalidRunId(const std::string& runId)
-    : StoreError("invalid run id '" + (runId.size() > 80 ? runId.substr(0, 80) + "..." : runId) +
-                 "': want 1-64 characters of [A-Za-z0-9_-]") {}
+    : StoreError("invalid run id '" + escaped(runId) + "': want 1-64 characters of [A-Za-z0-9_-]") {}
+
+std::string storeErrorSummary(const std::string& what) {
+  // the errno texts a store meets (their strerror spelling, as errnoText and HDF5 give them)
+  for (const int e : {ENOSPC, EDQUOT, EROFS, EACCES, EPERM, EIO, ENOTDIR, EISDIR, ENOENT, EMFILE, ENFILE, EFBIG})
+    if (what.find(errnoText(e)) != std::string::npos) return errnoText(e);
+  if (what.find("not a directory") != std::string::npos) return errnoText(ENOTDIR);
+  return "I/O error";
+}
 
 RunNotFound::RunNotFound(const std::string& runId) : StoreError("run '" + runId + "' not found") {}
 
-ResultsStore::ResultsStore(std::filesystem::path root) : root_(std::move(root)) {
+namespace {
+void reserveJournal(int fd);
+}  // namespace
+
+ResultsStore::ResultsStore(std::filesystem::path root, bool exclusive) : root_(std::move(root)) {
   silenceHdf5();
+  if (exclusive) {
+    // one server per store: the lock first, before anything in the store is touched (a second
+    // server used to mark the first one's running runs INTERRUPTED and remove its temporaries)
+    std::error_code mk;
+    fs::create_directories(root_, mk);
+    const fs::path lock = root_ / "pelletdemd.lock";
+    lockFd_ = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (lockFd_ < 0) {
+      const int e = errno;
+      throw StoreError("cannot open the store's lock '" + lock.string() + "': " + errnoText(e));
+    }
+    std::string text;
+    {
+      char buf[4096];
+      ssize_t n;
+      while ((n = ::pread(lockFd_, buf, sizeof buf, static_cast<off_t>(text.size()))) > 0 && text.size() < (1 << 20))
+        text.append(buf, static_cast<std::size_t>(n));
+    }
+    if (::flock(lockFd_, LOCK_EX | LOCK_NB) != 0) {
+      const int e = errno;
+      ::close(lockFd_);
+      lockFd_ = -1;
+      if (e != EWOULDBLOCK) throw StoreError("cannot lock the store '" + root_.string() + "': " + errnoText(e));
+      const std::string holder = text.substr(0, text.find('\n'));
+      throw StoreLockedError("store " + root_.string() + " is in use by " +
+                             (holder.empty() ? std::string("another process") : escaped(holder)) +
+                             " (its lock: " + lock.string() + "); one server per store");
+    }
+    previousLockText_ = std::move(text);
+    setLockText("pelletdemd pid " + std::to_string(::getpid()));
+  }
+  try {
+    open(exclusive);
+  } catch (...) {
+    if (lockFd_ >= 0) ::close(lockFd_);
+    throw;
+  }
+}
+
+void ResultsStore::open(bool exclusive) {
   const fs::path runs = runsDir(root_);
   std::error_code ec;
   fs::create_directories(runs, ec);
@@ -655,11 +810,20 @@ ResultsStore::ResultsStore(std::filesystem::path root) : root_(std::move(root)) 
   fs::create_directories(checkpoints, ec);
   if (ec) throw StoreError("cannot create store folder '" + checkpoints.string() + "': " + ec.message());
   // Temporaries are left only by a write that died (crash, kill): none of them is a result.
+  // The lock's holder removes them all; a store opened without the lock leaves those of a
+  // living writer (their names carry the writer's pid).
   std::lock_guard lock(writeMutex());
   for (const fs::path& dir : {runs, checkpoints}) {
     for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
       const std::string name = it->path().filename().string();
       if (!isTemporaryName(name)) continue;
+      if (!exclusive) {
+        const auto dot = name.rfind('.', name.rfind('.', name.rfind('.') - 1) - 1);
+        const std::string pid = dot == std::string::npos ? "" : name.substr(dot + 1, name.find('.', dot + 1) - dot - 1);
+        if (!pid.empty() && std::all_of(pid.begin(), pid.end(), [](char c) { return c >= '0' && c <= '9'; }) &&
+            pid.size() < 10 && std::stol(pid) != ::getpid() && ::kill(static_cast<pid_t>(std::stol(pid)), 0) == 0)
+          continue;
+      }
       std::error_code rm;
       fs::remove(it->path(), rm);
       if (rm)
@@ -667,6 +831,15 @@ ResultsStore::ResultsStore(std::filesystem::path root) : root_(std::move(root)) 
                          rm.message());
     }
     if (ec) throw StoreError("cannot list store folder '" + dir.string() + "': " + ec.message());
+  }
+  if (exclusive) {
+    // the journal's room, taken while there is room
+    const fs::path journal = root_ / "journal";
+    const int fd = ::open(journal.c_str(), O_WRONLY | O_APPEND | O_CREAT | O_CLOEXEC, 0644);
+    if (fd >= 0) {
+      reserveJournal(fd);
+      ::close(fd);
+    }
   }
 }
 
@@ -784,7 +957,207 @@ std::filesystem::path ResultsStore::pathOf(const std::string& runId) const {
 
 std::filesystem::path ResultsStore::temporaryPathOf(const std::string& runId) const {
   requireValid(runId);
-  return runsDir(root_) / ("." + runId + ".h5.tmp");
+  return runsDir(root_) / ("." + runId + "." + std::to_string(::getpid()) + ".h5.tmp");
+}
+
+ResultsStore::~ResultsStore() {
+  if (lockFd_ >= 0) ::close(lockFd_);  // (the lock goes with the descriptor)
+}
+
+void ResultsStore::setLockText(const std::string& text) const {
+  if (lockFd_ < 0) return;
+  // in place: the lock is on this descriptor, a rename would leave it on the old file
+  if (::pwrite(lockFd_, text.data(), text.size(), 0) == static_cast<ssize_t>(text.size()))
+    (void)::ftruncate(lockFd_, static_cast<off_t>(text.size()));
+}
+
+std::vector<solver::ForceSample> ResultsStore::readSeries(const std::string& runId, std::size_t from,
+                                                          std::size_t count, std::size_t* total) const {
+  silenceHdf5();
+  const fs::path path = pathOf(runId);
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) throw RunNotFound(runId);
+  try {
+    Handle f = check(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose,
+                     "cannot open '" + path.string() + "' (not an HDF5 file or unreadable)");
+    return readSeriesRange(f.get(), from, count, total);
+  } catch (const StoreError& e) {
+    throw StoreError("run '" + runId + "': " + e.what());
+  }
+}
+
+void ResultsStore::probeWritable() const {
+  const fs::path probe = runsDir(root_) / (".probe." + std::to_string(::getpid()) + ".h5.tmp");
+  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    const int e = errno;
+    throw StoreError("cannot create '" + probe.string() + "': " + errnoText(e));
+  }
+  const std::string block(4096, 'p');
+  const bool ok = ::write(fd, block.data(), block.size()) == static_cast<ssize_t>(block.size()) && ::fsync(fd) == 0;
+  const int e = errno;
+  ::close(fd);
+  ::unlink(probe.c_str());
+  if (!ok) throw StoreError("cannot write '" + probe.string() + "': " + errnoText(e));
+}
+
+// ---------------------------------------------------------------------------------------------
+// The journal: one JSON object of strings a line, appended and synced.
+
+namespace {
+constexpr off_t kJournalReserve = 1 << 20;
+
+std::string jsonString(const std::string& v) {
+  std::string o = "\"";
+  for (const unsigned char c : v) {
+    if (c == '"' || c == '\\') {
+      o += '\\';
+      o += static_cast<char>(c);
+    } else if (c < 0x20) {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\u%04x", c);
+      o += buf;
+    } else {
+      o += static_cast<char>(c);
+    }
+  }
+  return o + "\"";
+}
+
+std::string journalLine(const JournalRecord& r) {
+  std::string line = "{\"run_id\":";
+  line += jsonString(r.runId);
+  for (const auto& [k, v] : r.fields) {
+    line += ',';
+    line += jsonString(k);
+    line += ':';
+    line += jsonString(v);
+  }
+  line += "}\n";
+  return line;
+}
+
+/// A flat object of strings, as journalLine writes it; nullopt for anything else.
+std::optional<JournalRecord> parseJournalLine(const std::string& line) {
+  std::size_t i = 0;
+  auto ws = [&] {
+    while (i < line.size() && (line[i] == ' ' || line[i] == '\t')) ++i;
+  };
+  auto str = [&](std::string& out) {
+    ws();
+    if (i >= line.size() || line[i] != '"') return false;
+    ++i;
+    out.clear();
+    while (i < line.size() && line[i] != '"') {
+      if (line[i] == '\\') {
+        if (++i >= line.size()) return false;
+        const char e = line[i];
+        if (e == 'u') {
+          if (i + 4 >= line.size()) return false;
+          const unsigned v = static_cast<unsigned>(std::stoul(line.substr(i + 1, 4), nullptr, 16));
+          if (v < 0x80) out += static_cast<char>(v);
+          i += 4;
+        } else {
+          out += e == 'n' ? '\n' : e == 't' ? '\t' : e == 'r' ? '\r' : e;
+        }
+        ++i;
+      } else {
+        out += line[i++];
+      }
+    }
+    if (i >= line.size()) return false;
+    ++i;
+    return true;
+  };
+  try {
+    JournalRecord r;
+    ws();
+    if (i >= line.size() || line[i++] != '{') return std::nullopt;
+    for (;;) {
+      std::string k, v;
+      if (!str(k)) return std::nullopt;
+      ws();
+      if (i >= line.size() || line[i++] != ':') return std::nullopt;
+      if (!str(v)) return std::nullopt;
+      if (k == "run_id")
+        r.runId = v;
+      else
+        r.fields[k] = v;
+      ws();
+      if (i < line.size() && line[i] == ',') {
+        ++i;
+        continue;
+      }
+      if (i < line.size() && line[i] == '}') break;
+      return std::nullopt;
+    }
+    if (!ResultsStore::validRunId(r.runId)) return std::nullopt;
+    return r;
+  } catch (const std::exception&) {
+    return std::nullopt;
+  }
+}
+
+/// Keeps kJournalReserve bytes allocated past the journal's end (best effort): appends then
+/// write into blocks the file owns already, and a full disk still takes them.
+void reserveJournal(int fd) {
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) return;
+  (void)::fallocate(fd, FALLOC_FL_KEEP_SIZE, 0, st.st_size + kJournalReserve);
+}
+}  // namespace
+
+void ResultsStore::appendJournal(const JournalRecord& record) const {
+  const fs::path path = root_ / "journal";
+  const std::string line = journalLine(record);
+  const int fd = ::open(path.c_str(), O_WRONLY | O_APPEND | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    const int e = errno;
+    throw StoreError("cannot open the journal '" + path.string() + "': " + errnoText(e));
+  }
+  const ssize_t n = ::write(fd, line.data(), line.size());
+  int e = errno;
+  bool ok = n == static_cast<ssize_t>(line.size());
+  if (ok && ::fdatasync(fd) != 0) {
+    ok = false;
+    e = errno;
+  }
+  if (ok) {
+    struct stat st {};
+    // past half of the reserve: reserve again
+    if (::fstat(fd, &st) == 0 && st.st_blocks * 512 < st.st_size + kJournalReserve / 2) reserveJournal(fd);
+  }
+  ::close(fd);
+  if (!ok) throw StoreError("cannot write the journal '" + path.string() + "': " + errnoText(n < 0 ? e : ENOSPC));
+}
+
+std::vector<JournalRecord> ResultsStore::readJournal() const {
+  std::vector<JournalRecord> out;
+  std::ifstream in(root_ / "journal", std::ios::binary);
+  for (std::string line; std::getline(in, line);)
+    if (auto r = parseJournalLine(line)) out.push_back(std::move(*r));
+  return out;
+}
+
+void ResultsStore::rewriteJournal(const std::vector<JournalRecord>& keep) const {
+  const fs::path path = root_ / "journal", tmp = root_ / ".journal.tmp";
+  std::string text;
+  for (const auto& r : keep) text += journalLine(r);
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    const int e = errno;
+    throw StoreError("cannot create '" + tmp.string() + "': " + errnoText(e));
+  }
+  const bool ok = ::write(fd, text.data(), text.size()) == static_cast<ssize_t>(text.size()) && ::fsync(fd) == 0;
+  const int e = errno;
+  if (ok) reserveJournal(fd);
+  ::close(fd);
+  if (!ok || ::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int e2 = ok ? errno : e;
+    ::unlink(tmp.c_str());
+    throw StoreError("cannot rewrite the journal '" + path.string() + "': " + errnoText(e2));
+  }
+  fsyncPath(root_, true);
 }
 
 bool ResultsStore::exists(const std::string& runId) const {
@@ -794,6 +1167,7 @@ bool ResultsStore::exists(const std::string& runId) const {
 }
 
 void ResultsStore::write(const StoredRun& run) const {
+  silenceHdf5();
   requireValid(run.runId);
   validateForWrite(run);
   const fs::path finalPath = pathOf(run.runId);
@@ -865,6 +1239,7 @@ std::vector<solver::scenarios::ParticleSnapshot> ResultsStore::readSnapshots(con
 }
 
 std::vector<solver::scenarios::ParticleSnapshot> readSnapshotsFile(const std::filesystem::path& path) {
+  silenceHdf5();
   const std::string file = path.string();
   std::lock_guard lock(writeMutex());
   Handle f = check(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose,
@@ -964,12 +1339,17 @@ std::string xdmfText(const std::string& h5Name, const std::vector<solver::scenar
 }
 
 StoredRun ResultsStore::read(const std::string& runId) const {
+  return readRun(runId, true);
+}
+
+StoredRun ResultsStore::readRun(const std::string& runId, bool withSeries) const {
+  silenceHdf5();
   const fs::path path = pathOf(runId);
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) throw RunNotFound(runId);
   StoredRun run;
   try {
-    run = readFile(path);
+    run = readFile(path, withSeries);
   } catch (const StoreError& e) {
     throw StoreError("run '" + runId + "': " + e.what());
   }
@@ -979,7 +1359,9 @@ StoredRun ResultsStore::read(const std::string& runId) const {
   return run;
 }
 
-std::vector<StoredRun> ResultsStore::readAll(std::vector<std::string>* skipped) const {
+std::vector<StoredRun> ResultsStore::readAll(std::vector<std::string>* skipped, std::vector<DamagedRun>* damaged,
+                                             bool withSeries) const {
+  silenceHdf5();
   const fs::path runs = runsDir(root_);
   std::vector<std::string> ids;
   std::error_code ec;
@@ -1000,9 +1382,39 @@ std::vector<StoredRun> ResultsStore::readAll(std::vector<std::string>* skipped) 
   out.reserve(ids.size());
   for (const auto& id : ids) {
     try {
-      out.push_back(read(id));
+      out.push_back(readRun(id, withSeries));
     } catch (const StoreError& e) {
       if (skipped) skipped->push_back(e.what());
+      if (damaged) {
+        // the reason without the server's paths: a quoted path becomes "the file"
+        std::string reason = e.what();
+        for (std::size_t q = reason.find('\''); q != std::string::npos; q = reason.find('\'', q)) {
+          const std::size_t r = reason.find('\'', q + 1);
+          if (r == std::string::npos) break;
+          if (reason.substr(q, r - q).find('/') != std::string::npos) {
+            reason.replace(q, r - q + 1, "the file");
+            q += 8;
+          } else {
+            q = r + 1;
+          }
+        }
+        const std::string prefix = "run '" + id + "': ";
+        if (reason.rfind(prefix, 0) == 0) reason = reason.substr(prefix.size());
+        DamagedRun d{id, reason, ""};
+        std::error_code tec;
+        const auto mtime = fs::last_write_time(pathOf(id), tec);
+        if (!tec) {
+          const auto sys = std::chrono::time_point_cast<std::chrono::seconds>(
+              mtime - fs::file_time_type::clock::now() + std::chrono::system_clock::now());
+          const std::time_t t = std::chrono::system_clock::to_time_t(sys);
+          std::tm tm{};
+          gmtime_r(&t, &tm);
+          char buf[32];
+          std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%S.000Z", &tm);
+          d.modifiedAt = buf;
+        }
+        damaged->push_back(std::move(d));
+      }
     }
   }
   return out;

@@ -34,6 +34,31 @@ class RunNotFound : public StoreError {
   explicit RunNotFound(const std::string& runId);
 };
 
+/// Another process holds the store's lock (ResultsStore with `exclusive`); what() names it.
+class StoreLockedError : public StoreError {
+ public:
+  using StoreError::StoreError;
+};
+
+/// Why a store operation failed, in a few words and without paths ("No space left on device",
+/// "Read-only file system", ...), for clients and one-line logs.
+std::string storeErrorSummary(const std::string& what);
+
+/// A run file that exists but cannot be read: listed as DAMAGED with the reason.
+struct DamagedRun {
+  std::string runId;
+  std::string reason;  ///< without paths
+  std::string modifiedAt;  ///< the file's modification time, ISO 8601 UTC
+};
+
+/// One entry of the store's journal (STORE/journal): a run's end state made durable before it
+/// is published, also when its HDF5 file cannot be written, and the server's notes on a run
+/// (its deaths with the server). Fields are strings ("state", "error", "finished_at", ...).
+struct JournalRecord {
+  std::string runId;
+  std::map<std::string, std::string> fields;
+};
+
 /// Everything stored about one run. `state` is the proto enum's name without prefix:
 /// QUEUED, RUNNING, SUCCEEDED, FAILED, CANCELLED, INTERRUPTED.
 struct StoredRun {
@@ -50,6 +75,9 @@ struct StoredRun {
   double progress = 0;          ///< 0..1
   double wallSeconds = 0;
   std::vector<solver::ForceSample> timeseries;
+  /// read()/readAll(): the samples the file holds (readAll without series reads only the
+  /// last one into `timeseries`); not written
+  std::size_t sampleCount = 0;
   std::optional<solver::ForceSummary> summary;
   std::map<std::string, std::string> attributes;  ///< further root attributes (string)
   /// Particle snapshots (scenario.snapshot_interval): written to /snapshots with the XDMF
@@ -71,8 +99,14 @@ std::uint64_t fnv1a64(const std::string& text);
 
 class ResultsStore {
  public:
-  /// Opens (creating if needed) the store folder; removes stale temporary files.
-  explicit ResultsStore(std::filesystem::path root);
+  /// Opens (creating if needed) the store folder; removes stale temporary files. With
+  /// `exclusive` it first takes the store's lock (STORE/pelletdemd.lock, flock, held for this
+  /// object's life: one server per store) and throws StoreLockedError naming the holder (the
+  /// lock file's first line) if another process has it.
+  explicit ResultsStore(std::filesystem::path root, bool exclusive = false);
+  ~ResultsStore();
+  ResultsStore(const ResultsStore&) = delete;
+  ResultsStore& operator=(const ResultsStore&) = delete;
 
   /// Writes the whole run atomically: `temporaryPathOf(id)` is written, flushed, closed and
   /// fsynced, renamed to `pathOf(id)`, and the folder fsynced. Throws InvalidRunId for a bad id,
@@ -80,8 +114,34 @@ class ResultsStore {
   void write(const StoredRun& run) const;
   /// Reads one run; throws InvalidRunId, RunNotFound if missing, StoreError if unreadable.
   [[nodiscard]] StoredRun read(const std::string& runId) const;
-  /// Reads every run file; unreadable files are skipped and reported in `skipped`.
-  [[nodiscard]] std::vector<StoredRun> readAll(std::vector<std::string>* skipped = nullptr) const;
+  /// Reads every run file; unreadable files are skipped and reported in `skipped`, and those
+  /// with a valid run id as name also in `damaged`. Without time series (`withSeries` false)
+  /// only their sample counts are read (StoredRun::attributes["samples"]).
+  [[nodiscard]] std::vector<StoredRun> readAll(std::vector<std::string>* skipped = nullptr,
+                                               std::vector<DamagedRun>* damaged = nullptr,
+                                               bool withSeries = true) const;
+  /// Samples [from, from + count) of a run's stored series (fewer at its end) and in `*total`
+  /// the number stored; reads only that range. Throws as read().
+  [[nodiscard]] std::vector<solver::ForceSample> readSeries(const std::string& runId, std::size_t from,
+                                                            std::size_t count, std::size_t* total) const;
+  /// Writes, syncs and removes a small probe file: throws StoreError if the store cannot be
+  /// written (full, read-only, gone).
+  void probeWritable() const;
+
+  /// Appends a record to STORE/journal and syncs it (the file keeps 1 MiB allocated ahead, so
+  /// that a full disk still takes records). Throws StoreError.
+  void appendJournal(const JournalRecord& record) const;
+  /// Every record of the journal, oldest first (a torn last line is ignored).
+  [[nodiscard]] std::vector<JournalRecord> readJournal() const;
+  /// Replaces the journal by `keep` (atomically: temporary, sync, rename). Throws StoreError.
+  void rewriteJournal(const std::vector<JournalRecord>& keep) const;
+
+  /// Replaces the lock file's text (exclusive stores only): the holder on its first line, then
+  /// whatever the server keeps there (its heartbeat). Not synced: it outlives a crash of the
+  /// process, which is what it is for.
+  void setLockText(const std::string& text) const;
+  /// The lock file's text as the previous holder left it (exclusive stores; "" if none).
+  [[nodiscard]] const std::string& previousLockText() const { return previousLockText_; }
   [[nodiscard]] bool exists(const std::string& runId) const;
   /// The particle snapshots of a run's file (empty if it has none); throws as read().
   [[nodiscard]] std::vector<solver::scenarios::ParticleSnapshot> readSnapshots(const std::string& runId) const;
@@ -89,8 +149,8 @@ class ResultsStore {
   [[nodiscard]] std::filesystem::path xdmfPathOf(const std::string& runId) const;
   /// STORE/runs/<run_id>.h5; throws InvalidRunId.
   [[nodiscard]] std::filesystem::path pathOf(const std::string& runId) const;
-  /// STORE/runs/.<run_id>.h5.tmp, where `write` puts the file before renaming it; throws
-  /// InvalidRunId.
+  /// STORE/runs/.<run_id>.<pid>.h5.tmp, where `write` puts the file before renaming it (unique
+  /// per writing process); throws InvalidRunId.
   [[nodiscard]] std::filesystem::path temporaryPathOf(const std::string& runId) const;
   [[nodiscard]] const std::filesystem::path& root() const { return root_; }
 
@@ -111,7 +171,12 @@ class ResultsStore {
   static bool validRunId(const std::string& runId);
 
  private:
+  [[nodiscard]] StoredRun readRun(const std::string& runId, bool withSeries) const;
+  void open(bool exclusive);
+
   std::filesystem::path root_;
+  int lockFd_ = -1;
+  std::string previousLockText_;
 };
 
 /// The name of snapshot k: its group under /snapshots and the suffix of its exports ("00042").

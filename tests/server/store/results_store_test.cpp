@@ -25,6 +25,9 @@ using pelletdem::server::StoredRun;
 using pelletdem::server::StoredCheckpoint;
 using pelletdem::server::fnv1a64;
 using pelletdem::server::StoreError;
+using pelletdem::server::DamagedRun;
+using pelletdem::server::StoreLockedError;
+using pelletdem::server::storeErrorSummary;
 using pelletdem::solver::ForceSample;
 using pelletdem::solver::ForceSummary;
 namespace fs = std::filesystem;
@@ -439,7 +442,7 @@ TEST_F(StoreTest, UnwritableFolderGivesStoreError) {
     store.write(fullRun("x"));
     ADD_FAILURE() << "write into a missing folder succeeded";
   } catch (const StoreError& e) {
-    EXPECT_NE(std::string(e.what()).find("x.h5.tmp"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(".h5.tmp"), std::string::npos) << e.what();
   }
   EXPECT_EQ(::testing::internal::GetCapturedStderr(), "");
 }
@@ -539,10 +542,11 @@ TEST_F(StoreTest, KilledWriteLeavesThePreviousVersionIntact) {
   ResultsStore store(root);
   const StoredRun v1 = fullRun("victim", 20);
   store.write(v1);
-  const fs::path tmp = store.temporaryPathOf("victim");
 
   const pid_t child = ::fork();
   ASSERT_GE(child, 0);
+  // the child's temporary (its name carries the writer's pid)
+  const fs::path tmp = root / "runs" / (".victim." + std::to_string(child) + ".h5.tmp");
   if (child == 0) {
     // child: rewrite the run with a large time series (~100 MB) and get killed half-way
     int rc = 0;
@@ -598,4 +602,112 @@ TEST_F(StoreTest, KilledWriteLeavesThePreviousVersionIntact) {
   ASSERT_EQ(all.size(), 1u);
   expectSameRun(all[0], v1);
   EXPECT_TRUE(skipped.empty());
+}
+
+// ---- issue 35 ----
+
+TEST_F(StoreTest, OneServerPerStoreTheLockNamesItsHolder) {
+  const fs::path root = dir_ / "store";
+  {
+    ResultsStore first(root, true);
+    first.setLockText("pelletdemd pid 4242, listening on 127.0.0.1:1234\nrun r-x rotate 0.1\n");
+    try {
+      ResultsStore second(root, true);
+      ADD_FAILURE() << "a second holder took the lock";
+    } catch (const StoreLockedError& e) {
+      EXPECT_NE(std::string(e.what()).find("is in use by pelletdemd pid 4242, listening on 127.0.0.1:1234"),
+                std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("one server per store"), std::string::npos) << e.what();
+      EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << "one line: " << e.what();
+    }
+    // a reader without the lock leaves a living writer's temporary alone (the parent process
+    // stands for the writer: it lives)
+    { std::ofstream(root / "runs" / (".r-live." + std::to_string(::getppid()) + ".h5.tmp")) << "half"; }
+    ResultsStore reader(root);
+    EXPECT_TRUE(fs::exists(root / "runs" / (".r-live." + std::to_string(::getppid()) + ".h5.tmp")));
+  }
+  // released with its holder; the next one reads what the last one left (its heartbeat)
+  ResultsStore next(root, true);
+  EXPECT_NE(next.previousLockText().find("run r-x rotate 0.1"), std::string::npos) << next.previousLockText();
+  EXPECT_FALSE(fs::exists(root / "runs" / (".r-live." + std::to_string(::getppid()) + ".h5.tmp")));
+}
+
+TEST_F(StoreTest, JournalRoundTripsAndSurvivesATornLine) {
+  ResultsStore store(dir_ / "store", true);
+  store.appendJournal({"r-a", {{"state", "FAILED"}, {"error", "quote \" backslash \\ newline \n tab \t"}}});
+  store.appendJournal({"r-b", {{"state", "CANCELLED"}}});
+  { std::ofstream(dir_ / "store" / "journal", std::ios::app) << "{\"run_id\":\"r-c\",\"sta"; }  // a torn append
+  auto all = store.readJournal();
+  ASSERT_EQ(all.size(), 2u);
+  EXPECT_EQ(all[0].runId, "r-a");
+  EXPECT_EQ(all[0].fields.at("error"), "quote \" backslash \\ newline \n tab \t");
+  EXPECT_EQ(all[1].fields.at("state"), "CANCELLED");
+  store.rewriteJournal({all[1]});
+  all = store.readJournal();
+  ASSERT_EQ(all.size(), 1u);
+  EXPECT_EQ(all[0].runId, "r-b");
+  // room is kept allocated ahead of the journal's end (a full disk still takes records)
+  struct stat st {};
+  ASSERT_EQ(::stat((dir_ / "store" / "journal").c_str(), &st), 0);
+  EXPECT_GE(st.st_blocks * 512, st.st_size + (1 << 19));
+}
+
+TEST_F(StoreTest, ReadSeriesReadsARange) {
+  ResultsStore store(dir_ / "store");
+  store.write(fullRun("long", 25000));
+  std::size_t total = 0;
+  const auto page = store.readSeries("long", 10000, 10000, &total);
+  EXPECT_EQ(total, 25000u);
+  ASSERT_EQ(page.size(), 10000u);
+  const auto all = store.read("long").timeseries;
+  EXPECT_EQ(page.front().time, all[10000].time);
+  EXPECT_EQ(page.back().kineticEnergy, all[19999].kineticEnergy);
+  EXPECT_EQ(page.back().zonePellets[1], all[19999].zonePellets[1]);  // a zone column: its element
+  EXPECT_EQ(page.front().zoneMeanNormalForce[0], all[10000].zoneMeanNormalForce[0]);
+  EXPECT_EQ(store.readSeries("long", 24990, 10000, &total).size(), 10u);
+  EXPECT_TRUE(store.readSeries("long", 25000, 10, &total).empty());
+  // without series: the count and the last sample only
+  const auto light = store.readAll(nullptr, nullptr, false);
+  ASSERT_EQ(light.size(), 1u);
+  EXPECT_EQ(light[0].sampleCount, 25000u);
+  ASSERT_EQ(light[0].timeseries.size(), 1u);
+  EXPECT_EQ(light[0].timeseries[0].time, all.back().time);
+}
+
+TEST_F(StoreTest, DamagedFilesAreReportedWithAReasonWithoutPaths) {
+  ResultsStore store(dir_ / "store");
+  store.write(fullRun("good"));
+  { std::ofstream(store.pathOf("broken")) << "not hdf5 at all"; }
+  std::vector<DamagedRun> damaged;
+  const auto all = store.readAll(nullptr, &damaged);
+  ASSERT_EQ(all.size(), 1u);
+  ASSERT_EQ(damaged.size(), 1u);
+  EXPECT_EQ(damaged[0].runId, "broken");
+  EXPECT_NE(damaged[0].reason.find("not an HDF5 file"), std::string::npos) << damaged[0].reason;
+  EXPECT_EQ(damaged[0].reason.find(dir_.string()), std::string::npos) << damaged[0].reason;
+  EXPECT_EQ(damaged[0].modifiedAt.size(), 24u) << damaged[0].modifiedAt;
+}
+
+TEST_F(StoreTest, Hdf5StaysSilentOnEveryThread) {
+  // Debian's HDF5 is thread-safe: each thread has its own error stack and printing setting
+  ResultsStore store(dir_ / "store");
+  { std::ofstream(store.pathOf("junk")) << "garbage garbage garbage"; }
+  ::testing::internal::CaptureStderr();
+  std::thread t([&] {
+    try {
+      (void)store.read("junk");
+    } catch (const StoreError& e) {
+      EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << e.what();
+    }
+  });
+  t.join();
+  EXPECT_EQ(::testing::internal::GetCapturedStderr(), "");
+}
+
+TEST(StoreErrorSummary, SaysWhyWithoutPaths) {
+  EXPECT_EQ(storeErrorSummary("run 'x': cannot flush '/srv/store/runs/.x.1.h5.tmp' (HDF5: file write failed (No "
+                              "space left on device))"),
+            "No space left on device");
+  EXPECT_EQ(storeErrorSummary("cannot create '/a/b': Read-only file system"), "Read-only file system");
+  EXPECT_EQ(storeErrorSummary("something else"), "I/O error");
 }
