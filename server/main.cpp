@@ -10,8 +10,12 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include <unistd.h>
+
 #include <CLI/CLI.hpp>
 #include <csignal>
+#include <ctime>
+#include <memory>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -79,11 +83,42 @@ int main(int argc, char** argv) {
   app.add_flag("--resume-interrupted", resumeInterrupted,
                "at start, queue every INTERRUPTED run again: it goes on from its last checkpoint, or "
                "from the beginning without one (else: pelletdem resume RUN)");
-  int maxStreamsPerClient = 256;
-  app.add_option("--max-streams-per-client", maxStreamsPerClient,
+  pelletdem::server::ServiceOptions service;
+  app.add_option("--max-streams-per-client", service.maxStreamsPerClient,
                  "WatchRun streams one client address may hold open (more: RESOURCE_EXHAUSTED; 0: no limit)")
       ->check(CLI::Range(0, 1000000))
       ->capture_default_str();
+  app.add_option("--max-streams", service.maxStreams,
+                 "WatchRun streams open in all, every client together (more: RESOURCE_EXHAUSTED; 0: no limit)")
+      ->check(CLI::Range(0, 1000000))
+      ->capture_default_str();
+  // admission by cost: what one run may hold and do (estimated before it is queued)
+  auto& limits = service.limits;
+  app.add_option("--max-spheres", limits.maxSpheres, "spheres one run may hold at once (more: RESOURCE_EXHAUSTED)")
+      ->check(CLI::Range(1.0, 1e9))
+      ->capture_default_str();
+  app.add_option("--max-samples", limits.maxSamples, "time-series samples one run may record")
+      ->check(CLI::Range(1.0, 1e9))
+      ->capture_default_str();
+  app.add_option("--max-steps", limits.maxSteps, "time steps one run may take")
+      ->check(CLI::Range(1.0, 1e13))
+      ->capture_default_str();
+  double maxRunMemory = 0;
+  app.add_option("--max-run-memory", maxRunMemory,
+                 "bytes of memory one run may hold (estimated at submission, measured while it runs; suffixes "
+                 "k, M, G; default: 3/4 of the machine's memory shared by --workers)")
+      ->transform(CLI::AsSizeValue(false));
+  app.add_option("--max-run-seconds", limits.maxRunSeconds,
+                 "seconds of wall time one run may compute before it ends FAILED (a scenario's max_run_seconds "
+                 "may lower it; 0: no limit)")
+      ->check(CLI::Range(0.0, 1e9))
+      ->capture_default_str();
+  app.add_option("--max-interactions", limits.maxInteractions, "entries of a scenario's interactions")
+      ->check(CLI::Range(std::size_t{1}, std::size_t{1000000}))
+      ->capture_default_str();
+  app.add_option("--stl-dir", limits.stlDir,
+                 "folder a custom chute's STL must lie in (its path absolute or relative to it; checked after "
+                 "opening); without it any absolute path. Links are never followed");
   std::string tlsCert, tlsKey, tokenFile;
   bool insecure = false;
   app.add_option("--tls-cert", tlsCert, "PEM certificate chain: serve TLS (with --tls-key)");
@@ -96,6 +131,12 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", PELLETDEM_VERSION);
   CLI11_PARSE(app, argc, argv);
   opts.lendIdleThreads = !fixedThreads;
+  if (maxRunMemory <= 0) {
+    const double machine = static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * static_cast<double>(::sysconf(_SC_PAGESIZE));
+    maxRunMemory = machine > 0 ? 0.75 * machine / opts.workers : limits.maxRunMemory;
+  }
+  limits.maxRunMemory = maxRunMemory;
+  opts.maxRunMemory = maxRunMemory;
 
   // Signals go to sigwait in main only: block them before any thread starts.
   sigset_t signals;
@@ -129,6 +170,7 @@ int main(int argc, char** argv) {
   try {
     if (!tokenFile.empty()) {
       token = pelletdem::server::api::readBearerToken(tokenFile, "--token-file");
+      service.token = token;
       if (token.size() < 16)
         throw std::runtime_error("--token-file " + tokenFile + ": the token (first line) must have at least 16 characters");
     }
@@ -142,17 +184,25 @@ int main(int argc, char** argv) {
     return 1;
   }
 
+  std::unique_ptr<pelletdem::server::ResultsStore> storePtr;
   try {
-    pelletdem::server::ResultsStore store(storeDir);
+    // the store's lock first: one server per store
+    storePtr = std::make_unique<pelletdem::server::ResultsStore>(storeDir, true);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "pelletdemd: error: %s\n", e.what());
+    return 1;
+  }
+  try {
+    pelletdem::server::ResultsStore& store = *storePtr;
     pelletdem::server::RunManager manager(store, opts);
-    pelletdem::server::SimulationServiceImpl service(manager, token, maxStreamsPerClient);
+    pelletdem::server::SimulationServiceImpl serviceImpl(manager, service);
 
     grpc::EnableDefaultHealthCheckService(true);
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
     grpc::ServerBuilder builder;
     int port = 0;
     builder.AddListeningPort(listen, credentials, &port);
-    builder.RegisterService(&service);
+    builder.RegisterService(&serviceImpl);
     std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
     if (!server || port == 0) {
       std::fprintf(stderr, "pelletdemd: error: cannot listen on %s\n", listen.c_str());
@@ -160,22 +210,39 @@ int main(int argc, char** argv) {
       return 1;
     }
     if (resumeInterrupted) {
-      const int n = pelletdem::server::resumeInterruptedRuns(manager);
+      const int n = pelletdem::server::resumeInterruptedRuns(manager, limits);
       spdlog::info("--resume-interrupted: {} run{} queued again", n, n == 1 ? "" : "s");
     }
-    if (auto* health = server->GetHealthCheckService())
-      health->SetServingStatus(pelletdem::v1::SimulationService::service_full_name(), true);
+    // health follows the store: NOT_SERVING while it cannot be written
+    grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+    manager.setStoreHealthListener([health](bool writable) {
+      if (!health) return;
+      health->SetServingStatus("", writable);
+      health->SetServingStatus(pelletdem::v1::SimulationService::service_full_name(), writable);
+    });
     const std::string host = listen.substr(0, listen.rfind(':'));
+    {
+      const std::time_t now = std::time(nullptr);
+      std::tm tm{};
+      gmtime_r(&now, &tm);
+      char since[32];
+      std::strftime(since, sizeof since, "%Y-%m-%dT%H:%M:%SZ", &tm);
+      manager.setHolderDescription("pelletdemd pid " + std::to_string(::getpid()) + ", listening on " + host + ":" +
+                                   std::to_string(port) + ", since " + since);
+    }
     std::printf("listening on %s:%d\n", host.c_str(), port);
     std::fflush(stdout);
-    spdlog::info("listening on {}:{} (store {}, {} workers x {} threads, queue {}, {}, {})", host, port,
-                 store.root().string(), opts.workers, opts.threadsPerRun, opts.maxQueue,
-                 tlsCert.empty() ? "plaintext" : "TLS", token.empty() ? "no token" : "bearer token");
+    spdlog::info("listening on {}:{} (store {}, {} workers x {} threads, queue {}, {}, {}; a run at most {:.3g} "
+                 "spheres, {:.3g} samples, {:.0f} MB, {:.0f} s)",
+                 host, port, store.root().string(), opts.workers, opts.threadsPerRun, opts.maxQueue,
+                 tlsCert.empty() ? "plaintext" : "TLS", token.empty() ? "no token" : "bearer token", limits.maxSpheres,
+                 limits.maxSamples, limits.maxRunMemory / 1e6, limits.maxRunSeconds);
 
     int sig = 0;
     sigwait(&signals, &sig);
     spdlog::info("signal {}: shutting down", sig == SIGTERM ? "SIGTERM" : "SIGINT");
-    if (auto* health = server->GetHealthCheckService()) health->SetServingStatus(false);
+    manager.setStoreHealthListener({});
+    if (health) health->SetServingStatus(false);
     // running runs end INTERRUPTED and are stored; their watchers get the end
     if (!manager.shutdown(std::chrono::seconds(10))) {
       spdlog::error("a run did not stop; exiting without waiting for it");

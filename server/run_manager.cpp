@@ -1,8 +1,11 @@
 #include "server/run_manager.hpp"
 
+#include <malloc.h>
 #include <spdlog/spdlog.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <limits>
 #include <cstdio>
 #include <ctime>
 #include <random>
@@ -25,13 +28,14 @@ const char* runStateName(RunState s) {
     case RunState::Failed: return "FAILED";
     case RunState::Cancelled: return "CANCELLED";
     case RunState::Interrupted: return "INTERRUPTED";
+    case RunState::Damaged: return "DAMAGED";
   }
   return "UNSPECIFIED";
 }
 
 std::optional<RunState> runStateFromName(const std::string& name) {
   for (RunState s : {RunState::Queued, RunState::Running, RunState::Succeeded, RunState::Failed,
-                     RunState::Cancelled, RunState::Interrupted})
+                     RunState::Cancelled, RunState::Interrupted, RunState::Damaged})
     if (name == runStateName(s)) return s;
   return std::nullopt;
 }
@@ -118,6 +122,14 @@ struct RunManager::Record {
   std::vector<std::string> warnings;
   std::uint64_t version = 0;
   std::vector<std::weak_ptr<Subscription>> subscribers;
+  // the watchdog's view of a running run
+  bool inSetup = false;                 // from its start until its first event
+  Clock::time_point lastEvent{};        // its last sample, phase, progress or resume
+  double rssAtStart = 0;                // the process's resident bytes when it started
+  std::string failReason;               // set by the watchdog: the run is stopped and ends FAILED
+  Clock::time_point stopAsked{};        // when the watchdog stopped it for its memory
+  bool memoryStop = false;
+  double lastWriteSeconds = 0;          // its last persist's duration (spaces the next one)
 };
 
 namespace {
@@ -153,6 +165,8 @@ class RunManager::Observer : public sc::RunObserver {
   void onPhase(const std::string& phase) override {
     {
       std::lock_guard lock(rec_->m);
+      rec_->inSetup = false;
+      rec_->lastEvent = Clock::now();
       rec_->phase = phase;
       rec_->simulatedTime = 0;  // each phase counts its own simulated time
       ++rec_->version;
@@ -163,6 +177,8 @@ class RunManager::Observer : public sc::RunObserver {
   void onSample(const solver::ForceSample& sample, double progress) override {
     {
       std::lock_guard lock(rec_->m);
+      rec_->inSetup = false;
+      rec_->lastEvent = Clock::now();
       rec_->samples.push_back(sample);
       rec_->run.progress = std::clamp(progress, 0.0, 1.0);
       rec_->simulatedTime = sample.time;
@@ -209,6 +225,8 @@ class RunManager::Observer : public sc::RunObserver {
   void onResume(const std::vector<solver::ForceSample>& soFar) override {
     {
       std::lock_guard lock(rec_->m);
+      rec_->inSetup = false;
+      rec_->lastEvent = Clock::now();
       rec_->samples = soFar;
       ++rec_->version;
     }
@@ -219,6 +237,8 @@ class RunManager::Observer : public sc::RunObserver {
   void onProgress(double progress, double simulatedTime) override {
     {
       std::lock_guard lock(rec_->m);
+      rec_->inSetup = false;
+      rec_->lastEvent = Clock::now();
       rec_->run.progress = std::clamp(progress, 0.0, 1.0);
       rec_->simulatedTime = simulatedTime;
       ++rec_->version;
@@ -234,9 +254,10 @@ class RunManager::Observer : public sc::RunObserver {
     manager_.notify(rec_);
     bool due;
     {
+      // a long series takes long to write: at most a tenth of the time goes to its writes
       std::lock_guard lock(rec_->m);
-      due = Clock::now() - rec_->lastPersist >=
-            std::chrono::duration<double>(manager_.options_.persistInterval);
+      const double every = std::max(manager_.options_.persistInterval, 10 * rec_->lastWriteSeconds);
+      due = Clock::now() - rec_->lastPersist >= std::chrono::duration<double>(every);
     }
     if (due) manager_.persist(rec_);
   }
@@ -248,22 +269,57 @@ class RunManager::Observer : public sc::RunObserver {
 
 // ---------------------------------------------------------------------------------------------
 
+namespace {
+/// The process's resident memory, bytes (/proc/self/statm).
+double residentBytesOfThisProcess() {
+  std::FILE* f = std::fopen("/proc/self/statm", "r");
+  if (!f) return 0;
+  unsigned long size = 0, resident = 0;
+  const int n = std::fscanf(f, "%lu %lu", &size, &resident);
+  std::fclose(f);
+  return n == 2 ? static_cast<double>(resident) * static_cast<double>(::sysconf(_SC_PAGESIZE)) : 0;
+}
+
+/// The last heartbeat of the server that held the store before: run id -> (phase, quiet s).
+std::map<std::string, std::pair<std::string, double>> lastHeartbeat(const std::string& lockText) {
+  std::map<std::string, std::pair<std::string, double>> out;
+  std::istringstream in(lockText);
+  for (std::string line; std::getline(in, line);) {
+    std::istringstream l(line);
+    std::string tag, id, phase;
+    double quiet = 0;
+    if (l >> tag >> id >> phase >> quiet && tag == "run") out[id] = {phase, quiet};
+  }
+  return out;
+}
+}  // namespace
+
 RunManager::RunManager(ResultsStore& store, Options options) : store_(store), options_(options) {
   options_.workers = std::max(1, options_.workers);
   options_.threadsPerRun = std::max(1, options_.threadsPerRun);
+  if (!options_.residentBytes) options_.residentBytes = residentBytesOfThisProcess;
   std::vector<std::string> skipped;
+  std::vector<DamagedRun> damaged;
   std::vector<StoredRun> stored;
+  std::vector<JournalRecord> journaled;
   {
     std::lock_guard lock(storeMutex_);
-    stored = store_.readAll(&skipped);
+    // without their series: a finished run's samples are read from its file when asked for
+    stored = store_.readAll(&skipped, &damaged, false);
+    journaled = store_.readJournal();
   }
-  for (const auto& s : skipped) spdlog::warn("store: skipped unreadable run file {}", s);
+  for (const auto& s : skipped) spdlog::warn("store: unreadable run file: {}", s);
+  std::map<std::string, const JournalRecord*> lastJournaled;  // the last record of each run
+  for (const auto& j : journaled) lastJournaled[j.runId] = &j;
+  const auto beats = lastHeartbeat(store_.previousLockText());
   std::vector<std::shared_ptr<Record>> rewrite;
   for (auto& s : stored) {
     auto rec = std::make_shared<Record>();
     const auto state = runStateFromName(s.state);
     rec->state = state.value_or(RunState::Failed);
-    rec->samples = std::move(s.timeseries);
+    rec->samplesOnDisk = true;
+    rec->diskSampleCount = s.sampleCount;
+    if (!s.timeseries.empty()) rec->diskLatest = s.timeseries.back();
     s.timeseries.clear();
     rec->run = std::move(s);
     if (auto it = rec->run.attributes.find("started_at"); it != rec->run.attributes.end())
@@ -272,27 +328,103 @@ RunManager::RunManager(ResultsStore& store, Options options) : store_(store), op
       rec->warnings = splitLines(it->second);
     if (auto it = rec->run.attributes.find("phase"); it != rec->run.attributes.end())
       rec->phase = it->second;
-    rec->request.scenarioJson = rec->run.scenarioJson;
-    if (!state) {
+    const std::string id = rec->run.runId;
+    if (!state || rec->state == RunState::Damaged) {
       rec->run.error = "unknown stored state '" + rec->run.state + "'";
+      rec->state = RunState::Failed;
       rec->run.state = runStateName(RunState::Failed);
     }
-    if (!isTerminal(rec->state)) {
-      spdlog::warn("run {}: was {} when the last server stopped; now INTERRUPTED", rec->run.runId,
-                   rec->run.state);
-      rec->run.error = "the server stopped while the run was " + rec->run.state;
+    // the journal's end state wins over a file that was not written after it
+    const bool open = rec->state == RunState::Queued || rec->state == RunState::Running ||
+                      rec->state == RunState::Interrupted;
+    if (const auto j = lastJournaled.find(id); open && j != lastJournaled.end()) {
+      const auto& f = j->second->fields;
+      const auto st = f.count("state") ? runStateFromName(f.at("state")) : std::nullopt;
+      if (st == RunState::Failed || st == RunState::Cancelled) {
+        spdlog::warn("run {}: its file says {}, its journal {}: {}", id, rec->run.state, f.at("state"),
+                     f.count("error") ? f.at("error") : "");
+        rec->state = *st;
+        rec->run.state = runStateName(*st);
+        rec->run.error = f.count("error") ? f.at("error") : "";
+        rec->run.finishedAt = f.count("finished_at") ? f.at("finished_at") : isoNow();
+        rewrite.push_back(rec);
+      }
+    }
+    if (rec->state == RunState::Running) {
+      // it died with the last server: resumed (INTERRUPTED) unless it had stalled that server
+      const auto beat = beats.find(id);
+      const double quiet = beat == beats.end() ? 0.0 : beat->second.second;
+      const bool setup = beat != beats.end() && beat->second.first == "setup";
+      const bool stalled = quiet >= options_.stallSeconds;
+      const auto prev = rec->run.attributes.find("stalled_deaths");
+      const int stalls = (stalled ? 1 : 0) + (stalled && prev != rec->run.attributes.end() ? std::atoi(prev->second.c_str()) : 0);
+      std::string failed;
+      if (stalled && setup)
+        failed = fmt::format("the server died during this run's set-up, {:.0f} s without progress; not resumed (a "
+                             "set-up that takes the server down would do it again)", quiet);
+      else if (stalls >= 2)
+        failed = fmt::format("the server died twice in a row while this run showed no progress (the last time for "
+                             "{:.0f} s); not resumed (no crash loop)", quiet);
+      if (!failed.empty()) {
+        spdlog::error("run {}: {}", id, failed);
+        rec->state = RunState::Failed;
+        rec->run.state = runStateName(RunState::Failed);
+        rec->run.error = failed;
+        rec->run.attributes.erase("stalled_deaths");
+        journal(id, {{"state", "FAILED"}, {"error", failed}, {"finished_at", isoNow()}});
+      } else {
+        spdlog::warn("run {}: was RUNNING when the last server died; now INTERRUPTED", id);
+        rec->run.error = "the server stopped while the run was RUNNING";
+        rec->state = RunState::Interrupted;
+        rec->run.state = runStateName(RunState::Interrupted);
+        if (stalls > 0)
+          rec->run.attributes["stalled_deaths"] = std::to_string(stalls);
+        else
+          rec->run.attributes.erase("stalled_deaths");
+      }
+      if (rec->run.finishedAt.empty()) rec->run.finishedAt = isoNow();
+      rewrite.push_back(rec);
+    } else if (rec->state == RunState::Queued) {
+      spdlog::warn("run {}: was QUEUED when the last server stopped; now INTERRUPTED", id);
+      rec->run.error = "the server stopped while the run was QUEUED";
       rec->state = RunState::Interrupted;
       rec->run.state = runStateName(RunState::Interrupted);
       if (rec->run.finishedAt.empty()) rec->run.finishedAt = isoNow();
       rewrite.push_back(rec);
     }
-    runs_[rec->run.runId] = rec;
+    runs_[id] = rec;
   }
-  for (const auto& rec : rewrite) persist(rec);
-  for (auto& [id, rec] : runs_) releaseFinished(*rec);  // every loaded run is terminal and stored
-  spdlog::info("store {}: {} runs ({} marked INTERRUPTED)", store_.root().string(), runs_.size(),
-               rewrite.size());
+  for (const auto& d : damaged) {
+    if (runs_.count(d.runId)) continue;
+    auto rec = std::make_shared<Record>();
+    rec->state = RunState::Damaged;
+    rec->run.runId = d.runId;
+    rec->run.state = runStateName(RunState::Damaged);
+    rec->run.error = "the run's file cannot be read: " + d.reason;
+    rec->run.createdAt = d.modifiedAt;
+    rec->samplesOnDisk = false;
+    spdlog::error("run {}: DAMAGED: {}", d.runId, rec->run.error);
+    runs_[d.runId] = rec;
+  }
+  // the runs whose state changed here are written again (with their stored series)
+  std::vector<JournalRecord> keep;
+  for (const auto& rec : rewrite)
+    if (!persist(rec) && isTerminal(rec->state) && rec->state != RunState::Interrupted)
+      keep.push_back({rec->run.runId, {{"state", rec->run.state}, {"error", rec->run.error},
+                                       {"finished_at", rec->run.finishedAt}}});
+  // the journal keeps only what no file holds yet
+  if (!journaled.empty() || !keep.empty()) {
+    try {
+      std::lock_guard lock(storeMutex_);
+      store_.rewriteJournal(keep);
+    } catch (const std::exception& e) {
+      spdlog::error("store: journal not compacted: {}", storeErrorSummary(e.what()));
+    }
+  }
+  spdlog::info("store {}: {} runs ({} marked INTERRUPTED or FAILED, {} DAMAGED)", store_.root().string(), runs_.size(),
+               rewrite.size(), damaged.size());
   for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { workerLoop(); });
+  watchdog_ = std::thread([this] { watchdogLoop(); });
 }
 
 RunManager::~RunManager() { shutdown(); }
@@ -320,6 +452,10 @@ RunSnapshot RunManager::submit(RunRequest request) {
   {
     std::lock_guard lock(mutex_);
     if (stopping_) throw ShuttingDownError("the server is shutting down");
+    if (!storeWritable_.load()) {
+      std::lock_guard hlock(healthMutex_);
+      throw StoreUnavailableError("the store cannot be written (" + storeProblem_ + "); try again later");
+    }
     if (queue_.size() >= options_.maxQueue)
       throw QueueFullError("the run queue is full (" + std::to_string(options_.maxQueue) +
                            " runs waiting; --max-queue)");
@@ -340,16 +476,13 @@ RunSnapshot RunManager::submit(RunRequest request) {
     queue_.push_back(nullptr);  // a reserved slot, filled once the file is written
   }
   const std::string id = rec->run.runId;
-  try {
-    std::lock_guard lock(storeMutex_);
-    store_.write(rec->run);
-  } catch (const std::exception& e) {
+  if (!writeStored(rec->run)) {
     std::lock_guard lock(mutex_);
     runs_.erase(id);
     if (auto it = std::find(queue_.begin(), queue_.end(), nullptr); it != queue_.end())
       queue_.erase(it);
-    spdlog::error("run {}: cannot store: {}", id, e.what());
-    throw StoreError(std::string("cannot store the run: ") + e.what());
+    std::lock_guard hlock(healthMutex_);
+    throw StoreUnavailableError("the store cannot be written (" + storeProblem_ + "); try again later");
   }
   RunSnapshot queued;
   {
@@ -460,14 +593,19 @@ RunSnapshot RunManager::get(const std::string& runId, bool withTimeseries) const
     s = snapshotLocked(*rec, withTimeseries);
     onDisk = rec->samplesOnDisk;
   }
-  if (withTimeseries && onDisk) s.stored.timeseries = readStoredSamples(runId);
+  if (withTimeseries && onDisk)
+    s.stored.timeseries = readStoredSamples(runId, 0, std::numeric_limits<std::size_t>::max(), nullptr);
   return s;
 }
 
-std::vector<solver::ForceSample> RunManager::readStoredSamples(const std::string& runId) const {
+std::vector<solver::ForceSample> RunManager::readStoredSamples(const std::string& runId, std::size_t from,
+                                                               std::size_t count, std::size_t* total) const {
   try {
     std::lock_guard lock(storeMutex_);
-    return store_.read(runId).timeseries;
+    return store_.readSeries(runId, from, count, total);
+  } catch (const RunNotFound&) {
+    if (total) *total = 0;  // (its first write failed: nothing stored)
+    return {};
   } catch (const std::exception& e) {
     spdlog::error("run {}: cannot read its stored series: {}", runId, e.what());
     throw;
@@ -541,9 +679,11 @@ RunSnapshot RunManager::cancel(const std::string& runId) {
     if (rec->state == RunState::Queued) {
       auto it = std::find(queue_.begin(), queue_.end(), rec);
       if (it != queue_.end()) queue_.erase(it);
+      rec->run.finishedAt = isoNow();
+      // durable before anyone hears of it (the journal takes it even on a full disk)
+      journal(runId, {{"state", "CANCELLED"}, {"finished_at", rec->run.finishedAt}});
       rec->state = RunState::Cancelled;
       rec->run.state = runStateName(RunState::Cancelled);
-      rec->run.finishedAt = isoNow();
       wasQueued = true;
     }
     rec->cancel = true;
@@ -556,24 +696,23 @@ RunSnapshot RunManager::cancel(const std::string& runId) {
   return snap;
 }
 
-std::vector<solver::ForceSample> RunManager::timeSeries(const std::string& runId, std::size_t from,
+std::vector<solver::ForceSample> RunManager::timeSeries(const std::string& runId, std::size_t from, std::size_t max,
                                                         std::size_t* total, RunState* state) const {
   auto rec = find(runId);
-  std::vector<solver::ForceSample> stored;
   {
     std::lock_guard lock(rec->m);
     if (state) *state = rec->state;
+    if (rec->state == RunState::Damaged)
+      throw WrongStateError("run " + runId + " is DAMAGED: " + rec->run.error);
     if (!rec->samplesOnDisk) {
       if (total) *total = rec->samples.size();
       if (from >= rec->samples.size()) return {};
-      return {rec->samples.begin() + static_cast<std::ptrdiff_t>(from), rec->samples.end()};
+      const std::size_t end = from + std::min(max, rec->samples.size() - from);
+      return {rec->samples.begin() + static_cast<std::ptrdiff_t>(from),
+              rec->samples.begin() + static_cast<std::ptrdiff_t>(end)};
     }
   }
-  stored = readStoredSamples(runId);  // a finished run: from its file
-  if (total) *total = stored.size();
-  if (from >= stored.size()) return {};
-  stored.erase(stored.begin(), stored.begin() + static_cast<std::ptrdiff_t>(from));
-  return stored;
+  return readStoredSamples(runId, from, max, total);  // a finished run: from its file
 }
 
 std::shared_ptr<Subscription> RunManager::subscribe(const std::string& runId,
@@ -591,18 +730,32 @@ std::shared_ptr<Subscription> RunManager::subscribe(const std::string& runId,
 
 bool RunManager::nextEvent(const std::string& runId, WatchCursor& c, WatchEvent& ev) const {
   auto rec = find(runId);
-  if (!c.storedSamples && !c.finishedSent) {
+  if (!c.finishedSent) {
+    // a finished run's samples come from its file, a chunk at a time (a long series is never
+    // read whole for a watcher)
     bool onDisk;
+    std::size_t count;
     {
       std::lock_guard lock(rec->m);
       onDisk = rec->samplesOnDisk;
+      count = rec->diskSampleCount;
     }
-    if (onDisk) c.storedSamples = std::make_shared<const std::vector<solver::ForceSample>>(readStoredSamples(runId));
+    const std::size_t have = c.storedSamples ? c.storedFrom + c.storedSamples->size() : 0;
+    if (onDisk && c.started && c.nextSample < count && (!c.storedSamples || c.nextSample >= have)) {
+      constexpr std::size_t kChunk = 4096;
+      c.storedFrom = c.nextSample;
+      c.storedSamples = std::make_shared<const std::vector<solver::ForceSample>>(
+          readStoredSamples(runId, c.nextSample, kChunk, nullptr));
+    }
   }
   std::lock_guard lock(rec->m);
-  static const std::vector<solver::ForceSample> kNone;
-  const std::vector<solver::ForceSample>& samples =
-      rec->samplesOnDisk ? (c.storedSamples ? *c.storedSamples : kNone) : rec->samples;
+  const bool fromDisk = rec->samplesOnDisk;
+  const std::size_t sampleCount = sampleCountOf(*rec);
+  auto sampleAt = [&](std::size_t i) -> const solver::ForceSample* {
+    if (!fromDisk) return i < rec->samples.size() ? &rec->samples[i] : nullptr;
+    if (!c.storedSamples || i < c.storedFrom || i >= c.storedFrom + c.storedSamples->size()) return nullptr;
+    return &(*c.storedSamples)[i - c.storedFrom];
+  };
   auto light = [&] {
     RunSnapshot s;
     s.state = rec->state;
@@ -625,16 +778,19 @@ bool RunManager::nextEvent(const std::string& runId, WatchCursor& c, WatchEvent&
   if (c.finishedSent) return false;
   if (!c.started) {
     c.started = true;
-    c.replayEnd = samples.size();
+    c.replayEnd = sampleCount;
     c.lastState = rec->state;
     c.seenVersion = rec->version;
     ev = WatchEvent{WatchEvent::Type::State, snapshotLocked(*rec, false), std::nullopt, 0, false};
     return true;
   }
-  if (c.nextSample < samples.size()) {
-    const std::size_t i = c.nextSample++;
-    ev = WatchEvent{WatchEvent::Type::Sample, light(), samples[i], i, i < c.replayEnd};
-    return true;
+  if (c.nextSample < sampleCount) {
+    if (const solver::ForceSample* at = sampleAt(c.nextSample)) {
+      const std::size_t i = c.nextSample++;
+      ev = WatchEvent{WatchEvent::Type::Sample, light(), *at, i, i < c.replayEnd};
+      return true;
+    }
+    c.nextSample = sampleCount;  // (the file holds fewer than it said: the rest is not replayed)
   }
   if (rec->state != c.lastState) {
     c.lastState = rec->state;
@@ -681,26 +837,93 @@ StoredRun storedCopy(const Rec& rec, bool running, std::chrono::steady_clock::ti
 }
 }  // namespace
 
-void RunManager::persist(const std::shared_ptr<Record>& rec) {
+bool RunManager::persist(const std::shared_ptr<Record>& rec) {
   StoredRun copy;
+  bool onDisk;
   {
     std::lock_guard lock(rec->m);
-    if (rec->abandoned && rec->state == RunState::Running) return;
+    if (rec->abandoned && rec->state == RunState::Running) return true;
+    if (rec->state == RunState::Damaged) return true;  // its file is left as it is
     copy = storedCopy(*rec, rec->state == RunState::Running, Clock::now());
+    onDisk = rec->samplesOnDisk;
     rec->lastPersist = Clock::now();
   }
-  writeStored(copy);
+  if (onDisk) {
+    // a finished run keeps its series in its file only: the new file carries it over
+    try {
+      std::lock_guard lock(storeMutex_);
+      std::size_t total = 0;
+      copy.timeseries = store_.readSeries(copy.runId, 0, std::numeric_limits<std::size_t>::max(), &total);
+    } catch (const RunNotFound&) {
+    } catch (const std::exception& e) {
+      spdlog::error("run {}: its stored series cannot be read: {}", copy.runId, e.what());
+      return false;
+    }
+  }
+  const auto t0 = Clock::now();
+  const bool ok = writeStored(copy);
+  std::lock_guard lock(rec->m);
+  rec->lastWriteSeconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  return ok;
 }
 
 bool RunManager::writeStored(const StoredRun& copy) {
   try {
     std::lock_guard lock(storeMutex_);
     store_.write(copy);
-    return true;
   } catch (const std::exception& e) {
-    spdlog::error("run {}: cannot store: {}", copy.runId, e.what());
+    const std::string why = storeErrorSummary(e.what());
+    spdlog::error("run {}: cannot store ({}): {}", copy.runId, why, e.what());
+    setStoreWritable(false, why);
     return false;
   }
+  if (!storeWritable_.load()) setStoreWritable(true);
+  return true;
+}
+
+bool RunManager::journal(const std::string& runId, const std::map<std::string, std::string>& fields) {
+  try {
+    std::lock_guard lock(storeMutex_);
+    store_.appendJournal({runId, fields});
+    return true;
+  } catch (const std::exception& e) {
+    const std::string why = storeErrorSummary(e.what());
+    spdlog::error("run {}: journal not written ({}): {}", runId, why, e.what());
+    setStoreWritable(false, why);
+    return false;
+  }
+}
+
+void RunManager::setStoreWritable(bool writable, const std::string& why) {
+  std::function<void(bool)> listener;
+  {
+    std::lock_guard lock(healthMutex_);
+    if (!writable) storeProblem_ = why.empty() ? "I/O error" : why;
+    if (storeWritable_.exchange(writable) == writable) return;
+    listener = healthListener_;
+  }
+  if (writable)
+    spdlog::info("store {}: writable again", store_.root().string());
+  else
+    spdlog::error("store {}: cannot be written ({}): new runs are refused, health NOT_SERVING",
+                  store_.root().string(), why);
+  if (listener) listener(writable);
+}
+
+void RunManager::setStoreHealthListener(std::function<void(bool)> listener) {
+  {
+    std::lock_guard lock(healthMutex_);
+    healthListener_ = listener;
+  }
+  if (listener) listener(storeWritable_.load());
+}
+
+void RunManager::setHolderDescription(std::string text) {
+  {
+    std::lock_guard lock(healthMutex_);
+    holder_ = std::move(text);
+  }
+  heartbeat();
 }
 
 void RunManager::workerLoop() {
@@ -752,9 +975,15 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     rec->run.state = runStateName(RunState::Running);
     rec->startedAt = isoNow();
     rec->started = Clock::now();
+    rec->inSetup = true;
+    rec->lastEvent = rec->started;
+    rec->failReason.clear();
+    rec->memoryStop = false;
+    rec->phase = "setup";
     ++rec->version;
     spec = rec->request.spec;
   }
+  const double rss0 = options_.residentBytes();
   const int wanted = rec->request.threadsGiven ? spec.threads : options_.threadsPerRun;
   spec.threads = std::clamp(wanted, 1, options_.threadsPerRun);
   if (wanted > options_.threadsPerRun)
@@ -764,6 +993,7 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
   rec->lendable = !rec->request.threadsGiven;
   {
     std::lock_guard lock(mutex_);
+    rec->rssAtStart = rss0;
     running_.push_back(rec);
     rebalanceThreads();
   }
@@ -811,6 +1041,13 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     ++rec->version;
   }
   try {
+    if (rec->request.materialize) {
+      try {
+        rec->request.materialize(spec);  // (a custom chute's STL, read safely again)
+      } catch (const std::exception& e) {
+        throw solver::SetupError(e.what());
+      }
+    }
     try {
       result = sc::runScenario(spec, &observer, &rec->cancel, checkpoint ? &checkpoint->state : nullptr);
     } catch (const solver::CheckpointError& e) {
@@ -859,8 +1096,19 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     state = RunState::Failed;
     fin->run.error = error;
   } else if (result->cancelled) {
-    state = fin->interrupt ? RunState::Interrupted : RunState::Cancelled;
-    if (fin->interrupt) fin->run.error = "interrupted by a server shutdown";
+    std::string reason;
+    {
+      std::lock_guard lock(rec->m);
+      reason = rec->failReason;
+    }
+    if (!reason.empty()) {  // stopped by the watchdog: its wall time or its memory
+      state = RunState::Failed;
+      fin->run.error = reason;
+      error = reason;
+    } else {
+      state = fin->interrupt ? RunState::Interrupted : RunState::Cancelled;
+      if (fin->interrupt) fin->run.error = "interrupted by a server shutdown";
+    }
   } else {
     state = RunState::Succeeded;
     fin->run.progress = 1.0;
@@ -880,20 +1128,32 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
   fin->run.snapshots.clear();
   StoredRun out = storedCopy(*fin, false, Clock::now());
   out.snapshots = std::move(snapshots);
+  // FAILED and CANCELLED are in the journal before anything else (it keeps room for them):
+  // durable even when the file below cannot be written. SUCCEEDED is published only once its
+  // file is written.
+  if (state == RunState::Failed || state == RunState::Cancelled)
+    journal(id, {{"state", runStateName(state)}, {"error", fin->run.error}, {"finished_at", fin->run.finishedAt}});
   const bool stored = writeStored(out);
   out = StoredRun{};
   if (stored && state != RunState::Interrupted) store_.removeCheckpoint(id);  // not needed any more
   if (!stored) {
-    // a full disk or an unwritable store: the run is FAILED with the reason, in memory and (if
-    // the store takes the smaller record without its series and snapshots) on disk
+    // a full disk or an unwritable store: the run is FAILED with the reason, journaled first,
+    // in memory and (if the store takes the smaller record without its series and snapshots)
+    // on disk; it serves only what its file holds (what a restart finds)
+    std::string why;
+    {
+      std::lock_guard hlock(healthMutex_);
+      why = storeProblem_;
+    }
     state = RunState::Failed;
     fin->run.state = runStateName(state);
-    fin->run.error = "the result could not be stored (disk full or store not writable; see the server log)";
+    fin->run.error = "the result could not be stored (" + why + ")";
     fin->run.summary.reset();
     fin->run.snapshots.clear();
+    journal(id, {{"state", "FAILED"}, {"error", fin->run.error}, {"finished_at", fin->run.finishedAt}});
     StoredRun small = storedCopy(*fin, false, Clock::now());
     small.timeseries.clear();
-    writeStored(small);
+    if (!writeStored(small)) spdlog::error("run {}: FAILED is in the journal only", id);
   }
   {
     std::lock_guard lock(rec->m);
@@ -902,11 +1162,29 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     rec->samples = std::move(fin->samples);
     rec->warnings = std::move(fin->warnings);
     rec->state = state;
+    rec->phase = rec->phase == "setup" ? "" : rec->phase;
     rec->lastPersist = Clock::now();
-    if (stored) releaseFinished(*rec);  // its file has the series
+    releaseFinished(*rec);  // its file has the series (or what of it could be stored)
+    ++rec->version;
+  }
+  if (!stored) {
+    // what the file holds, read back: the series it serves (and a restart finds)
+    std::size_t total = 0;
+    std::vector<solver::ForceSample> last;
+    try {
+      last = readStoredSamples(id, 0, 0, &total);
+      if (total > 0) last = readStoredSamples(id, total - 1, 1, &total);
+    } catch (const std::exception&) {
+      total = 0;
+      last.clear();
+    }
+    std::lock_guard lock(rec->m);
+    rec->diskSampleCount = total;
+    rec->diskLatest = last.empty() ? std::nullopt : std::optional<solver::ForceSample>(last.back());
     ++rec->version;
   }
   notify(rec);
+  ::malloc_trim(0);  // the run's world goes back to the system (the server's memory stays flat)
   if (!error.empty())
     spdlog::error("run {}: FAILED after {:.1f} s: {}", id, rec->run.wallSeconds, error);
   else
@@ -914,7 +1192,131 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
                  sampleCountOf(*rec));
 }
 
+void RunManager::watchdogLoop() {
+  auto lastBeat = Clock::now() - std::chrono::hours(1), lastProbe = Clock::now();
+  for (;;) {
+    {
+      std::unique_lock lock(watchdogMutex_);
+      if (watchdogCv_.wait_for(lock, std::chrono::duration<double>(options_.watchdogPeriod),
+                               [&] { return watchdogStop_; }))
+        return;
+    }
+    watchRuns();
+    const auto now = Clock::now();
+    if (now - lastBeat >= std::chrono::milliseconds(500)) {
+      heartbeat();
+      lastBeat = now;
+    }
+    if (!storeWritable_.load() && now - lastProbe >= std::chrono::seconds(2)) {
+      lastProbe = now;
+      try {
+        std::lock_guard lock(storeMutex_);
+        store_.probeWritable();
+      } catch (const std::exception&) {
+        continue;
+      }
+      setStoreWritable(true);
+    }
+  }
+}
+
+void RunManager::watchRuns() {
+  std::vector<std::shared_ptr<Record>> running;
+  {
+    std::lock_guard lock(mutex_);
+    running = running_;
+  }
+  if (running.empty()) return;
+  const auto now = Clock::now();
+  // memory: the growth since the earliest running run started, shared by admitted estimate
+  double rss = 0, base = 0, weights = 0;
+  if (options_.maxRunMemory > 0) {
+    rss = options_.residentBytes();
+    base = rss;
+    for (const auto& r : running) {
+      base = std::min(base, r->rssAtStart);
+      weights += std::max(r->request.memoryEstimate, 1.0);
+    }
+  }
+  for (const auto& r : running) {
+    std::string stop;
+    bool memory = false;
+    {
+      std::lock_guard lock(r->m);
+      if (r->state != RunState::Running || r->finishing) continue;
+      if (!r->failReason.empty()) {
+        // stopped for its memory and still computing: the machine comes first
+        if (r->memoryStop && now - r->stopAsked > std::chrono::duration<double>(options_.memoryStopGrace)) {
+          const std::string why = r->failReason + "; it did not stop within " +
+                                  fmtSeconds(options_.memoryStopGrace) + " s, so the server exits";
+          spdlog::critical("run {}: {}", r->run.runId, why);
+          journal(r->run.runId, {{"state", "FAILED"}, {"error", why}, {"finished_at", isoNow()}});
+          std::fflush(nullptr);
+          std::_Exit(4);
+        }
+        continue;
+      }
+      const double elapsed = std::chrono::duration<double>(now - r->started).count();
+      if (r->request.maxRunSeconds > 0 && elapsed > r->request.maxRunSeconds) {
+        stop = "ran past its wall-time limit of " + fmtSeconds(r->request.maxRunSeconds) +
+               " s (scenario.max_run_seconds or --max-run-seconds); stopped with its partial series";
+      } else if (options_.maxRunMemory > 0) {
+        const double charge = (rss - base) * std::max(r->request.memoryEstimate, 1.0) / weights;
+        if (charge > options_.maxRunMemory) {
+          char buf[160];
+          std::snprintf(buf, sizeof buf, "used about %.0f MB of memory, more than --max-run-memory %.0f MB (admitted "
+                        "with an estimate of %.0f MB); stopped with its partial series",
+                        charge / 1e6, options_.maxRunMemory / 1e6, r->request.memoryEstimate / 1e6);
+          stop = buf;
+          memory = true;
+        }
+      }
+      if (stop.empty()) continue;
+      r->failReason = stop;
+      r->memoryStop = memory;
+      r->stopAsked = now;
+      r->cancel = true;
+      ++r->version;
+    }
+    spdlog::warn("run {}: {}", r->run.runId, stop);
+    notify(r);
+  }
+}
+
+void RunManager::heartbeat() {
+  // the lock file: who holds the store, then each running run's phase and how long it has
+  // shown no progress (a restart after a crash reads it: RunManager's constructor)
+  std::string text;
+  {
+    std::lock_guard lock(healthMutex_);
+    text = holder_.empty() ? "pelletdemd pid " + std::to_string(::getpid()) : holder_;
+  }
+  text += "\nheartbeat " + isoNow() + "\n";
+  std::vector<std::shared_ptr<Record>> running;
+  {
+    std::lock_guard lock(mutex_);
+    running = running_;
+  }
+  const auto now = Clock::now();
+  for (const auto& r : running) {
+    std::lock_guard lock(r->m);
+    if (r->state != RunState::Running) continue;
+    char line[160];
+    std::snprintf(line, sizeof line, "run %s %s %.1f\n", r->run.runId.c_str(),
+                  r->inSetup ? "setup" : (r->phase.empty() ? "-" : r->phase.c_str()),
+                  std::chrono::duration<double>(now - r->lastEvent).count());
+    text += line;
+  }
+  store_.setLockText(text);
+}
+
 bool RunManager::shutdown(std::chrono::duration<double> grace) {
+  {
+    std::lock_guard lock(watchdogMutex_);
+    watchdogStop_ = true;
+  }
+  watchdogCv_.notify_all();
+  if (watchdog_.joinable()) watchdog_.join();
   std::vector<std::shared_ptr<Record>> dequeued;
   {
     std::lock_guard lock(mutex_);

@@ -26,7 +26,8 @@
 
 namespace pelletdem::server {
 
-enum class RunState { Queued, Running, Succeeded, Failed, Cancelled, Interrupted };
+/// Damaged: a run file that exists but cannot be read (listed with the reason, never changed).
+enum class RunState { Queued, Running, Succeeded, Failed, Cancelled, Interrupted, Damaged };
 /// "QUEUED", "RUNNING", ... (the store's spelling).
 const char* runStateName(RunState s);
 /// Inverse of runStateName; nullopt for anything else.
@@ -52,6 +53,12 @@ class ShuttingDownError : public std::runtime_error {  // UNAVAILABLE
  public:
   using std::runtime_error::runtime_error;
 };
+/// The store cannot be written (full, read-only, gone): UNAVAILABLE, retryable; the message
+/// says why in a few words and names no server path.
+class StoreUnavailableError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
 
 /// What a submit queues: the solver spec plus the labels the store keeps.
 struct RunRequest {
@@ -61,6 +68,11 @@ struct RunRequest {
   std::string scenarioJson;   ///< complete scenario, canonical JSON
   std::string scenarioKind, pelletModel, chuteType;
   std::map<std::string, std::string> attributes;  ///< stored with the run (e.g. friction_from)
+  double maxRunSeconds = 0;   ///< wall-clock limit of the run (0: none); passing it ends it FAILED
+  double memoryEstimate = 0;  ///< bytes the run was admitted with (api::CostEstimate)
+  /// Called on the worker before the run starts, to complete the spec (a custom chute's STL is
+  /// read again, safely, here rather than held in the queue); throws to fail the run.
+  std::function<void(solver::scenarios::ScenarioSpec&)> materialize;
 };
 
 /// A consistent copy of one run at one instant.
@@ -90,6 +102,7 @@ struct WatchCursor {
   /// A finished run's series, read from the store once for this watcher (finished runs keep
   /// their samples on disk only).
   std::shared_ptr<const std::vector<solver::ForceSample>> storedSamples;
+  std::size_t storedFrom = 0;  ///< index of storedSamples' first sample (read in chunks)
 };
 
 struct WatchEvent {
@@ -127,10 +140,29 @@ class RunManager {
     /// s of wall-clock time between checkpoints of a run that can be checkpointed (tumbling
     /// can, chute: their measured phase); 0: none. A checkpoint is taken at the first sample after that.
     double checkpointInterval = 60.0;
+    /// Bytes of resident memory one run may use (0: no limit): a run charged with more ends
+    /// FAILED. A run is charged with the process's growth since the earliest running run
+    /// started, shared among the running runs in proportion to their admitted estimates (exact
+    /// with one run at a time).
+    double maxRunMemory = 0;
+    /// The process's resident memory in bytes (default: /proc/self/statm).
+    std::function<double()> residentBytes;
+    /// s between the watchdog's looks at the running runs (wall time, memory), the store's
+    /// health and the heartbeat.
+    double watchdogPeriod = 0.1;
+    /// A run that ignores a memory stop this long is journaled FAILED and the process exits
+    /// (status 4) before the machine runs out of memory; the restart keeps it FAILED.
+    double memoryStopGrace = 5.0;
+    /// A server death counts against a run that had shown no progress (no sample, phase or
+    /// progress event) for this long: once during its set-up, twice in a row otherwise, and the
+    /// run ends FAILED instead of being resumed (no crash loop).
+    double stallSeconds = 5.0;
   };
 
   /// Rebuilds the run list from the store: runs that were QUEUED or RUNNING when the last server
-  /// stopped are marked INTERRUPTED (and their files rewritten); then starts the workers.
+  /// stopped are marked INTERRUPTED (and their files rewritten), unless the journal holds their
+  /// end state or they stalled the last server when it died (then FAILED, with the reason);
+  /// unreadable files are listed DAMAGED. Then starts the workers and the watchdog.
   RunManager(ResultsStore& store, Options options);
   ~RunManager();
   RunManager(const RunManager&) = delete;
@@ -159,9 +191,18 @@ class RunManager {
   /// Throws RunNotFoundError, WrongStateError (not INTERRUPTED), QueueFullError,
   /// ShuttingDownError, StoreError.
   RunSnapshot resume(const std::string& runId, RunRequest request);
-  /// Samples [from, end) and the total count. Throws RunNotFoundError.
-  std::vector<solver::ForceSample> timeSeries(const std::string& runId, std::size_t from,
+  /// Samples [from, from + max) (fewer at the end) and the total count. A finished run's come
+  /// from its file (only what is stored is served). Throws RunNotFoundError, WrongStateError
+  /// (a DAMAGED run).
+  std::vector<solver::ForceSample> timeSeries(const std::string& runId, std::size_t from, std::size_t max,
                                               std::size_t* total, RunState* state) const;
+
+  /// Whether the store takes writes (false after a failed write until a probe succeeds).
+  [[nodiscard]] bool storeWritable() const { return storeWritable_.load(); }
+  /// Told (on some thread) whenever storeWritable() changes, and once at once.
+  void setStoreHealthListener(std::function<void(bool writable)> listener);
+  /// The first line of the store's lock file (who holds it), written with the heartbeat.
+  void setHolderDescription(std::string text);
 
   /// Registers a watcher of a run. Throws RunNotFoundError.
   std::shared_ptr<Subscription> subscribe(const std::string& runId, std::function<void()> wake);
@@ -186,17 +227,38 @@ class RunManager {
   void workerLoop();
   void rebalanceThreads();  // mutex_ held
   void execute(const std::shared_ptr<Record>& rec);
-  void persist(const std::shared_ptr<Record>& rec);
+  /// Writes the run's file (with its stored series if it keeps them on disk); false (logged,
+  /// the store marked unwritable) if the store refused it.
+  bool persist(const std::shared_ptr<Record>& rec);
   /// Writes a stored copy (under the store's lock); false (logged) if the store refused it.
   bool writeStored(const StoredRun& copy);
   void notify(const std::shared_ptr<Record>& rec);
   std::shared_ptr<Record> find(const std::string& runId) const;
   static RunSnapshot snapshotLocked(const Record& rec, bool withTimeseries);
-  /// A run's stored series (finished runs: their samples are not kept in memory).
-  std::vector<solver::ForceSample> readStoredSamples(const std::string& runId) const;
+  /// Samples [from, from + count) of a run's stored series (finished runs: their samples are
+  /// not kept in memory); `*total` the number stored.
+  std::vector<solver::ForceSample> readStoredSamples(const std::string& runId, std::size_t from, std::size_t count,
+                                                     std::size_t* total) const;
+
+  void watchdogLoop();
+  void watchRuns();
+  void heartbeat();
+  /// Marks the store (un)writable and tells the listener on a change.
+  void setStoreWritable(bool writable, const std::string& why = {});
+  /// Appends a journal record (an end state, before it is published); false (logged) if not.
+  bool journal(const std::string& runId, const std::map<std::string, std::string>& fields);
 
   ResultsStore& store_;
   Options options_;
+  std::atomic<bool> storeWritable_{true};
+  std::string storeProblem_;  // under healthMutex_
+  std::mutex healthMutex_;
+  std::function<void(bool)> healthListener_;  // under healthMutex_
+  std::string holder_;                        // under healthMutex_
+  std::thread watchdog_;
+  std::mutex watchdogMutex_;
+  std::condition_variable watchdogCv_;
+  bool watchdogStop_ = false;
   std::vector<std::shared_ptr<Record>> running_;  // under mutex_, in start order
   mutable std::mutex mutex_;  // runs_, queue_, stopping_
   std::condition_variable queueCv_;

@@ -25,11 +25,17 @@ grpc::Status guarded(const char* method, F&& f) {
   try {
     f();
     return grpc::Status::OK;
+  } catch (const api::CostLimitError& e) {
+    spdlog::warn("{}: refused: {}", method, api::printable(e.what(), 1000));
+    return {grpc::StatusCode::RESOURCE_EXHAUSTED, e.what()};
   } catch (const api::ValidationError& e) {
-    spdlog::info("{}: refused: {}", method, e.what());
+    spdlog::info("{}: refused: {}", method, api::printable(e.what(), 1000));
     return {grpc::StatusCode::INVALID_ARGUMENT, e.what()};
   } catch (const RunNotFoundError& e) {
     return {grpc::StatusCode::NOT_FOUND, e.what()};
+  } catch (const StoreUnavailableError& e) {
+    spdlog::warn("{}: refused: {}", method, e.what());
+    return {grpc::StatusCode::UNAVAILABLE, e.what()};
   } catch (const QueueFullError& e) {
     spdlog::warn("{}: refused: {}", method, e.what());
     return {grpc::StatusCode::RESOURCE_EXHAUSTED, e.what()};
@@ -42,9 +48,13 @@ grpc::Status guarded(const char* method, F&& f) {
     return {grpc::StatusCode::UNAUTHENTICATED, e.what()};
   } catch (const grpc::Status& st) {  // decided before the call (WatchReactor's `refused`)
     return st;
+  } catch (const StoreError& e) {
+    // an environment failure below: the client hears why in a few words, not the server's paths
+    spdlog::error("{}: {}", method, api::printable(e.what(), 1000));
+    return {grpc::StatusCode::UNAVAILABLE, "the store cannot be read or written (" + storeErrorSummary(e.what()) + ")"};
   } catch (const std::exception& e) {
-    spdlog::error("{}: {}", method, e.what());
-    return {grpc::StatusCode::INTERNAL, e.what()};
+    spdlog::error("{}: {}", method, api::printable(e.what(), 1000));
+    return {grpc::StatusCode::INTERNAL, "internal error (see the server log)"};
   }
 }
 
@@ -62,6 +72,7 @@ v1::RunState toProto(RunState s) {
     case RunState::Failed: return v1::RUN_STATE_FAILED;
     case RunState::Cancelled: return v1::RUN_STATE_CANCELLED;
     case RunState::Interrupted: return v1::RUN_STATE_INTERRUPTED;
+    case RunState::Damaged: return v1::RUN_STATE_DAMAGED;
   }
   return v1::RUN_STATE_UNSPECIFIED;
 }
@@ -148,7 +159,9 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::WatchRunResponse>
         try {
           have = manager_.nextEvent(runId_, cursor_, ev);
         } catch (const std::exception& e) {
-          finishWith = grpc::Status(grpc::StatusCode::INTERNAL, e.what());
+          spdlog::error("WatchRun {}: {}", runId_, api::printable(e.what(), 1000));
+          finishWith = grpc::Status(grpc::StatusCode::UNAVAILABLE,
+                                    "the run's series cannot be read (" + storeErrorSummary(e.what()) + ")");
         }
         if (have) {
           fillEvent(ev, &message_);
@@ -177,10 +190,19 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::WatchRunResponse>
 
 }  // namespace
 
-static RunRequest runRequest(api::PreparedScenario p) {
+RunRequest runRequest(api::PreparedScenario p, const api::AdmissionLimits& limits) {
   RunRequest r;
   r.threadsGiven = p.complete.has_threads() && p.complete.threads() > 0;
   r.duration = api::measuredDuration(p.complete);
+  r.maxRunSeconds = p.maxRunSeconds;
+  r.memoryEstimate = p.cost.memoryBytes;
+  if (!p.spec.chute.customStlData.empty()) {
+    // not held in the queue: read again (links not followed, --stl-dir checked) at the start
+    std::string().swap(p.spec.chute.customStlData);
+    r.materialize = [stlDir = limits.stlDir](solver::scenarios::ScenarioSpec& spec) {
+      spec.chute.customStlData = api::readStlFile(spec.chute.customStlPath, stlDir, "scenario.chute.custom_stl_path");
+    };
+  }
   r.spec = std::move(p.spec);
   r.scenarioJson = std::move(p.json);
   r.scenarioKind = p.kind;
@@ -239,12 +261,12 @@ void toProto(const RunSnapshot& s, v1::Run* out) {
 }
 
 void SimulationServiceImpl::authorize(const grpc::CallbackServerContext* ctx) const {
-  if (token_.empty()) return;
+  if (options_.token.empty()) return;
   const auto& md = ctx->client_metadata();
   const auto it = md.find("authorization");
   if (it == md.end()) throw UnauthenticatedError("this server needs a bearer token (authorization metadata)");
   const std::string_view given(it->second.data(), it->second.size());
-  const std::string want = "Bearer " + token_;
+  const std::string want = "Bearer " + options_.token;
   // constant time in the token's content: no early exit at the first differing byte
   unsigned char diff = given.size() == want.size() ? 0 : 1;
   for (std::size_t k = 0; k < want.size(); ++k)
@@ -279,7 +301,7 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::SubmitRun(grpc::CallbackServerC
       return ref.stored.scenarioJson;
     });
     const std::string frictionFrom = scenario.has_friction_from() ? scenario.friction_from() : "";
-    RunRequest r = runRequest(api::prepareScenario(scenario));
+    RunRequest r = runRequest(api::prepareScenario(scenario, options_.limits), options_.limits);
     if (!frictionFrom.empty()) r.attributes["friction_from"] = frictionFrom;  // provenance, in the file
     toProto(manager_.submit(std::move(r)), resp->mutable_run());
   }));
@@ -291,26 +313,27 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::ResumeRun(grpc::CallbackServerC
   return finish(ctx, guarded("ResumeRun", [&] {
     authorize(ctx);
     checkRunId(req->run_id());
-    toProto(resumeRun(manager_, req->run_id()), resp->mutable_run());
+    toProto(resumeRun(manager_, req->run_id(), options_.limits), resp->mutable_run());
   }));
 }
 
-RunSnapshot resumeRun(RunManager& manager, const std::string& runId) {
+RunSnapshot resumeRun(RunManager& manager, const std::string& runId, const api::AdmissionLimits& limits) {
   const RunSnapshot run = manager.get(runId);
   if (run.state != RunState::Interrupted)  // before the scenario is parsed: the clearer error
     throw WrongStateError("run " + runId + " is " + runStateName(run.state) +
                           "; only INTERRUPTED runs can be resumed");
-  return manager.resume(runId, runRequest(api::prepareScenario(api::parseScenarioJson(run.stored.scenarioJson))));
+  return manager.resume(runId, runRequest(api::prepareScenario(api::parseScenarioJson(run.stored.scenarioJson), limits),
+                                          limits));
 }
 
-int resumeInterruptedRuns(RunManager& manager) {
+int resumeInterruptedRuns(RunManager& manager, const api::AdmissionLimits& limits) {
   int queued = 0;
   auto runs = manager.list();
   std::reverse(runs.begin(), runs.end());  // oldest first, as they were submitted
   for (const auto& r : runs) {
     if (r.state != RunState::Interrupted) continue;
     try {
-      resumeRun(manager, r.stored.runId);
+      resumeRun(manager, r.stored.runId, limits);
       ++queued;
     } catch (const std::exception& e) {
       spdlog::warn("run {}: not resumed: {}", r.stored.runId, e.what());
@@ -358,26 +381,31 @@ grpc::ServerWriteReactor<v1::WatchRunResponse>* SimulationServiceImpl::WatchRun(
   } catch (const UnauthenticatedError& e) {
     return new WatchReactor(manager_, req->run_id(), grpc::Status(grpc::StatusCode::UNAUTHENTICATED, e.what()), {});
   }
-  // streams per client (its address without the port): a client that opens watches without
-  // closing them cannot take all the server's threads and memory
+  // streams per client (its address without the port) and in all: a client that opens watches
+  // without closing them cannot take all the server's threads and memory, nor all its streams
   std::string client = ctx->peer();
   if (const auto colon = client.rfind(':'); colon != std::string::npos) client = client.substr(0, colon);
   {
     std::lock_guard lock(streamsMutex_);
     int& n = streams_[client];
-    if (maxStreamsPerClient_ > 0 && n >= maxStreamsPerClient_) {
-      spdlog::warn("WatchRun: refused: {} has {} streams open", client, n);
-      return new WatchReactor(
-          manager_, req->run_id(),
-          grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                       "this client has " + std::to_string(n) + " WatchRun streams open, the most the server allows "
-                       "(--max-streams-per-client)"),
-          {});
+    std::string refused;
+    if (options_.maxStreamsPerClient > 0 && n >= options_.maxStreamsPerClient)
+      refused = "this client has " + std::to_string(n) +
+                " WatchRun streams open, the most the server allows one client (--max-streams-per-client)";
+    else if (options_.maxStreams > 0 && openStreams_ >= options_.maxStreams)
+      refused = "the server has " + std::to_string(openStreams_) +
+                " WatchRun streams open, the most it allows (--max-streams); try again later";
+    if (!refused.empty()) {
+      if (n == 0) streams_.erase(client);
+      spdlog::warn("WatchRun: refused: {} ({} open, {} in all)", api::printable(client), n, openStreams_);
+      return new WatchReactor(manager_, req->run_id(), grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, refused), {});
     }
     ++n;
+    ++openStreams_;
   }
   return new WatchReactor(manager_, req->run_id(), grpc::Status::OK, [this, client] {
     std::lock_guard lock(streamsMutex_);
+    --openStreams_;
     if (--streams_[client] <= 0) streams_.erase(client);
   });
 }
@@ -400,11 +428,15 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::GetTimeSeries(grpc::CallbackSer
     checkRunId(req->run_id());
     std::size_t total = 0;
     RunState state = RunState::Queued;
-    const auto samples = manager_.timeSeries(req->run_id(), req->start_index(), &total, &state);
+    const std::size_t page = req->max_samples() == 0 ? kTimeSeriesPage
+                                                     : std::min<std::size_t>(req->max_samples(), kTimeSeriesPage);
+    const auto samples = manager_.timeSeries(req->run_id(), req->start_index(), page, &total, &state);
     resp->set_run_id(req->run_id());
     resp->set_state(toProto(state));
     resp->set_total(static_cast<std::uint32_t>(total));
     for (const auto& s : samples) *resp->add_samples() = api::toProto(s);
+    const std::size_t from = req->start_index();
+    resp->set_next_index(static_cast<std::uint32_t>(from < total ? from + samples.size() : total));
   }));
 }
 

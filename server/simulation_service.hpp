@@ -6,6 +6,7 @@
 /// The gRPC service (callback API): thin handlers that validate and convert through server/api
 /// and call the RunManager. Errors map to status codes with the field or run in the message.
 #include "pelletdem/v1/service.grpc.pb.h"
+#include "server/api/scenario_api.hpp"
 #include "server/run_manager.hpp"
 
 namespace pelletdem::server {
@@ -16,13 +17,23 @@ class UnauthenticatedError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// What the service enforces at its boundary.
+struct ServiceOptions {
+  /// The bearer token every call of the service must carry as `authorization: Bearer TOKEN`
+  /// metadata; empty: no authentication (health and reflection never need one).
+  std::string token;
+  int maxStreamsPerClient = 64;  ///< WatchRun streams one client address may hold open (0: no limit)
+  int maxStreams = 1024;         ///< WatchRun streams open in all (0: no limit)
+  api::AdmissionLimits limits;   ///< what a run may cost (SubmitRun, ResumeRun)
+};
+
+/// Rows of a GetTimeSeries page at most (about 1 MB of protobuf).
+inline constexpr std::size_t kTimeSeriesPage = 10000;
+
 class SimulationServiceImpl final : public pelletdem::v1::SimulationService::CallbackService {
  public:
-  /// `token`: the bearer token every call of the service must carry as `authorization:
-  /// Bearer TOKEN` metadata; empty: no authentication (health and reflection never need one).
-  /// `maxStreamsPerClient`: WatchRun streams one client address may hold open (0: no limit).
-  explicit SimulationServiceImpl(RunManager& manager, std::string token = {}, int maxStreamsPerClient = 256)
-      : manager_(manager), token_(std::move(token)), maxStreamsPerClient_(maxStreamsPerClient) {}
+  SimulationServiceImpl(RunManager& manager, ServiceOptions options)
+      : manager_(manager), options_(std::move(options)) {}
 
   grpc::ServerUnaryReactor* SubmitRun(grpc::CallbackServerContext* ctx,
                                       const v1::SubmitRunRequest* req,
@@ -52,18 +63,22 @@ class SimulationServiceImpl final : public pelletdem::v1::SimulationService::Cal
   void authorize(const grpc::CallbackServerContext* ctx) const;
 
   RunManager& manager_;
-  std::string token_;
-  int maxStreamsPerClient_ = 256;
+  ServiceOptions options_;
   std::mutex streamsMutex_;
   std::map<std::string, int> streams_;  // open WatchRun streams per client address
+  int openStreams_ = 0;                 // in all
 };
 
+/// The run a prepared scenario queues: the spec (a custom chute's STL bytes left out: the run
+/// reads the file again, safely, when it starts), its limits and its labels.
+RunRequest runRequest(api::PreparedScenario prepared, const api::AdmissionLimits& limits);
+
 /// Queues an INTERRUPTED run again from its stored scenario (RunManager::resume); throws as
-/// that, and api::ValidationError if the stored scenario no longer validates.
-RunSnapshot resumeRun(RunManager& manager, const std::string& runId);
+/// that, and api::ValidationError if the stored scenario no longer validates under `limits`.
+RunSnapshot resumeRun(RunManager& manager, const std::string& runId, const api::AdmissionLimits& limits = {});
 /// Resumes every INTERRUPTED run of the manager (pelletdemd --resume-interrupted); returns how
 /// many were queued again (the others are logged with the reason).
-int resumeInterruptedRuns(RunManager& manager);
+int resumeInterruptedRuns(RunManager& manager, const api::AdmissionLimits& limits = {});
 
 /// The proto form of a run snapshot (the scenario parsed back from its stored JSON).
 void toProto(const RunSnapshot& snapshot, v1::Run* out);

@@ -573,7 +573,9 @@ TEST(PrepareScenario, InteractionsBeyondTheLimitAreRefusedAndValidationIsLinear)
   s.mutable_tumbling_can();
   for (int k = 0; k < api::kMaxMaterials; ++k) {
     auto* m = s.add_materials();
-    m->set_name(k < 2 ? (k == 0 ? "pellet" : "steel") : "m" + std::to_string(k));
+    std::string name = "m";
+    name += std::to_string(k);
+    m->set_name(k == 0 ? std::string("pellet") : k == 1 ? std::string("steel") : name);
     m->set_density(1000), m->set_youngs_modulus(1e8), m->set_poisson_ratio(0.3);
   }
   for (int a = 0; a < api::kMaxMaterials; ++a)
