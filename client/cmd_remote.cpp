@@ -473,10 +473,11 @@ void addRemoteCommands(CLI::App& app) {
       std::printf("%-26s %-12s %8s  %-14s %-20s %s\n", "RUN_ID", "STATE", "PROGRESS", "SCENARIO",
                   "PELLET", "CREATED");
       for (const auto& r : runs)
-        std::printf("%-26s %-12s %7.0f%%  %-14s %-20s %s\n", r.run_id().c_str(),
+        std::printf("%-26s %-12s %7.0f%%  %-14s %-20s %s%s\n", r.run_id().c_str(),
                     stateName(r.state()).c_str(), 100 * r.progress(),
                     (r.scenario_kind() + (r.chute_type().empty() ? "" : "/" + r.chute_type())).c_str(),
-                    r.pellet_model().c_str(), r.created_at().c_str());
+                    r.pellet_model().c_str(), r.created_at().c_str(),
+                    r.state() == v1::RUN_STATE_DAMAGED ? ("  " + r.error()).c_str() : "");
     });
   }
 

@@ -100,7 +100,7 @@ std::string oneLine(std::string s) {
 
 bool terminal(v1::RunState s) {
   return s == v1::RUN_STATE_SUCCEEDED || s == v1::RUN_STATE_FAILED ||
-         s == v1::RUN_STATE_CANCELLED || s == v1::RUN_STATE_INTERRUPTED;
+         s == v1::RUN_STATE_CANCELLED || s == v1::RUN_STATE_INTERRUPTED || s == v1::RUN_STATE_DAMAGED;
 }
 
 std::string readFile(const std::string& path) {

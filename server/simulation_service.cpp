@@ -26,10 +26,10 @@ grpc::Status guarded(const char* method, F&& f) {
     f();
     return grpc::Status::OK;
   } catch (const api::CostLimitError& e) {
-    spdlog::warn("{}: refused: {}", method, api::printable(e.what(), 1000));
+    spdlog::warn("{}: refused: {}", method, api::logSafe(e.what()));
     return {grpc::StatusCode::RESOURCE_EXHAUSTED, e.what()};
   } catch (const api::ValidationError& e) {
-    spdlog::info("{}: refused: {}", method, api::printable(e.what(), 1000));
+    spdlog::info("{}: refused: {}", method, api::logSafe(e.what()));
     return {grpc::StatusCode::INVALID_ARGUMENT, e.what()};
   } catch (const RunNotFoundError& e) {
     return {grpc::StatusCode::NOT_FOUND, e.what()};
@@ -50,10 +50,10 @@ grpc::Status guarded(const char* method, F&& f) {
     return st;
   } catch (const StoreError& e) {
     // an environment failure below: the client hears why in a few words, not the server's paths
-    spdlog::error("{}: {}", method, api::printable(e.what(), 1000));
+    spdlog::error("{}: {}", method, api::logSafe(e.what()));
     return {grpc::StatusCode::UNAVAILABLE, "the store cannot be read or written (" + storeErrorSummary(e.what()) + ")"};
   } catch (const std::exception& e) {
-    spdlog::error("{}: {}", method, api::printable(e.what(), 1000));
+    spdlog::error("{}: {}", method, api::logSafe(e.what()));
     return {grpc::StatusCode::INTERNAL, "internal error (see the server log)"};
   }
 }
@@ -159,7 +159,7 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::WatchRunResponse>
         try {
           have = manager_.nextEvent(runId_, cursor_, ev);
         } catch (const std::exception& e) {
-          spdlog::error("WatchRun {}: {}", runId_, api::printable(e.what(), 1000));
+          spdlog::error("WatchRun {}: {}", runId_, api::logSafe(e.what()));
           finishWith = grpc::Status(grpc::StatusCode::UNAVAILABLE,
                                     "the run's series cannot be read (" + storeErrorSummary(e.what()) + ")");
         }

@@ -60,6 +60,21 @@ std::string printable(std::string_view text, std::size_t max) {
   return out;
 }
 
+std::string logSafe(std::string_view text, std::size_t max) {
+  std::string out;
+  const std::size_t n = std::min(text.size(), max);
+  out.reserve(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    const auto c = static_cast<unsigned char>(text[k]);
+    if (c < 0x20 || c == 0x7f)
+      out += fmt::format("\\x{:02x}", c);
+    else
+      out += static_cast<char>(c);
+  }
+  if (text.size() > max) out += "...";
+  return out;
+}
+
 namespace {
 
 // ---------------------------------------------------------------------------------------------

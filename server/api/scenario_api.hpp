@@ -83,6 +83,9 @@ struct CostEstimate {
 /// Escapes what a client sent for a log line or an error message: control characters and
 /// bytes >= 0x7f as \n, \t, \xNN, at most `max` characters of the input (then "...").
 std::string printable(std::string_view text, std::size_t max = 80);
+/// A message for one log line: control characters as \xNN (text already escaped by printable
+/// stays as it is), at most `max` characters.
+std::string logSafe(std::string_view text, std::size_t max = 2000);
 
 /// Parses a scenario file's text (the proto's canonical JSON mapping; unknown fields refused).
 /// Throws ValidationError with field "scenario".

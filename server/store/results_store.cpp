@@ -94,21 +94,28 @@ class Handle {
 /// the POSIX driver's "file write failed: time = ..., filename = ..., errno = 28, error message
 /// = 'No space left on device', ..." becomes "file write failed (No space left on device)".
 std::string hdf5Detail() {
-  std::string detail;
+  // the frames from the API call down to the driver; the driver's carries the errno
+  std::vector<std::string> frames;
   H5Ewalk2(
       H5E_DEFAULT, H5E_WALK_DOWNWARD,
-      [](unsigned n, const H5E_error2_t* e, void* data) -> herr_t {
-        auto* out = static_cast<std::string*>(data);
-        if (n == 0 && e->desc) *out = e->desc;
+      [](unsigned, const H5E_error2_t* e, void* data) -> herr_t {
+        if (e->desc) static_cast<std::vector<std::string>*>(data)->emplace_back(e->desc);
         return 0;
       },
-      &detail);
+      &frames);
   H5Eclear2(H5E_DEFAULT);
+  if (frames.empty()) return "";
+  std::string detail = frames.front();
+  for (const auto& f : frames)
+    if (f.find("error message = '") != std::string::npos) {
+      detail = frames.front() + ": " + f;
+      break;
+    }
   const auto msg = detail.find("error message = '");
   if (msg != std::string::npos) {
     const auto from = msg + 17, to = detail.find('\'', msg + 17);
     const std::string why = detail.substr(from, to == std::string::npos ? std::string::npos : to - from);
-    detail = detail.substr(0, std::min(detail.find(':'), detail.size())) + " (" + why + ")";
+    detail = frames.front().substr(0, std::min(frames.front().find(':'), frames.front().size())) + " (" + why + ")";
   }
   for (char& c : detail)
     if (c == '\n' || c == '\r') c = ' ';

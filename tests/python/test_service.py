@@ -201,6 +201,37 @@ class ServiceTest(unittest.TestCase):
         self.assertEqual(e.exception.code(), grpc.StatusCode.INVALID_ARGUMENT)
         self.assertEqual(e.exception.details(), "page_token is not a page token of this server")
 
+    def test_time_series_pages(self):
+        # 30000 samples (every 1e-5 s for 0.3 s): more than a page, and more than a default
+        # client's 4 MiB in one answer
+        long = ('{"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 0.3, '
+                '"outputInterval": 1e-5, "sampleMass": 0.1}')
+        run = self.stub.SubmitRun(service_pb2.SubmitRunRequest(scenario_json=long), timeout=10).run
+        final = list(self.stub.WatchRun(service_pb2.WatchRunRequest(run_id=run.run_id), timeout=300))[-1].run
+        self.assertEqual(final.state, service_pb2.RUN_STATE_SUCCEEDED)
+        self.assertEqual(final.samples, 30000)
+        first = self.stub.GetTimeSeries(service_pb2.GetTimeSeriesRequest(run_id=run.run_id), timeout=30)
+        self.assertEqual(first.total, 30000)
+        self.assertEqual(len(first.samples), 10000)  # the server's page
+        self.assertEqual(first.next_index, 10000)
+        self.assertLess(first.ByteSize(), 4 << 20)
+        got, start, pages = [], 0, 0
+        while start < first.total:
+            page = self.stub.GetTimeSeries(service_pb2.GetTimeSeriesRequest(run_id=run.run_id, start_index=start,
+                                                                            max_samples=7000), timeout=30)
+            self.assertLessEqual(len(page.samples), 7000)
+            got += page.samples
+            start = page.next_index
+            pages += 1
+        self.assertEqual(pages, 5)
+        self.assertEqual(len(got), 30000)
+        times = [s.time for s in got]
+        self.assertEqual(times, sorted(times))
+        self.assertAlmostEqual(times[-1], 0.3, places=6)
+        past = self.stub.GetTimeSeries(service_pb2.GetTimeSeriesRequest(run_id=run.run_id, start_index=40000),
+                                       timeout=30)
+        self.assertEqual((len(past.samples), past.next_index), (0, 30000))
+
     def test_bad_scenario_is_invalid_argument(self):
         with self.assertRaises(grpc.RpcError) as e:
             self.stub.SubmitRun(service_pb2.SubmitRunRequest(

@@ -16,6 +16,14 @@ if(TARGET pelletdem_api)
   gtest_discover_tests(api_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 endif()
 
+# run_manager_tests: the run manager in process (real store and solver): the watchdog's memory
+# stop, the journal at a restart.
+if(TARGET pelletdem_server)
+  add_executable(run_manager_tests run_manager_test.cpp)
+  target_link_libraries(run_manager_tests PRIVATE pelletdem_server GTest::gtest_main)
+  gtest_discover_tests(run_manager_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+endif()
+
 # service_tests: the real pelletdemd (port 0, temporary store) driven by the real pelletdem.
 if(TARGET pelletdemd)
   add_executable(service_tests service_integration_test.cpp)
@@ -45,6 +53,15 @@ if(TARGET pelletdemd)
                        --grpc-python-plugin ${PELLETDEM_GRPC_PYTHON_PLUGIN}
                        --proto-dir ${PROJECT_SOURCE_DIR}/proto)
       set_tests_properties(python_service_test PROPERTIES TIMEOUT 300)
+      # faults (issue 35): a full store (a 16 MiB tmpfs) with the end states intact after a
+      # restart, health and UNAVAILABLE; WatchRun streams shared fairly between two clients
+      add_test(NAME python_fault_test
+               COMMAND ${PELLETDEM_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/tests/python/test_faults.py
+                       --pelletdemd $<TARGET_FILE:pelletdemd>
+                       --protoc ${PELLETDEM_PROTOC}
+                       --grpc-python-plugin ${PELLETDEM_GRPC_PYTHON_PLUGIN}
+                       --proto-dir ${PROJECT_SOURCE_DIR}/proto)
+      set_tests_properties(python_fault_test PROPERTIES TIMEOUT 300)
       # crash safety: 20 SIGKILLs at random moments while runs compute and files are written
       add_test(NAME python_kill_test
                COMMAND ${PELLETDEM_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/tests/python/test_kill.py

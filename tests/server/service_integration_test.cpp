@@ -537,6 +537,183 @@ TEST_F(Service, KilledRunResumesFromItsCheckpointWithTheSameResult) {
   EXPECT_EQ(a.attributes.at("resumes"), "1");
 }
 
+// ---- issue 35: no request pins a worker, one store has one server, a failed run stays failed ----
+
+/// Like kShort, but its settle advances in chunks of 5e6 steps (time_step 1e-8 s): a run that
+/// shows no progress for a long time (no sample, no progress event), cheaply (36 pellets).
+const char* kQuiet = R"({"tumblingCan": {}, "timeStep": 1e-8, "settleTime": 0.05, "duration": 0.1,
+  "sampleMass": 0.1})";
+
+TEST_F(Service, HostileScenariosAreRefusedBeforeTheyAreQueued) {
+  Daemon d(store_);
+  struct Case {
+    const char* name;
+    const char* json;
+    const char* error;  // a part of the one-line error
+  };
+  const Case cases[] = {
+      {"tiny_rate", R"({"fidelity": "quick", "chute": {"type": "hood", "massFlowRate": 0.01}})",
+       "INVALID_ARGUMENT: scenario.chute.mass_flow_rate must be >= 0.1314 t/h"},
+      {"subnormal_rate", R"({"fidelity": "quick", "chute": {"type": "hood", "massFlowRate": 1e-320}})",
+       "INVALID_ARGUMENT: scenario.chute.mass_flow_rate must be 0 or a normal number"},
+      {"subnormal_step", R"({"timeStep": 1e-320, "tumblingCan": {}})",
+       "INVALID_ARGUMENT: scenario.time_step must be >= 1e-08, got 1e-320"},
+      {"chute_samples", R"({"fidelity": "quick", "timeStep": 1e-5, "outputInterval": 1e-5, "chute": {"type": "hood", "duration": 600}})",
+       "RESOURCE_EXHAUSTED: scenario.output_interval gives 6e+07 samples"},
+      {"bulk_overfill", R"({"bulkDensity": {"overfill": 4}})", "INVALID_ARGUMENT: scenario.bulk_density.overfill must be <= 3"},
+      {"lift_below_fill", R"({"liftingCan": {"liftHeight": 0.1}})", "INVALID_ARGUMENT: scenario.lifting_can.lift_height"},
+  };
+  for (const auto& c : cases) {
+    std::ofstream(root_ / (std::string(c.name) + ".json")) << c.json;
+    const Result r = cli(d.address(), {"submit", "--file", file((std::string(c.name) + ".json").c_str())});
+    EXPECT_EQ(r.rc, 1) << c.name << ": " << r.out;
+    EXPECT_NE(r.err.find(c.error), std::string::npos) << c.name << ": " << r.err;
+    EXPECT_EQ(lines(r.err), 1) << r.err;
+  }
+  const Result list = cli(d.address(), {"status", "--json"});
+  EXPECT_EQ(list.out.find("\"run_id\""), std::string::npos) << "nothing was queued: " << list.out;
+}
+
+TEST_F(Service, CancelReachesAQuietPhaseWithinASecond) {
+  std::ofstream(root_ / "quiet.json") << kQuiet;
+  Daemon d(store_);
+  const std::string id = submit(d, "quiet.json");
+  waitStatus(d, id, [](const std::string& j) { return jsonField(j, "phase") == "settle"; });
+  std::this_thread::sleep_for(500ms);  // inside a chunk of 5e6 steps (tens of seconds)
+  const auto t0 = std::chrono::steady_clock::now();
+  const Result c = cli(d.address(), {"cancel", id, "--json"});  // waits until the run stopped
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(jsonField(c.out, "state"), "CANCELLED") << c.out << c.err;
+  EXPECT_LT(seconds, 1.0) << "cancel took " << seconds << " s";
+}
+
+TEST_F(Service, RunPastItsWallTimeLimitEndsFailedWithTheReason) {
+  std::ofstream(root_ / "limited.json") << R"({"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 60,
+    "sampleMass": 0.1, "maxRunSeconds": 1})";
+  Daemon d(store_);
+  const std::string id = submit(d, "limited.json");
+  const std::string j = waitStatus(d, id, [](const std::string& j) { return jsonField(j, "state") == "FAILED"; }, 60s);
+  EXPECT_NE(jsonField(j, "error").find("ran past its wall-time limit of 1 s"), std::string::npos) << j;
+  EXPECT_GE(jsonNumber(j, "wall_seconds"), 1.0) << j;
+  EXPECT_GE(jsonNumber(j, "samples"), 1) << "its partial series is kept: " << j;
+  // and the server's own limit caps the scenario's
+  Daemon tight(root_ / "store2", {"--max-run-seconds", "10"});
+  const Result r = cli(tight.address(), {"submit", "--file", file("limited.json")});
+  EXPECT_EQ(r.rc, 0) << r.err;
+  std::ofstream(root_ / "over.json") << R"({"tumblingCan": {}, "maxRunSeconds": 11})";
+  const Result over = cli(tight.address(), {"submit", "--file", file("over.json")});
+  EXPECT_NE(over.err.find("scenario.max_run_seconds must be <= 10 (the server's --max-run-seconds), got 11"),
+            std::string::npos) << over.err;
+}
+
+TEST_F(Service, SecondServerOnTheSameStoreIsRefusedAndTheFirstKeepsItsRun) {
+  Daemon first(store_);
+  const std::string id = submit(first, "long.json");
+  waitRunningWithSamples(first, id);
+  const fs::path dir = tempDir("second");
+  const pid_t second = spawn({PELLETDEMD_BIN, "--listen", "127.0.0.1:0", "--store", store_.string()}, dir / "out",
+                             dir / "err");
+  EXPECT_EQ(waitFor(second, 20s), 1);
+  const std::string err = readAll(dir / "err");
+  EXPECT_NE(err.find("pelletdemd: error: store " + store_.string() + " is in use by pelletdemd pid "), std::string::npos)
+      << err;
+  EXPECT_NE(err.find("listening on " + first.address()), std::string::npos) << err;
+  EXPECT_EQ(lines(err), 1) << err;
+  fs::remove_all(dir);
+  // the first server's run goes on, untouched (not marked INTERRUPTED, not computed twice)
+  std::this_thread::sleep_for(500ms);
+  const std::string j = cli(first.address(), {"status", id, "--json"}).out;
+  EXPECT_EQ(jsonField(j, "state"), "RUNNING") << j;
+  pelletdem::server::ResultsStore reader(store_);  // (no lock: a reader)
+  EXPECT_EQ(reader.read(id).state, "RUNNING");
+  EXPECT_EQ(first.log().find("now INTERRUPTED"), std::string::npos) << first.log();
+}
+
+TEST_F(Service, SymlinkedStlIsRefusedAndNothingOfTheFileIsTold) {
+  Daemon d(store_);
+  { std::ofstream(root_ / "secret") << "TOPSECRET password line\n"; }
+  fs::create_symlink(root_ / "secret", root_ / "chute.stl");
+  std::ofstream(root_ / "custom.json") << R"({"fidelity": "quick", "chute": {"type": "custom", "customStlPath": ")"
+                                       << (root_ / "chute.stl").string() << R"("}})";
+  const Result r = cli(d.address(), {"submit", "--file", file("custom.json")});
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.err.find("INVALID_ARGUMENT: scenario.chute.custom_stl_path names no regular file the server can read "
+                       "without following a symbolic link"),
+            std::string::npos) << r.err;
+  for (const char* leak : {"TOPSECRET", "password", "24"}) EXPECT_EQ(r.err.find(leak), std::string::npos) << r.err;
+  // the file itself, not a link: no STL, and still nothing of its content or size
+  fs::remove(root_ / "chute.stl");
+  fs::copy_file(root_ / "secret", root_ / "chute.stl");
+  const Result plain = cli(d.address(), {"submit", "--file", file("custom.json")});
+  EXPECT_NE(plain.err.find("does not hold a valid STL mesh"), std::string::npos) << plain.err;
+  for (const char* leak : {"TOPSECRET", "password", "24"}) EXPECT_EQ(plain.err.find(leak), std::string::npos) << plain.err;
+}
+
+TEST_F(Service, ClientTextIsEscapedInTheLog) {
+  Daemon d(store_);
+  const Result r = cli(d.address(), {"status", "r-1\n2099-01-01T00:00:00.000 info FORGED line"});
+  EXPECT_NE(r.rc, 0);
+  EXPECT_NE(r.err.find("INVALID_ARGUMENT: run_id must be 1-64 characters"), std::string::npos) << r.err;
+  EXPECT_EQ(lines(r.err), 1) << "the client's line too: " << r.err;
+  std::ofstream(root_ / "model.json") << "{\"pelletModel\": \"x\\nFORGED model\", \"tumblingCan\": {}}";
+  EXPECT_NE(cli(d.address(), {"submit", "--file", file("model.json")}).rc, 0);
+  std::this_thread::sleep_for(200ms);
+  const std::string log = d.log();
+  EXPECT_EQ(log.find("\n2099-01-01"), std::string::npos) << "a forged line: " << log;
+  EXPECT_EQ(log.find("\nFORGED"), std::string::npos) << log;
+  EXPECT_NE(log.find("r-1\\n2099-01-01"), std::string::npos) << log;
+  EXPECT_NE(log.find("x\\nFORGED model"), std::string::npos) << log;
+}
+
+TEST_F(Service, DamagedRunFileIsListedAsDamaged) {
+  fs::create_directories(store_ / "runs");
+  const std::string id = "r-20260101T000000-abcdef";
+  { std::ofstream(store_ / "runs" / (id + ".h5")) << "\x89HDF\r\n\x1a\n torn by a disk"; }
+  Daemon d(store_);
+  const Result list = cli(d.address(), {"status", "--json"});
+  EXPECT_NE(list.out.find(id), std::string::npos) << list.out;
+  const Result one = cli(d.address(), {"status", id, "--json"});
+  EXPECT_EQ(one.rc, 0) << one.err;
+  EXPECT_EQ(jsonField(one.out, "state"), "DAMAGED") << one.out;
+  EXPECT_NE(jsonField(one.out, "error").find("the run's file cannot be read: "), std::string::npos) << one.out;
+  EXPECT_EQ(jsonField(one.out, "error").find(store_.string()), std::string::npos) << "no server path: " << one.out;
+  const Result text = cli(d.address(), {"status"});
+  EXPECT_NE(text.out.find("DAMAGED"), std::string::npos) << text.out;
+  // left as it is: not cancelled, not resumed, not rewritten
+  EXPECT_NE(cli(d.address(), {"cancel", id}).err.find("FAILED_PRECONDITION"), std::string::npos);
+  EXPECT_NE(cli(d.address(), {"resume", id}).err.find("FAILED_PRECONDITION"), std::string::npos);
+  EXPECT_EQ(readAll(store_ / "runs" / (id + ".h5")), "\x89HDF\r\n\x1a\n torn by a disk");
+}
+
+// The crash loop: a run that stalls its server (no progress) while the server dies is not resumed
+// for ever. Here the run is killed twice in a quiet settle (chunks of 5e6 steps); the third
+// server keeps it FAILED with the reason. A run that dies while it visibly computes is resumed
+// (KilledRunResumesFromItsCheckpointWithTheSameResult, python_kill_test).
+TEST_F(Service, RunThatStallsItsServerTwiceIsNotResumedAgain) {
+  std::ofstream(root_ / "quiet.json") << kQuiet;
+  std::string id;
+  auto stallAndKill = [&](Daemon& d) {
+    waitStatus(d, id, [](const std::string& j) { return jsonField(j, "phase") == "settle"; });
+    std::this_thread::sleep_for(6500ms);  // > --stall 5 s, and a heartbeat (0.5 s) after it
+    d.stop(SIGKILL);
+  };
+  {
+    Daemon d(store_);
+    id = submit(d, "quiet.json");
+    stallAndKill(d);
+  }
+  {
+    Daemon d(store_, {"--resume-interrupted"});
+    EXPECT_NE(d.log().find("INTERRUPTED"), std::string::npos) << "once: resumed";
+    stallAndKill(d);
+  }
+  Daemon d(store_, {"--resume-interrupted"});
+  const std::string j = cli(d.address(), {"status", id, "--json"}).out;
+  EXPECT_EQ(jsonField(j, "state"), "FAILED") << j;
+  EXPECT_NE(jsonField(j, "error").find("the server died twice in a row while this run showed no progress"),
+            std::string::npos) << j;
+}
+
 TEST(Client, CompareStartsAnEmbeddedServer) {
   const fs::path dir = tempDir("compare");
   std::ofstream(dir / "short.json") << kShort;

@@ -488,7 +488,7 @@ TEST(PrepareScenario, SubnormalIsRefusedInEveryNumericField) {
         }
       };
   walk(scenario, "scenario", nullptr, [](v1::Scenario& s) -> google::protobuf::Message* { return &s; });
-  EXPECT_GE(walked, 45);  // the numeric fields of the schema today
+  EXPECT_GE(walked, 58);  // the numeric fields of the schema today
 }
 
 TEST(PrepareScenario, TinyRateChuteIsRefused) {
