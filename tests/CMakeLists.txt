@@ -34,6 +34,11 @@ if(PELLETDEM_FUZZ AND PELLETDEM_WITH_SERVER)
            COMMAND ${CMAKE_COMMAND} -E env FUZZ_CXX=${PELLETDEM_CLANGXX}
                    bash ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run-fuzz.sh ${CMAKE_BINARY_DIR} 30)
   set_tests_properties(scenario_fuzz PROPERTIES TIMEOUT 300 PROCESSORS 1)
+  # SubmitRun requests in protobuf's wire format through validation and admission (issue 35)
+  add_test(NAME submit_fuzz
+           COMMAND ${CMAKE_COMMAND} -E env FUZZ_CXX=${PELLETDEM_CLANGXX}
+                   bash ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run-fuzz.sh ${CMAKE_BINARY_DIR} 30 submit_fuzz)
+  set_tests_properties(submit_fuzz PROPERTIES TIMEOUT 300 PROCESSORS 1)
 endif()
 
 # The paper's findings judged against a comparison table (examples/python/paper_verdict.py).

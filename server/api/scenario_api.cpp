@@ -715,13 +715,15 @@ v1::Scenario parseScenarioJson(const std::string& json) {
   static const std::regex badValue(R"(^\(([^)]*)\): (.*)$)");
   static const std::regex bare(R"(^: (.*)$)");
   std::smatch g;
+  // (the parser's message quotes what the client sent: escaped, on one line)
   if (std::regex_match(m, g, unknownIn))
-    fail("scenario." + g[1].str() + "." + g[2].str(), "is not a field of the scenario schema");
+    fail("scenario." + printable(g[1].str(), 200) + "." + g[2].str(), "is not a field of the scenario schema");
   if (std::regex_match(m, g, unknownTop))
     fail("scenario." + g[1].str(), "is not a field of the scenario schema");
-  if (std::regex_match(m, g, badValue)) fail("scenario." + g[1].str(), "has an invalid value: " + g[2].str());
-  if (std::regex_match(m, g, bare)) fail("scenario", "is not valid: " + g[1].str());
-  fail("scenario", "is not valid JSON: " + m);
+  if (std::regex_match(m, g, badValue))
+    fail("scenario." + printable(g[1].str(), 200), "has an invalid value: " + printable(g[2].str(), 200));
+  if (std::regex_match(m, g, bare)) fail("scenario", "is not valid: " + printable(g[1].str(), 200));
+  fail("scenario", "is not valid JSON: " + printable(m, 300));
 }
 
 std::string scenarioToJson(const v1::Scenario& scenario, bool pretty) {
