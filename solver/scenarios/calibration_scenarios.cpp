@@ -72,13 +72,17 @@ struct Pour {
   PelletSample sample;
   std::size_t pellets = 0;
   double topZ = 0;
+  bool cancelled = false;  ///< *cancel became true during the pour (set-up ends there)
 };
+
+/// Every this many pellets placed, a set-up looks at its cancel flag.
+constexpr std::size_t kSetupCancelEvery = 4096;
 
 /// Plans `mass` kg of pellets and places them on a lattice column over the footprint
 /// (`inside(x, y)` with the lattice spacing as margin), from z0 upwards. Returns the column top.
 Pour pourColumn(Simulation& sim, const ScenarioSpec& spec, MaterialId pellet, double mass,
                 const Vec3& lo, const Vec3& hi, const std::function<bool(const Vec3&)>& blocked,
-                std::mt19937_64& rng) {
+                std::mt19937_64& rng, const std::atomic<bool>* cancel) {
   Pour p;
   p.sample = planSample(sim, makePelletModel(spec.pelletModel), pellet, spec.bond, mass, rng);
   const double rb = p.sample.boundingRadius + 0.0005;
@@ -87,6 +91,10 @@ Pour pourColumn(Simulation& sim, const ScenarioSpec& spec, MaterialId pellet, do
   Vec3 top = hi;
   std::vector<Vec3> slots;
   for (int tries = 0; tries < 64; ++tries) {
+    if (cancel && cancel->load(std::memory_order_relaxed)) {
+      p.cancelled = true;
+      return p;
+    }
     slots = latticeSlots(lo, top, 2 * rb, rb + 0.0005, blocked);
     if (slots.size() >= need) break;
     top.z() += 0.1;
@@ -99,6 +107,10 @@ Pour pourColumn(Simulation& sim, const ScenarioSpec& spec, MaterialId pellet, do
   // changed).
   std::uniform_real_distribution<double> jitter(-0.0004, 0.0004);  // m
   for (std::size_t k = 0; k < need; ++k) {
+    if (k % kSetupCancelEvery == 0 && cancel && cancel->load(std::memory_order_relaxed)) {
+      p.cancelled = true;
+      return p;
+    }
     const double dx = jitter(rng), dy = jitter(rng);
     const Vec3 at = slots[k] + Vec3(dx, dy, 0);
     addPellet(sim, p.sample, p.sample.order[k], at, randomOrientation(rng));
@@ -186,8 +198,9 @@ ScenarioResult runLedgeTest(const ScenarioSpec& spec, RunObserver* out, const st
   const WallId guides = sim.addWall("fill_guide", guide, acrylic);
 
   std::mt19937_64 rng(spec.seed);
-  Pour pour = pourColumn(sim, spec, pellet, fillMass, Vec3(-X, -Y, 0), Vec3(X, Y, colTop), {}, rng);
+  Pour pour = pourColumn(sim, spec, pellet, fillMass, Vec3(-X, -Y, 0), Vec3(X, Y, colTop), {}, rng, cancel);
   ScenarioResult r = startResult(sim, pour);
+  if (pour.cancelled) { r.cancelled = true; return r; }
   if (out) out->onPhase("fill");
   if (!settle(sim, 0.5, 1.5, 2e-6, out, 0.0, 0.4, cancel)) { r.cancelled = true; return r; }
   // strike off at the fill height, let the bed relax, then move the fill guide away
@@ -252,8 +265,9 @@ ScenarioResult runLiftingCan(const ScenarioSpec& spec, RunObserver* out, const s
   std::mt19937_64 rng(spec.seed);
   Pour pour = pourColumn(sim, spec, pellet, fillMass, Vec3(-R, -R, 0), Vec3(R, R, colTop), [&](const Vec3& p) {
     return std::hypot(p.x(), p.y()) > R - 0.012;
-  }, rng);
+  }, rng, cancel);
   ScenarioResult r = startResult(sim, pour);
+  if (pour.cancelled) { r.cancelled = true; return r; }
   if (out) out->onPhase("fill");
   if (!settle(sim, 0.5, 1.5, 2e-6, out, 0.0, 0.35, cancel)) { r.cancelled = true; return r; }
   removePelletsWhere(sim, [&](const Vec3& c) { return c.z() > C.fillHeight - 0.006; });
@@ -302,8 +316,9 @@ ScenarioResult runBulkDensity(const ScenarioSpec& spec, RunObserver* out, const 
   std::mt19937_64 rng(spec.seed);
   Pour pour = pourColumn(sim, spec, pellet, fillMass, Vec3(-R, -R, 0), Vec3(R, R, colTop), [&](const Vec3& p) {
     return std::hypot(p.x(), p.y()) > R - 0.012;
-  }, rng);
+  }, rng, cancel);
   ScenarioResult r = startResult(sim, pour);
+  if (pour.cancelled) { r.cancelled = true; return r; }
   if (out) out->onPhase("pour");
   const double t0 = sim.time();
   SeriesObserver obs(r, out, Region{}, t0, t0 + 2.0, 0.0, 0.9, spec.snapshotInterval);

@@ -65,10 +65,14 @@ ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
   if (slots.size() < sample.order.size())
     throw SetupError("scenario.sample_mass: " + std::to_string(sample.order.size()) +
                      " pellets do not fit the tumbling can (room for " + std::to_string(slots.size()) + ")");
+  ScenarioResult result;
+  if (cancel && cancel->load(std::memory_order_relaxed)) {  // (a large can's lattice takes a while)
+    result.cancelled = true;
+    return result;
+  }
   for (std::size_t k = 0; k < sample.order.size(); ++k)
     addPellet(sim, sample, sample.order[k], slots[k], randomOrientation(rng));
 
-  ScenarioResult result;
   result.pellets = sim.pelletCount();
   result.spheres = static_cast<std::uint32_t>(sim.spheres().size());
   result.sampleMassKg = sample.totalMass;
