@@ -72,6 +72,7 @@ def main():
     ap.add_argument("--grpc-python-plugin", default=shutil.which("grpc_python_plugin") or "grpc_python_plugin")
     ap.add_argument("--proto-dir", default=os.path.join(HERE, "..", "..", "proto"))
     ap.add_argument("--json")
+    ap.add_argument("--only", help="run only the probes whose name contains this text")
     args = ap.parse_args()
     test_service.ARGS = args
     tmp = tempfile.mkdtemp(prefix="pelletdem-hostile-")
@@ -98,6 +99,8 @@ def main():
     stub = service_pb2_grpc.SimulationServiceStub(ch)
 
     def submit(text, name, pin_check=False):
+        if args.only and args.only not in name:
+            return None
         a, r, dt = answer_of(lambda: stub.SubmitRun(service_pb2.SubmitRunRequest(scenario_json=text), timeout=60))
         notes = "%.0f ms" % (dt * 1000)
         if r is not None:
@@ -114,7 +117,8 @@ def main():
                     service_pb2.RunState.Name(run.state)[10:], run.phase, before, grown,
                     service_pb2.RunState.Name(after.state)[10:])
                 if after.state == service_pb2.RUN_STATE_RUNNING:
-                    notes += " (pinned: server restarted)"
+                    notes += " (pinned: the probe restarts the server)"
+                    record(name, a, notes)
                     return "restart"
             else:
                 run = None
@@ -149,7 +153,7 @@ def main():
     submit('{"tumblingCan": {"rpm": 1e-320}}', "tumblingCan.rpm 1e-320")
     # item 3: sample counts
     submit('{"fidelity": "quick", "timeStep": 1e-5, "outputInterval": 1e-5, "chute": {"type": "hood", '
-           '"duration": 600}}', "chute: 600 s at outputInterval 1e-5 (6e7 samples)")
+           '"duration": 600}, "duration": 1}', "chute: 600 s at outputInterval 1e-5 (6e7 samples)")
     submit('{"timeStep": 1e-5, "outputInterval": 1e-5, "duration": 600, "tumblingCan": {}}',
            "can: 600 s at outputInterval 1e-5 (6e7 samples)")
     # item 6: many interactions
@@ -180,6 +184,13 @@ def main():
     submit('{"bulkDensity": {"expectedBulkDensity": 3000}}', "bulkDensity.expectedBulkDensity 3000")
     submit('{"liftingCan": {"liftHeight": 0.1}}', "liftingCan.liftHeight 0.1 (below the fill)")
     submit('{"sampleMass": 1e-30, "tumblingCan": {}}', "sampleMass 1e-30 kg")
+    if args.only:
+        ch.close()
+        srv.stop()
+        print("\n| request | answer | notes |\n|---|---|---|")
+        for r in rows:
+            print("| %s | %s | %s |" % (r["request"], r["answer"].replace("|", "/")[:220], r["notes"].replace("|", "/")))
+        return 0
     a, _, _ = answer_of(lambda: stub.GetRun(service_pb2.GetRunRequest(run_id="r-1\n2099-01-01T00:00:00 info FORGED"),
                                              timeout=20))
     time.sleep(0.3)

@@ -558,7 +558,7 @@ TEST_F(Service, HostileScenariosAreRefusedBeforeTheyAreQueued) {
        "INVALID_ARGUMENT: scenario.chute.mass_flow_rate must be 0 or a normal number"},
       {"subnormal_step", R"({"timeStep": 1e-320, "tumblingCan": {}})",
        "INVALID_ARGUMENT: scenario.time_step must be >= 1e-08, got 1e-320"},
-      {"chute_samples", R"({"fidelity": "quick", "timeStep": 1e-5, "outputInterval": 1e-5, "chute": {"type": "hood", "duration": 600}})",
+      {"chute_samples", R"({"fidelity": "quick", "timeStep": 1e-5, "outputInterval": 1e-5, "duration": 1, "chute": {"type": "hood", "duration": 600}})",
        "RESOURCE_EXHAUSTED: scenario.output_interval gives 6e+07 samples"},
       {"bulk_overfill", R"({"bulkDensity": {"overfill": 4}})", "INVALID_ARGUMENT: scenario.bulk_density.overfill must be <= 3"},
       {"lift_below_fill", R"({"liftingCan": {"liftHeight": 0.1}})", "INVALID_ARGUMENT: scenario.lifting_can.lift_height"},

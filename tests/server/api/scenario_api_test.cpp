@@ -510,11 +510,11 @@ TEST(PrepareScenario, TinyRateChuteIsRefused) {
 }
 
 TEST(PrepareScenario, ChuteSampleCapCountsTheChutesDuration) {
-  // 6e7 samples over the chute's 600 s (the top-level duration of 30 s gave 3e6 before: the cap
-  // looked at the wrong duration)
+  // 6e7 samples over the chute's 600 s (the cap looked at the top-level duration, here 1 s: 1e5
+  // samples, accepted)
   try {
     api::prepareScenario(api::parseScenarioJson(
-        R"({"fidelity": "quick", "timeStep": 1e-5, "outputInterval": 1e-5, "chute": {"type": "hood", "duration": 600}})"));
+        R"({"fidelity": "quick", "timeStep": 1e-5, "outputInterval": 1e-5, "duration": 1, "chute": {"type": "hood", "duration": 600}})"));
     ADD_FAILURE() << "accepted";
   } catch (const api::CostLimitError& e) {
     EXPECT_EQ(e.field(), "scenario.output_interval") << e.what();
