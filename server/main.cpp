@@ -36,6 +36,23 @@ std::string defaultStore() {
   return "pelletdem-store";
 }
 
+/// Bytes of memory this process may use: the machine's, or its cgroup's limit when lower (a
+/// container sees the host's memory in sysconf).
+double machineMemory() {
+  double bytes = static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * static_cast<double>(::sysconf(_SC_PAGESIZE));
+  for (const char* limit : {"/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"}) {
+    std::ifstream in(limit);
+    std::string text;
+    if (!(in >> text) || text == "max") continue;
+    try {
+      const double v = std::stod(text);
+      if (v > 0 && v < bytes) bytes = v;
+    } catch (const std::exception&) {
+    }
+  }
+  return bytes;
+}
+
 std::string readFileOrThrow(const std::string& path, const char* what) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error(std::string(what) + " " + path + " cannot be read");
@@ -106,7 +123,7 @@ int main(int argc, char** argv) {
   double maxRunMemory = 0;
   app.add_option("--max-run-memory", maxRunMemory,
                  "bytes of memory one run may hold (estimated at submission, measured while it runs; suffixes "
-                 "k, M, G; default: 3/4 of the machine's memory shared by --workers)")
+                 "k, M, G; default: 3/4 of the machine's memory, or of the cgroup's limit, shared by --workers)")
       ->transform(CLI::AsSizeValue(false));
   app.add_option("--max-run-seconds", limits.maxRunSeconds,
                  "seconds of wall time one run may compute before it ends FAILED (a scenario's max_run_seconds "
@@ -132,7 +149,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   opts.lendIdleThreads = !fixedThreads;
   if (maxRunMemory <= 0) {
-    const double machine = static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * static_cast<double>(::sysconf(_SC_PAGESIZE));
+    const double machine = machineMemory();
     maxRunMemory = machine > 0 ? 0.75 * machine / opts.workers : limits.maxRunMemory;
   }
   limits.maxRunMemory = maxRunMemory;
