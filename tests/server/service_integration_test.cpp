@@ -541,8 +541,11 @@ TEST_F(Service, KilledRunResumesFromItsCheckpointWithTheSameResult) {
 
 /// Like kShort, but its settle advances in chunks of 5e6 steps (time_step 1e-8 s): a run that
 /// shows no progress for a long time (no sample, no progress event), cheaply (36 pellets).
+// (a settle chunk of 0.05 s is 5e6 steps: of 182 pellets, so that the run shows no progress
+// for the 5 s the stall rule asks on an idle machine too; with 36 pellets the stall test failed
+// on an idle 2-core host, passing only on a loaded one)
 const char* kQuiet = R"({"tumblingCan": {}, "timeStep": 1e-8, "settleTime": 0.05, "duration": 0.1,
-  "sampleMass": 0.1})";
+  "sampleMass": 0.5})";
 
 TEST_F(Service, HostileScenariosAreRefusedBeforeTheyAreQueued) {
   Daemon d(store_);
