@@ -145,7 +145,10 @@ HelixLayout helixLayout(const ChuteSpec& c) {
   x.inner = x.centreRadius - 0.5 * width;
   x.outer = x.centreRadius + 0.5 * width;
   x.axisY = x.centreRadius;
-  x.zTop = c.dropHeight - 0.3 - 0.5 * dischargeTrajectory(c).bedDepth;
+  // the trough starts just past the pulley (5 cm), 4 cm under the stream's lower edge there, so
+  // that every pellet of the stream, those that fall short included, lands in it
+  x.axisX = c.pulleyRadius + 0.05;
+  x.zTop = dischargeTrajectory(c).lowerZ(x.axisX) - 0.04;
   return x;
 }
 
@@ -182,7 +185,7 @@ ChuteLayout chuteLayout(const ChuteSpec& c) {
     L.arrivalVelocity = va;
     const double accel = std::abs(v * v - va.x() * va.x()) / (2 * mu * kG);
     L.landingEnd = x + std::max(0.5, accel);
-    L.minReceivingLength = L.landingEnd + 0.5 - (c.type == ChuteType::Tralix ? 0.4 : -0.5);
+    L.minReceivingLength = L.landingEnd + 0.5 - (c.type == ChuteType::Tralix ? helixLayout(c).axisX - 0.6 : -0.5);
     dim("landing_zone_end", L.landingEnd, "m",
         "arrival at x = " + fmt(x) + " m with " + fmt(va.x()) + " m/s along the belt, " + fmt(-va.y()) +
             " m/s down; belt friction (mu " + fmt(mu) + ") brings it to belt speed over " + fmt(accel) + " m");
@@ -341,7 +344,8 @@ ChuteLayout chuteLayout(const ChuteSpec& c) {
     }
     case ChuteType::Tralix: {
       const HelixLayout x = helixLayout(c);
-      dim("helix_top_z", x.zTop, "m", "the trough starts under the stream 1.0 m past the pulley, tangent to it");
+      dim("helix_start_x", x.axisX, "m", "the trough starts 5 cm past the pulley, tangent to the belt's direction");
+      dim("helix_top_z", x.zTop, "m", "4 cm under the stream's lower edge there: the whole stream, what falls short too, lands in it");
       dim("helix_end_z", x.zEnd, "m", "the trough's end 0.3 m over the receiving belt, tangent to it");
       dim("helix_floor_width", x.outer - x.inner, "m", "the belt's width + 0.1 m: the whole stream lands in it");
       dim("helix_centre_radius", x.centreRadius, "m", "0.8 m, or half the floor + 0.3 m for a wider trough");
@@ -349,8 +353,8 @@ ChuteLayout chuteLayout(const ChuteSpec& c) {
       dim("helix_outer_slope", std::atan(pitch / (2 * std::numbers::pi * x.outer)) / kDeg, "deg",
           "the floor's slope at the outer wall, where the stream runs (two turns): above the pellet-steel friction angle " +
               fmt(std::atan(mu) / kDeg) + " deg");
-      L.streamPath = flight(1.0);
-      arrive({1.0, 0.3}, V2(v, -1.0));
+      L.streamPath = flight(x.axisX + 1.0);
+      arrive({x.axisX, x.zEnd}, V2(v, -1.0));
       break;
     }
     case ChuteType::Custom:
@@ -392,7 +396,7 @@ std::string chuteFigureSvg(const ChuteSpec& c, const ChuteLayout& L) {
   };
   // zones: feed belt (x < 0 over the belt), landing and receiving belt (the band over the belt)
   rect(x0, c.dropHeight - 0.05, 0.0, c.dropHeight + 0.4, "#4a90d9", "feed belt");
-  const double xr0 = c.type == ChuteType::Tralix ? 0.4 : -0.5, xr1 = xr0 + c.receivingLength;
+  const double xr0 = c.type == ChuteType::Tralix ? helixLayout(c).axisX - 0.6 : -0.5, xr1 = xr0 + c.receivingLength;
   rect(xr0, -0.05, std::min(L.landingEnd, xr1), 0.3, "#e8a33d", "landing");
   if (L.landingEnd < xr1) rect(L.landingEnd, -0.05, xr1, 0.3, "#7bc47f", "receiving belt");
   // belts and pulley

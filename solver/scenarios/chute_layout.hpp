@@ -72,12 +72,12 @@ struct ChuteLayout {
 
 /// The Tralix's trough (our layout; the paper gives only the 11.2 m drop): two turns of a helical
 /// trough whose floor takes the whole belt's stream (belt width + 0.1 m) and whose centre line
-/// has radius max(0.8 m, half the width + 0.3 m); it starts under the
-/// stream 1.0 m past the pulley and ends 0.3 m over the receiving belt, both tangent to +x at
-/// x = 1.0 m, so it spans the drop. The outer wall reaches the turn above (a casing); the inner
+/// has radius max(0.8 m, half the width + 0.3 m); it starts 5 cm past the pulley, 4 cm under
+/// the stream's lower edge, and ends 0.3 m over the receiving belt, both tangent to +x at
+/// x = axisX, so it spans the drop. The outer wall reaches the turn above (a casing); the inner
 /// wall is wallHeight high.
 struct HelixLayout {
-  double axisX = 1.0, axisY = 0;  ///< m (axisY = centreRadius)
+  double axisX = 0.45, axisY = 0;  ///< m: the start's and end's x; axisY = centreRadius
   double centreRadius = 0.8, inner = 0.55, outer = 1.05, wallHeight = 0.35;  ///< m
   double turns = 2.0;
   double zTop = 0, zEnd = 0.3;  ///< m, the floor's start and end heights

@@ -85,16 +85,24 @@ TriangleMesh cylinderAlongY(const Vec3& c, double r, double y0, double y1, int s
 
 namespace {
 /// A helical band: the rectangle [r0, r1] x [dz0, dz1] (radius, height above the helix's floor
-/// line) swept along the helix from angle a0 over `turns` with drop `pitch` per turn.
+/// line) swept along the helix from angle a0 over `turns` with drop `pitch` per turn. `topAt`,
+/// if given, lowers the band's top where it must stay under something (x, y, the floor's z ->
+/// the highest z allowed); the band keeps at least dz0 + 0.01 there.
 TriangleMesh helixSweep(const Vec3& axis, double r0, double r1, double dz0, double dz1, double a0,
-                        double turns, double zTop, double pitch, int perTurn) {
+                        double turns, double zTop, double pitch, int perTurn,
+                        const std::function<double(double, double, double)>& topAt = {}) {
   const int n = std::max(8, static_cast<int>(std::ceil(turns * perTurn)));
   auto ring = [&](int k) {
     const double s = turns * 2 * std::numbers::pi * k / n;
     const double a = a0 + s, z = zTop - pitch * s / (2 * std::numbers::pi);
     const Vec3 u(std::cos(a), std::sin(a), 0);
+    double top = z + dz1;
+    if (topAt) {
+      const Vec3 mid = axis + 0.5 * (r0 + r1) * u;
+      top = std::max(z + dz0 + 0.01, std::min(top, topAt(mid.x(), mid.y(), z)));
+    }
     return std::array<Vec3, 4>{axis + r0 * u + Vec3(0, 0, z + dz0), axis + r1 * u + Vec3(0, 0, z + dz0),
-                               axis + r1 * u + Vec3(0, 0, z + dz1), axis + r0 * u + Vec3(0, 0, z + dz1)};
+                               axis + r1 * u + Vec3(0, 0, top), axis + r0 * u + Vec3(0, 0, top)};
   };
   TriangleMesh m;
   auto prev = ring(0);
@@ -153,8 +161,14 @@ std::vector<ChutePart> chuteParts(const ChuteSpec& s) {
       add("helix_floor", helixSweep(axis, x.inner, x.outer, -0.02, 0.0, a0, x.turns, x.zTop, pitch, 48));
       // the outer wall reaches the turn above (a helix in its casing: the stream, pressed
       // outwards at ~3 g where it enters, cannot climb out), to a 5 mm slit under it (one turn's
-      // band must not share the next one's edge: each is a closed solid of its own)
-      add("helix_outer", helixSweep(axis, x.outer, x.outer + 0.02, -0.02, pitch - 0.025, a0, x.turns, x.zTop, pitch, 48));
+      // band must not share the next one's edge: each is a closed solid of its own); where it
+      // passes under the feed belt and the pulley it stops 5 cm under the pulley's bottom
+      const double under = s.dropHeight - 2 * s.pulleyRadius - 0.05, feedEdge = 0.5 * s.beltWidth + 0.1;
+      auto clearOfTheFeed = [&](double px, double py, double) {
+        return px < x.axisX && std::abs(py) < feedEdge ? under : 1e300;
+      };
+      add("helix_outer",
+          helixSweep(axis, x.outer, x.outer + 0.02, -0.02, pitch - 0.025, a0, x.turns, x.zTop, pitch, 48, clearOfTheFeed));
       add("helix_inner", helixSweep(axis, x.inner - 0.02, x.inner, -0.02, x.wallHeight, a0, x.turns, x.zTop, pitch, 48));
       break;
     }
@@ -186,15 +200,19 @@ std::vector<ChutePart> transferParts(const ChuteSpec& s) {
   pulley.motion.surfaceOrigin = Vec3(0, 0, H - R);
   parts.push_back(pulley);
   const bool helix = s.type == ChuteType::Tralix;
-  const double xr0 = helix ? 0.4 : -0.5, xr1 = xr0 + s.receivingLength;
+  const double xr0 = helix ? helixLayout(s).axisX - 0.6 : -0.5, xr1 = xr0 + s.receivingLength;
   ChutePart recv{"receiving_belt", boxMesh(Vec3(xr0, y0, -0.02), Vec3(xr1, y1, 0)), true, {}};
   recv.motion.surfaceVelocity = Vec3(v, 0, 0);
   parts.push_back(recv);
   // side walls: along the feed belt; for the tralix along both belts only, else the whole height;
   // none with periodic sides (the slice is the inside of an endless belt)
   if (!s.periodicSides && helix) {
+    // the feed skirts go on as a head chute over the pulley to the trough's start, down to just
+    // above its floor: without them a strip's stream spread sideways in its flight and half of a
+    // quick run's pellets missed the trough
+    const HelixLayout hx = helixLayout(s);
     for (double y : {y0 - 0.01, y1}) {
-      parts.push_back({"feed_skirt", boxMesh(Vec3(-s.feedLength, y, H), Vec3(0.2, y + 0.01, H + 0.4)), false, {}});
+      parts.push_back({"feed_skirt", boxMesh(Vec3(-s.feedLength, y, hx.zTop + 0.02), Vec3(hx.axisX, y + 0.01, H + 0.4)), false, {}});
       parts.push_back({"receiving_skirt", boxMesh(Vec3(xr0 + 1.2, y, 0), Vec3(xr1, y + 0.01, 0.4)), false, {}});
     }
   } else if (!s.periodicSides) {
@@ -240,9 +258,9 @@ ZoneRules chuteZones(const ChuteSpec& spec, const std::vector<ChutePart>& parts)
   z.names = chuteZoneNames();
   for (const auto& p : parts) {
     std::uint32_t role = kChute;
-    if (p.name == "feed_belt" || p.name == "head_pulley" || p.name == "feed_skirt") role = kFeed;
+    if (p.name == "feed_belt" || p.name == "head_pulley") role = kFeed;
     else if (p.name == "receiving_belt" || p.name == "receiving_skirt") role = kReceiving;
-    else if (p.name == "side_wall") role = kSide;
+    else if (p.name == "side_wall" || p.name == "feed_skirt") role = kSide;  // (the skirts reach past the pulley)
     z.wallRoles.push_back(role);
   }
   const double landingEnd = chuteLayout(spec).landingEnd;
