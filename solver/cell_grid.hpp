@@ -9,7 +9,9 @@
 #include <utility>
 #include <vector>
 
+#ifdef _OPENMP  // (a header that also compiles without OpenMP: the fuzz targets use clang without it)
 #include <omp.h>
+#endif
 
 #include "solver/vec.hpp"
 
@@ -79,7 +81,11 @@ class KeyedBins {
 #pragma omp parallel num_threads(nt)
       {
         // (the team the runtime gave: fewer than nt inside another parallel region)
+#ifdef _OPENMP
         const int t = omp_get_thread_num(), team = omp_get_num_threads();
+#else
+        const int t = 0, team = 1;
+#endif
         const std::size_t lo = n * static_cast<std::size_t>(t) / static_cast<std::size_t>(team);
         const std::size_t hi = n * static_cast<std::size_t>(t + 1) / static_cast<std::size_t>(team);
         std::uint32_t* const count = digitCounts_.data() + static_cast<std::size_t>(t) * kRadix;
