@@ -28,6 +28,7 @@ void addRemoteCommands(CLI::App& /*app*/) {}
 #include <memory>
 #include <optional>
 #include <sstream>
+#include <stdexcept>
 #include <thread>
 
 #include "client/output.hpp"
@@ -277,8 +278,10 @@ void runCompare(const CompareOptions& o) {
       throw CommandError(o.file + " must describe a tumbling-can scenario for compare");
   }
   std::vector<std::string> labels;  // one per run, for progress and failures
-  // Longest first (the 35-sphere models, then the chutes, then the 3-sphere and sphere models):
-  // the workers finish together, and the last runs borrow the idle workers' threads.
+  // Longest first (the chutes, the Tralix and the rockbox first, then the 35-sphere models, then
+  // the 3-sphere and sphere models): the workers finish together, and the last runs borrow the
+  // idle workers' threads. Quick-preset wall times on 2 cores: Tralix ~30 min, rockbox ~16,
+  // hood and hood & spoon ~12, advanced_bonded ~9, sloped ~8, the others under a minute.
   auto submitCan = [&](const std::string& model) {
     v1::Scenario s = base;
     s.mutable_tumbling_can();
@@ -289,10 +292,13 @@ void runCompare(const CompareOptions& o) {
     labels.push_back(model);
   };
   const std::vector<std::string> heavyCans = {"advanced_bonded", "advanced"};
-  for (const auto& model : heavyCans) submitCan(model);
   if (!o.noChutes) {
     std::string chuteNote;
-    for (const auto& type : kCompareChutes) {
+    const std::vector<std::string> chutesLongestFirst = {"tralix", "rockbox", "hood_spoon", "hood", "sloped"};
+    if (!std::is_permutation(chutesLongestFirst.begin(), chutesLongestFirst.end(), kCompareChutes.begin(),
+                             kCompareChutes.end()))
+      throw std::logic_error("compare: the submission order must list every chute of kCompareChutes");
+    for (const auto& type : chutesLongestFirst) {
       v1::Scenario s;
       s.mutable_chute()->set_type(type);
       s.set_pellet_model("simple");
@@ -303,6 +309,7 @@ void runCompare(const CompareOptions& o) {
     }
     line.message("compare: " + chuteNote);
   }
+  for (const auto& model : heavyCans) submitCan(model);
   for (const auto& model : kCompareModels)
     if (std::find(heavyCans.begin(), heavyCans.end(), model) == heavyCans.end()) submitCan(model);
   line.message("compare: " + note);
