@@ -278,10 +278,10 @@ void runCompare(const CompareOptions& o) {
       throw CommandError(o.file + " must describe a tumbling-can scenario for compare");
   }
   std::vector<std::string> labels;  // one per run, for progress and failures
-  // Longest first (the chutes, the Tralix and the rockbox first, then the 35-sphere models, then
-  // the 3-sphere and sphere models): the workers finish together, and the last runs borrow the
-  // idle workers' threads. Quick-preset wall times on 2 cores: Tralix ~30 min, rockbox ~16,
-  // hood and hood & spoon ~12, advanced_bonded ~9, sloped ~8, the others under a minute.
+  // Longest first (the chutes, then the 35-sphere models, then the 3-sphere and sphere models):
+  // the workers finish together, and the last runs borrow the idle workers' threads. Quick
+  // preset on 2 cores (docs/results.md): Tralix 25.5 min, rockbox 7.7, hood & spoon 5.8,
+  // hood 5.7, sloped 5.2, advanced_bonded 2.7, the others under a quarter of a minute.
   auto submitCan = [&](const std::string& model) {
     v1::Scenario s = base;
     s.mutable_tumbling_can();
