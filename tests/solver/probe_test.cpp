@@ -11,6 +11,25 @@
 
 using namespace pelletdem::solver;
 
+namespace {
+// The paper's pellet sphere (R 6 mm, 1389 kg/m^3, E 1e8 Pa, nu 0.1, mu 0.4) hitting steel
+// (E 7e10 Pa) or a pellet sphere.
+ImpactProbeSpec paperPelletImpact(double restitution, double speed,
+                                  ImpactProbeSpec::Target target = ImpactProbeSpec::Target::Wall) {
+  ImpactProbeSpec s;
+  s.radius = 0.006;
+  s.density = 1389;
+  s.youngs = 1e8;
+  s.poisson = 0.1;
+  s.restitution = restitution;
+  s.friction = 0.4;
+  s.target = target;
+  s.wallYoungs = 7e10;
+  s.speed = speed;
+  return s;
+}
+}  // namespace
+
 // Constant directional torque (PHYSICS.md section 3): a sphere rolling without slip on a plane
 // stops after s = v0^2 / (2 (5/7) mu_r g), at t = v0 / ((5/7) mu_r g).
 // Tolerance: 5 % (the spec); measured errors are printed.
@@ -47,16 +66,7 @@ TEST(Probe, RollingFrictionStoppingDistance) {
 TEST(Probe, RestitutionIndependentOfImpactSpeed) {
   for (auto target : {ImpactProbeSpec::Target::Wall, ImpactProbeSpec::Target::Sphere}) {
     for (double e : {0.02, 0.5}) {
-      ImpactProbeSpec s;
-      s.radius = 0.006;
-      s.density = 1389;
-      s.youngs = 1e8;
-      s.poisson = 0.1;
-      s.restitution = e;
-      s.friction = 0.4;
-      s.target = target;
-      s.wallYoungs = 7e10;
-      s.speed = 1.0;
+      ImpactProbeSpec s = paperPelletImpact(e, 1.0, target);
       const double ref = runImpactProbe(s).restitution;
       for (double v : {0.1, 0.5, 5.0, 20.0}) {
         s.speed = v;
@@ -78,16 +88,7 @@ TEST(Probe, MeasuredRestitutionEqualsTheInputForBothNormalLaws) {
     for (auto target : {ImpactProbeSpec::Target::Wall, ImpactProbeSpec::Target::Sphere})
       for (double e : {0.02, 0.5, 0.9})
         for (double v : {0.5, 15.0}) {
-          ImpactProbeSpec s;
-          s.radius = 0.006;
-          s.density = 1389;
-          s.youngs = 1e8;
-          s.poisson = 0.1;
-          s.restitution = e;
-          s.friction = 0.4;
-          s.target = target;
-          s.wallYoungs = 7e10;
-          s.speed = v;
+          ImpactProbeSpec s = paperPelletImpact(e, v, target);
           s.normalLaw = law;
           const double m = runImpactProbe(s).restitution;
           std::printf("[restitution] %s %s e_in %.2f v %4.1f m/s: measured %.5f\n", normalLawName(law),
@@ -101,16 +102,7 @@ TEST(Probe, MeasuredRestitutionEqualsTheInputForBothNormalLaws) {
 // the elastic Hertz time; the paper's 1.73e-5 s resolves it in >= 20 steps (36), a step of 1/18
 // of it does not and is warned about.
 TEST(Probe, TimeStepCheckUsesTheDampedContactDuration) {
-  ImpactProbeSpec s;
-  s.radius = 0.006;
-  s.density = 1389;
-  s.youngs = 1e8;
-  s.poisson = 0.1;
-  s.restitution = 0.02;
-  s.friction = 0.4;
-  s.wallYoungs = 7e10;
-  s.speed = 3.0;
-  const ImpactProbeResult probe = runImpactProbe(s);
+  const ImpactProbeResult probe = runImpactProbe(paperPelletImpact(0.02, 3.0));
   for (const double dt : {1.73e-5, probe.record.contactDuration / 18}) {
     SimulationConfig c;
     c.timeStep = dt;
