@@ -1,36 +1,31 @@
 #include "solver/materials.hpp"
 
 #include "solver/normal_impact.hpp"
+#include "solver/number_text.hpp"
 
 #include <cmath>
 #include <numbers>
-#include <sstream>
 
 namespace pelletdem::solver {
 namespace {
-std::string fmt(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
 }  // namespace
 
 void validateMaterial(const Material& m, const std::string& field) {
   if (!(m.density > 0 && std::isfinite(m.density)))
-    throw SetupError(field + ".density must be > 0 kg/m^3, got " + fmt(m.density));
+    throw SetupError(field + ".density must be > 0 kg/m^3, got " + numberText(m.density));
   if (!(m.youngsModulus > 0 && std::isfinite(m.youngsModulus)))
-    throw SetupError(field + ".youngs_modulus must be > 0 Pa, got " + fmt(m.youngsModulus));
+    throw SetupError(field + ".youngs_modulus must be > 0 Pa, got " + numberText(m.youngsModulus));
   if (!(m.poissonRatio > -1.0 && m.poissonRatio < 0.5))
-    throw SetupError(field + ".poisson_ratio must be in (-1, 0.5), got " + fmt(m.poissonRatio));
+    throw SetupError(field + ".poisson_ratio must be in (-1, 0.5), got " + numberText(m.poissonRatio));
 }
 
 void validateInteraction(const Interaction& i, const std::string& field) {
   if (!(i.restitution > 0 && i.restitution <= 1))
-    throw SetupError(field + ".restitution must be in (0, 1], got " + fmt(i.restitution));
+    throw SetupError(field + ".restitution must be in (0, 1], got " + numberText(i.restitution));
   if (!(i.staticFriction >= 0 && i.staticFriction <= 10))
-    throw SetupError(field + ".static_friction must be in [0, 10], got " + fmt(i.staticFriction));
+    throw SetupError(field + ".static_friction must be in [0, 10], got " + numberText(i.staticFriction));
   if (!(i.rollingFriction >= 0 && i.rollingFriction <= 10))
-    throw SetupError(field + ".rolling_friction must be in [0, 10], got " + fmt(i.rollingFriction));
+    throw SetupError(field + ".rolling_friction must be in [0, 10], got " + numberText(i.rollingFriction));
 }
 
 double dampingBeta(double restitution) {

@@ -3,20 +3,15 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
-#include <sstream>
 
 #include "solver/normal_impact.hpp"
+#include "solver/number_text.hpp"
 #include "solver/simulation.hpp"
 
 namespace pelletdem::solver {
 
 namespace {
 
-std::string fmt(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
 
 std::string fieldName(const FieldNamer& name, std::string_view field) {
   return name ? name(field) : std::string(field);
@@ -25,7 +20,7 @@ std::string fieldName(const FieldNamer& name, std::string_view field) {
 // Throws "<field> must be <range>, got <v>" unless ok.
 void require(bool ok, const FieldNamer& name, std::string_view field, const std::string& range,
              double v) {
-  if (!ok) throw SetupError(fieldName(name, field) + " must be " + range + ", got " + fmt(v));
+  if (!ok) throw SetupError(fieldName(name, field) + " must be " + range + ", got " + numberText(v));
 }
 
 bool finite(double v) { return std::isfinite(v); }
@@ -91,7 +86,7 @@ ImpactRecord simulateImpact(const ImpactSetup& s) {
   const double vn = -(s.a.velocity - vb0).z();
   if (!(vn > 0))
     throw SetupError("impact: sphere a must approach its target along -z (relative normal speed " +
-                     fmt(vn) + " m/s)");
+                     numberText(vn) + " m/s)");
   const HertzImpact h = hertzImpact(r.effectiveYoungs, r.effectiveRadius, r.effectiveMass, vn);
   const double dt = s.timeStep > 0 ? s.timeStep : h.contactDuration / 1000.0;
   r.timeStep = dt;
@@ -157,7 +152,7 @@ ImpactRecord simulateImpact(const ImpactSetup& s) {
   }
   if (!ended)
     throw SimulationError("impact: the contact had not ended after 20 contact times (" +
-                          fmt(20.0 * contactTime) + " s)");
+                          numberText(20.0 * contactTime) + " s)");
   r.contactDuration = static_cast<double>(r.contactSteps) * dt;
   r.velocityA = sim.bodies().velocity[ba];
   r.omegaA = sim.bodies().angularVelocity[ba];
@@ -215,8 +210,8 @@ ImpactProbeResult runImpactProbe(const ImpactProbeSpec& s, const FieldNamer& nam
   if (s.timeStep) {
     const double hi = h.contactDuration / 20.0, lo = h.contactDuration / 5e4;
     require(*s.timeStep <= hi && *s.timeStep >= lo, name, "dt",
-            "in [" + fmt(lo) + ", " + fmt(hi) + "] s (1/50000 to 1/20 of the Hertz contact time " +
-                fmt(h.contactDuration) + " s)",
+            "in [" + numberText(lo) + ", " + numberText(hi) + "] s (1/50000 to 1/20 of the Hertz contact time " +
+                numberText(h.contactDuration) + " s)",
             *s.timeStep);
     setup.timeStep = *s.timeStep;
   }
@@ -272,12 +267,12 @@ RollProbeResult runRollProbe(const RollProbeSpec& s, const FieldNamer& name) {
   const double dt = s.timeStep.value_or(0.1 * tr);
   if (s.timeStep)
     require(*s.timeStep <= 0.4 * tr, name, "dt",
-            "<= 40 % of the Rayleigh time (" + fmt(0.4 * tr) + " s)", *s.timeStep);
+            "<= 40 % of the Rayleigh time (" + numberText(0.4 * tr) + " s)", *s.timeStep);
   out.timeStep = dt;
   const double tMax = 1.5 * out.theoryTime + 0.01;
   const double steps = std::ceil(tMax / dt);
   if (steps > 5e7)
-    throw SetupError("probe roll would need " + fmt(steps) + " steps (> 5e7): raise " +
+    throw SetupError("probe roll would need " + numberText(steps) + " steps (> 5e7): raise " +
                      fieldName(name, "rolling_friction") + " or " + fieldName(name, "dt") +
                      ", or lower " + fieldName(name, "speed"));
 
@@ -322,8 +317,8 @@ RollProbeResult runRollProbe(const RollProbeSpec& s, const FieldNamer& name) {
     vPrev = v.x();
     tPrev = sim.time();
   }
-  throw SimulationError("probe roll: the sphere was still rolling at " + fmt(vPrev) + " m/s after " +
-                        fmt(tPrev) + " s (1.5 x the closed-form stopping time)");
+  throw SimulationError("probe roll: the sphere was still rolling at " + numberText(vPrev) + " m/s after " +
+                        numberText(tPrev) + " s (1.5 x the closed-form stopping time)");
 }
 
 }  // namespace pelletdem::solver

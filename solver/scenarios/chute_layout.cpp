@@ -1,5 +1,7 @@
 #include "solver/scenarios/chute_layout.hpp"
 
+#include "solver/number_text.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -71,12 +73,7 @@ std::string xmlEscaped(const std::string& t) {
   return o;
 }
 
-std::string fmt(double v, int precision = 3) {
-  std::ostringstream s;
-  s.precision(precision);
-  s << v;
-  return s.str();
-}
+std::string fmt(double v, int precision = 3) { return numberText(v, precision); }
 }  // namespace
 
 double DischargeTrajectory::lowerZ(double x) const { return lowerEdge(*this).z(x); }

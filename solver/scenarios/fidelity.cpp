@@ -1,20 +1,12 @@
 #include "solver/scenarios/fidelity.hpp"
 
+#include "solver/number_text.hpp"
 #include "solver/scenarios/chutes.hpp"
 
 #include <algorithm>
 #include <cmath>
-#include <sstream>
 
 namespace pelletdem::solver::scenarios {
-
-namespace {
-std::string fmtWidth(double w) {
-  std::ostringstream o;
-  o << w;
-  return o.str();
-}
-}  // namespace
 
 Fidelity fidelityFromName(const std::string& name) {
   if (name == "quick") return Fidelity::Quick;
@@ -78,7 +70,7 @@ void applyFidelity(ScenarioSpec& s, Fidelity f) {
 std::string fidelityDescription(ScenarioKind kind, Fidelity f) {
   if (f == Fidelity::Paper)
     return kind == ScenarioKind::Chute
-               ? "paper: drop chutes on a " + fmtWidth(kPaperSliceWidth) +
+               ? "paper: drop chutes on a " + numberText(kPaperSliceWidth) +
                      " m slice of the 1.2 m belt with periodic sides at the paper's rate per metre of width "
                      "(870 t/h per m), the Tralix at 1.2 m and 1044 t/h; 5 s (Tralix 10 s), two replicates"
                : "";
@@ -87,8 +79,8 @@ std::string fidelityDescription(ScenarioKind kind, Fidelity f) {
       return "quick: 2 s of rotation (1.7 rotations) instead of 30 s; average over the 0.8 s after the first rotation";
     case ScenarioKind::Chute:
       return "quick: the paper's rate per metre of belt width (870 t/h per m) on a " +
-             fmtWidth(kQuickSliceWidth) + " m slice with periodic sides (the Tralix: the same strip of belt between "
-             "side walls into a trough 0.1 m wider; paper preset: " + fmtWidth(kPaperSliceWidth) +
+             numberText(kQuickSliceWidth) + " m slice with periodic sides (the Tralix: the same strip of belt between "
+             "side walls into a trough 0.1 m wider; paper preset: " + numberText(kPaperSliceWidth) +
              " m slices, the Tralix at 1.2 m), 4 s (Tralix 8 s) instead of 5 s (10 s), one replicate instead of two";
     case ScenarioKind::LedgeTest: return "quick: 2.0 s of flow after the door opens (paper preset 2.5 s)";
     case ScenarioKind::LiftingCan:
