@@ -1155,6 +1155,20 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     small.timeseries.clear();
     if (!writeStored(small)) spdlog::error("run {}: FAILED is in the journal only", id);
   }
+  // what the file holds, read back before the end state is published: a client that sees FAILED
+  // is served exactly that series (what a restart finds), never the in-memory count first
+  std::size_t diskTotal = 0;
+  std::optional<solver::ForceSample> diskLast;
+  if (!stored) {
+    try {
+      auto last = readStoredSamples(id, 0, 0, &diskTotal);
+      if (diskTotal > 0) last = readStoredSamples(id, diskTotal - 1, 1, &diskTotal);
+      if (!last.empty()) diskLast = last.back();
+    } catch (const std::exception&) {
+      diskTotal = 0;
+      diskLast.reset();
+    }
+  }
   {
     std::lock_guard lock(rec->m);
     rec->run = std::move(fin->run);  // without the snapshots: they live in the file only
@@ -1165,22 +1179,10 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     rec->phase = rec->phase == "setup" ? "" : rec->phase;
     rec->lastPersist = Clock::now();
     releaseFinished(*rec);  // its file has the series (or what of it could be stored)
-    ++rec->version;
-  }
-  if (!stored) {
-    // what the file holds, read back: the series it serves (and a restart finds)
-    std::size_t total = 0;
-    std::vector<solver::ForceSample> last;
-    try {
-      last = readStoredSamples(id, 0, 0, &total);
-      if (total > 0) last = readStoredSamples(id, total - 1, 1, &total);
-    } catch (const std::exception&) {
-      total = 0;
-      last.clear();
+    if (!stored) {
+      rec->diskSampleCount = diskTotal;
+      rec->diskLatest = diskLast;
     }
-    std::lock_guard lock(rec->m);
-    rec->diskSampleCount = total;
-    rec->diskLatest = last.empty() ? std::nullopt : std::optional<solver::ForceSample>(last.back());
     ++rec->version;
   }
   notify(rec);
