@@ -2757,28 +2757,40 @@ double Simulation::maxSphereSpeed() const {
 
 TimeStepReport Simulation::checkTimeStep(double impactSpeed) const {
   TimeStepReport r;
+  if (spheres_.size() == 0) return r;
+  // A body of one sphere (a bonded pellet's sphere, which carries its share of the union's mass)
+  // has the density of its own mass over its sphere's volume: the material's for a free sphere,
+  // a third of it for the advanced bonded pellet's overlapping spheres
+  auto densityOf = [&](std::size_t i) {
+    const BodyIndex b = spheres_.body[i];
+    if (bodies_.sphereCount[b] != 1) return materials_.material(spheres_.material[i]).density;
+    const double rad = spheres_.radius[i];
+    return bodies_.mass[b] / (4.0 / 3.0 * std::numbers::pi * rad * rad * rad);
+  };
   double tr = 1e300;
   std::size_t smallest = 0;
   for (std::size_t i = 0; i < spheres_.size(); ++i) {
     const Material& m = materials_.material(spheres_.material[i]);
-    const double t = rayleighTime(spheres_.radius[i], m.density, m.youngsModulus, m.poissonRatio);
+    const double t = rayleighTime(spheres_.radius[i], densityOf(i), m.youngsModulus, m.poissonRatio);
     if (t < tr) {
       tr = t;
       smallest = i;
     }
   }
-  if (spheres_.size() == 0) return r;
+  const double dt = config_.timeStep;
   r.rayleighTime = tr;
-  r.fractionOfRayleigh = config_.timeStep / tr;
-  if (r.fractionOfRayleigh > 0.4) {
+  r.fractionOfRayleigh = dt / tr;
+  double stable = kMaxFractionOfRayleigh * tr;
+  if (r.fractionOfRayleigh > kMaxFractionOfRayleigh) {
     std::ostringstream s;
-    s << "time step " << config_.timeStep << " s is " << 100 * r.fractionOfRayleigh
-      << " % of the Rayleigh time " << tr << " s (recommended <= 40 %, 20 % for dense packings)";
+    s << "time step " << dt << " s is " << 100 * r.fractionOfRayleigh << " % of the Rayleigh time " << tr
+      << " s (recommended <= 40 %, 20 % for dense packings)";
     r.warnings.push_back(s.str());
   }
   // The contact of the smallest sphere at impactSpeed, against its own kind and against each
   // wall material in use, whichever is shortest: the elastic Hertz time times the damped
-  // contact's duration ratio (the scale-free impact of the pair's damping)
+  // contact's duration ratio (the scale-free impact of the pair's damping); and its damping at
+  // the impact's deepest (elastic) overlap, c_n = beta' sqrt(S_n m*) as the contact kernel has it
   const MaterialId mat = spheres_.material[smallest];
   const double rad = spheres_.radius[smallest];
   const double mass = bodies_.mass[spheres_.body[smallest]];
@@ -2791,17 +2803,34 @@ TimeStepReport Simulation::checkTimeStep(double impactSpeed) const {
     if (!(p.effectiveYoungs > 0)) return;
     const double elastic = 2.868 * std::pow(mstar * mstar / (rstar * p.effectiveYoungs * p.effectiveYoungs * impactSpeed), 0.2);
     r.hertzContactTime = std::min(r.hertzContactTime, elastic * scaleFreeImpact(p.dampingFactor, materials_.normalLaw()).durationRatio);
+    const double deepest =
+        std::pow(15.0 * mstar * impactSpeed * impactSpeed / (16.0 * p.effectiveYoungs * std::sqrt(rstar)), 0.4);
+    const double cn = p.normalDamping * std::sqrt(std::sqrt(rstar * deepest) * mstar);
+    r.dampingPerStep = std::max(r.dampingPerStep, cn * dt / mstar);
   };
   consider(mat, rad / 2, mass / 2);
   for (const Wall& w : walls_) consider(w.material, rad, mass);
-  if (r.hertzContactTime >= 1e300) return r;
-  r.stepsPerContact = r.hertzContactTime / config_.timeStep;
-  if (r.stepsPerContact < 20) {
-    std::ostringstream s;
-    s << "a contact at " << impactSpeed << " m/s lasts " << r.hertzContactTime << " s (damped Hertz) and spans only "
-      << r.stepsPerContact << " steps (want >= 20)";
-    r.warnings.push_back(s.str());
+  if (r.hertzContactTime < 1e300) {
+    r.stepsPerContact = r.hertzContactTime / dt;
+    stable = std::min(stable, r.hertzContactTime / kMinStepsPerContact);
+    if (r.stepsPerContact < kMinStepsPerContact) {
+      std::ostringstream s;
+      s << "a contact at " << impactSpeed << " m/s lasts " << r.hertzContactTime << " s (damped Hertz) and spans only "
+        << r.stepsPerContact << " steps (want >= 20)";
+      r.warnings.push_back(s.str());
+    }
   }
+  if (r.dampingPerStep > 0) {
+    stable = std::min(stable, dt * kMaxDampingPerStep / r.dampingPerStep);
+    if (r.dampingPerStep > kMaxDampingPerStep) {
+      std::ostringstream s;
+      s << "the damping of a contact at " << impactSpeed << " m/s takes " << r.dampingPerStep
+        << " of a " << mass << " kg body's approach speed per step (c_n dt / m*; want <= 0.5: pressed between "
+        << "two contacts the explicit step overshoots and adds energy)";
+      r.warnings.push_back(s.str());
+    }
+  }
+  r.stableTimeStep = stable;
   return r;
 }
 

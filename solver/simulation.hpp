@@ -178,14 +178,23 @@ struct ArchivedAsBytes<WallMotion> : std::true_type {};
 template <>
 struct ArchivedAsBytes<GridGeometry> : std::true_type {};
 
-/// Rayleigh-time check (PHYSICS.md section 7).
+/// Time-step check (PHYSICS.md section 7; docs/physics.md "Time step"). Each limit is linear in
+/// dt, so `stableTimeStep` is the largest step that meets all three.
 struct TimeStepReport {
-  double rayleighTime = 0;        ///< s, of the smallest sphere
-  double fractionOfRayleigh = 0;  ///< dt / T_R
+  double rayleighTime = 0;        ///< s, of the smallest sphere at its body's density
+  double fractionOfRayleigh = 0;  ///< dt / T_R (want <= 0.4)
   double hertzContactTime = 0;    ///< s, the shortest damped contact at `impactSpeed` (pair or wall)
-  double stepsPerContact = 0;
+  double stepsPerContact = 0;     ///< want >= 20
+  /// c_n dt / m* at the deepest overlap of an impact at `impactSpeed`, for the smallest sphere
+  /// (want <= 0.5: a body pressed between two such contacts loses at most its approach speed
+  /// to their damping within one step; above it the explicit kick overshoots and adds energy)
+  double dampingPerStep = 0;
+  double stableTimeStep = 0;      ///< s, the largest dt meeting the three limits
   std::vector<std::string> warnings;
 };
+inline constexpr double kMaxFractionOfRayleigh = 0.4;
+inline constexpr double kMinStepsPerContact = 20;
+inline constexpr double kMaxDampingPerStep = 0.5;
 double rayleighTime(double radius, double density, double youngs, double poisson);
 
 struct RunResult {

@@ -24,6 +24,7 @@
 #include "solver/clump_template.hpp"
 #include "solver/mesh.hpp"
 #include "solver/pellet_models.hpp"
+#include "solver/scenarios/scenario_run.hpp"
 #include "solver/scenarios/pellet_sample.hpp"
 #include "solver/scenarios/tumbling_can.hpp"
 #include "solver/scenarios/chutes.hpp"
@@ -871,6 +872,7 @@ PreparedScenario prepareScenario(const v1::Scenario& in, const AdmissionLimits& 
 
   take(in.has_sample_mass(), P + "sample_mass", in.sample_mass(), above(0), atMost(kMaxSampleMass), s.sampleMass);
   take(in.has_time_step(), P + "time_step", in.time_step(), atLeast(kMinTimeStep), below(1e-3), s.timeStep);
+  s.timeStepDefaulted = !in.has_time_step();
   take(in.has_duration(), P + "duration", in.duration(), above(0), atMost(kMaxDuration), s.duration);
   take(in.has_output_interval(), P + "output_interval", in.output_interval(), above(0), atMost(kMaxDuration), s.outputInterval);
   take(in.has_settle_time(), P + "settle_time", in.settle_time(), atLeast(0), atMost(60), s.settleTime);
@@ -1117,7 +1119,15 @@ CostEstimate estimateCost(const sc::ScenarioSpec& s) {
   c.spheres = n.second;
   const double replicates = s.kind == sc::ScenarioKind::Chute ? s.chute.replicates : 1;
   c.samples = replicates * std::floor(ph.seconds / ph.sampleEvery + 1e-9);
-  c.steps = c.simulatedSeconds / s.timeStep;
+  double stepSeconds = s.timeStep;
+  if (s.kind == sc::ScenarioKind::TumblingCan) {
+    try {
+      stepSeconds = sc::tumblingCanTimeStep(s);  // (smaller for the bonded advanced pellet when none is given)
+    } catch (const solver::SetupError&) {
+      // (a material the run itself refuses, with its field)
+    }
+  }
+  c.steps = c.simulatedSeconds / stepSeconds;
   double snapshotRecords = 0;
   if (s.snapshotInterval > 0)
     snapshotRecords = std::min(replicates * (std::floor(ph.seconds / s.snapshotInterval) + 1) * c.spheres,

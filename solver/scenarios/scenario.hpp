@@ -116,6 +116,9 @@ struct ScenarioSpec {
   BulkDensitySpec bulkDensity;
   ChuteSpec chute;
   double timeStep = 1.73e-5;        ///< s
+  /// The scenario gave no time step: the tumbling can then takes the largest stable one where the
+  /// pellet model's lightest body needs less than `timeStep` (runTumblingCan; a warning says so)
+  bool timeStepDefaulted = false;
   double duration = 30.0;           ///< s of rotation (after the fill has settled)
   double outputInterval = 0.01;     ///< s
   double snapshotInterval = 0;      ///< s between particle snapshots of the measured phase; 0: none

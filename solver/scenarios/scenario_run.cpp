@@ -4,6 +4,7 @@
 #include <optional>
 #include <random>
 
+#include "solver/number_text.hpp"
 #include "solver/scenarios/calibration_scenarios.hpp"
 #include "solver/scenarios/chutes.hpp"
 #include "solver/scenarios/pellet_sample.hpp"
@@ -13,6 +14,9 @@
 namespace pelletdem::solver::scenarios {
 
 namespace {
+
+// m/s: the fastest impact in the can (a pellet thrown across it by the baffle)
+constexpr double kCanImpactSpeed = 3.0;
 
 void checkCommon(const ScenarioSpec& spec) {
   if (!(spec.timeStep > 0 && spec.timeStep < 1e-3))
@@ -33,8 +37,10 @@ ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
   if (!(can.baffleLength >= 0 && can.baffleWidth >= 0 && can.baffleWidth < can.depth))
     throw SetupError("scenario.tumbling_can baffle must fit inside the can");
 
+  std::vector<std::string> timeStepWhy;
+  const double timeStep = tumblingCanTimeStep(spec, &timeStepWhy);
   SimulationConfig cfg;
-  cfg.timeStep = spec.timeStep;
+  cfg.timeStep = timeStep;
   cfg.threads = spec.threads;
   cfg.threadBudget = spec.threadBudget;
   cfg.reorderEveryRebuilds = kReorderEveryRebuilds;
@@ -76,7 +82,14 @@ ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
   result.pellets = sim.pelletCount();
   result.spheres = static_cast<std::uint32_t>(sim.spheres().size());
   result.sampleMassKg = sample.totalMass;
-  result.warnings = sim.checkTimeStep(3.0).warnings;
+  result.warnings = sim.checkTimeStep(kCanImpactSpeed).warnings;
+  if (timeStep != spec.timeStep) {
+    std::string w = "time step " + numberText(timeStep) + " s instead of " + numberText(spec.timeStep) +
+                    " s (none given: the largest stable one for " + spec.pelletModel + "); at " +
+                    numberText(spec.timeStep) + " s";
+    for (std::size_t k = 0; k < timeStepWhy.size(); ++k) w += (k ? "; " : ": ") + timeStepWhy[k];
+    result.warnings.insert(result.warnings.begin(), w);
+  }
 
   // fill and settle with the can at rest (a resumed run: the set-up above, deterministic, gives
   // the same world, and the checkpoint replaces its state with that of the rotating can)
@@ -134,6 +147,28 @@ ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
 }
 
 }  // namespace
+
+// (a world of its own: the run's random draws are untouched)
+double tumblingCanTimeStep(const ScenarioSpec& spec, std::vector<std::string>* why) {
+  if (!spec.timeStepDefaulted) return spec.timeStep;
+  SimulationConfig cfg;
+  cfg.timeStep = spec.timeStep;
+  Simulation probe(cfg);
+  addMaterials(probe, spec);
+  const MaterialId pellet = materialByName(probe, spec.pelletMaterial, "scenario.pellet_material");
+  const MaterialId wallMat = materialByName(probe, spec.tumblingCan.wallMaterial, "scenario.tumbling_can.wall_material");
+  TriangleMesh floor;
+  floor.addQuad(Vec3(-1, -1, -0.5), Vec3(1, -1, -0.5), Vec3(1, 1, -0.5), Vec3(-1, 1, -0.5));
+  probe.addWall("can", floor, wallMat);
+  const PelletSample sample = registerModel(probe, makePelletModel(spec.pelletModel), pellet, spec.bond);
+  for (std::size_t v = 0; v < sample.templates.size(); ++v)
+    addPellet(probe, sample, static_cast<int>(v), Vec3(0.1 * static_cast<double>(v) - 0.5, 0, 0), Quat::Identity());
+  const TimeStepReport r = probe.checkTimeStep(kCanImpactSpeed);
+  if (!(r.stableTimeStep > 0) || r.stableTimeStep >= spec.timeStep) return spec.timeStep;
+  if (why) *why = r.warnings;
+  return r.stableTimeStep;
+}
+
 
 bool checkpointsSupported(ScenarioKind kind) {
   return kind == ScenarioKind::TumblingCan || kind == ScenarioKind::Chute;

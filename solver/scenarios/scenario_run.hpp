@@ -71,6 +71,15 @@ ScenarioResult runScenario(const ScenarioSpec& spec, RunObserver* observer = nul
                            const std::atomic<bool>* cancel = nullptr,
                            const std::string* resumeFrom = nullptr);
 
+/// The time step a tumbling can runs at: the scenario's, or, where it gave none
+/// (`timeStepDefaulted`), the largest stable one (Simulation::checkTimeStep at the can's fastest
+/// impact, 3 m/s, for one pellet of each of the model's variants on the can's wall) where that is
+/// below it. Of the paper's models only the bonded 35-sphere pellet needs less than 1.73e-5 s:
+/// its spheres carry their share of the union's mass, a third of their own volume's, and
+/// e = 0.02's damping on them overshoots within a step. `why`: the check's warnings at the
+/// scenario's step (when a smaller one is taken).
+double tumblingCanTimeStep(const ScenarioSpec& spec, std::vector<std::string>* why = nullptr);
+
 /// Whether runs of this kind write checkpoints (in their measured phase); the others start
 /// again from the beginning when resumed (they take minutes).
 bool checkpointsSupported(ScenarioKind kind);

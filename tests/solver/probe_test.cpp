@@ -123,7 +123,8 @@ TEST(Probe, TimeStepCheckUsesTheDampedContactDuration) {
                 r.warnings.size());
     EXPECT_NEAR(r.hertzContactTime / probe.record.contactDuration, 1.0, 0.02);
     EXPECT_GT(r.hertzContactTime / probe.hertz.contactDuration, 2.0);
-    EXPECT_EQ(r.warnings.size(), r.stepsPerContact < 20 ? 1u : 0u);
+    EXPECT_EQ(r.warnings.size(), (r.stepsPerContact < 20 ? 1u : 0u) + (r.dampingPerStep > kMaxDampingPerStep ? 1u : 0u));
+    EXPECT_EQ(r.stepsPerContact < 20, dt > 1.73e-5);
   }
 }
 

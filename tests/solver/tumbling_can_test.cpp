@@ -102,3 +102,75 @@ TEST(TumblingCan, SettleTimeNotAMultipleOfTheStepEnds) {
   const ScenarioResult r = runScenario(spec);
   EXPECT_GE(r.samples.size(), 1u);
 }
+
+namespace {
+// The time-step check of one pellet of each variant of `model` on a steel floor at the can's
+// fastest impact (3 m/s), at step dt, with the paper's Table 2 materials.
+TimeStepReport canTimeStepCheck(const std::string& model, double dt) {
+  ScenarioSpec spec = defaultScenario(ScenarioKind::TumblingCan);
+  SimulationConfig cfg;
+  cfg.timeStep = dt;
+  Simulation sim(cfg);
+  addMaterials(sim, spec);
+  const MaterialId pellet = materialByName(sim, spec.pelletMaterial, "pellet");
+  TriangleMesh floor;
+  floor.addQuad(Vec3(-1, -1, -0.5), Vec3(1, -1, -0.5), Vec3(1, 1, -0.5), Vec3(-1, 1, -0.5));
+  sim.addWall("floor", floor, materialByName(sim, spec.tumblingCan.wallMaterial, "steel"));
+  const PelletSample s = registerModel(sim, makePelletModel(model), pellet, spec.bond);
+  for (std::size_t v = 0; v < s.templates.size(); ++v)
+    addPellet(sim, s, static_cast<int>(v), Vec3(0.1 * static_cast<double>(v), 0, 0), Quat::Identity());
+  return sim.checkTimeStep(3.0);
+}
+}  // namespace
+
+// The bonded 35-sphere pellet's spheres carry their share of the union's mass (7.7e-5 kg for a
+// 3.33 mm sphere, a third of its own volume's): at the paper's 1.73e-5 s its e = 0.02 damping
+// takes about its whole approach speed in one step (a can run blew up at t = 1.9 s), and the
+// check says so; at the stable step it reports all three limits met. The other six models meet
+// them at the paper's step.
+TEST(TumblingCan, TimeStepCheckFindsTheBondedAdvancedPelletsLimit) {
+  const TimeStepReport bonded = canTimeStepCheck("advanced_bonded", 1.73e-5);
+  std::printf("[time step] advanced_bonded at 1.73e-5 s: %.1f %% of T_R, %.1f steps a contact, damping %.3f a step, "
+              "stable %.3g s\n", 100 * bonded.fractionOfRayleigh, bonded.stepsPerContact, bonded.dampingPerStep,
+              bonded.stableTimeStep);
+  EXPECT_GT(bonded.dampingPerStep, kMaxDampingPerStep);
+  EXPECT_GT(bonded.fractionOfRayleigh, kMaxFractionOfRayleigh);  // at its own density: 1/3 of the material's
+  EXPECT_EQ(bonded.warnings.size(), 3u);
+  EXPECT_GT(bonded.stableTimeStep, 5e-6);
+  EXPECT_LT(bonded.stableTimeStep, 1.0e-5);
+  const TimeStepReport atStable = canTimeStepCheck("advanced_bonded", bonded.stableTimeStep);
+  EXPECT_TRUE(atStable.warnings.empty()) << atStable.warnings.front();
+  EXPECT_LE(atStable.dampingPerStep, kMaxDampingPerStep * (1 + 1e-12));
+  EXPECT_NEAR(atStable.stableTimeStep, bonded.stableTimeStep, 1e-12 * bonded.stableTimeStep);
+  for (const char* m : {"simple", "simple_bonded", "advanced", "distribution", "distribution_bonded", "sphere_equivalent"}) {
+    const TimeStepReport r = canTimeStepCheck(m, 1.73e-5);
+    std::printf("[time step] %s at 1.73e-5 s: %.1f %% of T_R, %.1f steps a contact, damping %.3f a step, stable %.3g s\n",
+                m, 100 * r.fractionOfRayleigh, r.stepsPerContact, r.dampingPerStep, r.stableTimeStep);
+    EXPECT_TRUE(r.warnings.empty()) << m << ": " << r.warnings.front();
+    EXPECT_GE(r.stableTimeStep, 1.73e-5) << m;
+  }
+}
+
+// A can whose scenario gives no time step runs the bonded advanced pellet at its stable step
+// and says so first among its warnings; one that gives the paper's step keeps it (and is warned).
+TEST(TumblingCan, DefaultedTimeStepIsTheStableOneForTheModel) {
+  ScenarioSpec spec = defaultScenario(ScenarioKind::TumblingCan);
+  spec.pelletModel = "advanced_bonded";
+  spec.settleTime = 0.05;
+  spec.duration = 0.02;
+  spec.sampleMass = 0.02;
+  spec.timeStepDefaulted = true;
+  const double stable = canTimeStepCheck("advanced_bonded", 1.73e-5).stableTimeStep;
+  const ScenarioResult r = runScenario(spec);
+  ASSERT_FALSE(r.warnings.empty());
+  EXPECT_EQ(r.warnings.front().rfind("time step ", 0), 0u) << r.warnings.front();
+  EXPECT_NE(r.warnings.front().find("instead of 1.73e-05 s"), std::string::npos) << r.warnings.front();
+  EXPECT_EQ(r.warnings.size(), 1u) << r.warnings.back();  // the run's own check: nothing left
+  // the rotation's steps: 0.02 s at the stable step (the settle's are counted too: at least)
+  EXPECT_GE(static_cast<double>(r.steps), 0.02 / stable);
+  spec.timeStepDefaulted = false;
+  const ScenarioResult given = runScenario(spec);
+  ASSERT_EQ(given.warnings.size(), 3u);
+  EXPECT_EQ(given.warnings.front().rfind("time step 1.73e-05 s is ", 0), 0u) << given.warnings.front();
+  EXPECT_LT(given.steps, r.steps);
+}
