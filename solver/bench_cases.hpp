@@ -89,7 +89,7 @@ struct BenchResult {
 BenchResult runBench(BenchCase c, const BenchOptions& options,
                      const std::function<void(const char*, double)>& progress = {});
 
-// ---- scaling (issue 7: cost per step against the sphere count) ----
+// ---- scaling: cost per step against the sphere count ----
 
 /// Two worlds of N spheres (6 mm, the drum-6000 materials and time step), built on a lattice so
 /// that any N up to millions is set up in O(N): the box is the drum-6000 box (0.3 x 0.125 x

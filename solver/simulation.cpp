@@ -2304,7 +2304,7 @@ std::uint64_t spreadBits(std::uint64_t v, int stride) {
 /// space get close codes, as with a 3D Morton code, and a contiguous range of the order, a
 /// thread's share, is bounded by slab planes across `axis` (with a step inside one slab), where
 /// 3D Morton ranges are unions of blocks with about twice their surface: drum-6000's candidate
-/// pairs across a thread boundary, a horizontal plane there, 569-570 against 871-1095 (session 25).
+/// pairs across a thread boundary, a horizontal plane there, ~570 against 871-1095 for 3D Morton.
 std::uint64_t slabMortonCode(const std::array<long long, 3>& c, int axis) {
   const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
   return static_cast<std::uint64_t>(c[axis]) << 42 | spreadBits(static_cast<std::uint64_t>(c[a1]), 2) |
@@ -2314,8 +2314,8 @@ std::uint64_t slabMortonCode(const std::array<long long, 3>& c, int axis) {
 
 int Simulation::slabAxis() const {
   // Gravity's axis: the slabs are horizontal layers, and the threads' ranges are cut across
-  // the height, through the beds on the belts and the falling stream alike. (Measured, session
-  // 25, on two threads: drum-6000 -10 %, the quick sloped chute -1 % against 3D Morton ranges;
+  // the height, through the beds on the belts and the falling stream alike. (Measured on two
+  // threads: drum-6000 -10 %, the quick sloped chute -1 % against 3D Morton ranges;
   // choosing, at each reorder, the axis whose planes the fewest pairs cross was better for the
   // drum, -16 %, and 8 % worse in the chute, as slabs across the belts' width were.) From the
   // config alone: the same order for any thread count.
@@ -2520,8 +2520,8 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
   // balanced share of the bodies (threadSplit_: their cost is where the contacts are) and drifts
   // the same bodies for the next step at once, their data hot: the drift reads only the bodies'
   // own reduced forces, so no barrier stands between the reduction and the drift (a barrier
-  // there waited for the jitter of both: drum-6000 on two threads spent 5 % of its time in it,
-  // session 23), and the balance times the two together.
+  // there waits for the jitter of both: drum-6000 on two threads spent 5 % of its time in it),
+  // and the balance times the two together.
   // Who writes what between which barriers (B1 after the drift, B3 after phase 1): thread 0
   // alone swaps the wall slots, advances the clock, moves the walls and samples the stop
   // conditions between B1 and B3 (every phase-2 reader of the slots and walls is past B1), and
@@ -2561,7 +2561,7 @@ std::uint64_t Simulation::advanceBatch(std::uint64_t maxSteps, double endTime, d
     // Each thread places its own copies of the moving walls every step (placeWallView), at its
     // own copy of the clock: time_ += dt on every thread gives thread 0's time to the bit, so
     // that a moving wall's triangles, rewritten every step, never cross from one core to the
-    // other (drum-179 on 2 threads: 0.80 / 0.87 s against 0.89 / 0.89 s without, session 17).
+    // other (drum-179 on 2 threads: 0.80 / 0.87 s against 0.89 / 0.89 s with one shared copy).
     WallWork& walls = wallWork_[me];
     double myTime = startTime;
     placeWallView(walls, me, myTime);

@@ -51,17 +51,17 @@ struct SimulationConfig {
   const std::atomic<int>* threadBudget = nullptr;
   /// A step uses no more than one thread per this many spheres: below, what the threads share
   /// costs more than the work they split (a spin barrier takes ~0.4 us on this project's
-  /// machine, three a step; a step of 128 spheres ~9 us on one thread). Between this floor and
-  /// kTeamTrialSpheresPerThread the team trials below decide at run time: drum-179 ran 0.95-1.0 s
-  /// on 2 threads against 1.23 s on one on a quiet host (session 17), 0.83x in session 16, so a
-  /// fixed limit (256 until session 17) was wrong on one host or the other.
+  /// machine, two a step; a step of 128 spheres ~9 us on one thread). Between this floor and
+  /// kTeamTrialSpheresPerThread the team trials below decide at run time: whether drum-179 (179
+  /// spheres) runs faster on 2 threads or on 1 depends on the host and its minute, so no fixed
+  /// limit suits every host.
   /// Results do not depend on it; tests lower it to run small worlds on several threads.
   std::size_t minSpheresPerThread = 64;
   /// A small world that may run on several threads (under kTeamTrialSpheresPerThread spheres a
   /// thread) times its batched steps now and then on the full team and on one thread, and runs
   /// on the faster until the next trial: what the threads share costs a different amount on
-  /// every machine and every minute (the 546-sphere can ran 1.19-1.23x faster on 2 threads than
-  /// on 1 in session 9, 0.89x in session 16 on a host whose core 0 ran 1.2x slower). Results do
+  /// every machine and every minute (the 546-sphere can runs faster on 2 threads than on 1 on
+  /// some hosts, slower on a host whose one core runs 1.2x slower than the other). Results do
   /// not depend on it (the thread count never changes a result); off: always the full team.
   bool trialTeams = true;
   /// A body that leaves the domain (escapeMin/escapeMax): Fail stops the run with an error;
@@ -246,7 +246,7 @@ class Simulation {
                 const std::atomic<bool>* cancel = nullptr,
                 double sampleOrigin = std::numeric_limits<double>::quiet_NaN());
 
-  // ---- checkpoint and resume (issue 8) ----
+  // ---- checkpoint and resume ----
   /// Writes the whole dynamic state: spheres, bodies, bonds, the Verlet lists with their contact
   /// history, the wall contacts, every wall's motion and pose, time, step count and counters.
   /// Loaded into a Simulation set up the same way (same materials, templates and walls, in the

@@ -1,5 +1,5 @@
 #pragma once
-/// A flat binary archive of a run's state (checkpoint and resume, issue 8). The solver writes
+/// A flat binary archive of a run's state (checkpoint and resume). The solver writes
 /// into a byte string and reads from one; files are the server's business. Values are copied
 /// as their bytes: a checkpoint is read back by the same build on the same machine kind only
 /// (the server refuses a checkpoint of another solver version). Sections are tagged, so that a

@@ -11,8 +11,8 @@
 /// last choice's first (the full team's before any), and ends when each team has run
 /// kRoundSteps and one's rate is more than kDecisive times the other's, or when each has run
 /// kRoundSeconds: a clearly slower team costs a slice, not a round (drum-179's two threads,
-/// 1.5-2x slower than one on a host whose cores are far apart, cost 3 % of its 1 s benchmark in
-/// a round of 0.1 s, session 24; a slice of 0.01 s is a few batches, and a 1 ms hiccup of the
+/// 1.5-2x slower than one on a host whose cores are far apart, would cost 3 % of its 1 s
+/// benchmark in a round of 0.1 s; a slice of 0.01 s is a few batches, and a 1 ms hiccup of the
 /// host's in it is well under the kDecisive margin), and the slices' alternation compares the
 /// teams on the same stretch of the run (a drum that starts turning costs 1.4x more a step
 /// after 0.1 s: the team timed first had the cheaper steps).

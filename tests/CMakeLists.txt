@@ -34,7 +34,7 @@ if(PELLETDEM_FUZZ AND PELLETDEM_WITH_SERVER)
            COMMAND ${CMAKE_COMMAND} -E env FUZZ_CXX=${PELLETDEM_CLANGXX}
                    bash ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run-fuzz.sh ${CMAKE_BINARY_DIR} 30)
   set_tests_properties(scenario_fuzz PROPERTIES TIMEOUT 300 PROCESSORS 1)
-  # SubmitRun requests in protobuf's wire format through validation and admission (issue 35)
+  # SubmitRun requests in protobuf's wire format through validation and admission
   add_test(NAME submit_fuzz
            COMMAND ${CMAKE_COMMAND} -E env FUZZ_CXX=${PELLETDEM_CLANGXX}
                    bash ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run-fuzz.sh ${CMAKE_BINARY_DIR} 30 submit_fuzz)

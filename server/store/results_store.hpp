@@ -85,7 +85,7 @@ struct StoredRun {
   std::vector<solver::scenarios::ParticleSnapshot> snapshots;
 };
 
-/// A run's checkpoint (issue 8): the solver's opaque state plus what decides whether it may be
+/// A run's checkpoint: the solver's opaque state plus what decides whether it may be
 /// used - the solver version that wrote it and a hash of the complete scenario.
 struct StoredCheckpoint {
   std::string solverVersion;

@@ -32,7 +32,7 @@ class RunObserver {
   virtual void onResume(const std::vector<ForceSample>& /*samplesSoFar*/) {}
 };
 
-/// The particles and walls at one moment of the measured phase (issue 9: ParaView / VTK).
+/// The particles and walls at one moment of the measured phase (for ParaView / VTK).
 /// Per sphere; the body values are those of the sphere's body (a rigid pellet's spheres share
 /// them), the compressive force that of the sphere's pellet (the sum of the normal forces of
 /// its contacts, as ForceSample's mean counts it). Walls: every wall's triangles as moved.

@@ -1,4 +1,4 @@
-// libFuzzer target over the server boundary's scenario handling (issue 8): the JSON parser
+// libFuzzer target over the server boundary's scenario handling: the JSON parser
 // (api::parseScenarioJson: the proto's JSON mapping, unknown fields refused), the one place of
 // validation (api::prepareScenario) and the fidelity note. Any input must end in a value or a
 // ValidationError naming a field; anything else (another exception, a crash, an ASan/UBSan

@@ -1,4 +1,4 @@
-// libFuzzer target over SubmitRun requests as the server receives them (issue 35): the bytes are
+// libFuzzer target over SubmitRun requests as the server receives them: the bytes are
 // a SubmitRunRequest in protobuf's wire format, its `scenario` message or its `scenario_json`
 // text goes through the server boundary (api::parseScenarioJson, api::prepareScenario with the
 // default limits, the cost estimate). Any input must end in a prepared run within the limits or

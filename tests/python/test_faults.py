@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Faults the service must survive (issue 35), against the real pelletdemd:
+"""Faults the service must survive, against the real pelletdemd:
 
 - a full store: a small tmpfs (root; else a folder made read-only) filled while a run computes.
   Health turns NOT_SERVING, SubmitRun answers UNAVAILABLE without server paths, the run ends

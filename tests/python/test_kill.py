@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Crash safety (issue 8): pelletdemd is killed with SIGKILL at random moments, 20 times, while
+"""Crash safety: pelletdemd is killed with SIGKILL at random moments, 20 times, while
 runs compute, checkpoint (every 0.2 s of wall time) and have their files written (every 0.1 s).
 Each restart uses --resume-interrupted, so the runs that were queued or running when it died go
 on - from their last checkpoint where they have one, else from the beginning. After each restart
@@ -29,9 +29,9 @@ from daemon import start_daemon  # noqa: E402
 # 36 pellets, 0.15 s simulated: about half a second of wall time per run
 SHORT = ('{"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 0.1, '
          '"steadyStart": 0.02, "sampleMass": 0.1}')
-# the same can for 4 s: about two seconds of wall time (1 s took 0.5 s by session 20, and the
-# kills, 0.05-1.5 s after the submissions, then never found one running), killed mid-way and
-# resumed from checkpoints
+# the same can for 4 s: about two seconds of wall time (a 1 s can takes about 0.5 s, and the
+# kills, 0.05-1.5 s after the submissions, would then never find one running), killed mid-way
+# and resumed from checkpoints
 LONGER = ('{"tumblingCan": {}, "timeStep": 1e-5, "settleTime": 0.05, "duration": 4.0, '
           '"steadyStart": 0.2, "sampleMass": 0.1}')
 

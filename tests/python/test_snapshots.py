@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Particle snapshots (issue 9): a run with scenario.snapshot_interval stores its snapshots in
+"""Particle snapshots: a run with scenario.snapshot_interval stores its snapshots in
 the HDF5 file with an XDMF sidecar, and `pelletdem export` writes VTK files. Checked with
 independent readers: meshio's XDMF time-series reader (python3-meshio) and VTK's legacy reader
 (python3-vtk9): the snapshot count, the sphere count, and a value: the mean over pellets of

@@ -53,7 +53,7 @@ if(TARGET pelletdemd)
                        --grpc-python-plugin ${PELLETDEM_GRPC_PYTHON_PLUGIN}
                        --proto-dir ${PROJECT_SOURCE_DIR}/proto)
       set_tests_properties(python_service_test PROPERTIES TIMEOUT 300)
-      # faults (issue 35): a full store (a 16 MiB tmpfs) with the end states intact after a
+      # faults: a full store (a 16 MiB tmpfs) with the end states intact after a
       # restart, health and UNAVAILABLE; WatchRun streams shared fairly between two clients
       add_test(NAME python_fault_test
                COMMAND ${PELLETDEM_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/tests/python/test_faults.py

@@ -125,7 +125,7 @@ TEST(Calibrate, TinySweepOnTheService) {
   fs::remove_all(dir);
 }
 
-// Issue 5: replicates per point. Two seeds of one point: four sub-runs, the point's angle per
+// Replicates per point. Two seeds of one point: four sub-runs, the point's angle per
 // test is the mean of its two runs' angles (read back from the server) with their spread.
 TEST(Calibrate, ReplicatesAverageSeedsPerPoint) {
   const fs::path dir = tempDir("calibrate-rep");

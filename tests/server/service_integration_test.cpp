@@ -481,7 +481,7 @@ TEST_F(Service, RestartFindsEveryRun) {
   EXPECT_EQ(t.out.find(cancelled), std::string::npos);
 }
 
-// Issue 8: a tumbling can killed (SIGKILL) after a checkpoint goes on from it when the server
+// A tumbling can killed (SIGKILL) after a checkpoint goes on from it when the server
 // comes back with --resume-interrupted, and ends with exactly the series and summary of the same
 // scenario run without interruption; its checkpoint is removed once it has SUCCEEDED.
 TEST_F(Service, KilledRunResumesFromItsCheckpointWithTheSameResult) {
@@ -537,7 +537,7 @@ TEST_F(Service, KilledRunResumesFromItsCheckpointWithTheSameResult) {
   EXPECT_EQ(a.attributes.at("resumes"), "1");
 }
 
-// ---- issue 35: no request pins a worker, one store has one server, a failed run stays failed ----
+// ---- no request pins a worker, one store has one server, a failed run stays failed ----
 
 /// Like kShort, but its settle advances in chunks of 5e6 steps (time_step 1e-8 s): a run that
 /// shows no progress for a long time (no sample, no progress event), cheaply (36 pellets).

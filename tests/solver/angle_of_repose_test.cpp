@@ -46,7 +46,7 @@ std::vector<SurfaceSphere> cone(double angleDeg, std::mt19937_64& rng) {
 }
 }  // namespace
 
-// Tolerance 0.5 deg (issue 5): the fit recovers the slope of a synthetic heap of known angle.
+// Tolerance 0.5 deg: the fit recovers the slope of a synthetic heap of known angle.
 TEST(AngleOfRepose, LedgeFitRecoversKnownSlope) {
   std::mt19937_64 rng(11);
   for (double angle : {24.0, 33.0, 41.1, 48.0}) {

@@ -1,5 +1,5 @@
 // Batched stepping (Simulation::advance, and run() between samples): the steps between two
-// neighbour-list rebuilds share one parallel region with spin barriers (issue 7). It must be
+// neighbour-list rebuilds share one parallel region with spin barriers. It must be
 // step() to the bit - rebuilds, reorders, breaking bonds, escapes and samples included - on one
 // thread and on several.
 #include <gtest/gtest.h>

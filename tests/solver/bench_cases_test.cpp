@@ -129,7 +129,7 @@ TEST(BenchCases, RunBenchTimesTheSegment) {
 }
 
 TEST(Scaling, DenseLatticeTouchesAndGasFlies) {
-  // the scaling worlds (issue 7): the dense bed is in contact (each sphere touches its lattice
+  // the scaling worlds: the dense bed is in contact (each sphere touches its lattice
   // neighbours: ~3 pair contacts per sphere), the gas almost never; both keep every sphere
   const ScalingResult dense = runScaling(ScalingCase::Dense, 2000, 1, 5, 20);
   EXPECT_EQ(dense.spheres, 2000u);

@@ -1,4 +1,4 @@
-// Checkpoint and resume (issue 8): a world saved mid-run and loaded into a fresh world set up the
+// Checkpoint and resume: a world saved mid-run and loaded into a fresh world set up the
 // same way goes on bit for bit as the uninterrupted one, whatever the thread count; a checkpoint
 // that does not fit is refused.
 #include <gtest/gtest.h>

@@ -66,7 +66,7 @@ TEST(Clumps, FreeRotationConservesAngularMomentumAndEnergy) {
 // and the body spins about its axis at (1/I_axis - 1/I_perp) L.axis. The drift turns a
 // symmetric top in closed form, so after 1 s (10 000 steps, about two and a half turns) the
 // whole orientation matches the closed form to rounding: tolerance 1e-9 rad on the axis and on
-// the orientation (the midpoint rule used for such bodies until session 8 was 1.4e-5 rad off),
+// the orientation (the midpoint rule would be 1.4e-5 rad off),
 // cone angle 1e-12 rad.
 TEST(Clumps, SymmetricTopPrecessesAtClosedFormRate) {
   const double dt = 1e-4;

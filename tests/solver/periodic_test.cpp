@@ -1,4 +1,4 @@
-// Periodic boundaries (issue 6's belt slice with periodic sides): along a periodic direction the
+// Periodic boundaries (a chute's belt slice with periodic sides): along a periodic direction the
 // domain's extent is the period; contacts act across the boundary through the image nearest each
 // sphere, pellets that leave one side come back through the other, whole.
 #include <gtest/gtest.h>

@@ -1,4 +1,4 @@
-// Spatial reordering (SimulationConfig::reorderEveryRebuilds, issue 7): at a rebuild the bodies
+// Spatial reordering (SimulationConfig::reorderEveryRebuilds): at a rebuild the bodies
 // are renumbered in the order of their cells (layers across gravity, Morton in a layer), pellet
 // by pellet. It must be invisible to the physics: every pellet keeps its state, every contact
 // its history, the bonds stay with their spheres, a checkpoint goes on bit for bit and the

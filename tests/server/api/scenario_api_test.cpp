@@ -197,7 +197,7 @@ TEST_P(BadScenario, IsRefusedWithItsFieldPath) {
 INSTANTIATE_TEST_SUITE_P(Table, BadScenario, ::testing::ValuesIn(kBad),
                          [](const auto& info) { return std::string(info.param.name); });
 
-// Issue 8 limits: a custom chute's STL over 64 MiB is refused at validation, with the field and
+// Limits: a custom chute's STL over 64 MiB is refused at validation, with the field and
 // the limit named, before anything reads it (a sparse file: no 64 MiB written).
 TEST(PrepareScenario, OversizedStlIsRefused) {
   const std::filesystem::path stl =
@@ -409,7 +409,7 @@ TEST(RunState, NamesRoundTrip) {
 }
 
 
-// ---- issue 35: admission by cost, no subnormal anywhere, files, escaping ----
+// ---- admission by cost, no subnormal anywhere, files, escaping ----
 
 /// The smallest valid scenario that reaches `field` (a field of the kind's message, of a
 /// material, an interaction, the bond or the region).

@@ -471,7 +471,7 @@ TEST_F(StoreTest, InvalidRunIdsAreRefusedBeforeAnyPathIsBuilt) {
   EXPECT_EQ(fileNames(dir_ / "store"), (std::set<std::string>{"checkpoints", "runs"}));
 }
 
-// Issue 8: a checkpoint reads back as written; a truncated or altered file is reported, never
+// A checkpoint reads back as written; a truncated or altered file is reported, never
 // handed to the solver; a stale temporary is removed when the store opens.
 TEST_F(StoreTest, CheckpointsRoundTripAndDamageIsDetected) {
   ResultsStore store(dir_ / "store");
@@ -604,7 +604,7 @@ TEST_F(StoreTest, KilledWriteLeavesThePreviousVersionIntact) {
   EXPECT_TRUE(skipped.empty());
 }
 
-// ---- issue 35 ----
+// ---- one server per store, the journal, range reads, damaged files, a silent HDF5 ----
 
 TEST_F(StoreTest, OneServerPerStoreTheLockNamesItsHolder) {
   const fs::path root = dir_ / "store";
