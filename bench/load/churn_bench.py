@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Long load benchmark of pelletdemd (issue 8): many concurrent clients that submit small runs,
+"""Long load benchmark of pelletdemd: many concurrent clients that submit small runs,
 watch each to its end, then get it and its time series, over and over for --seconds (a few
 minutes); the server's memory (VmRSS) every second gives the memory curve.
 

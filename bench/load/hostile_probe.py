@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Hostile requests against a pelletdemd on loopback (issue 35): each request an attacker or a
+"""Hostile requests against a pelletdemd on loopback: each request an attacker or a
 careless client could send, and what the server answers. Prints a markdown table (request,
 answer, notes) and, with --json, writes every result. It is a probe, not a test: it exits 0
 whatever the answers (the tests in tests/ assert them).
@@ -7,7 +7,7 @@ whatever the answers (the tests in tests/ assert them).
   /usr/bin/python3 bench/load/hostile_probe.py --pelletdemd build/server/pelletdemd [--json F]
 
 Needs Debian's protoc, grpc_python_plugin and python3-grpcio (as bench/load/load_bench.py).
-Probes that pin or grow a server (an older build) are bounded: the RSS is read after a few
+Probes that could pin or grow a server are bounded: the RSS is read after a few
 seconds, the run is cancelled, and the server is killed at the end; run it under
 `prlimit --as=...` when unsure.
 """

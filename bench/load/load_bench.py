@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Load benchmark of pelletdemd (issue 4): 32 concurrent WatchRun streams on one run plus 100
+"""Load benchmark of pelletdemd: 32 concurrent WatchRun streams on one run plus 100
 queued submissions; GetRun latency while two runs compute, and the server's memory.
 
 What it does, in order:
