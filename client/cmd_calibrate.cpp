@@ -261,9 +261,6 @@ void runCalibrate(const CalibrateOptions& o) {
     line.message(fmt::format("calibrate: {} of {} sub-runs reused from the store (SUCCEEDED, same complete scenario "
                              "and solver version; --no-reuse runs them again)",
                              reused, subs.size()));
-  if (o.replicates > 1 && ledgeBase.pellet_model() == "sphere_equivalent")
-    line.message("calibrate: warning: sphere_equivalent pellets fill their lattice with nothing random to draw: "
-                 "the replicates of a point are the same run");
   if (!ledgeNote.empty()) line.message("calibrate: ledge test " + ledgeNote);
   if (!liftNote.empty()) line.message("calibrate: lifting can " + liftNote);
   line.message(fmt::format("calibrate: {} point{} ({} mu_s x {} mu_r){}, {} runs ({} submitted, the rest as the "

@@ -163,9 +163,10 @@ TEST(Calibrate, ReplicatesAverageSeedsPerPoint) {
       seeds.push_back(seed->string_value());
     }
     EXPECT_NE(list.values(0).string_value(), list.values(1).string_value());
-    // seed, seed + 1 (the angles themselves may agree here: sphere_equivalent pellets fill a
-    // lattice with nothing random to draw, so their replicates are the same run)
+    // seed, seed + 1 (each pour shifts every pellet off its slot by the seed's draws, for every
+    // model: the replicates are different runs)
     EXPECT_EQ(std::stoull(seeds[1]), std::stoull(seeds[0]) + 1) << test;
+    EXPECT_NE(a[0], a[1]) << test;
     EXPECT_NEAR(field(point, key)->number_value(), 0.5 * (a[0] + a[1]), 1e-9) << test;
     const double sd = std::abs(a[0] - a[1]) / std::sqrt(2.0);
     EXPECT_NEAR(field(point, key.substr(0, key.size() - 4) + "_sd_deg")->number_value(), sd, 1e-9) << test;
