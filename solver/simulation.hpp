@@ -173,6 +173,13 @@ inline constexpr int kMaxWallContacts = 6;
 // plain records of Eigen vectors and numbers: checkpointed as their bytes
 template <>
 struct ArchivedAsBytes<WallContact> : std::true_type {};
+static_assert(sizeof(WallContact) == 2 * sizeof(std::uint32_t) + 4 * sizeof(Vec3) + 2 * sizeof(double),
+              "WallContact has padding: its digest would hash undefined bytes");
+template <>
+struct DigestedAsBytes<WallContact> : std::true_type {};
+static_assert(sizeof(BondType) == 16 * sizeof(double), "BondType has padding: its digest would hash undefined bytes");
+template <>
+struct DigestedAsBytes<BondType> : std::true_type {};
 template <>
 struct ArchivedAsBytes<WallMotion> : std::true_type {};
 template <>
@@ -261,6 +268,9 @@ class Simulation {
   /// Loaded into a Simulation set up the same way (same materials, templates and walls, in the
   /// same order), the run continues bit for bit as the saved one would have.
   void saveState(StateWriter& out) const;
+  /// The state item by item as saveState archives it, each with a hash of its bytes: two runs
+  /// with the same digest have the same state to the bit (tests/solver/golden_test.cpp).
+  [[nodiscard]] std::vector<StateDigest::Item> stateDigest() const;
   /// Replaces the dynamic state with a saved one. Throws CheckpointError when the set-up
   /// differs (materials, templates, walls, time step) or the bytes are not a saved state.
   void loadState(StateReader& in);

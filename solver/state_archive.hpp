@@ -59,6 +59,20 @@ class StateWriter {
     value(static_cast<std::uint64_t>(s.size()));
     bytes_.append(s.data(), s.size());
   }
+  // named: the name is for StateDigest (the bytes do not carry it)
+  template <class T>
+  void value(std::string_view, const T& v) {
+    value(v);
+  }
+  template <class T>
+  void values(std::string_view, const std::vector<T>& v) {
+    values(v);
+  }
+  /// An array of per-step outputs whose unused entries hold no value (StateDigest skips it).
+  template <class T>
+  void scratchValues(std::string_view, const std::vector<T>& v) {
+    values(v);
+  }
   // the same calls as StateReader's, for code that archives in both directions
   template <class T>
   void length(const std::vector<T>& v) {
@@ -94,6 +108,18 @@ class StateReader {
     need(sizeof(T));
     std::memcpy(reinterpret_cast<void*>(&v), p_, sizeof(T));
     p_ += sizeof(T);
+  }
+  template <class T>
+  void value(std::string_view, T& v) {
+    value(v);
+  }
+  template <class T>
+  void values(std::string_view, std::vector<T>& v) {
+    values(v);
+  }
+  template <class T>
+  void scratchValues(std::string_view, std::vector<T>& v) {
+    values(v);
   }
   template <class T>
   [[nodiscard]] T get() {
@@ -150,6 +176,65 @@ class StateReader {
   }
   const char* p_;
   const char* end_;
+};
+
+/// Types whose bytes are their value, with no padding (so a digest of them is a digest of the
+/// value): numbers, enums, Eigen's fixed-size types, pairs of those without a gap. Records
+/// opt in by specializing (after checking their size, see WallContact).
+template <class T>
+struct DigestedAsBytes
+    : std::bool_constant<std::is_arithmetic_v<T> || std::is_enum_v<T> || std::is_same_v<T, Vec3> ||
+                         std::is_same_v<T, Mat3> || std::is_same_v<T, Quat> || std::is_same_v<T, Eigen::Vector4d>> {};
+template <class A, class B>
+struct DigestedAsBytes<std::pair<A, B>>
+    : std::bool_constant<DigestedAsBytes<A>::value && DigestedAsBytes<B>::value &&
+                         sizeof(std::pair<A, B>) == sizeof(A) + sizeof(B)> {};
+
+/// The archive's third direction: one 64-bit FNV-1a hash per named item ("spheres.velocity"),
+/// in the archive's order, so that two states compare item by item and a difference names the
+/// array that moved (the golden tests). Items of a type with padding (DigestedAsBytes false)
+/// and scratch arrays are listed with `digested` false and hash 0: their bytes are not all value.
+class StateDigest {
+ public:
+  struct Item {
+    std::string name;
+    std::uint64_t hash = 0;
+    std::uint64_t count = 0;  ///< elements (1 for a value)
+    bool digested = true;
+  };
+  void section(std::string_view) {}  // (the names carry their section)
+  template <class T>
+  void value(std::string_view name, const T& v) {
+    add<T>(name, &v, 1);
+  }
+  template <class T>
+  void values(std::string_view name, const std::vector<T>& v) {
+    add<T>(name, v.data(), v.size());
+  }
+  /// Listed, not hashed: its unused entries are not state.
+  template <class T>
+  void scratchValues(std::string_view name, const std::vector<T>& v) {
+    items_.push_back({std::string(name), 0, v.size(), false});
+  }
+  [[nodiscard]] const std::vector<Item>& items() const { return items_; }
+
+ private:
+  template <class T>
+  void add(std::string_view name, const T* data, std::size_t n) {
+    Item it;
+    it.name = std::string(name);
+    it.count = n;
+    if constexpr (DigestedAsBytes<T>::value) {
+      std::uint64_t h = 0xcbf29ce484222325ull;
+      const auto* p = reinterpret_cast<const unsigned char*>(data);
+      for (std::size_t k = 0; k < n * sizeof(T); ++k) h = (h ^ p[k]) * 0x100000001b3ull;
+      it.hash = h;
+    } else {
+      it.digested = false;
+    }
+    items_.push_back(std::move(it));
+  }
+  std::vector<Item> items_;
 };
 
 }  // namespace pelletdem::solver

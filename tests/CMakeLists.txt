@@ -2,9 +2,37 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 # Solver tests: pure physics against closed forms (tests/solver/*_test.cpp).
-file(GLOB PELLETDEM_SOLVER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/solver/*_test.cpp)
-add_executable(solver_tests ${PELLETDEM_SOLVER_TESTS})
+add_executable(solver_tests
+    solver/angle_of_repose_test.cpp
+    solver/batch_test.cpp
+    solver/bench_cases_test.cpp
+    solver/body_drift_batch_test.cpp
+    solver/bonds_test.cpp
+    solver/bulk_test.cpp
+    solver/checkpoint_test.cpp
+    solver/chung_ooi_test.cpp
+    solver/chutes_test.cpp
+    solver/clumps_test.cpp
+    solver/energy_test.cpp
+    solver/force_statistics_test.cpp
+    solver/golden_test.cpp
+    solver/neighbor_list_test.cpp
+    solver/pair_contact_batch_test.cpp
+    solver/pair_search_kernel_test.cpp
+    solver/pellet_models_test.cpp
+    solver/periodic_test.cpp
+    solver/probe_test.cpp
+    solver/reorder_test.cpp
+    solver/smoke_test.cpp
+    solver/spin_barrier_test.cpp
+    solver/team_trials_test.cpp
+    solver/thread_balance_test.cpp
+    solver/tumbling_can_test.cpp
+    solver/vec_test.cpp
+    solver/walls_test.cpp)
 target_link_libraries(solver_tests PRIVATE pelletdem_solver GTest::gtest GTest::gtest_main)
+# golden_test.cpp reads (and on request writes) tests/solver/golden/state_digests.txt
+target_compile_definitions(solver_tests PRIVATE PELLETDEM_TEST_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 gtest_discover_tests(solver_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
 if(PELLETDEM_WITH_SERVER AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/server/CMakeLists.txt)
