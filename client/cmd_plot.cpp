@@ -12,10 +12,14 @@ void addPlotCommand(CLI::App& /*app*/) {}
 #else
 
 #include <spdlog/fmt/fmt.h>
+#include <spawn.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -41,6 +45,30 @@ struct PlotOptions {
 
 std::size_t rank(const std::vector<std::string>& order, const std::string& s) {
   return static_cast<std::size_t>(std::find(order.begin(), order.end(), s) - order.begin());
+}
+
+// Runs `gnuplot script` in `dir` (posix_spawnp: no shell, safe in this threaded process); its
+// stderr goes to this process's stdout (its messages are the user's to read). Throws
+// CommandError with one line when the executable cannot be run or fails.
+void runGnuplot(const std::string& gnuplot, const fs::path& dir, const std::string& script) {
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
+  posix_spawn_file_actions_addchdir_np(&actions, dir.c_str());
+  const char* argv[] = {gnuplot.c_str(), script.c_str(), nullptr};
+  pid_t pid = 0;
+  const int err = ::posix_spawnp(&pid, argv[0], &actions, nullptr, const_cast<char* const*>(argv), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (err == ENOENT || err == EACCES)
+    throw CommandError("--gnuplot " + gnuplot + " not found: install gnuplot-nox (deploy/install-deps.sh)");
+  if (err != 0) throw CommandError("cannot start --gnuplot " + gnuplot + ": " + std::strerror(err));
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (WIFEXITED(status) && WEXITSTATUS(status) == 127)  // (an exec failure reported by the child)
+    throw CommandError("--gnuplot " + gnuplot + " not found: install gnuplot-nox (deploy/install-deps.sh)");
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
+    throw CommandError("gnuplot failed on " + (dir / script).string());
 }
 
 std::string gnuplotString(std::string s) {  // a double-quoted gnuplot string
@@ -100,7 +128,7 @@ void runPlot(const PlotOptions& o) {
   fs::create_directories(dir, ec);
   if (ec) throw CommandError("--out " + o.out + ": " + ec.message());
   std::vector<std::string> written;
-  std::string script = "# written by pelletdem plot; run: gnuplot plots.gp\nset encoding utf8\n";
+  std::string script = "# written by pelletdem plot; from this folder: gnuplot plots.gp\nset encoding utf8\n";
   // two terminals, the same plots
   const std::vector<std::pair<std::string, std::string>> terms = {
       {"png", "set terminal pngcairo size 1000,640 enhanced font 'Sans,11'"},
@@ -121,14 +149,14 @@ void runPlot(const PlotOptions& o) {
                          r.domain_normal_ci95_low(), r.domain_normal_ci95_high(), r.mean_normal_force(), r.run_id());
     }
     for (const auto& [ext, term] : terms) {
-      script += term + "\nset output " + gnuplotString((dir / ("figure7." + ext)).string()) + "\n";
+      script += term + "\nset output " + gnuplotString("figure7." + ext) + "\n";
       script +=
           "set title 'Tumbling can: mean compressive force per pellet, every pellet (95 % CI)'\n"
           "set ylabel 'mean compressive force [N]'\nset yrange [0:*]\nset xrange [-0.6:" +
           std::to_string(cans.size()) + "-0.4]\n"
           "set style fill solid 0.5 border -1\nset boxwidth 0.6\nset grid ytics\nunset key\n"
           "set xtics rotate by -25\n"
-          "plot " + gnuplotString((dir / "figure7.dat").string()) +
+          "plot " + gnuplotString("figure7.dat") +
           " using 1:3:xtic(2) with boxes lc rgb '#4477aa', '' using 1:3:4:5 with yerrorbars lc rgb 'black' pt 0 lw 1.5\n"
           "unset xtics\nset xtics\nunset output\nreset\n";
       written.push_back((dir / ("figure7." + ext)).string());
@@ -138,8 +166,8 @@ void runPlot(const PlotOptions& o) {
     std::string plot;
     for (std::size_t i = 0; i < chutes.size(); ++i) {
       const auto& r = chutes[i];
-      const fs::path file = dir / ("figure8_" + r.chute_type() + "_" + std::to_string(i) + ".dat");
-      std::ofstream dat(file);
+      const std::string file = "figure8_" + r.chute_type() + "_" + std::to_string(i) + ".dat";
+      std::ofstream dat(dir / file);
       dat << "# time_s domain_mean_normal_force_N domain_mean_tangential_force_N domain_particles "
              "region_mean_normal_force_N  run " << r.run_id() << "\n";
       for (const auto& s : timeSeries(remote, r.run_id()))
@@ -147,14 +175,14 @@ void runPlot(const PlotOptions& o) {
                            s.domain_mean_tangential_force(), s.domain_particles(), s.mean_normal_force());
       std::string title = r.chute_type();
       std::replace(title.begin(), title.end(), '_', ' ');
-      plot += (plot.empty() ? "" : ", ") + gnuplotString(file.string()) + " using 1:2 with lines lw 1.5 title " +
+      plot += (plot.empty() ? "" : ", ") + gnuplotString(file) + " using 1:2 with lines lw 1.5 title " +
               gnuplotString(title);
     }
     if (reference)
       plot += fmt::format(", {:.9g} with lines dt 2 lc rgb 'black' title {}", reference->domain_mean_normal_force(),
                           gnuplotString("tumbling can (" + reference->pellet_model() + ")"));
     for (const auto& [ext, term] : terms) {
-      script += term + "\nset output " + gnuplotString((dir / ("figure8." + ext)).string()) + "\n";
+      script += term + "\nset output " + gnuplotString("figure8." + ext) + "\n";
       script +=
           "set title 'Transfer chutes: mean compressive force per pellet, every pellet in the simulation'\n"
           "set xlabel 'time [s]'\nset ylabel 'mean compressive force [N]'\nset yrange [0:*]\n"
@@ -164,13 +192,9 @@ void runPlot(const PlotOptions& o) {
   }
   const fs::path scriptPath = dir / "plots.gp";
   std::ofstream(scriptPath) << script;
-  const std::string cmd = o.gnuplot + " " + scriptPath.string() + " 2>&1";
-  const int rc = std::system(cmd.c_str());
-  if (rc == -1 || !WIFEXITED(rc) || WEXITSTATUS(rc) != 0) {
-    if (WIFEXITED(rc) && WEXITSTATUS(rc) == 127)
-      throw CommandError("--gnuplot " + o.gnuplot + " not found: install gnuplot-nox (deploy/install-deps.sh)");
-    throw CommandError("gnuplot failed on " + scriptPath.string());
-  }
+  // gnuplot runs in the figures' folder, without a shell: the script names its files relative
+  // to it (so `gnuplot plots.gp` there redraws them), and any path works, spaces included
+  runGnuplot(o.gnuplot, dir, "plots.gp");
   for (const auto& w : written)
     if (!fs::exists(w)) throw CommandError("gnuplot did not write " + w);
   if (cans.empty()) std::printf("no tumbling-can runs: figure 7 not drawn\n");

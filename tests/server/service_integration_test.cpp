@@ -208,7 +208,7 @@ TEST_F(Service, PlotWritesFigureSevenAsPngAndSvg) {
   Daemon d(store_, {"--workers", "2"});
   const std::string id = submit(d, "short.json");
   ASSERT_EQ(cli(d.address(), {"watch", id}).rc, 0);
-  const fs::path out = root_ / "figures";
+  const fs::path out = root_ / "my figures";  // (a space: no shell sees the path)
   const Result p = cli(d.address(), {"plot", "--out", out.string()});
   ASSERT_EQ(p.rc, 0) << p.err << p.out;
   EXPECT_NE(p.out.find("no chute runs: figure 8 not drawn"), std::string::npos) << p.out;
@@ -220,6 +220,10 @@ TEST_F(Service, PlotWritesFigureSevenAsPngAndSvg) {
   EXPECT_NE(dat.find(id), std::string::npos) << dat;  // the plotted row is the run's
   EXPECT_TRUE(fs::exists(out / "plots.gp"));
   EXPECT_FALSE(fs::exists(out / "figure8.png"));
+  // the script names its files relative to its folder: gnuplot run there redraws them
+  fs::remove(out / "figure7.png");
+  ASSERT_EQ(std::system(("cd '" + out.string() + "' && gnuplot plots.gp").c_str()), 0);
+  EXPECT_GT(fs::file_size(out / "figure7.png"), 1000u);
   // a missing gnuplot is one clear line
   const Result bad = cli(d.address(), {"plot", "--out", out.string(), "--gnuplot", "/nonexistent/gnuplot"});
   EXPECT_NE(bad.rc, 0);
