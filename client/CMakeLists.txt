@@ -1,8 +1,9 @@
 # pelletdem (CLI). Local commands link the solver; remote ones the gRPC stubs.
-add_executable(pelletdem main.cpp cmd_local.cpp cmd_run_local.cpp cmd_remote.cpp cmd_calibrate.cpp cmd_bench.cpp
+add_executable(pelletdem main.cpp json.cpp cmd_local.cpp cmd_run_local.cpp cmd_remote.cpp cmd_calibrate.cpp cmd_bench.cpp
                          cmd_chute.cpp cmd_plot.cpp cmd_export.cpp)
 target_include_directories(pelletdem PRIVATE ${PROJECT_SOURCE_DIR})
-target_link_libraries(pelletdem PRIVATE pelletdem_solver CLI11::CLI11)
+find_package(nlohmann_json 3 REQUIRED)  # every --json (client/json.hpp)
+target_link_libraries(pelletdem PRIVATE pelletdem_solver CLI11::CLI11 nlohmann_json::nlohmann_json)
 # With the server built (PELLETDEM_WITH_SERVER): remote commands over gRPC and run --local
 # (validation by pelletdem_api, results through pelletdem_store).
 if(TARGET pelletdem_api)

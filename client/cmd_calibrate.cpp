@@ -90,8 +90,8 @@ v1::Scenario baseScenario(const std::string& file, const std::string& text, v1::
   v1::Scenario s;
   if (!text.empty()) {
     JsonValue v = jsonParse(text);
-    if (!v.has_struct_value()) throw CommandError(file + ": not a JSON object");
-    auto& f = *v.mutable_struct_value()->mutable_fields();
+    if (!v.is_object()) throw CommandError(file + ": not a JSON object");
+    auto& f = v;
     const bool ledge = kind == v1::Scenario::kLedgeTest;
     for (const char* k : ledge ? std::vector<const char*>{"liftingCan", "lifting_can"}
                                : std::vector<const char*>{"ledgeTest", "ledge_test"})

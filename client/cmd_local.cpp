@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "client/commands.hpp"
+#include "client/json.hpp"
 #include "solver/clump_template.hpp"
 #include "solver/materials.hpp"
 #include "solver/pellet_models.hpp"
@@ -22,42 +23,23 @@ namespace {
 namespace sv = pelletdem::solver;
 
 /// Minimal JSON object writer (numbers with 12 significant digits, non-finite as null).
+// A JSON object built key by key, in that order (JsonValue: strings escaped, numbers in their
+// shortest exact form).
 class JsonObject {
  public:
-  JsonObject& num(const std::string& key, double v) {
-    return raw(key, number(v));
-  }
-  JsonObject& integer(const std::string& key, long long v) { return raw(key, std::to_string(v)); }
-  JsonObject& boolean(const std::string& key, bool v) { return raw(key, v ? "true" : "false"); }
-  JsonObject& str(const std::string& key, const std::string& v) { return raw(key, quote(v)); }
-  JsonObject& raw(const std::string& key, const std::string& json) {
-    body_ += (body_.empty() ? "" : ", ") + quote(key) + ": " + json;
+  JsonObject& num(const std::string& key, double v) { return value(key, jsonNumber(v)); }
+  JsonObject& integer(const std::string& key, long long v) { return value(key, JsonValue(v)); }
+  JsonObject& boolean(const std::string& key, bool v) { return value(key, jsonBool(v)); }
+  JsonObject& str(const std::string& key, const std::string& v) { return value(key, jsonString(v)); }
+  JsonObject& value(const std::string& key, JsonValue v) {
+    j_[key] = std::move(v);
     return *this;
   }
-  [[nodiscard]] std::string text() const { return "{" + body_ + "}"; }
-
-  static std::string number(double v) {
-    if (!std::isfinite(v)) return "null";
-    char buf[64];
-    std::snprintf(buf, sizeof buf, "%.12g", v);
-    return buf;
-  }
-  static std::string array(const std::vector<std::string>& items) {
-    std::string s = "[";
-    for (std::size_t i = 0; i < items.size(); ++i) s += (i ? ", " : "") + items[i];
-    return s + "]";
-  }
-  static std::string quote(const std::string& v) {
-    std::string s = "\"";
-    for (char c : v) {
-      if (c == '"' || c == '\\') s += '\\';
-      s += c;
-    }
-    return s + "\"";
-  }
+  [[nodiscard]] const JsonValue& json() const { return j_; }
+  [[nodiscard]] std::string text() const { return jsonText(j_, false); }
 
  private:
-  std::string body_;
+  JsonValue j_ = JsonValue::object();
 };
 
 /// "rolling_friction" -> "--rolling-friction": the solver's field names as this CLI spells them.
@@ -71,10 +53,7 @@ void requireGiven(const CLI::Option* opt, const std::string& what) {
   if (opt->count() == 0) throw CommandError(opt->get_name() + " is required (" + what + ")");
 }
 
-std::string vec3Json(const sv::Vec3& v) {
-  return JsonObject::array({JsonObject::number(v.x()), JsonObject::number(v.y()),
-                            JsonObject::number(v.z())});
-}
+JsonValue vec3Json(const sv::Vec3& v) { return jsonList({jsonNumber(v.x()), jsonNumber(v.y()), jsonNumber(v.z())}); }
 
 // ---------------------------------------------------------------- probe impact
 struct ImpactArgs {
@@ -135,7 +114,7 @@ void runImpact(const ImpactArgs& a) {
       .num("time_step", r.record.timeStep)
       .integer("steps", static_cast<long long>(r.record.steps))
       .integer("contact_steps", static_cast<long long>(r.record.contactSteps))
-      .raw("hertz_elastic", hertz.text())
+      .value("hertz_elastic", hertz.json())
       .str("units", "SI; normal +z, incident tangent +x, spins about +y (positive: forward rolling)");
   std::cout << o.text() << "\n";
 }
@@ -185,8 +164,8 @@ struct PelletsArgs {
 
 void runPellets(const PelletsArgs& a) {
   if (!(a.density > 0 && std::isfinite(a.density)))
-    throw CommandError("--density must be > 0 kg/m^3, got " + JsonObject::number(a.density));
-  std::vector<std::string> models;
+    throw CommandError("--density must be > 0 kg/m^3, got " + jsonText(jsonNumber(a.density), false));
+  std::vector<JsonValue> models;
   std::ostringstream text;
   text << "pellet models at " << a.density << " kg/m^3 (SI units; mass and inertia of the union of "
        << "the spheres)\n";
@@ -197,7 +176,7 @@ void runPellets(const PelletsArgs& a) {
   text << line;
   for (const auto& name : sv::pelletModelNames()) {
     const sv::PelletModel m = sv::makePelletModel(name);
-    std::vector<std::string> variants;
+    std::vector<JsonValue> variants;
     for (const auto& v : m.variants) {
       const sv::ClumpTemplate t = sv::ClumpTemplate::fromSpheres(name, v.spheres, a.density);
       JsonObject o;
@@ -206,8 +185,8 @@ void runPellets(const PelletsArgs& a) {
           .integer("spheres", static_cast<long long>(v.spheres.size()))
           .num("mass", t.mass)
           .num("volume", t.volume)
-          .raw("principal_inertia", vec3Json(t.principalInertia));
-      variants.push_back(o.text());
+          .value("principal_inertia", vec3Json(t.principalInertia));
+      variants.push_back(o.json());
       std::snprintf(line, sizeof line, "%-20s %-7s %9.4f %9.2f %8zu %12.5g %12.5g  %.4g %.4g %.4g\n",
                     name.c_str(), m.bonded ? "yes" : "no", v.length, v.massFraction,
                     v.spheres.size(), t.mass, t.volume, t.principalInertia.x(),
@@ -218,12 +197,12 @@ void runPellets(const PelletsArgs& a) {
     mo.str("name", name)
         .boolean("bonded", m.bonded)
         .num("diameter", m.diameter)
-        .raw("variants", JsonObject::array(variants));
-    models.push_back(mo.text());
+        .value("variants", jsonList(std::move(variants)));
+    models.push_back(mo.json());
   }
   if (a.json) {
     JsonObject o;
-    o.num("density", a.density).raw("models", JsonObject::array(models));
+    o.num("density", a.density).value("models", jsonList(std::move(models)));
     std::cout << o.text() << "\n";
   } else {
     std::cout << text.str();

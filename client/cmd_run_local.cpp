@@ -228,13 +228,12 @@ void runLocal(const RunLocalOptions& o) {
   *view.mutable_scenario() = p.complete;
   if (o.json) {
     JsonValue j = runJson(view);
-    auto* f = j.mutable_struct_value()->mutable_fields();
-    (*f)["out"] = jsonString(o.out);
+    j["out"] = jsonString(o.out);
     if (result) {
-      (*f)["pellets"] = jsonNumber(result->pellets);
-      (*f)["spheres"] = jsonNumber(result->spheres);
-      (*f)["steps"] = jsonNumber(static_cast<double>(result->steps));
-      (*f)["sample_mass_kg"] = jsonNumber(result->sampleMassKg);
+      j["pellets"] = jsonNumber(result->pellets);
+      j["spheres"] = jsonNumber(result->spheres);
+      j["steps"] = jsonNumber(static_cast<double>(result->steps));
+      j["sample_mass_kg"] = jsonNumber(result->sampleMassKg);
     }
     std::printf("%s\n", jsonText(j).c_str());
   } else {

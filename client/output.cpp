@@ -6,66 +6,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 
 #include "solver/scenarios/chutes.hpp"
 
 namespace pelletdem::client {
-
-// ---- JSON ----
-
-JsonValue jsonString(const std::string& s) {
-  JsonValue v;
-  v.set_string_value(s);
-  return v;
-}
-
-JsonValue jsonNumber(double d) {
-  if (!std::isfinite(d)) return jsonNull();
-  JsonValue v;
-  v.set_number_value(d);
-  return v;
-}
-
-JsonValue jsonBool(bool b) {
-  JsonValue v;
-  v.set_bool_value(b);
-  return v;
-}
-
-JsonValue jsonNull() {
-  JsonValue v;
-  v.set_null_value(google::protobuf::NULL_VALUE);
-  return v;
-}
-
-JsonValue jsonList(std::vector<JsonValue> items) {
-  JsonValue v;
-  auto* l = v.mutable_list_value();
-  for (auto& i : items) *l->add_values() = std::move(i);
-  return v;
-}
-
-JsonValue jsonObject(std::vector<std::pair<std::string, JsonValue>> fields) {
-  JsonValue v;
-  auto* s = v.mutable_struct_value()->mutable_fields();
-  for (auto& [k, x] : fields) (*s)[k] = std::move(x);
-  return v;
-}
-
-JsonValue jsonParse(const std::string& text) {
-  JsonValue v;
-  if (!google::protobuf::util::JsonStringToMessage(text, &v).ok()) return jsonNull();
-  return v;
-}
-
-std::string jsonText(const JsonValue& v, bool pretty) {
-  std::string out;
-  google::protobuf::util::JsonPrintOptions opts;
-  opts.add_whitespace = pretty;
-  (void)google::protobuf::util::MessageToJsonString(v, &out, opts);
-  if (!out.empty() && out.back() == '\n') out.pop_back();
-  return out;
-}
 
 // ---- text ----
 
@@ -131,6 +76,7 @@ void ProgressLine::clear() {
 JsonValue summaryJson(const v1::ForceSummary& s) {
   std::vector<std::pair<std::string, JsonValue>> extras;
   for (const auto& [k, v] : s.extras()) extras.emplace_back(k, jsonNumber(v));
+  std::sort(extras.begin(), extras.end(), [](const auto& a, const auto& b) { return a.first < b.first; });  // (a map: any order)
   return jsonObject({
       {"mean_normal_force", jsonNumber(s.normal().mean())},
       {"normal_ci95", jsonList({jsonNumber(s.normal().ci95_low()), jsonNumber(s.normal().ci95_high())})},
@@ -198,7 +144,8 @@ std::string summaryText(const v1::Run& r) {
                      m.tangential().mean(), m.tangential().ci95_low(), m.tangential().ci95_high());
     s += fmt::format("  tangential / compressive {:.4g}\n", m.tangential_to_normal());
     std::string extras;
-    for (const auto& [k, v] : m.extras()) extras += fmt::format("{}{}={:.6g}", extras.empty() ? "" : ", ", k, v);
+    const std::map<std::string, double> sorted(m.extras().begin(), m.extras().end());  // (a map: any order)
+    for (const auto& [k, v] : sorted) extras += fmt::format("{}{}={:.6g}", extras.empty() ? "" : ", ", k, v);
     if (!extras.empty()) s += "  " + extras + "\n";
   } else if (r.samples() > 0) {
     s += fmt::format("  {} samples stored (partial time series, no summary)\n", r.samples());

@@ -1,7 +1,6 @@
 #pragma once
-/// Output helpers shared by the client's commands: JSON values (through protobuf's Struct, so
-/// no second JSON library), progress lines, run summaries and the comparison table.
-#include <google/protobuf/struct.pb.h>
+/// Output helpers shared by the client's remote commands: progress lines, run summaries and the
+/// comparison table (JSON values: client/json.hpp).
 
 #include <chrono>
 #include <cstdio>
@@ -10,24 +9,12 @@
 #include <utility>
 #include <vector>
 
+#include "client/json.hpp"
 #include "pelletdem/v1/service.pb.h"
 
 namespace pelletdem::client {
 
 namespace v1 = ::pelletdem::v1;
-using JsonValue = google::protobuf::Value;
-
-JsonValue jsonString(const std::string& s);
-JsonValue jsonNumber(double v);  ///< null when not finite
-JsonValue jsonBool(bool b);
-JsonValue jsonNull();
-JsonValue jsonList(std::vector<JsonValue> items);
-JsonValue jsonObject(std::vector<std::pair<std::string, JsonValue>> fields);
-/// Parses JSON text into a value (null if it is not JSON).
-JsonValue jsonParse(const std::string& text);
-/// Serializes with 2-space indentation (pretty) or compact.
-std::string jsonText(const JsonValue& v, bool pretty = true);
-
 /// "SUCCEEDED" for RUN_STATE_SUCCEEDED.
 std::string stateName(v1::RunState s);
 /// 0:07, 3:25, 1:02:03; "?" for a negative (unknown) time.

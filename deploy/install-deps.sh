@@ -6,7 +6,7 @@ PKGS=(
   build-essential cmake ninja-build pkg-config git
   libgrpc++-dev libgrpc-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libeigen3-dev libhdf5-dev hdf5-tools libspdlog-dev libfmt-dev libgtest-dev libgmock-dev
-  libcli11-dev libbenchmark-dev
+  libcli11-dev libbenchmark-dev nlohmann-json3-dev
   gnuplot-nox  # pelletdem plot (Figures 7 and 8)
   openssl  # the TLS test makes its own certificate
   clang libclang-rt-14-dev  # tests/fuzz: libFuzzer, ASan, UBSan over the scenario JSON (runtimes: -rt-)

@@ -231,6 +231,34 @@ TEST_F(Service, PlotWritesFigureSevenAsPngAndSvg) {
   EXPECT_EQ(lines(bad.err), 1) << bad.err;
 }
 
+// `status --json` prints its keys in one order (the documented one, the same every time) and
+// escapes control characters in the run's name; `pellets --json` too, in its own order.
+TEST_F(Service, JsonOutputKeepsItsKeyOrderAndEscapesControlCharacters) {
+  Daemon d(store_);
+  std::ofstream(root_ / "named.json") << R"({"name": "can\u0001\ttab \"q\"", "tumblingCan": {}, "timeStep": 1e-5,
+    "settleTime": 0.05, "duration": 0.1, "steadyStart": 0.02, "sampleMass": 0.1})";
+  const std::string id = submit(d, "named.json");
+  ASSERT_EQ(cli(d.address(), {"watch", id}).rc, 0);
+  const Result a = cli(d.address(), {"status", id, "--json"});
+  const Result b = cli(d.address(), {"status", id, "--json"});
+  ASSERT_EQ(a.rc, 0) << a.err;
+  EXPECT_EQ(a.out, b.out);
+  std::size_t last = 0;
+  for (const char* key : {"\"run_id\"", "\"state\"", "\"progress\"", "\"phase\"", "\"created_at\"", "\"samples\"",
+                          "\"warnings\"", "\"summary\"", "\"scenario\""}) {
+    const std::size_t at = a.out.find(key);
+    ASSERT_NE(at, std::string::npos) << key << " in " << a.out;
+    EXPECT_GT(at, last) << key << " out of order in " << a.out;
+    last = at;
+  }
+  EXPECT_EQ(a.out.find('\x01'), std::string::npos) << "a raw control character";
+  EXPECT_NE(a.out.find("can\\u0001\\ttab \\\"q\\\""), std::string::npos) << a.out;
+  const Result p = cli(d.address(), {"pellets", "--json"});
+  ASSERT_EQ(p.rc, 0) << p.err;
+  EXPECT_LT(p.out.find("\"density\""), p.out.find("\"models\"")) << p.out;
+  EXPECT_LT(p.out.find("\"name\""), p.out.find("\"variants\"")) << p.out;
+}
+
 TEST_F(Service, CancellingAFinishedRunIsAFailedPrecondition) {
   Daemon d(store_);
   const std::string id = submit(d, "short.json");
