@@ -161,7 +161,7 @@ void runLocal(const RunLocalOptions& o) {
 
   server::StoredRun run;
   run.runId = localRunId();
-  run.state = "RUNNING";
+  run.state = server::runStateName(server::RunState::Running);
   run.scenarioJson = p.json;
   run.scenarioKind = p.kind;
   run.pelletModel = p.pelletModel;
@@ -187,12 +187,12 @@ void runLocal(const RunLocalOptions& o) {
   run.wallSeconds = std::chrono::duration<double>(Clock::now() - t0).count();
   run.finishedAt = isoNow();
   if (!error.empty()) {
-    run.state = "FAILED";
+    run.state = server::runStateName(server::RunState::Failed);
     run.error = error;
   } else if (result->cancelled) {
-    run.state = "CANCELLED";
+    run.state = server::runStateName(server::RunState::Cancelled);
   } else {
-    run.state = "SUCCEEDED";
+    run.state = server::runStateName(server::RunState::Succeeded);
     run.progress = 1;
     run.summary = result->summary;
   }
@@ -245,7 +245,7 @@ void runLocal(const RunLocalOptions& o) {
     std::printf("  written to %s\n", o.out.c_str());
   }
   std::fflush(stdout);
-  if (run.state != "SUCCEEDED")
+  if (run.state != server::runStateName(server::RunState::Succeeded))
     throw CommandError("run " + run.state + (run.error.empty() ? "" : ": " + run.error));
 }
 

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "server/api/scenario_api.hpp"
 #include "solver/scenarios/chutes.hpp"
 
 namespace pelletdem::client {
@@ -69,10 +70,7 @@ std::string jsonText(const JsonValue& v, bool pretty) {
 
 // ---- text ----
 
-std::string stateName(v1::RunState s) {
-  const std::string& n = v1::RunState_Name(s);
-  return n.rfind("RUN_STATE_", 0) == 0 ? n.substr(10) : n;
-}
+std::string stateName(v1::RunState s) { return server::api::runStateName(s); }
 
 std::string clockText(double seconds) {
   if (!(seconds >= 0) || !std::isfinite(seconds)) return "?";

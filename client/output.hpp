@@ -28,7 +28,7 @@ JsonValue jsonParse(const std::string& text);
 /// Serializes with 2-space indentation (pretty) or compact.
 std::string jsonText(const JsonValue& v, bool pretty = true);
 
-/// "SUCCEEDED" for RUN_STATE_SUCCEEDED.
+/// "SUCCEEDED" for RUN_STATE_SUCCEEDED (server::api::runStateName).
 std::string stateName(v1::RunState s);
 /// 0:07, 3:25, 1:02:03; "?" for a negative (unknown) time.
 std::string clockText(double seconds);

@@ -3,6 +3,7 @@
 #include "client/remote_common.hpp"
 
 #include "server/api/endpoint.hpp"
+#include "server/api/scenario_api.hpp"
 
 #include <fcntl.h>
 #include <poll.h>
@@ -99,8 +100,8 @@ std::string oneLine(std::string s) {
 }
 
 bool terminal(v1::RunState s) {
-  return s == v1::RUN_STATE_SUCCEEDED || s == v1::RUN_STATE_FAILED ||
-         s == v1::RUN_STATE_CANCELLED || s == v1::RUN_STATE_INTERRUPTED || s == v1::RUN_STATE_DAMAGED;
+  const auto state = api::fromProto(s);
+  return state && server::isTerminal(*state);
 }
 
 std::string readFile(const std::string& path) {

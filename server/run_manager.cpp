@@ -20,26 +20,6 @@ namespace pelletdem::server {
 namespace sc = solver::scenarios;
 using Clock = std::chrono::steady_clock;
 
-const char* runStateName(RunState s) {
-  switch (s) {
-    case RunState::Queued: return "QUEUED";
-    case RunState::Running: return "RUNNING";
-    case RunState::Succeeded: return "SUCCEEDED";
-    case RunState::Failed: return "FAILED";
-    case RunState::Cancelled: return "CANCELLED";
-    case RunState::Interrupted: return "INTERRUPTED";
-    case RunState::Damaged: return "DAMAGED";
-  }
-  return "UNSPECIFIED";
-}
-
-std::optional<RunState> runStateFromName(const std::string& name) {
-  for (RunState s : {RunState::Queued, RunState::Running, RunState::Succeeded, RunState::Failed,
-                     RunState::Cancelled, RunState::Interrupted, RunState::Damaged})
-    if (name == runStateName(s)) return s;
-  return std::nullopt;
-}
-
 namespace {
 
 /// ISO 8601 UTC with milliseconds, e.g. 2025-03-01T12:00:00.123Z.
@@ -371,7 +351,7 @@ RunManager::RunManager(ResultsStore& store, Options options) : store_(store), op
         rec->run.state = runStateName(RunState::Failed);
         rec->run.error = failed;
         rec->run.attributes.erase("stalled_deaths");
-        journal(id, {{"state", "FAILED"}, {"error", failed}, {"finished_at", isoNow()}});
+        journal(id, {{"state", runStateName(RunState::Failed)}, {"error", failed}, {"finished_at", isoNow()}});
       } else {
         spdlog::warn("run {}: was RUNNING when the last server died; now INTERRUPTED", id);
         rec->run.error = "the server stopped while the run was RUNNING";
@@ -681,7 +661,7 @@ RunSnapshot RunManager::cancel(const std::string& runId) {
       if (it != queue_.end()) queue_.erase(it);
       rec->run.finishedAt = isoNow();
       // durable before anyone hears of it (the journal takes it even on a full disk)
-      journal(runId, {{"state", "CANCELLED"}, {"finished_at", rec->run.finishedAt}});
+      journal(runId, {{"state", runStateName(RunState::Cancelled)}, {"finished_at", rec->run.finishedAt}});
       rec->state = RunState::Cancelled;
       rec->run.state = runStateName(RunState::Cancelled);
       wasQueued = true;
@@ -1150,7 +1130,7 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     fin->run.error = "the result could not be stored (" + why + ")";
     fin->run.summary.reset();
     fin->run.snapshots.clear();
-    journal(id, {{"state", "FAILED"}, {"error", fin->run.error}, {"finished_at", fin->run.finishedAt}});
+    journal(id, {{"state", runStateName(RunState::Failed)}, {"error", fin->run.error}, {"finished_at", fin->run.finishedAt}});
     StoredRun small = storedCopy(*fin, false, Clock::now());
     small.timeseries.clear();
     if (!writeStored(small)) spdlog::error("run {}: FAILED is in the journal only", id);
@@ -1252,7 +1232,7 @@ void RunManager::watchRuns() {
           const std::string why = r->failReason + "; it did not stop within " +
                                   fmtSeconds(options_.memoryStopGrace) + " s, so the server exits";
           spdlog::critical("run {}: {}", r->run.runId, why);
-          journal(r->run.runId, {{"state", "FAILED"}, {"error", why}, {"finished_at", isoNow()}});
+          journal(r->run.runId, {{"state", runStateName(RunState::Failed)}, {"error", why}, {"finished_at", isoNow()}});
           std::fflush(nullptr);
           std::_Exit(4);
         }

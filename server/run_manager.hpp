@@ -22,19 +22,10 @@
 #include <vector>
 
 #include "server/store/results_store.hpp"
+#include "server/store/run_state.hpp"
 #include "solver/scenarios/scenario.hpp"
 
 namespace pelletdem::server {
-
-/// Damaged: a run file that exists but cannot be read (listed with the reason, never changed).
-enum class RunState { Queued, Running, Succeeded, Failed, Cancelled, Interrupted, Damaged };
-/// "QUEUED", "RUNNING", ... (the store's spelling).
-const char* runStateName(RunState s);
-/// Inverse of runStateName; nullopt for anything else.
-std::optional<RunState> runStateFromName(const std::string& name);
-[[nodiscard]] inline bool isTerminal(RunState s) {
-  return s != RunState::Queued && s != RunState::Running;
-}
 
 /// Errors of the manager's calls (mapped to gRPC codes by the service).
 class RunNotFoundError : public std::runtime_error {  // NOT_FOUND

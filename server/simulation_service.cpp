@@ -64,19 +64,6 @@ grpc::ServerUnaryReactor* finish(grpc::CallbackServerContext* ctx, const grpc::S
   return r;
 }
 
-v1::RunState toProto(RunState s) {
-  switch (s) {
-    case RunState::Queued: return v1::RUN_STATE_QUEUED;
-    case RunState::Running: return v1::RUN_STATE_RUNNING;
-    case RunState::Succeeded: return v1::RUN_STATE_SUCCEEDED;
-    case RunState::Failed: return v1::RUN_STATE_FAILED;
-    case RunState::Cancelled: return v1::RUN_STATE_CANCELLED;
-    case RunState::Interrupted: return v1::RUN_STATE_INTERRUPTED;
-    case RunState::Damaged: return v1::RUN_STATE_DAMAGED;
-  }
-  return v1::RUN_STATE_UNSPECIFIED;
-}
-
 void fillEvent(const WatchEvent& ev, v1::WatchRunResponse* out) {
   out->Clear();
   switch (ev.type) {
@@ -86,7 +73,7 @@ void fillEvent(const WatchEvent& ev, v1::WatchRunResponse* out) {
     case WatchEvent::Type::Finished: out->set_type(v1::WATCH_EVENT_TYPE_FINISHED); break;
   }
   const RunSnapshot& s = ev.snapshot;
-  out->set_state(toProto(s.state));
+  out->set_state(api::toProto(s.state));
   out->set_progress(s.stored.progress);
   out->set_simulated_time(s.simulatedTime);
   out->set_eta_seconds(s.etaSeconds);
@@ -215,7 +202,7 @@ void toProto(const RunSnapshot& s, v1::Run* out) {
   out->Clear();
   const StoredRun& r = s.stored;
   out->set_run_id(r.runId);
-  out->set_state(toProto(s.state));
+  out->set_state(api::toProto(s.state));
   if (!r.scenarioJson.empty()) {
     try {
       *out->mutable_scenario() = api::parseScenarioJson(r.scenarioJson);
@@ -359,7 +346,7 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::ListRuns(grpc::CallbackServerCo
     authorize(ctx);
     auto keep = [&](RunState s) {
       return req->states_size() == 0 ||
-             std::find(req->states().begin(), req->states().end(), toProto(s)) != req->states().end();
+             std::find(req->states().begin(), req->states().end(), api::toProto(s)) != req->states().end();
     };
     const std::size_t limit = req->page_size() == 0 ? 0 : std::min<std::size_t>(req->page_size(), 1000);
     std::string next;
@@ -432,7 +419,7 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::GetTimeSeries(grpc::CallbackSer
                                                      : std::min<std::size_t>(req->max_samples(), kTimeSeriesPage);
     const auto samples = manager_.timeSeries(req->run_id(), req->start_index(), page, &total, &state);
     resp->set_run_id(req->run_id());
-    resp->set_state(toProto(state));
+    resp->set_state(api::toProto(state));
     resp->set_total(static_cast<std::uint32_t>(total));
     for (const auto& s : samples) *resp->add_samples() = api::toProto(s);
     const std::size_t from = req->start_index();

@@ -1290,16 +1290,36 @@ v1::ForceSummary toProto(const solver::ForceSummary& s) {
   return p;
 }
 
-v1::RunState runStateFromName(const std::string& name) {
-  v1::RunState s = v1::RUN_STATE_UNSPECIFIED;
-  if (v1::RunState_Parse("RUN_STATE_" + name, &s)) return s;
-  if (v1::RunState_Parse(name, &s)) return s;
+v1::RunState toProto(RunState state) {
+  switch (state) {
+    case RunState::Queued: return v1::RUN_STATE_QUEUED;
+    case RunState::Running: return v1::RUN_STATE_RUNNING;
+    case RunState::Succeeded: return v1::RUN_STATE_SUCCEEDED;
+    case RunState::Failed: return v1::RUN_STATE_FAILED;
+    case RunState::Cancelled: return v1::RUN_STATE_CANCELLED;
+    case RunState::Interrupted: return v1::RUN_STATE_INTERRUPTED;
+    case RunState::Damaged: return v1::RUN_STATE_DAMAGED;
+  }
   return v1::RUN_STATE_UNSPECIFIED;
 }
 
+std::optional<RunState> fromProto(v1::RunState state) {
+  for (RunState s : kRunStates)
+    if (toProto(s) == state) return s;
+  return std::nullopt;
+}
+
+v1::RunState runStateFromName(const std::string& name) {
+  const std::string_view prefix = "RUN_STATE_";
+  std::string_view n = name;
+  if (n.substr(0, prefix.size()) == prefix) n.remove_prefix(prefix.size());
+  const auto s = server::runStateFromName(n);
+  return s ? toProto(*s) : v1::RUN_STATE_UNSPECIFIED;
+}
+
 std::string runStateName(v1::RunState state) {
-  const std::string& n = v1::RunState_Name(state);
-  return n.rfind("RUN_STATE_", 0) == 0 ? n.substr(10) : n;
+  if (const auto s = fromProto(state)) return server::runStateName(*s);
+  return state == v1::RUN_STATE_UNSPECIFIED ? "UNSPECIFIED" : "";
 }
 
 std::string parametersLabel(const v1::Scenario& c) {
@@ -1329,7 +1349,7 @@ v1::GetComparisonTableResponse comparisonTable(const std::vector<StoredRun>& run
   };
   std::vector<Item> items;
   for (const auto& r : runs) {
-    if (r.state != "SUCCEEDED" || !r.summary) {
+    if (r.state != server::runStateName(RunState::Succeeded) || !r.summary) {
       if (latestPerKey) continue;
       fail("run_ids", "names run " + r.runId + " which is " + r.state +
                           "; the table needs SUCCEEDED runs");

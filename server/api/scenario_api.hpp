@@ -15,6 +15,7 @@
 #include "pelletdem/v1/scenario.pb.h"
 #include "pelletdem/v1/service.pb.h"
 #include "server/store/results_store.hpp"
+#include "server/store/run_state.hpp"
 #include "solver/force_statistics.hpp"
 #include "solver/scenarios/scenario.hpp"
 
@@ -147,8 +148,15 @@ std::string fidelityNote(const v1::Scenario& scenario);
 
 v1::ForceSample toProto(const solver::ForceSample& sample);
 v1::ForceSummary toProto(const solver::ForceSummary& summary);
-/// "QUEUED" ... (the store's spelling) <-> the proto enum; unknown names map to UNSPECIFIED.
+/// RunState <-> the proto enum (server/store/run_state.hpp); UNSPECIFIED and values this build
+/// does not know have no RunState (nullopt).
+v1::RunState toProto(RunState state);
+std::optional<RunState> fromProto(v1::RunState state);
+/// A store name ("QUEUED" ..., also with the RUN_STATE_ prefix) -> the proto enum; unknown
+/// names map to UNSPECIFIED.
 v1::RunState runStateFromName(const std::string& name);
+/// The proto enum -> its store name (runStateName); "UNSPECIFIED" for UNSPECIFIED, "" for a
+/// value this build does not know.
 std::string runStateName(v1::RunState state);
 
 /// Simulated seconds of a complete scenario's measured phase (rotation, flow ...).

@@ -1,5 +1,5 @@
 # pelletdem_store: the HDF5 results store (the only HDF5 user in pelletdem).
 find_package(HDF5 REQUIRED COMPONENTS C CXX)
-add_library(pelletdem_store results_store.cpp)
+add_library(pelletdem_store results_store.cpp run_state.cpp)
 target_include_directories(pelletdem_store PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(pelletdem_store PUBLIC pelletdem_solver PRIVATE HDF5::HDF5)

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "server/store/run_state.hpp"
 #include "solver/force_statistics.hpp"
 #include "solver/scenarios/scenario_run.hpp"
 
@@ -59,8 +60,9 @@ struct JournalRecord {
   std::map<std::string, std::string> fields;
 };
 
-/// Everything stored about one run. `state` is the proto enum's name without prefix:
-/// QUEUED, RUNNING, SUCCEEDED, FAILED, CANCELLED, INTERRUPTED.
+/// Everything stored about one run. `state` is runStateName of its state (QUEUED, RUNNING,
+/// SUCCEEDED, FAILED, CANCELLED, INTERRUPTED; DAMAGED is never written: it names a file that
+/// cannot be read).
 struct StoredRun {
   std::string runId;
   std::string state;

@@ -403,9 +403,23 @@ TEST(ComparisonTable, NamedRunsMustHaveSucceeded) {
 }
 
 TEST(RunState, NamesRoundTrip) {
-  for (const char* n : {"QUEUED", "RUNNING", "SUCCEEDED", "FAILED", "CANCELLED", "INTERRUPTED"})
+  for (const char* n : {"QUEUED", "RUNNING", "SUCCEEDED", "FAILED", "CANCELLED", "INTERRUPTED", "DAMAGED"})
     EXPECT_EQ(api::runStateName(api::runStateFromName(n)), n);
   EXPECT_EQ(api::runStateFromName("bogus"), v1::RUN_STATE_UNSPECIFIED);
+  EXPECT_EQ(api::runStateFromName("RUN_STATE_FAILED"), v1::RUN_STATE_FAILED);
+  EXPECT_EQ(api::runStateName(v1::RUN_STATE_UNSPECIFIED), "UNSPECIFIED");
+}
+
+TEST(RunState, EveryStateMapsToTheProtoValueOfItsName) {
+  // one RunState per proto value but UNSPECIFIED, each named as the proto names it
+  EXPECT_EQ(static_cast<std::size_t>(v1::RunState_descriptor()->value_count()), server::kRunStates.size() + 1);
+  for (server::RunState s : server::kRunStates) {
+    EXPECT_EQ(v1::RunState_Name(api::toProto(s)), std::string("RUN_STATE_") + server::runStateName(s));
+    EXPECT_EQ(api::fromProto(api::toProto(s)), s);
+    EXPECT_EQ(server::runStateFromName(server::runStateName(s)), s);
+  }
+  EXPECT_EQ(api::fromProto(v1::RUN_STATE_UNSPECIFIED), std::nullopt);
+  EXPECT_EQ(server::runStateFromName("bogus"), std::nullopt);
 }
 
 
