@@ -4,11 +4,11 @@ add_executable(pelletdem main.cpp cmd_local.cpp cmd_run_local.cpp cmd_remote.cpp
 target_include_directories(pelletdem PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(pelletdem PRIVATE pelletdem_solver CLI11::CLI11)
 # With the server built (PELLETDEM_WITH_SERVER): remote commands over gRPC and run --local
-# (validation by pelletdem_api, results through pelletdem_store).
+# (validation by pelletdem_api, the run's record and its file by pelletdem_run).
 if(TARGET pelletdem_api)
   find_package(gRPC CONFIG REQUIRED)
   target_sources(pelletdem PRIVATE output.cpp remote_common.cpp)
-  target_link_libraries(pelletdem PRIVATE pelletdem_api pelletdem_proto pelletdem_store gRPC::grpc++)
+  target_link_libraries(pelletdem PRIVATE pelletdem_api pelletdem_proto pelletdem_run pelletdem_store gRPC::grpc++)
   target_compile_definitions(pelletdem PRIVATE PELLETDEM_WITH_SERVER=1)
 endif()
 install(TARGETS pelletdem RUNTIME DESTINATION bin)

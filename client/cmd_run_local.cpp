@@ -18,48 +18,26 @@ void addRunLocalCommand(CLI::App& /*app*/) {}
 #include <chrono>
 #include <csignal>
 #include <cstring>
-#include <ctime>
-#include <filesystem>
 #include <fstream>
 #include <memory>
-#include <random>
 #include <sstream>
 
 #include "client/output.hpp"
 #include "server/api/scenario_api.hpp"
-#include "server/store/results_store.hpp"
+#include "server/run/end_of_run.hpp"
+#include "server/run/run_record.hpp"
 #include "solver/scenarios/scenario_run.hpp"
 
 namespace pelletdem::client {
 
 namespace {
 
-namespace fs = std::filesystem;
 namespace api = ::pelletdem::server::api;
 namespace sc = ::pelletdem::solver::scenarios;
 using Clock = std::chrono::steady_clock;
 
 std::atomic<bool> gCancel{false};
 extern "C" void onInterrupt(int) { gCancel = true; }
-
-std::string isoNow() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
-
-std::string localRunId() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char stamp[32];
-  std::strftime(stamp, sizeof stamp, "%Y%m%dT%H%M%S", &tm);
-  std::mt19937 rng{std::random_device{}()};
-  return fmt::format("local-{}-{:06x}", stamp, rng() & 0xffffffu);
-}
 
 /// Progress of the run on stderr: phase, simulated time, speed (simulated s per wall s), ETA.
 class LocalObserver : public sc::RunObserver {
@@ -105,35 +83,6 @@ class LocalObserver : public sc::RunObserver {
   ProgressLine line_;
 };
 
-/// Writes `run` to `out` through a ResultsStore in a temporary folder beside it (same layout,
-/// atomic rename), so the file is never seen half-written.
-void writeResult(const server::StoredRun& run, const fs::path& out) {
-  const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
-  fs::create_directories(dir);
-  const fs::path tmp = dir / (".pelletdem-run-" + run.runId);
-  try {
-    {
-      server::ResultsStore store(tmp);
-      store.write(run);
-      fs::rename(store.pathOf(run.runId), out);
-      if (!run.snapshots.empty()) {
-        // the sidecar names the HDF5 file: OUT.xdmf beside OUT, naming OUT's file name
-        fs::path xdmf = out;
-        xdmf.replace_extension(".xdmf");
-        const fs::path xtmp = dir / (".pelletdem-run-" + run.runId + ".xdmf");
-        std::ofstream(xtmp, std::ios::binary) << server::xdmfText(out.filename().string(), run.snapshots,
-                                                                  run.pelletModel);
-        fs::rename(xtmp, xdmf);
-      }
-    }
-    fs::remove_all(tmp);
-  } catch (const std::exception& e) {
-    std::error_code ec;
-    fs::remove_all(tmp, ec);
-    throw CommandError("cannot write " + out.string() + ": " + e.what());
-  }
-}
-
 struct RunLocalOptions {
   bool local = false, json = false;
   std::string file, out;
@@ -159,56 +108,34 @@ void runLocal(const RunLocalOptions& o) {
   }
   if (o.threads > 0) p.spec.threads = o.threads;
 
-  server::StoredRun run;
-  run.runId = localRunId();
-  run.state = server::runStateName(server::RunState::Running);
-  run.scenarioJson = p.json;
-  run.scenarioKind = p.kind;
-  run.pelletModel = p.pelletModel;
-  run.chuteType = p.chuteType;
-  run.createdAt = isoNow();
-  run.solverVersion = PELLETDEM_VERSION;
+  server::StoredRun run =
+      server::newRunRecord(server::newRunId("local"), server::RunState::Running,
+                           {p.json, p.kind, p.pelletModel, p.chuteType, {{"mode", "local"}}},
+                           server::isoNow(server::TimestampPrecision::Seconds));
   run.attributes["started_at"] = run.createdAt;
-  run.attributes["mode"] = "local";
 
   gCancel = false;
   auto previous = std::signal(SIGINT, onInterrupt);
   LocalObserver observer(api::measuredDuration(p.complete));
   const auto t0 = Clock::now();
-  std::optional<sc::ScenarioResult> result;
-  std::string error;
+  server::RunOutcome outcome;
   try {
-    result = sc::runScenario(p.spec, &observer, &gCancel);
+    outcome.result = sc::runScenario(p.spec, &observer, &gCancel);
   } catch (const std::exception& e) {
-    error = e.what();
+    outcome.error = e.what();
   }
   std::signal(SIGINT, previous);
   observer.clear();
-  run.wallSeconds = std::chrono::duration<double>(Clock::now() - t0).count();
-  run.finishedAt = isoNow();
-  if (!error.empty()) {
-    run.state = server::runStateName(server::RunState::Failed);
-    run.error = error;
-  } else if (result->cancelled) {
-    run.state = server::runStateName(server::RunState::Cancelled);
-  } else {
-    run.state = server::runStateName(server::RunState::Succeeded);
-    run.progress = 1;
-    run.summary = result->summary;
+  server::finishRunRecord(run, outcome, server::isoNow(server::TimestampPrecision::Seconds),
+                          std::chrono::duration<double>(Clock::now() - t0).count());
+  const auto& result = outcome.result;
+  const std::vector<std::string> warnings = result ? result->warnings : std::vector<std::string>{};
+  try {
+    server::RunFileSink sink(o.out);
+    server::writeFinishedRun(sink, run);
+  } catch (const server::RunFileError& e) {
+    throw CommandError("cannot write " + o.out + ": " + e.what());
   }
-  std::vector<std::string> warnings;
-  if (result) {
-    run.timeseries = result->samples;
-    run.snapshots = std::move(result->snapshots);
-    run.attributes["pellets"] = std::to_string(result->pellets);
-    run.attributes["spheres"] = std::to_string(result->spheres);
-    run.attributes["steps"] = std::to_string(result->steps);
-    warnings = result->warnings;
-    std::string w;
-    for (const auto& x : warnings) w += (w.empty() ? "" : "\n") + x;
-    if (!w.empty()) run.attributes["warnings"] = w;
-  }
-  writeResult(run, o.out);
 
   v1::Run view;
   view.set_run_id(run.runId);

@@ -7,11 +7,11 @@
 #include <algorithm>
 #include <limits>
 #include <cstdio>
-#include <ctime>
-#include <random>
 #include <sstream>
 #include <thread>
 
+#include "server/run/end_of_run.hpp"
+#include "server/run/run_record.hpp"
 #include "solver/scenarios/scenario_run.hpp"
 #include "solver/state_archive.hpp"
 
@@ -22,39 +22,10 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-/// ISO 8601 UTC with milliseconds, e.g. 2025-03-01T12:00:00.123Z.
-std::string isoNow() {
-  const auto now = std::chrono::system_clock::now();
-  const std::time_t t = std::chrono::system_clock::to_time_t(now);
-  const auto ms =
-      std::chrono::duration_cast<std::chrono::milliseconds>(now.time_since_epoch()).count() % 1000;
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%S", &tm);
-  char out[48];
-  std::snprintf(out, sizeof out, "%s.%03dZ", buf, static_cast<int>(ms));
-  return out;
-}
-
 std::string fmtSeconds(double s) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.6g", s);
   return buf;
-}
-
-std::string joinLines(const std::vector<std::string>& v) {
-  std::string s;
-  for (const auto& x : v) s += (s.empty() ? "" : "\n") + x;
-  return s;
-}
-
-std::vector<std::string> splitLines(const std::string& s) {
-  std::vector<std::string> v;
-  std::istringstream in(s);
-  for (std::string line; std::getline(in, line);)
-    if (!line.empty()) v.push_back(line);
-  return v;
 }
 
 }  // namespace
@@ -305,7 +276,7 @@ RunManager::RunManager(ResultsStore& store, Options options) : store_(store), op
     if (auto it = rec->run.attributes.find("started_at"); it != rec->run.attributes.end())
       rec->startedAt = it->second;
     if (auto it = rec->run.attributes.find("warnings"); it != rec->run.attributes.end())
-      rec->warnings = splitLines(it->second);
+      rec->warnings = warningsFromAttribute(it->second);
     if (auto it = rec->run.attributes.find("phase"); it != rec->run.attributes.end())
       rec->phase = it->second;
     const std::string id = rec->run.runId;
@@ -409,24 +380,6 @@ RunManager::RunManager(ResultsStore& store, Options options) : store_(store), op
 
 RunManager::~RunManager() { shutdown(); }
 
-std::string RunManager::newRunId() {
-  static std::mutex m;
-  static std::mt19937_64 rng{std::random_device{}()};
-  std::uint32_t r;
-  {
-    std::lock_guard lock(m);
-    r = static_cast<std::uint32_t>(rng() & 0xffffffu);
-  }
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char stamp[32];
-  std::strftime(stamp, sizeof stamp, "%Y%m%dT%H%M%S", &tm);
-  char id[48];
-  std::snprintf(id, sizeof id, "r-%s-%06x", stamp, r);
-  return id;
-}
-
 RunSnapshot RunManager::submit(RunRequest request) {
   auto rec = std::make_shared<Record>();
   {
@@ -440,17 +393,12 @@ RunSnapshot RunManager::submit(RunRequest request) {
       throw QueueFullError("the run queue is full (" + std::to_string(options_.maxQueue) +
                            " runs waiting; --max-queue)");
     std::string id;
-    do id = newRunId();
+    do id = newRunId("r");
     while (runs_.count(id) || store_.exists(id));
-    rec->run.runId = id;
-    rec->run.state = runStateName(RunState::Queued);
-    rec->run.scenarioJson = request.scenarioJson;
-    for (const auto& [k, v] : request.attributes) rec->run.attributes[k] = v;
-    rec->run.scenarioKind = request.scenarioKind;
-    rec->run.pelletModel = request.pelletModel;
-    rec->run.chuteType = request.chuteType;
-    rec->run.createdAt = isoNow();
-    rec->run.solverVersion = PELLETDEM_VERSION;
+    rec->run = newRunRecord(id, RunState::Queued,
+                            {request.scenarioJson, request.scenarioKind, request.pelletModel, request.chuteType,
+                             request.attributes},
+                            isoNow());
     rec->request = std::move(request);
     runs_[id] = rec;
     queue_.push_back(nullptr);  // a reserved slot, filled once the file is written
@@ -812,7 +760,7 @@ StoredRun storedCopy(const Rec& rec, bool running, std::chrono::steady_clock::ti
   if (running) copy.wallSeconds = std::chrono::duration<double>(now - rec.started).count();
   if (!rec.startedAt.empty()) copy.attributes["started_at"] = rec.startedAt;
   if (!rec.phase.empty()) copy.attributes["phase"] = rec.phase;
-  if (!rec.warnings.empty()) copy.attributes["warnings"] = joinLines(rec.warnings);
+  if (!rec.warnings.empty()) copy.attributes["warnings"] = warningsAttribute(rec.warnings);
   return copy;
 }
 }  // namespace
@@ -984,8 +932,7 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
   notify(rec);
 
   Observer observer(*this, rec);
-  std::optional<sc::ScenarioResult> result;
-  std::string error;
+  RunOutcome outcome;
   // a resumed run: its checkpoint, if one fits (else it starts again from the beginning)
   std::optional<StoredCheckpoint> checkpoint;
   bool resuming = false;
@@ -1029,7 +976,7 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
       }
     }
     try {
-      result = sc::runScenario(spec, &observer, &rec->cancel, checkpoint ? &checkpoint->state : nullptr);
+      outcome.result = sc::runScenario(spec, &observer, &rec->cancel, checkpoint ? &checkpoint->state : nullptr);
     } catch (const solver::CheckpointError& e) {
       if (!checkpoint) throw;
       spdlog::error("run {}: checkpoint does not fit ({}); starting again from the beginning", id, e.what());
@@ -1040,14 +987,14 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
         rec->samples.clear();
         ++rec->version;
       }
-      result = sc::runScenario(spec, &observer, &rec->cancel);
+      outcome.result = sc::runScenario(spec, &observer, &rec->cancel);
     }
   } catch (const solver::SetupError& e) {
-    error = std::string("invalid set-up: ") + e.what();
+    outcome.error = std::string("invalid set-up: ") + e.what();
   } catch (const solver::SimulationError& e) {
-    error = std::string("simulation failed: ") + e.what();
+    outcome.error = std::string("simulation failed: ") + e.what();
   } catch (const std::exception& e) {
-    error = e.what();
+    outcome.error = e.what();
   }
   {
     std::lock_guard lock(mutex_);
@@ -1066,75 +1013,49 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
     fin->startedAt = rec->startedAt;
     fin->phase = rec->phase;
     fin->started = rec->started;
-    fin->interrupt = rec->interrupt;
+    outcome.interrupted = rec->interrupt;
+    outcome.stopReason = rec->failReason;  // stopped by the watchdog: its wall time or its memory
     rec->finishing = true;
   }
-  RunState state;
-  fin->run.wallSeconds = std::chrono::duration<double>(Clock::now() - fin->started).count();
-  fin->run.finishedAt = isoNow();
-  if (!error.empty()) {
-    state = RunState::Failed;
-    fin->run.error = error;
-  } else if (result->cancelled) {
-    std::string reason;
-    {
-      std::lock_guard lock(rec->m);
-      reason = rec->failReason;
-    }
-    if (!reason.empty()) {  // stopped by the watchdog: its wall time or its memory
-      state = RunState::Failed;
-      fin->run.error = reason;
-      error = reason;
-    } else {
-      state = fin->interrupt ? RunState::Interrupted : RunState::Cancelled;
-      if (fin->interrupt) fin->run.error = "interrupted by a server shutdown";
-    }
-  } else {
-    state = RunState::Succeeded;
-    fin->run.progress = 1.0;
-    fin->run.summary = result->summary;
-  }
-  if (result) {
-    if (result->samples.size() >= fin->samples.size()) fin->samples = result->samples;
-    fin->warnings = result->warnings;
-    fin->run.attributes["pellets"] = std::to_string(result->pellets);
-    fin->run.attributes["spheres"] = std::to_string(result->spheres);
-    fin->run.attributes["steps"] = std::to_string(result->steps);
-    fin->run.snapshots = std::move(result->snapshots);
-  }
-  fin->run.state = runStateName(state);
+  fin->run.timeseries = std::move(fin->samples);
+  const double wallSeconds = std::chrono::duration<double>(Clock::now() - fin->started).count();
+  RunState state = finishRunRecord(fin->run, outcome, isoNow(), wallSeconds);
+  fin->samples = std::move(fin->run.timeseries);
+  fin->run.timeseries.clear();
+  if (outcome.result) fin->warnings = outcome.result->warnings;
+  const std::string failure = state == RunState::Failed ? fin->run.error : std::string();
   // the snapshots move into the written copy (they can be large): the record keeps none
-  std::vector<sc::ParticleSnapshot> snapshots = std::move(fin->run.snapshots);
-  fin->run.snapshots.clear();
   StoredRun out = storedCopy(*fin, false, Clock::now());
-  out.snapshots = std::move(snapshots);
+  out.snapshots = std::move(fin->run.snapshots);
+  fin->run.snapshots.clear();
   // FAILED and CANCELLED are in the journal before anything else (it keeps room for them):
-  // durable even when the file below cannot be written. SUCCEEDED is published only once its
-  // file is written.
-  if (state == RunState::Failed || state == RunState::Cancelled)
-    journal(id, {{"state", runStateName(state)}, {"error", fin->run.error}, {"finished_at", fin->run.finishedAt}});
-  const bool stored = writeStored(out);
+  // durable even when the file cannot be written. SUCCEEDED is published only once its file
+  // is written. A full disk or an unwritable store makes the run FAILED with the reason,
+  // journaled first, in memory and (if the store takes the smaller record without its series
+  // and snapshots) on disk; it then serves only what its file holds (what a restart finds).
+  struct StoreSink : FinishedRunSink {  // through the manager: its store lock, the store's health
+    explicit StoreSink(RunManager& manager) : m(manager) {}
+    bool journal(const std::string& runId, const std::map<std::string, std::string>& fields) override {
+      return m.journal(runId, fields);
+    }
+    bool write(const StoredRun& run) override { return m.writeStored(run); }
+    std::string problem() override {
+      std::lock_guard hlock(m.healthMutex_);
+      return m.storeProblem_;
+    }
+    RunManager& m;
+  } sink(*this);
+  const FinishedRunWrite written = writeFinishedRun(sink, out);
+  const bool stored = written.stored;
+  state = written.state;
+  if (!stored) {
+    fin->run.state = out.state;
+    fin->run.error = out.error;
+    fin->run.summary.reset();
+    if (!written.recordStored) spdlog::error("run {}: FAILED is in the journal only", id);
+  }
   out = StoredRun{};
   if (stored && state != RunState::Interrupted) store_.removeCheckpoint(id);  // not needed any more
-  if (!stored) {
-    // a full disk or an unwritable store: the run is FAILED with the reason, journaled first,
-    // in memory and (if the store takes the smaller record without its series and snapshots)
-    // on disk; it serves only what its file holds (what a restart finds)
-    std::string why;
-    {
-      std::lock_guard hlock(healthMutex_);
-      why = storeProblem_;
-    }
-    state = RunState::Failed;
-    fin->run.state = runStateName(state);
-    fin->run.error = "the result could not be stored (" + why + ")";
-    fin->run.summary.reset();
-    fin->run.snapshots.clear();
-    journal(id, {{"state", runStateName(RunState::Failed)}, {"error", fin->run.error}, {"finished_at", fin->run.finishedAt}});
-    StoredRun small = storedCopy(*fin, false, Clock::now());
-    small.timeseries.clear();
-    if (!writeStored(small)) spdlog::error("run {}: FAILED is in the journal only", id);
-  }
   // what the file holds, read back before the end state is published: a client that sees FAILED
   // is served exactly that series (what a restart finds), never the in-memory count first
   std::size_t diskTotal = 0;
@@ -1167,8 +1088,8 @@ void RunManager::execute(const std::shared_ptr<Record>& rec) {
   }
   notify(rec);
   ::malloc_trim(0);  // the run's world goes back to the system (the server's memory stays flat)
-  if (!error.empty())
-    spdlog::error("run {}: FAILED after {:.1f} s: {}", id, rec->run.wallSeconds, error);
+  if (!failure.empty())
+    spdlog::error("run {}: FAILED after {:.1f} s: {}", id, rec->run.wallSeconds, failure);
   else
     spdlog::info("run {}: {} after {:.1f} s ({} samples)", id, rec->run.state, rec->run.wallSeconds,
                  sampleCountOf(*rec));

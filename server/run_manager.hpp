@@ -208,9 +208,6 @@ class RunManager {
   /// caller must end the process. Idempotent.
   bool shutdown(std::chrono::duration<double> grace = std::chrono::seconds(10));
 
-  /// A fresh run id, r-<yyyymmddThhmmss>-<6 hex> (UTC).
-  static std::string newRunId();
-
  private:
   struct Record;
   class Observer;
