@@ -8,6 +8,13 @@ add_executable(store_tests store/results_store_test.cpp)
 target_link_libraries(store_tests PRIVATE pelletdem_store HDF5::HDF5 GTest::gtest_main)
 gtest_discover_tests(store_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
+# run_tests: server/run: run ids, timestamps, the record from an outcome, the end-of-run write.
+if(TARGET pelletdem_run)
+  add_executable(run_tests run/run_record_test.cpp)
+  target_link_libraries(run_tests PRIVATE pelletdem_run GTest::gtest_main)
+  gtest_discover_tests(run_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+endif()
+
 # api_tests: validation and conversion (server/api): the table of bad requests, each refused
 # with its field path; defaults; the comparison table.
 if(TARGET pelletdem_api)
