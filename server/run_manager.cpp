@@ -245,7 +245,7 @@ std::map<std::string, std::pair<std::string, double>> lastHeartbeat(const std::s
 }
 }  // namespace
 
-RunManager::RunManager(ResultsStore& store, Options options) : store_(store), options_(options) {
+RunManager::RunManager(RunStore& store, Options options) : store_(store), options_(options) {
   options_.workers = std::max(1, options_.workers);
   options_.threadsPerRun = std::max(1, options_.threadsPerRun);
   if (!options_.residentBytes) options_.residentBytes = residentBytesOfThisProcess;
@@ -372,7 +372,7 @@ RunManager::RunManager(ResultsStore& store, Options options) : store_(store), op
       spdlog::error("store: journal not compacted: {}", storeErrorSummary(e.what()));
     }
   }
-  spdlog::info("store {}: {} runs ({} marked INTERRUPTED or FAILED, {} DAMAGED)", store_.root().string(), runs_.size(),
+  spdlog::info("store {}: {} runs ({} marked INTERRUPTED or FAILED, {} DAMAGED)", store_.location(), runs_.size(),
                rewrite.size(), damaged.size());
   for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { workerLoop(); });
   watchdog_ = std::thread([this] { watchdogLoop(); });
@@ -831,10 +831,10 @@ void RunManager::setStoreWritable(bool writable, const std::string& why) {
     listener = healthListener_;
   }
   if (writable)
-    spdlog::info("store {}: writable again", store_.root().string());
+    spdlog::info("store {}: writable again", store_.location());
   else
     spdlog::error("store {}: cannot be written ({}): new runs are refused, health NOT_SERVING",
-                  store_.root().string(), why);
+                  store_.location(), why);
   if (listener) listener(writable);
 }
 

@@ -1,7 +1,8 @@
 #pragma once
 /// The run manager: a bounded queue, a pool of workers that run scenarios with the solver,
-/// cancellation, progress fan-out to any number of watchers and persistence through the
-/// ResultsStore. No gRPC or protobuf here (server/simulation_service.cpp maps it to the API).
+/// cancellation, progress fan-out to any number of watchers and persistence through a RunStore
+/// (ResultsStore on disk). No gRPC or protobuf here (server/simulation_service.cpp maps it to
+/// the API).
 ///
 /// A run is a state machine QUEUED -> RUNNING -> SUCCEEDED | FAILED | CANCELLED, plus
 /// INTERRUPTED when the server stops (or died) while the run was queued or running. Its file is
@@ -154,7 +155,7 @@ class RunManager {
   /// stopped are marked INTERRUPTED (and their files rewritten), unless the journal holds their
   /// end state or they stalled the last server when it died (then FAILED, with the reason);
   /// unreadable files are listed DAMAGED. Then starts the workers and the watchdog.
-  RunManager(ResultsStore& store, Options options);
+  RunManager(RunStore& store, Options options);
   ~RunManager();
   RunManager(const RunManager&) = delete;
   RunManager& operator=(const RunManager&) = delete;
@@ -236,7 +237,7 @@ class RunManager {
   /// Appends a journal record (an end state, before it is published); false (logged) if not.
   bool journal(const std::string& runId, const std::map<std::string, std::string>& fields);
 
-  ResultsStore& store_;
+  RunStore& store_;
   Options options_;
   std::atomic<bool> storeWritable_{true};
   std::string storeProblem_;  // under healthMutex_

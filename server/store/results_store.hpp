@@ -99,7 +99,39 @@ struct StoredCheckpoint {
 /// FNV-1a 64 of bytes: a checkpoint's scenario hash and its state's checksum.
 std::uint64_t fnv1a64(const std::string& text);
 
-class ResultsStore {
+/// What the run manager needs of a store: the runs' records and series, the journal, the
+/// checkpoints, the lock file's text and a probe of whether it takes writes. ResultsStore keeps
+/// them on disk (HDF5); MemoryRunStore (memory_run_store.hpp) in memory, for tests. The
+/// contract of each call is ResultsStore's below.
+class RunStore {
+ public:
+  virtual ~RunStore() = default;
+
+  virtual void write(const StoredRun& run) const = 0;
+  [[nodiscard]] virtual std::vector<StoredRun> readAll(std::vector<std::string>* skipped = nullptr,
+                                                       std::vector<DamagedRun>* damaged = nullptr,
+                                                       bool withSeries = true) const = 0;
+  [[nodiscard]] virtual std::vector<solver::ForceSample> readSeries(const std::string& runId, std::size_t from,
+                                                                    std::size_t count, std::size_t* total) const = 0;
+  [[nodiscard]] virtual bool exists(const std::string& runId) const = 0;
+  virtual void probeWritable() const = 0;
+
+  virtual void appendJournal(const JournalRecord& record) const = 0;
+  [[nodiscard]] virtual std::vector<JournalRecord> readJournal() const = 0;
+  virtual void rewriteJournal(const std::vector<JournalRecord>& keep) const = 0;
+
+  virtual void setLockText(const std::string& text) const = 0;
+  [[nodiscard]] virtual const std::string& previousLockText() const = 0;
+
+  virtual void writeCheckpoint(const std::string& runId, const StoredCheckpoint& checkpoint) const = 0;
+  [[nodiscard]] virtual std::optional<StoredCheckpoint> readCheckpoint(const std::string& runId) const = 0;
+  virtual void removeCheckpoint(const std::string& runId) const = 0;
+
+  /// Where the store is, for log lines (ResultsStore: its folder).
+  [[nodiscard]] virtual std::string location() const = 0;
+};
+
+class ResultsStore : public RunStore {
  public:
   /// Opens (creating if needed) the store folder; removes stale temporary files. With
   /// `exclusive` it first takes the store's lock (STORE/pelletdemd.lock, flock, held for this
@@ -113,7 +145,7 @@ class ResultsStore {
   /// Writes the whole run atomically: `temporaryPathOf(id)` is written, flushed, closed and
   /// fsynced, renamed to `pathOf(id)`, and the folder fsynced. Throws InvalidRunId for a bad id,
   /// StoreError for reserved attribute names and every I/O failure (the temporary is removed).
-  void write(const StoredRun& run) const;
+  void write(const StoredRun& run) const override;
   /// Reads one run; throws InvalidRunId, RunNotFound if missing, StoreError if unreadable.
   [[nodiscard]] StoredRun read(const std::string& runId) const;
   /// Reads every run file; unreadable files are skipped and reported in `skipped`, and those
@@ -121,30 +153,30 @@ class ResultsStore {
   /// only their sample counts are read (StoredRun::attributes["samples"]).
   [[nodiscard]] std::vector<StoredRun> readAll(std::vector<std::string>* skipped = nullptr,
                                                std::vector<DamagedRun>* damaged = nullptr,
-                                               bool withSeries = true) const;
+                                               bool withSeries = true) const override;
   /// Samples [from, from + count) of a run's stored series (fewer at its end) and in `*total`
   /// the number stored; reads only that range. Throws as read().
   [[nodiscard]] std::vector<solver::ForceSample> readSeries(const std::string& runId, std::size_t from,
-                                                            std::size_t count, std::size_t* total) const;
+                                                            std::size_t count, std::size_t* total) const override;
   /// Writes, syncs and removes a small probe file: throws StoreError if the store cannot be
   /// written (full, read-only, gone).
-  void probeWritable() const;
+  void probeWritable() const override;
 
   /// Appends a record to STORE/journal and syncs it (the file keeps 1 MiB allocated ahead, so
   /// that a full disk still takes records). Throws StoreError.
-  void appendJournal(const JournalRecord& record) const;
+  void appendJournal(const JournalRecord& record) const override;
   /// Every record of the journal, oldest first (a torn last line is ignored).
-  [[nodiscard]] std::vector<JournalRecord> readJournal() const;
+  [[nodiscard]] std::vector<JournalRecord> readJournal() const override;
   /// Replaces the journal by `keep` (atomically: temporary, sync, rename). Throws StoreError.
-  void rewriteJournal(const std::vector<JournalRecord>& keep) const;
+  void rewriteJournal(const std::vector<JournalRecord>& keep) const override;
 
   /// Replaces the lock file's text (exclusive stores only): the holder on its first line, then
   /// whatever the server keeps there (its heartbeat). Not synced: it outlives a crash of the
   /// process, which is what it is for.
-  void setLockText(const std::string& text) const;
+  void setLockText(const std::string& text) const override;
   /// The lock file's text as the previous holder left it (exclusive stores; "" if none).
-  [[nodiscard]] const std::string& previousLockText() const { return previousLockText_; }
-  [[nodiscard]] bool exists(const std::string& runId) const;
+  [[nodiscard]] const std::string& previousLockText() const override { return previousLockText_; }
+  [[nodiscard]] bool exists(const std::string& runId) const override;
   /// The particle snapshots of a run's file (empty if it has none); throws as read().
   [[nodiscard]] std::vector<solver::scenarios::ParticleSnapshot> readSnapshots(const std::string& runId) const;
   /// STORE/runs/<run_id>.xdmf (exists only for runs with snapshots).
@@ -155,16 +187,18 @@ class ResultsStore {
   /// per writing process); throws InvalidRunId.
   [[nodiscard]] std::filesystem::path temporaryPathOf(const std::string& runId) const;
   [[nodiscard]] const std::filesystem::path& root() const { return root_; }
+  /// root() as text.
+  [[nodiscard]] std::string location() const override { return root_.string(); }
 
   /// Writes a run's checkpoint atomically (temporary, fsync, rename, folder fsync) to
   /// STORE/checkpoints/<run_id>.ckpt; the previous one stays intact until the rename. Throws
   /// InvalidRunId, StoreError.
-  void writeCheckpoint(const std::string& runId, const StoredCheckpoint& checkpoint) const;
+  void writeCheckpoint(const std::string& runId, const StoredCheckpoint& checkpoint) const override;
   /// The run's checkpoint, nullopt if it has none; throws StoreError if the file is damaged
   /// (bad header, truncated, checksum mismatch) - the caller then starts the run again.
-  [[nodiscard]] std::optional<StoredCheckpoint> readCheckpoint(const std::string& runId) const;
+  [[nodiscard]] std::optional<StoredCheckpoint> readCheckpoint(const std::string& runId) const override;
   /// Removes a run's checkpoint (no error if it has none).
-  void removeCheckpoint(const std::string& runId) const;
+  void removeCheckpoint(const std::string& runId) const override;
   /// STORE/checkpoints/<run_id>.ckpt; throws InvalidRunId.
   [[nodiscard]] std::filesystem::path checkpointPathOf(const std::string& runId) const;
 
