@@ -23,10 +23,11 @@ if(TARGET pelletdem_api)
   gtest_discover_tests(api_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 endif()
 
-# run_manager_tests: the run manager in process (real store and solver): the watchdog's memory
-# stop, the journal at a restart.
+# run_manager_tests: the run manager in process with the real solver. On the real store: the
+# watchdog's memory stop, the journal at a restart. On MemoryRunStore: a run's life, cancels, a
+# refused end-of-run write, what a restart finds.
 if(TARGET pelletdem_server)
-  add_executable(run_manager_tests run_manager_test.cpp)
+  add_executable(run_manager_tests run_manager_test.cpp run_manager_memory_test.cpp)
   target_link_libraries(run_manager_tests PRIVATE pelletdem_server GTest::gtest_main)
   gtest_discover_tests(run_manager_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endif()
