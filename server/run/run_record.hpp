@@ -11,17 +11,12 @@
 
 #include "server/store/results_store.hpp"
 #include "server/store/run_state.hpp"
+#include "server/store/timestamp.hpp"
 #include "solver/scenarios/scenario_run.hpp"
 
 namespace pelletdem::server {
 
-/// The server's timestamps carry milliseconds, run --local's whole seconds.
-enum class TimestampPrecision { Seconds, Milliseconds };
-
-/// ISO 8601 UTC: 2025-03-01T12:00:00.123Z (Milliseconds) or 2025-03-01T12:00:00Z (Seconds).
-std::string isoTimestamp(std::chrono::system_clock::time_point t,
-                         TimestampPrecision precision = TimestampPrecision::Milliseconds);
-/// isoTimestamp of now.
+/// isoTimestamp (server/store/timestamp.hpp) of now.
 std::string isoNow(TimestampPrecision precision = TimestampPrecision::Milliseconds);
 
 /// A fresh run id, <prefix>-<yyyymmddThhmmss>-<6 hex> (UTC, random hex): prefix "r" for the

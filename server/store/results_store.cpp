@@ -1,4 +1,5 @@
 #include "server/store/results_store.hpp"
+#include "server/store/timestamp.hpp"
 
 #include "solver/scenarios/chutes.hpp"
 #include "solver/state_archive.hpp"
@@ -15,7 +16,6 @@
 
 #include <cerrno>
 #include <chrono>
-#include <ctime>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -1413,12 +1413,7 @@ std::vector<StoredRun> ResultsStore::readAll(std::vector<std::string>* skipped, 
         if (!tec) {
           const auto sys = std::chrono::time_point_cast<std::chrono::seconds>(
               mtime - fs::file_time_type::clock::now() + std::chrono::system_clock::now());
-          const std::time_t t = std::chrono::system_clock::to_time_t(sys);
-          std::tm tm{};
-          gmtime_r(&t, &tm);
-          char buf[32];
-          std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%S.000Z", &tm);
-          d.modifiedAt = buf;
+          d.modifiedAt = isoTimestamp(sys);  // (whole seconds: .000)
         }
         damaged->push_back(std::move(d));
       }
