@@ -15,7 +15,7 @@
 namespace pelletdem::client {
 
 namespace v1 = ::pelletdem::v1;
-/// "SUCCEEDED" for RUN_STATE_SUCCEEDED.
+/// "SUCCEEDED" for RUN_STATE_SUCCEEDED (server::api::runStateName).
 std::string stateName(v1::RunState s);
 /// 0:07, 3:25, 1:02:03; "?" for a negative (unknown) time.
 std::string clockText(double seconds);

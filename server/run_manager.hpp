@@ -1,7 +1,8 @@
 #pragma once
 /// The run manager: a bounded queue, a pool of workers that run scenarios with the solver,
-/// cancellation, progress fan-out to any number of watchers and persistence through the
-/// ResultsStore. No gRPC or protobuf here (server/simulation_service.cpp maps it to the API).
+/// cancellation, progress fan-out to any number of watchers and persistence through a RunStore
+/// (ResultsStore on disk). No gRPC or protobuf here (server/simulation_service.cpp maps it to
+/// the API).
 ///
 /// A run is a state machine QUEUED -> RUNNING -> SUCCEEDED | FAILED | CANCELLED, plus
 /// INTERRUPTED when the server stops (or died) while the run was queued or running. Its file is
@@ -22,19 +23,10 @@
 #include <vector>
 
 #include "server/store/results_store.hpp"
+#include "server/store/run_state.hpp"
 #include "solver/scenarios/scenario.hpp"
 
 namespace pelletdem::server {
-
-/// Damaged: a run file that exists but cannot be read (listed with the reason, never changed).
-enum class RunState { Queued, Running, Succeeded, Failed, Cancelled, Interrupted, Damaged };
-/// "QUEUED", "RUNNING", ... (the store's spelling).
-const char* runStateName(RunState s);
-/// Inverse of runStateName; nullopt for anything else.
-std::optional<RunState> runStateFromName(const std::string& name);
-[[nodiscard]] inline bool isTerminal(RunState s) {
-  return s != RunState::Queued && s != RunState::Running;
-}
 
 /// Errors of the manager's calls (mapped to gRPC codes by the service).
 class RunNotFoundError : public std::runtime_error {  // NOT_FOUND
@@ -163,7 +155,7 @@ class RunManager {
   /// stopped are marked INTERRUPTED (and their files rewritten), unless the journal holds their
   /// end state or they stalled the last server when it died (then FAILED, with the reason);
   /// unreadable files are listed DAMAGED. Then starts the workers and the watchdog.
-  RunManager(ResultsStore& store, Options options);
+  RunManager(RunStore& store, Options options);
   ~RunManager();
   RunManager(const RunManager&) = delete;
   RunManager& operator=(const RunManager&) = delete;
@@ -217,9 +209,6 @@ class RunManager {
   /// caller must end the process. Idempotent.
   bool shutdown(std::chrono::duration<double> grace = std::chrono::seconds(10));
 
-  /// A fresh run id, r-<yyyymmddThhmmss>-<6 hex> (UTC).
-  static std::string newRunId();
-
  private:
   struct Record;
   class Observer;
@@ -248,7 +237,7 @@ class RunManager {
   /// Appends a journal record (an end state, before it is published); false (logged) if not.
   bool journal(const std::string& runId, const std::map<std::string, std::string>& fields);
 
-  ResultsStore& store_;
+  RunStore& store_;
   Options options_;
   std::atomic<bool> storeWritable_{true};
   std::string storeProblem_;  // under healthMutex_
