@@ -1326,10 +1326,10 @@ std::string parametersLabel(const v1::Scenario& c) {
   const v1::Interaction* pp = nullptr;
   for (const auto& i : c.interactions())
     if (i.material_a() == c.pellet_material() && i.material_b() == c.pellet_material()) pp = &i;
-  std::string s;
+  std::string s = c.has_fidelity() ? "fidelity=" + c.fidelity() + " " : "";
   if (pp)
-    s = fmt::format("mu_s={} mu_r={} e={} ", num(pp->static_friction()), num(pp->rolling_friction()),
-                    num(pp->restitution()));
+    s += fmt::format("mu_s={} mu_r={} e={} ", num(pp->static_friction()), num(pp->rolling_friction()),
+                     num(pp->restitution()));
   return s + fmt::format("duration={}s", num(measuredDuration(c)));
 }
 
@@ -1367,6 +1367,7 @@ v1::GetComparisonTableResponse comparisonTable(const std::vector<StoredRun>& run
     keyed.clear_threads();
     keyed.clear_max_run_seconds();
     keyed.clear_pellet_model();
+    keyed.clear_snapshot_interval();  // (snapshots change no force: a run with them is the same row)
     it.key = r.scenarioKind + "|" + r.pelletModel + "|" + r.chuteType + "|" + scenarioToJson(keyed);
     items.push_back(std::move(it));
   }

@@ -387,6 +387,34 @@ TEST(ComparisonTable, LatestRunPerRowWithRatioToTheSimpleCan) {
   EXPECT_DOUBLE_EQ(t.rows(2).normal_ci95_high(), 3.3);
 }
 
+// A run with snapshots is the same row as one without (snapshots change no force): the table
+// keeps the latest; a fidelity preset is in the row's parameter text.
+TEST(ComparisonTable, SnapshotsMakeNoRowOfTheirOwnAndTheFidelityIsShown) {
+  server::StoredRun plain = storedRun("r-plain", "simple", 1.0, "2025-01-01T00:00:00.000Z");
+  server::StoredRun snaps = storedRun("r-snaps", "simple", 2.0, "2025-01-02T00:00:00.000Z");
+  {
+    v1::Scenario s;
+    s.mutable_tumbling_can();
+    s.set_pellet_model("simple");
+    s.set_duration(3);
+    s.set_snapshot_interval(0.5);
+    snaps.scenarioJson = api::prepareScenario(s).json;
+  }
+  server::StoredRun quick = storedRun("r-quick", "advanced", 3.0, "2025-01-01T00:00:00.000Z");
+  {
+    v1::Scenario s;
+    s.mutable_tumbling_can();
+    s.set_pellet_model("advanced");
+    s.set_fidelity("quick");
+    quick.scenarioJson = api::prepareScenario(s).json;
+  }
+  const auto t = api::comparisonTable({plain, snaps, quick}, true);
+  ASSERT_EQ(t.rows_size(), 2);
+  EXPECT_EQ(t.rows(0).run_id(), "r-snaps");  // the latest of the two simple runs
+  EXPECT_EQ(t.rows(0).parameters(), "mu_s=0.4 mu_r=0.04 e=0.02 duration=3s");
+  EXPECT_EQ(t.rows(1).parameters(), "fidelity=quick mu_s=0.4 mu_r=0.04 e=0.02 duration=2s");
+}
+
 TEST(ComparisonTable, NamedRunsMustHaveSucceeded) {
   const std::vector<server::StoredRun> runs = {
       storedRun("r-run", "simple", 0, "", 3, "RUNNING")};
