@@ -97,6 +97,36 @@ struct SubmitOptions {
   bool watch = false, json = false;
 };
 
+// The order of this project's machine's measured cost of a sphere-step on one thread, for the
+// estimate `submit` prints (not a promise): rigid pellets 40 ns (the paper-length simple can
+// 29 ns, drum-6000 45 ns; a chute's walls and feeder a little more), bonded 3-sphere pellets
+// 50 ns (the paper-length simple_bonded can 48 ns), the bonded 35-sphere pellet 230 ns (every
+// sphere a body with its bonds: its 2.5 s paper can, 227 ns).
+double secondsPerSphereStep(const std::string& pelletModel) {
+  if (pelletModel == "advanced_bonded") return 230e-9;
+  if (pelletModel.ends_with("_bonded")) return 50e-9;
+  return 40e-9;
+}
+
+/// The line `submit` prints once the run is queued: the fidelity it runs (or that it runs the
+/// scenario's own fields, whose defaults are the paper's full set-up) and the expected work on
+/// one thread from the admission's cost estimate. Empty when the scenario does not validate here
+/// (the server's answer names the field).
+std::string submitExpectation(const v1::Scenario& s) {
+  api::PreparedScenario p;
+  try {
+    p = api::prepareScenario(s);
+  } catch (const std::exception&) {
+    return "";
+  }
+  const double seconds = p.cost.steps * p.cost.spheres * secondsPerSphereStep(p.pelletModel);
+  const std::string fidelity = s.has_fidelity() ? "fidelity " + s.fidelity()
+                                                : "no fidelity given: the scenario's own fields (their defaults are the "
+                                                  "paper's full set-up; --fidelity quick scales it down)";
+  return fmt::format("submit: {}; {:.3g} s simulated, {:.3g} steps, up to {:.0f} spheres: about {} on one thread",
+                     fidelity, p.cost.simulatedSeconds, p.cost.steps, p.cost.spheres, clockText(seconds));
+}
+
 v1::Scenario buildScenario(const SubmitOptions& o, std::string* note) {
   v1::Scenario s;
   if (!o.file.empty()) {
@@ -442,6 +472,8 @@ void addRemoteCommands(CLI::App& app) {
       if (!note.empty()) std::fprintf(stderr, "%s\n", note.c_str());
       Remote remote(globals().server);
       const v1::Run run = remote.submit(s);
+      // (once queued: a refused submit stays one line)
+      if (const std::string e = submitExpectation(s); !e.empty()) std::fprintf(stderr, "%s\n", e.c_str());
       // --json: {"run_id", "state"}; with --watch only the final run (which has both)
       if (o->json && !o->watch)
         std::printf("%s\n", jsonText(jsonObject({{"run_id", jsonString(run.run_id())},

@@ -259,6 +259,22 @@ TEST_F(Service, JsonOutputKeepsItsKeyOrderAndEscapesControlCharacters) {
   EXPECT_LT(p.out.find("\"name\""), p.out.find("\"variants\"")) << p.out;
 }
 
+// Once queued, `submit` says which fidelity it runs and the work it expects; without --fidelity
+// it says that the scenario's own fields (the paper's full set-up by default) run.
+TEST_F(Service, SubmitSaysItsFidelityAndExpectedWork) {
+  Daemon d(store_);
+  const Result quick = cli(d.address(), {"submit", "--file", file("short.json"), "--fidelity", "quick"});
+  ASSERT_EQ(quick.rc, 0) << quick.err;
+  EXPECT_NE(quick.err.find("submit: fidelity quick; 0.15 s simulated, "), std::string::npos) << quick.err;
+  EXPECT_NE(quick.err.find(" on one thread"), std::string::npos) << quick.err;
+  const Result none = cli(d.address(), {"submit", "--file", file("short.json")});
+  ASSERT_EQ(none.rc, 0) << none.err;
+  EXPECT_NE(none.err.find("submit: no fidelity given: the scenario's own fields (their defaults are the paper's "
+                          "full set-up; --fidelity quick scales it down); 0.15 s simulated"),
+            std::string::npos)
+      << none.err;
+}
+
 TEST_F(Service, CancellingAFinishedRunIsAFailedPrecondition) {
   Daemon d(store_);
   const std::string id = submit(d, "short.json");
