@@ -244,6 +244,10 @@ std::string runText(const v1::Run& r) {
   row("state", stateName(r.state()) + (r.cancel_requested() && !terminal(r.state()) ? " (cancel requested)" : ""));
   row("scenario", r.scenario_kind() + (r.chute_type().empty() ? "" : " " + r.chute_type()) + " / " +
                       r.pellet_model());
+  row("fidelity", r.scenario().has_fidelity() ? r.scenario().fidelity() : "none (the scenario's own fields)");
+  row("snapshots", r.scenario().snapshot_interval() > 0
+                       ? fmt::format("every {:.3g} s", r.scenario().snapshot_interval())
+                       : "none");
   row("progress", fmt::format("{:.0f}%  phase {}  t {:.3g} s of {:.3g} s{}", 100 * r.progress(),
                               r.phase().empty() ? "-" : r.phase(), r.simulated_time(), r.duration(),
                               r.state() == v1::RUN_STATE_RUNNING ? "  ETA " + clockText(r.eta_seconds()) : ""));

@@ -273,6 +273,11 @@ TEST_F(Service, SubmitSaysItsFidelityAndExpectedWork) {
                           "full set-up; --fidelity quick scales it down); 0.15 s simulated"),
             std::string::npos)
       << none.err;
+  // status says it too, and whether the run keeps snapshots
+  const Result st = cli(d.address(), {"status", quick.out.substr(0, quick.out.find('\n'))});  // (the run id)
+  ASSERT_EQ(st.rc, 0) << st.err;
+  EXPECT_NE(st.out.find("fidelity  quick\n"), std::string::npos) << st.out;
+  EXPECT_NE(st.out.find("snapshots none\n"), std::string::npos) << st.out;
 }
 
 TEST_F(Service, CancellingAFinishedRunIsAFailedPrecondition) {
