@@ -18,6 +18,7 @@ void addRunLocalCommand(CLI::App& /*app*/) {}
 #include <chrono>
 #include <csignal>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <memory>
 #include <sstream>
@@ -91,6 +92,15 @@ struct RunLocalOptions {
 
 void runLocal(const RunLocalOptions& o) {
   if (!o.local) throw CommandError("run needs --local (remote runs: pelletdem submit)");
+  // the result is written beside --out and renamed onto it: a device or a folder there would be
+  // replaced (--out /dev/null turned the machine's /dev/null into a file), so only a regular
+  // file or a new name is taken, before anything runs
+  {
+    std::error_code ec;
+    const auto st = std::filesystem::symlink_status(o.out, ec);
+    if (!ec && std::filesystem::exists(st) && !std::filesystem::is_regular_file(st))
+      throw CommandError("--out " + o.out + " is not a regular file: name a new or an existing HDF5 file");
+  }
   std::ifstream in(o.file, std::ios::binary);
   if (!in) throw CommandError("cannot read " + o.file + ": " + std::strerror(errno));
   std::ostringstream text;

@@ -800,6 +800,23 @@ TEST(Client, UnreachableServerIsOneLine) {
   EXPECT_EQ(lines(r.err), 1) << r.err;
 }
 
+// run --local writes its result beside --out and renames it onto it: an --out that is a device
+// or a folder is refused before anything runs, and left as it was.
+TEST(Client, RunLocalRefusesAnOutThatIsNotARegularFile) {
+  const fs::path dir = fs::temp_directory_path() / ("pelletdem-out-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  std::ofstream(dir / "s.json") << kShort;
+  for (const fs::path& out : {fs::path("/dev/null"), dir}) {
+    const Result r = cli("127.0.0.1:1", {"run", "--local", "--file", (dir / "s.json").string(), "--out", out.string()}, 30s);
+    EXPECT_NE(r.rc, 0) << out;
+    EXPECT_NE(r.err.find("--out " + out.string() + " is not a regular file"), std::string::npos) << r.err;
+    EXPECT_EQ(lines(r.err), 1) << r.err;
+  }
+  EXPECT_TRUE(fs::is_character_file("/dev/null"));
+  EXPECT_TRUE(fs::is_directory(dir));
+  fs::remove_all(dir);
+}
+
 TEST(Client, RunLocalWritesTheStoreLayout) {
   const fs::path dir = tempDir("local");
   std::ofstream(dir / "short.json") << kShort;
