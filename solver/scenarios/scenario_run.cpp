@@ -169,7 +169,6 @@ double tumblingCanTimeStep(const ScenarioSpec& spec, std::vector<std::string>* w
   return r.stableTimeStep;
 }
 
-
 bool checkpointsSupported(ScenarioKind kind) {
   return kind == ScenarioKind::TumblingCan || kind == ScenarioKind::Chute;
 }
