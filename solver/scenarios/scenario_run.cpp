@@ -149,8 +149,7 @@ ScenarioResult runTumblingCan(const ScenarioSpec& spec, RunObserver* out,
 }  // namespace
 
 // (a world of its own: the run's random draws are untouched)
-double tumblingCanTimeStep(const ScenarioSpec& spec, std::vector<std::string>* why) {
-  if (!spec.timeStepDefaulted) return spec.timeStep;
+TimeStepReport tumblingCanTimeStepCheck(const ScenarioSpec& spec) {
   SimulationConfig cfg;
   cfg.timeStep = spec.timeStep;
   Simulation probe(cfg);
@@ -163,7 +162,12 @@ double tumblingCanTimeStep(const ScenarioSpec& spec, std::vector<std::string>* w
   const PelletSample sample = registerModel(probe, makePelletModel(spec.pelletModel), pellet, spec.bond);
   for (std::size_t v = 0; v < sample.templates.size(); ++v)
     addPellet(probe, sample, static_cast<int>(v), Vec3(0.1 * static_cast<double>(v) - 0.5, 0, 0), Quat::Identity());
-  const TimeStepReport r = probe.checkTimeStep(kCanImpactSpeed);
+  return probe.checkTimeStep(kCanImpactSpeed);
+}
+
+double tumblingCanTimeStep(const ScenarioSpec& spec, std::vector<std::string>* why) {
+  if (!spec.timeStepDefaulted) return spec.timeStep;
+  const TimeStepReport r = tumblingCanTimeStepCheck(spec);
   if (!(r.stableTimeStep > 0) || r.stableTimeStep >= spec.timeStep) return spec.timeStep;
   if (why) *why = r.warnings;
   return r.stableTimeStep;

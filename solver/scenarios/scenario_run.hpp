@@ -8,6 +8,7 @@
 
 #include "solver/force_statistics.hpp"
 #include "solver/scenarios/scenario.hpp"
+#include "solver/simulation.hpp"
 
 namespace pelletdem::solver::scenarios {
 
@@ -79,6 +80,9 @@ ScenarioResult runScenario(const ScenarioSpec& spec, RunObserver* observer = nul
 /// e = 0.02's damping on them overshoots within a step. `why`: the check's warnings at the
 /// scenario's step (when a smaller one is taken).
 double tumblingCanTimeStep(const ScenarioSpec& spec, std::vector<std::string>* why = nullptr);
+/// The time-step check behind it, at the scenario's `timeStep`: one pellet of each of the
+/// model's variants on the can's wall material, at the can's fastest impact (3 m/s).
+TimeStepReport tumblingCanTimeStepCheck(const ScenarioSpec& spec);
 
 /// Whether runs of this kind write checkpoints (in their measured phase); the others start
 /// again from the beginning when resumed (they take minutes).

@@ -104,22 +104,12 @@ TEST(TumblingCan, SettleTimeNotAMultipleOfTheStepEnds) {
 }
 
 namespace {
-// The time-step check of one pellet of each variant of `model` on a steel floor at the can's
-// fastest impact (3 m/s), at step dt, with the paper's Table 2 materials.
+// The can's time-step check for `model` at step dt (the paper's Table 2 materials).
 TimeStepReport canTimeStepCheck(const std::string& model, double dt) {
   ScenarioSpec spec = defaultScenario(ScenarioKind::TumblingCan);
-  SimulationConfig cfg;
-  cfg.timeStep = dt;
-  Simulation sim(cfg);
-  addMaterials(sim, spec);
-  const MaterialId pellet = materialByName(sim, spec.pelletMaterial, "pellet");
-  TriangleMesh floor;
-  floor.addQuad(Vec3(-1, -1, -0.5), Vec3(1, -1, -0.5), Vec3(1, 1, -0.5), Vec3(-1, 1, -0.5));
-  sim.addWall("floor", floor, materialByName(sim, spec.tumblingCan.wallMaterial, "steel"));
-  const PelletSample s = registerModel(sim, makePelletModel(model), pellet, spec.bond);
-  for (std::size_t v = 0; v < s.templates.size(); ++v)
-    addPellet(sim, s, static_cast<int>(v), Vec3(0.1 * static_cast<double>(v), 0, 0), Quat::Identity());
-  return sim.checkTimeStep(3.0);
+  spec.pelletModel = model;
+  spec.timeStep = dt;
+  return tumblingCanTimeStepCheck(spec);
 }
 }  // namespace
 
