@@ -1123,8 +1123,8 @@ CostEstimate estimateCost(const sc::ScenarioSpec& s) {
   if (s.kind == sc::ScenarioKind::TumblingCan) {
     try {
       stepSeconds = sc::tumblingCanTimeStep(s);  // (smaller for the bonded advanced pellet when none is given)
-    } catch (const solver::SetupError&) {
-      // (a material the run itself refuses, with its field)
+    } catch (const std::exception&) {
+      // (a set-up the run itself refuses, with its field: the estimate keeps the given step)
     }
   }
   c.steps = c.simulatedSeconds / stepSeconds;

@@ -26,8 +26,8 @@ flags=(-std=c++20 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recov
 "$CXX" "${flags[@]}" -o "$out/$target" "$here/$target.cpp" "$root/server/api/scenario_api.cpp" \
   "$build/server/store/libpelletdem_store.a" "$build/solver/libpelletdem_solver.a" \
   "$build/proto/libpelletdem_proto.a" $hdf5_libs -lprotobuf -lspdlog -lfmt -lgomp -lpthread
-# dictionary: every field of the scenario schema in its JSON (lowerCamel) spelling, and a few tokens
-python3 - "$root/proto/pelletdem/v1/scenario.proto" > "$out/scenario.dict" <<'PY'
+# dictionary (one per target: ctest may run both at once): every field of the scenario schema in its JSON (lowerCamel) spelling, and a few tokens
+python3 - "$root/proto/pelletdem/v1/scenario.proto" > "$out/$target.dict" <<'PY'
 import re, sys
 names = set()
 for line in open(sys.argv[1]):
@@ -66,4 +66,4 @@ PY
 fi
 cd "$out"
 ASAN_OPTIONS=detect_leaks=1 "$out/$target" -max_total_time="$seconds" -max_len=4096 -timeout=10 \
-  -dict="$out/scenario.dict" -print_final_stats=1 "$corpus" 2>&1 | tail -25
+  -dict="$out/$target.dict" -print_final_stats=1 "$corpus" 2>&1 | tail -25
