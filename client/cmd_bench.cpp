@@ -26,6 +26,7 @@ struct BenchArgs {
   bool prepGiven = false;
   bool json = false;
   std::uint32_t spheres = 0;  // scaling cases
+  std::uint64_t contactsEvery = 0;  // > 0: sample the contacts instead of timing
 };
 
 std::string number(double v, const char* fmt) {
@@ -80,8 +81,86 @@ void runScalingCommand(const BenchArgs& a) {
   }
 }
 
+// The contacts of one instant, pair and wall contacts apart: |Ft| / (mu_s |Fn|) and the fraction
+// at the Coulomb limit over those with Fn > 0, and the spheres' sums of |Fn| and |Ft| (each pair
+// contact counts on both of its spheres: the paper's per-particle sums).
+struct ContactTally {
+  double mobilisation = 0;
+  std::uint64_t contacts = 0, atLimit = 0;
+  void add(double fn, double ft) {
+    if (!(fn > 0)) return;
+    const double m = ft / (kBenchFriction * fn);
+    mobilisation += m;
+    ++contacts;
+    // (the tolerance of LIGGGHTS' six printed digits, which its side of the comparison reads)
+    if (m >= 1.0 - 1e-4) ++atLimit;
+  }
+  static constexpr double kBenchFriction = 0.4;  // every pair of the bench cases
+};
+
+void runContactsCommand(const BenchArgs& a) {
+  namespace b = solver::bench;
+  const b::BenchCase c = b::parseBenchCase(a.caseName);
+  const b::BenchCaseSpec spec = b::benchCaseSpec(c);
+  const std::uint64_t prep = a.prepGiven ? a.prepSteps : spec.prepSteps;
+  const std::uint64_t steps = a.steps > 0 ? a.steps : spec.timedSteps;
+  std::unique_ptr<solver::Simulation> sim = b::makeBenchWorld(c, a.threads);
+  sim->advance(prep);
+  b::startBenchSegment(c, *sim);
+  ContactTally pairs, walls;
+  double sumFn = 0, sumFt = 0, spheres = 0;
+  int samples = 0;
+  if (!a.json) std::printf("step  pair_contacts  pair_mobilisation  pair_at_limit  wall_contacts  wall_mobilisation  wall_at_limit  fn_over_ft\n");
+  for (std::uint64_t done = 0; done + a.contactsEvery <= steps; done += a.contactsEvery) {
+    sim->advance(a.contactsEvery);
+    ContactTally p, w;
+    double fn = 0, ft = 0;
+    sim->forEachPairContact([&](std::uint32_t, std::uint32_t, double n, double t) {
+      p.add(n, t);
+      fn += 2 * std::abs(n);
+      ft += 2 * t;
+    });
+    const std::size_t n = sim->spheres().position.size();
+    for (std::size_t i = 0; i < n; ++i)
+      for (int k = 0; k < sim->wallContactCount(static_cast<solver::SphereIndex>(i)); ++k) {
+        const solver::WallContact& wc = sim->wallContact(static_cast<solver::SphereIndex>(i), k);
+        w.add(wc.normalForce, wc.tangentialForce);
+        fn += std::abs(wc.normalForce);
+        ft += wc.tangentialForce;
+      }
+    if (!a.json)
+      std::printf("%llu  %llu  %.4f  %.4f  %llu  %.4f  %.4f  %.3f\n", static_cast<unsigned long long>(done + a.contactsEvery),
+                  static_cast<unsigned long long>(p.contacts), p.contacts ? p.mobilisation / p.contacts : 0.0,
+                  p.contacts ? double(p.atLimit) / p.contacts : 0.0, static_cast<unsigned long long>(w.contacts),
+                  w.contacts ? w.mobilisation / w.contacts : 0.0, w.contacts ? double(w.atLimit) / w.contacts : 0.0,
+                  ft > 0 ? fn / ft : 0.0);
+    pairs.mobilisation += p.mobilisation, pairs.contacts += p.contacts, pairs.atLimit += p.atLimit;
+    walls.mobilisation += w.mobilisation, walls.contacts += w.contacts, walls.atLimit += w.atLimit;
+    sumFn += fn, sumFt += ft, spheres += static_cast<double>(n);
+    ++samples;
+  }
+  if (samples == 0) throw CommandError("--contacts " + std::to_string(a.contactsEvery) + " is more than the " +
+                                       std::to_string(steps) + " steps of the segment: no sample");
+  auto ratio = [](double x, std::uint64_t d) { return d ? x / static_cast<double>(d) : 0.0; };
+  std::printf(
+      "%s{\"case\": \"%s\", \"samples\": %d, \"every\": %llu, \"pair_contacts_per_sample\": %s, "
+      "\"pair_mobilisation\": %s, \"pair_at_coulomb_limit\": %s, \"wall_contacts_per_sample\": %s, "
+      "\"wall_mobilisation\": %s, \"wall_at_coulomb_limit\": %s, \"fn_over_ft\": %s, \"spheres\": %s}\n",
+      a.json ? "" : "mean: ", b::benchCaseName(c), samples, static_cast<unsigned long long>(a.contactsEvery),
+      number(double(pairs.contacts) / samples, "%.1f").c_str(), number(ratio(pairs.mobilisation, pairs.contacts), "%.4f").c_str(),
+      number(ratio(double(pairs.atLimit), pairs.contacts), "%.4f").c_str(),
+      number(double(walls.contacts) / samples, "%.1f").c_str(), number(ratio(walls.mobilisation, walls.contacts), "%.4f").c_str(),
+      number(ratio(double(walls.atLimit), walls.contacts), "%.4f").c_str(),
+      number(sumFt > 0 ? sumFn / sumFt : 0.0, "%.4f").c_str(), number(spheres / samples, "%.1f").c_str());
+}
+
 void runBenchCommand(const BenchArgs& a) {
   namespace b = solver::bench;
+  if (a.contactsEvery > 0) {
+    if (a.caseName == "scale-dense" || a.caseName == "scale-flow")
+      throw CommandError("--contacts applies to drum-179, drum-6000, stream and drum-pellets, not " + a.caseName);
+    return runContactsCommand(a);
+  }
   if (a.caseName == "scale-dense" || a.caseName == "scale-flow") return runScalingCommand(a);
   const b::BenchCase c = b::parseBenchCase(a.caseName);
   b::BenchOptions o;
@@ -127,7 +206,7 @@ void addBenchCommand(CLI::App& app) {
   cases.push_back("scale-dense");
   cases.push_back("scale-flow");
   cmd->add_option("CASE", args->caseName,
-                  "drum-179, drum-6000 or stream (the LIGGGHTS cases), or scale-dense / scale-flow with --spheres N "
+                  "drum-179, drum-6000 or stream (the LIGGGHTS cases), drum-pellets (500 rigid 3-sphere pellets in the drum: for --contacts), or scale-dense / scale-flow with --spheres N "
                   "(cost per step and memory per sphere against N)")
       ->required()
       ->check(CLI::IsMember(cases));
@@ -144,6 +223,11 @@ void addBenchCommand(CLI::App& app) {
                   "quick checks only: the figures then differ from the baseline's)")
       ->check(CLI::NonNegativeNumber)
       ->each([args](const std::string&) { args->prepGiven = true; });
+  cmd->add_option("--contacts", args->contactsEvery,
+                  "instead of timing: every N steps of the segment, the contacts' friction mobilisation "
+                  "|Ft| / (mu_s |Fn|), the fraction at the Coulomb limit (pair and wall contacts apart) and the "
+                  "spheres' sum of |Fn| over their sum of |Ft|; bench/liggghts-contacts.sh computes the same in LIGGGHTS")
+      ->check(CLI::PositiveNumber);
   cmd->add_flag("--json", args->json,
                 "print {\"case\", \"spheres\", \"steps\", \"threads\", \"seconds\", "
                 "\"sphere_steps_per_s\"}");

@@ -107,6 +107,45 @@ std::unique_ptr<Simulation> makeDrum(const BenchCaseSpec& spec, int threads) {
   return sim;
 }
 
+/// drum-pellets: the drum's box and materials, its fill 500 simple pellets on a lattice.
+std::unique_ptr<Simulation> makePelletDrum(const BenchCaseSpec& spec, int threads) {
+  SimulationConfig cfg;
+  cfg.timeStep = kBenchTimeStep;
+  cfg.gravity = Vec3(0, 0, -9.81);
+  cfg.domainMin = Vec3(-0.22, -0.07, -0.22);
+  cfg.domainMax = Vec3(0.22, 0.07, 0.22);
+  cfg.skin = spec.skin;
+  cfg.threads = threads;
+  cfg.escape = SimulationConfig::EscapePolicy::Fail;
+  cfg.reorderEveryRebuilds = kReorderEveryRebuilds;
+  auto sim = std::make_unique<Simulation>(cfg);
+  const auto [sphere, steel] = addBenchMaterials(*sim);
+  sim->addWall("drum_box", closedBox(0.15, 0.0625, 0.15), steel);
+  const double r = spec.diameter / 2, length = 0.022;
+  const TemplateId t = sim->addClumpTemplate(
+      ClumpTemplate::fromSpheres("simple", {{Vec3(0, 0, -(length / 2 - r)), r}, {Vec3::Zero(), r}, {Vec3(0, 0, length / 2 - r), r}},
+                                 kSphereDensity));
+  // cells of the pellet's length and a millimetre: any orientation fits its cell
+  const double cell = length + 0.001;
+  const int nx = static_cast<int>(0.29 / cell), ny = static_cast<int>(0.115 / cell), nz = static_cast<int>(0.29 / cell);
+  if (static_cast<std::uint32_t>(nx * ny * nz) < spec.pellets)
+    throw SetupError("drum-pellets: the lattice holds " + std::to_string(nx * ny * nz) + " pellets, fewer than " +
+                     std::to_string(spec.pellets));
+  std::mt19937_64 rng(kDrumSeed);
+  std::normal_distribution<double> g;
+  std::uint32_t placed = 0;
+  for (int k = 0; k < nz && placed < spec.pellets; ++k)
+    for (int j = 0; j < ny && placed < spec.pellets; ++j)
+      for (int i = 0; i < nx && placed < spec.pellets; ++i, ++placed) {
+        const Vec3 c(-0.5 * (nx - 1) * cell + i * cell, -0.5 * (ny - 1) * cell + j * cell, -0.14 + 0.5 * cell + k * cell);
+        // uniform random orientation: a normalised 4-d Gaussian
+        Quat q(g(rng), g(rng), g(rng), g(rng));
+        q.normalize();
+        sim->addClump(t, c, q, sphere);
+      }
+  return sim;
+}
+
 /// Inserts one batch of the stream: kStreamBatch spheres in the insertion box, 3 m/s down.
 void insertStreamBatch(Simulation& sim, MaterialId material, double r, std::mt19937_64& rng) {
   const Box box{Vec3(-0.22, -0.13, 0.88), Vec3(-0.02, 0.13, 0.98)};
@@ -165,7 +204,7 @@ std::unique_ptr<Simulation> makeStream(const BenchCaseSpec& spec, int threads) {
 }  // namespace
 
 const std::vector<std::string>& benchCaseNames() {
-  static const std::vector<std::string> names = {"drum-179", "drum-6000", "stream"};
+  static const std::vector<std::string> names = {"drum-179", "drum-6000", "stream", "drum-pellets"};
   return names;
 }
 
@@ -174,6 +213,7 @@ const char* benchCaseName(BenchCase c) {
     case BenchCase::Drum179: return "drum-179";
     case BenchCase::Drum6000: return "drum-6000";
     case BenchCase::Stream: return "stream";
+    case BenchCase::DrumPellets: return "drum-pellets";
   }
   return "?";
 }
@@ -182,7 +222,8 @@ BenchCase parseBenchCase(const std::string& name) {
   if (name == "drum-179") return BenchCase::Drum179;
   if (name == "drum-6000") return BenchCase::Drum6000;
   if (name == "stream") return BenchCase::Stream;
-  throw SetupError("unknown bench case '" + name + "' (want drum-179, drum-6000 or stream)");
+  if (name == "drum-pellets") return BenchCase::DrumPellets;
+  throw SetupError("unknown bench case '" + name + "' (want drum-179, drum-6000, stream or drum-pellets)");
 }
 
 BenchCaseSpec benchCaseSpec(BenchCase c) {
@@ -210,6 +251,14 @@ BenchCaseSpec benchCaseSpec(BenchCase c) {
       s.skin = 0.003;
       s.spheres = 0;
       break;
+    case BenchCase::DrumPellets:
+      s.prepSteps = 34'700;
+      s.timedSteps = 20'000;
+      s.diameter = 0.012;
+      s.skin = 0.003;
+      s.pellets = 500;
+      s.spheres = 1500;
+      break;
   }
   return s;
 }
@@ -220,6 +269,7 @@ std::uint64_t streamSpheresInsertedBy(std::uint64_t stepCount) {
 
 std::unique_ptr<Simulation> makeBenchWorld(BenchCase c, int threads) {
   const BenchCaseSpec spec = benchCaseSpec(c);
+  if (c == BenchCase::DrumPellets) return makePelletDrum(spec, threads);
   return c == BenchCase::Stream ? makeStream(spec, threads) : makeDrum(spec, threads);
 }
 

@@ -12,6 +12,11 @@
 ///    still, then the box rotates about +y through its centre at 50 rpm (period 1.2 s).
 ///    drum-179: 179 x 15.568 mm, timed 100,000 steps; drum-6000: 6000 x 6 mm, timed 20,000 steps;
 ///    preparation 20,000 steps.
+///  - drum-pellets: the same box and rotation with 500 rigid 3-sphere pellets (the paper's simple
+///    pellet: 12 mm spheres with centres 5 mm apart, 22 mm long; 1500 spheres) placed on a lattice
+///    of 23 mm cells filling the box from the floor, random orientations, settled 34,700 steps
+///    (0.6 s); timed 20,000 steps. Not a LIGGGHTS throughput case: it compares the contacts of
+///    clumps with LIGGGHTS' multisphere (bench/liggghts-contacts.sh, which pours its 500).
 ///  - stream: open bin 0.6 x 0.3 x 1.0 m (floor z = 0, walls x = +-0.3, y = +-0.15), a 45 degree
 ///    plate from (x -0.25, z 0.75) down to (x 0.10, z 0.40) across the width; 12 mm spheres
 ///    poured at 20,000 per second: 666 every 1926 steps (the first at step 0), placed without
@@ -29,9 +34,9 @@
 
 namespace pelletdem::solver::bench {
 
-enum class BenchCase { Drum179, Drum6000, Stream };
+enum class BenchCase { Drum179, Drum6000, Stream, DrumPellets };
 
-/// "drum-179", "drum-6000", "stream".
+/// "drum-179", "drum-6000", "stream", "drum-pellets".
 const std::vector<std::string>& benchCaseNames();
 const char* benchCaseName(BenchCase c);
 /// Throws SetupError listing the names.
@@ -45,6 +50,7 @@ struct BenchCaseSpec {
   double diameter = 0;           ///< m
   double skin = 0;               ///< m, 0.25 x diameter (rounded as in run-baseline.sh)
   std::uint32_t spheres = 0;     ///< drums: the fill; stream: 0 (it grows)
+  std::uint32_t pellets = 0;     ///< drum-pellets: the fill in pellets (0: spheres)
 };
 BenchCaseSpec benchCaseSpec(BenchCase c);
 

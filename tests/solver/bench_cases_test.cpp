@@ -28,7 +28,7 @@ void expectNoOverlapInside(const Simulation& sim, const Vec3& lo, const Vec3& hi
 }  // namespace
 
 TEST(BenchCases, NamesAndConstantsMatchTheBaseline) {
-  ASSERT_EQ(benchCaseNames().size(), 3u);
+  ASSERT_EQ(benchCaseNames().size(), 4u);
   for (const auto& n : benchCaseNames()) EXPECT_EQ(benchCaseName(parseBenchCase(n)), n);
   EXPECT_THROW(parseBenchCase("drum179"), SetupError);
 
@@ -139,4 +139,36 @@ TEST(Scaling, DenseLatticeTouchesAndGasFlies) {
   EXPECT_LT(gas.contactsPerSphere, 0.2);
   EXPECT_GT(gas.secondsPerStep, 0);
   EXPECT_THROW(runScaling(ScalingCase::Dense, 10, 1, 0, 1), pelletdem::solver::SetupError);
+}
+
+// drum-pellets: 500 rigid simple pellets (3 x 12 mm spheres, 22 mm) inside the drum box without
+// overlap between pellets; the fill settles in its preparation into a bed on the floor.
+TEST(BenchCases, PelletDrumFillsTheBoxAndSettles) {
+  const BenchCaseSpec spec = benchCaseSpec(BenchCase::DrumPellets);
+  EXPECT_EQ(spec.pellets, 500u);
+  EXPECT_EQ(spec.spheres, 1500u);
+  auto sim = makeBenchWorld(BenchCase::DrumPellets, 1);
+  ASSERT_EQ(sim->bodies().position.size(), 500u);
+  const auto& x = sim->spheres().position;
+  const auto& r = sim->spheres().radius;
+  const auto& body = sim->spheres().body;
+  ASSERT_EQ(x.size(), 1500u);
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    for (int d = 0; d < 3; ++d) {
+      const double half = d == 1 ? 0.0625 : 0.15;
+      EXPECT_LE(std::abs(x[i][d]) + r[i], half) << "sphere " << i;
+    }
+    for (std::size_t j = i + 1; j < x.size(); ++j) {
+      if (body[i] == body[j]) continue;  // a pellet's own spheres overlap
+      ASSERT_GE((x[i] - x[j]).norm(), r[i] + r[j]) << "spheres " << i << " and " << j;
+    }
+  }
+  // the pellet's union mass at 1389 kg/m^3 (docs/physics.md: 2.7368 g)
+  EXPECT_NEAR(sim->bodies().mass[0], 2.7368e-3, 1e-6);
+  sim->advance(spec.prepSteps);
+  double zMax = -1;
+  for (const Vec3& p : sim->bodies().position) zMax = std::max(zMax, p.z());
+  // 500 pellets of 1.97 cm^3 on the 0.3 x 0.125 m floor: a bed a few pellets deep, at rest
+  EXPECT_LT(zMax, -0.05);
+  EXPECT_LT(sim->kineticEnergy() / 500, 1e-6);  // J per pellet: 2 cm/s at most
 }
