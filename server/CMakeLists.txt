@@ -1,12 +1,14 @@
 add_subdirectory(store)
 add_subdirectory(run)
 add_subdirectory(api)
+add_subdirectory(manager)
 
-# pelletdem_server: the run manager and the gRPC service; pelletdemd: the daemon.
+# pelletdem_server: the run manager (coordinating server/manager) and the gRPC service;
+# pelletdemd: the daemon.
 find_package(gRPC CONFIG REQUIRED)
 add_library(pelletdem_server run_manager.cpp simulation_service.cpp)
 target_include_directories(pelletdem_server PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(pelletdem_server PUBLIC pelletdem_api pelletdem_run pelletdem_store pelletdem_solver
+target_link_libraries(pelletdem_server PUBLIC pelletdem_api pelletdem_manager pelletdem_run pelletdem_store pelletdem_solver
                                               pelletdem_proto gRPC::grpc++ spdlog::spdlog)
 
 add_executable(pelletdemd main.cpp)

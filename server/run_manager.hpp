@@ -1,123 +1,37 @@
 #pragma once
-/// The run manager: a bounded queue, a pool of workers that run scenarios with the solver,
-/// cancellation, progress fan-out to any number of watchers and persistence through a RunStore
-/// (ResultsStore on disk). No gRPC or protobuf here (server/simulation_service.cpp maps it to
-/// the API).
+/// The run manager: the coordinator of a run's life in the server. It holds the registry of
+/// every run the server knows (by id) and wires the units of server/manager/ together: the
+/// queue and its admission (RunQueue), the worker pool and its thread lending (WorkerPool,
+/// each worker executing runs with executeRun), the watch fan-out (watch_fanout.hpp), the
+/// persistence through a RunStore (RunPersistence; ResultsStore on disk), the restart's
+/// recovery (recoverRuns) and the watchdog (Watchdog). No gRPC or protobuf here
+/// (server/simulation_service.cpp maps it to the API).
 ///
 /// A run is a state machine QUEUED -> RUNNING -> SUCCEEDED | FAILED | CANCELLED, plus
 /// INTERRUPTED when the server stops (or died) while the run was queued or running. Its file is
 /// written at submit, at start, every `persistInterval` while it runs, and at the end.
-#include <atomic>
+///
+/// Thread-safe. Lock order: the registry's lock, then a run's lock (LiveRun::m), then the
+/// units' own locks (queue, pool, watchdog, store, store health), which never nest.
 #include <chrono>
-#include <condition_variable>
-#include <cstdint>
-#include <deque>
 #include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
-#include <optional>
-#include <stdexcept>
 #include <string>
-#include <thread>
 #include <vector>
 
+#include "server/manager/live_run.hpp"
+#include "server/manager/run_execution.hpp"
+#include "server/manager/run_persistence.hpp"
+#include "server/manager/run_queue.hpp"
+#include "server/manager/watch_fanout.hpp"
+#include "server/manager/watchdog.hpp"
+#include "server/manager/worker_pool.hpp"
 #include "server/store/results_store.hpp"
 #include "server/store/run_state.hpp"
-#include "solver/scenarios/scenario.hpp"
 
 namespace pelletdem::server {
-
-/// Errors of the manager's calls (mapped to gRPC codes by the service).
-class RunNotFoundError : public std::runtime_error {  // NOT_FOUND
- public:
-  using std::runtime_error::runtime_error;
-};
-class QueueFullError : public std::runtime_error {  // RESOURCE_EXHAUSTED
- public:
-  using std::runtime_error::runtime_error;
-};
-class WrongStateError : public std::runtime_error {  // FAILED_PRECONDITION
- public:
-  using std::runtime_error::runtime_error;
-};
-class ShuttingDownError : public std::runtime_error {  // UNAVAILABLE
- public:
-  using std::runtime_error::runtime_error;
-};
-/// The store cannot be written (full, read-only, gone): UNAVAILABLE, retryable; the message
-/// says why in a few words and names no server path.
-class StoreUnavailableError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
-/// What a submit queues: the solver spec plus the labels the store keeps.
-struct RunRequest {
-  solver::scenarios::ScenarioSpec spec;
-  bool threadsGiven = false;  ///< the scenario asked for spec.threads; else the server chooses
-  double duration = 0;        ///< s of the measured phase (rotation, flow ...), for progress
-  std::string scenarioJson;   ///< complete scenario, canonical JSON
-  std::string scenarioKind, pelletModel, chuteType;
-  std::map<std::string, std::string> attributes;  ///< stored with the run (e.g. friction_from)
-  double maxRunSeconds = 0;   ///< wall-clock limit of the run (0: none); passing it ends it FAILED
-  double memoryEstimate = 0;  ///< bytes the run was admitted with (api::CostEstimate)
-  /// Called on the worker before the run starts, to complete the spec (a custom chute's STL is
-  /// read again, safely, here rather than held in the queue); throws to fail the run.
-  std::function<void(solver::scenarios::ScenarioSpec&)> materialize;
-};
-
-/// A consistent copy of one run at one instant.
-struct RunSnapshot {
-  StoredRun stored;  ///< timeseries only when asked for
-  RunState state = RunState::Queued;
-  std::string phase;
-  double simulatedTime = 0;  ///< s in the current phase
-  int threads = 0;           ///< live thread count while RUNNING (idle workers' threads lent)
-  double duration = 0;       ///< s of the measured phase
-  double etaSeconds = -1;    ///< wall-clock seconds left; < 0 unknown
-  std::string startedAt;
-  bool cancelRequested = false;
-  std::vector<std::string> warnings;
-  std::size_t sampleCount = 0;
-  std::optional<solver::ForceSample> latestSample;
-};
-
-/// Where a watcher is in a run's event sequence (owned by the watcher, advanced by nextEvent).
-struct WatchCursor {
-  bool started = false;
-  std::size_t nextSample = 0;
-  std::size_t replayEnd = 0;  ///< samples that existed when the watch began
-  RunState lastState = RunState::Queued;
-  std::uint64_t seenVersion = 0;
-  bool finishedSent = false;
-  /// A finished run's series, read from the store once for this watcher (finished runs keep
-  /// their samples on disk only).
-  std::shared_ptr<const std::vector<solver::ForceSample>> storedSamples;
-  std::size_t storedFrom = 0;  ///< index of storedSamples' first sample (read in chunks)
-};
-
-struct WatchEvent {
-  enum class Type { State, Progress, Sample, Finished } type = Type::State;
-  RunSnapshot snapshot;  ///< without timeseries
-  std::optional<solver::ForceSample> sample;  ///< Sample events
-  std::size_t sampleIndex = 0;
-  bool replay = false;
-};
-
-/// A watcher's registration; wake() is called (on some worker thread, no manager lock held)
-/// whenever the run changes. cancel() returns once no wake() is running and none will follow.
-class Subscription {
- public:
-  explicit Subscription(std::function<void()> wake) : wake_(std::move(wake)) {}
-  void notify();
-  void cancel();
-
- private:
-  std::mutex mutex_;
-  bool active_ = true;
-  std::function<void()> wake_;
-};
 
 class RunManager {
  public:
@@ -190,7 +104,7 @@ class RunManager {
                                               std::size_t* total, RunState* state) const;
 
   /// Whether the store takes writes (false after a failed write until a probe succeeds).
-  [[nodiscard]] bool storeWritable() const { return storeWritable_.load(); }
+  [[nodiscard]] bool storeWritable() const { return persistence_.writable(); }
   /// Told (on some thread) whenever storeWritable() changes, and once at once.
   void setStoreHealthListener(std::function<void(bool writable)> listener);
   /// The first line of the store's lock file (who holds it), written with the heartbeat.
@@ -210,54 +124,19 @@ class RunManager {
   bool shutdown(std::chrono::duration<double> grace = std::chrono::seconds(10));
 
  private:
-  struct Record;
-  class Observer;
+  std::shared_ptr<LiveRun> find(const std::string& runId) const;
+  /// Takes the next queued run and executes it; false once the queue is stopped (a worker's
+  /// loop).
+  bool workOne();
 
-  void workerLoop();
-  void rebalanceThreads();  // mutex_ held
-  void execute(const std::shared_ptr<Record>& rec);
-  /// Writes the run's file (with its stored series if it keeps them on disk); false (logged,
-  /// the store marked unwritable) if the store refused it.
-  bool persist(const std::shared_ptr<Record>& rec);
-  /// Writes a stored copy (under the store's lock); false (logged) if the store refused it.
-  bool writeStored(const StoredRun& copy);
-  void notify(const std::shared_ptr<Record>& rec);
-  std::shared_ptr<Record> find(const std::string& runId) const;
-  static RunSnapshot snapshotLocked(const Record& rec, bool withTimeseries);
-  /// Samples [from, from + count) of a run's stored series (finished runs: their samples are
-  /// not kept in memory); `*total` the number stored.
-  std::vector<solver::ForceSample> readStoredSamples(const std::string& runId, std::size_t from, std::size_t count,
-                                                     std::size_t* total) const;
-
-  void watchdogLoop();
-  void watchRuns();
-  void heartbeat();
-  /// Marks the store (un)writable and tells the listener on a change.
-  void setStoreWritable(bool writable, const std::string& why = {});
-  /// Appends a journal record (an end state, before it is published); false (logged) if not.
-  bool journal(const std::string& runId, const std::map<std::string, std::string>& fields);
-
-  RunStore& store_;
   Options options_;
-  std::atomic<bool> storeWritable_{true};
-  std::string storeProblem_;  // under healthMutex_
-  std::mutex healthMutex_;
-  std::function<void(bool)> healthListener_;  // under healthMutex_
-  std::string holder_;                        // under healthMutex_
-  std::thread watchdog_;
-  std::mutex watchdogMutex_;
-  std::condition_variable watchdogCv_;
-  bool watchdogStop_ = false;
-  std::vector<std::shared_ptr<Record>> running_;  // under mutex_, in start order
-  mutable std::mutex mutex_;  // runs_, queue_, stopping_
-  std::condition_variable queueCv_;
-  std::condition_variable exitCv_;
-  std::size_t exitedWorkers_ = 0;
-  std::map<std::string, std::shared_ptr<Record>> runs_;
-  std::deque<std::shared_ptr<Record>> queue_;
-  bool stopping_ = false;
-  mutable std::mutex storeMutex_;  // one store call at a time (HDF5 is not built thread-safe)
-  std::vector<std::thread> workers_;
+  RunPersistence persistence_;
+  RunQueue queue_;
+  WorkerPool pool_;
+  Watchdog watchdog_;
+  ExecutionContext execution_;
+  mutable std::mutex mutex_;  // runs_: taken before any run's lock
+  std::map<std::string, std::shared_ptr<LiveRun>> runs_;
 };
 
 }  // namespace pelletdem::server
