@@ -15,6 +15,21 @@ if(TARGET pelletdem_run)
   gtest_discover_tests(run_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 endif()
 
+# manager_tests: the units of server/manager without the gRPC service: the queue, the worker
+# pool, the watch fan-out, persistence and the restart's recovery on MemoryRunStore, the
+# watchdog one look at a time.
+if(TARGET pelletdem_manager)
+  add_executable(manager_tests
+      manager/recovery_test.cpp
+      manager/run_persistence_test.cpp
+      manager/run_queue_test.cpp
+      manager/watch_fanout_test.cpp
+      manager/watchdog_test.cpp
+      manager/worker_pool_test.cpp)
+  target_link_libraries(manager_tests PRIVATE pelletdem_manager GTest::gtest_main)
+  gtest_discover_tests(manager_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+endif()
+
 # api_tests: validation and conversion (server/api): the table of bad requests, each refused
 # with its field path; defaults; the comparison table.
 if(TARGET pelletdem_api)
