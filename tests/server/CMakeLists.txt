@@ -8,9 +8,10 @@ add_executable(store_tests store/results_store_test.cpp)
 target_link_libraries(store_tests PRIVATE pelletdem_store HDF5::HDF5 GTest::gtest_main)
 gtest_discover_tests(store_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
-# run_tests: server/run: run ids, timestamps, the record from an outcome, the end-of-run write.
+# run_tests: server/run: run ids, timestamps, the record from an outcome, the end-of-run write,
+# the one-file write of run --local.
 if(TARGET pelletdem_run)
-  add_executable(run_tests run/run_record_test.cpp)
+  add_executable(run_tests run/run_file_test.cpp run/run_record_test.cpp)
   target_link_libraries(run_tests PRIVATE pelletdem_run GTest::gtest_main)
   gtest_discover_tests(run_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 endif()
@@ -21,6 +22,7 @@ endif()
 if(TARGET pelletdem_manager)
   add_executable(manager_tests
       manager/recovery_test.cpp
+      manager/run_execution_test.cpp
       manager/run_persistence_test.cpp
       manager/run_queue_test.cpp
       manager/watch_fanout_test.cpp
