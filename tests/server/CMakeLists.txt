@@ -8,11 +8,28 @@ add_executable(store_tests store/results_store_test.cpp)
 target_link_libraries(store_tests PRIVATE pelletdem_store HDF5::HDF5 GTest::gtest_main)
 gtest_discover_tests(store_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
-# run_tests: server/run: run ids, timestamps, the record from an outcome, the end-of-run write.
+# run_tests: server/run: run ids, timestamps, the record from an outcome, the end-of-run write,
+# the one-file write of run --local.
 if(TARGET pelletdem_run)
-  add_executable(run_tests run/run_record_test.cpp)
+  add_executable(run_tests run/run_file_test.cpp run/run_record_test.cpp)
   target_link_libraries(run_tests PRIVATE pelletdem_run GTest::gtest_main)
   gtest_discover_tests(run_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+endif()
+
+# manager_tests: the units of server/manager without the gRPC service: the queue, the worker
+# pool, the watch fan-out, persistence and the restart's recovery on MemoryRunStore, the
+# watchdog one look at a time.
+if(TARGET pelletdem_manager)
+  add_executable(manager_tests
+      manager/recovery_test.cpp
+      manager/run_execution_test.cpp
+      manager/run_persistence_test.cpp
+      manager/run_queue_test.cpp
+      manager/watch_fanout_test.cpp
+      manager/watchdog_test.cpp
+      manager/worker_pool_test.cpp)
+  target_link_libraries(manager_tests PRIVATE pelletdem_manager GTest::gtest_main)
+  gtest_discover_tests(manager_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 endif()
 
 # api_tests: validation and conversion (server/api): the table of bad requests, each refused
