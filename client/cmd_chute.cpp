@@ -8,7 +8,7 @@
 
 #include "client/commands.hpp"
 #include "client/output.hpp"
-#include "solver/mesh.hpp"
+#include "solver/walls/mesh.hpp"
 #include "solver/scenarios/chutes.hpp"
 
 namespace pelletdem::client {

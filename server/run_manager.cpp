@@ -13,7 +13,7 @@
 #include "server/run/end_of_run.hpp"
 #include "server/run/run_record.hpp"
 #include "solver/scenarios/scenario_run.hpp"
-#include "solver/state_archive.hpp"
+#include "solver/core/state_archive.hpp"
 
 namespace pelletdem::server {
 

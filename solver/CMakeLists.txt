@@ -4,12 +4,21 @@ add_library(pelletdem_solver
   normal_impact.cpp
   clump_template.cpp
   pellet_models.cpp
-  mesh.cpp
-  bonds.cpp
+  walls/mesh.cpp
+  bonds/bonds.cpp
   simulation.cpp
-  pair_contact_batch.cpp
-  body_drift_batch.cpp
-  pair_search_kernel.cpp
+  core/world_builder.cpp
+  core/reorder.cpp
+  core/checkpoint.cpp
+  neighbour/neighbour_search.cpp
+  neighbour/pair_search_kernel.cpp
+  contact/pair_stage.cpp
+  contact/pair_contact_batch.cpp
+  walls/wall_stage.cpp
+  bonds/bond_stage.cpp
+  integrate/integrate.cpp
+  integrate/body_drift_batch.cpp
+  parallel/force_pass.cpp
   probe.cpp
   force_statistics.cpp
   scenarios/scenario.cpp
@@ -35,4 +44,4 @@ target_compile_options(pelletdem_solver PRIVATE -fno-math-errno)
 # -fno-trapping-math the compiler may not hoist them out of the selects, and the loop would not
 # be vectorised (no result changes: the IEEE operations are the same, only their exceptions'
 # flags are not kept)
-set_source_files_properties(pair_contact_batch.cpp body_drift_batch.cpp pair_search_kernel.cpp PROPERTIES COMPILE_OPTIONS "-fno-trapping-math;-ffp-contract=off")
+set_source_files_properties(contact/pair_contact_batch.cpp integrate/body_drift_batch.cpp neighbour/pair_search_kernel.cpp PROPERTIES COMPILE_OPTIONS "-fno-trapping-math;-ffp-contract=off")

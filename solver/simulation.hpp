@@ -17,17 +17,19 @@
 #include <string>
 #include <vector>
 
-#include "solver/bonds.hpp"
-#include "solver/cell_grid.hpp"
+#include "solver/bonds/bonds.hpp"
+#include "solver/core/stores.hpp"
+#include "solver/neighbour/cell_grid.hpp"
 #include "solver/clump_template.hpp"
 #include "solver/hertz_mindlin.hpp"
 #include "solver/materials.hpp"
-#include "solver/mesh.hpp"
+#include "solver/walls/mesh.hpp"
+#include "solver/walls/wall.hpp"
 #include "solver/observer.hpp"
-#include "solver/pair_search_kernel.hpp"
-#include "solver/spin_barrier.hpp"
-#include "solver/state_archive.hpp"
-#include "solver/team_trials.hpp"
+#include "solver/neighbour/pair_search_kernel.hpp"
+#include "solver/parallel/spin_barrier.hpp"
+#include "solver/core/state_archive.hpp"
+#include "solver/parallel/team_trials.hpp"
 #include "solver/vec.hpp"
 
 namespace pelletdem::solver {
@@ -93,95 +95,9 @@ struct SimulationConfig {
 /// LIGGGHTS sorts its atoms every 1000 steps by default).
 inline constexpr std::uint32_t kReorderEveryRebuilds = 10;
 
-/// Spheres: one entry per sphere, grouped by body (a body's spheres are contiguous).
-struct SphereStore {
-  std::vector<Vec3> position;      ///< m, world
-  std::vector<Vec3> velocity;      ///< m/s, of the sphere centre
-  std::vector<double> radius;      ///< m
-  std::vector<BodyIndex> body;
-  std::vector<std::uint32_t> pellet;  ///< pellet id (statistics); bonded spheres share one
-  std::vector<MaterialId> material;
-  std::vector<Vec3> localOffset;   ///< centre relative to the body's centre of mass, body frame
-  std::vector<Vec3> force;         ///< N, total this step
-  std::vector<Vec3> torque;        ///< N m about the sphere centre, total this step
-  [[nodiscard]] std::size_t size() const { return position.size(); }
-};
-
-/// Rigid bodies: single spheres, clumps, or one sphere of a bonded pellet.
-struct BodyStore {
-  std::vector<Vec3> position;          ///< centre of mass, m
-  std::vector<Vec3> velocity;          ///< m/s
-  std::vector<Quat> orientation;       ///< body (principal) frame -> world
-  /// `orientation` as a matrix, kept with it for bodies of unequal principal inertia (their
-  /// drift and second half kick use it; it was converted four times per step)
-  std::vector<Mat3> rotation;
-  std::vector<Vec3> angularMomentum;   ///< kg m^2/s, world frame
-  std::vector<Vec3> angularVelocity;   ///< rad/s, world frame
-  std::vector<double> mass;            ///< kg
-  std::vector<Vec3> principalInertia;  ///< kg m^2
-  std::vector<Vec3> inverseInertia;    ///< 1 / principalInertia, 1/(kg m^2) (the step divides no more)
-  std::vector<std::uint32_t> firstSphere, sphereCount;
-  std::vector<Vec3> force, torque;     ///< totals this step (gravity included), world
-  /// How the body moves (derived from the inertia and the spheres, like inverseInertia): one
-  /// isotropic sphere at the centre of mass (kPointSphere), other isotropic bodies, symmetric
-  /// tops (kSymmetricTop + the axis 0-2) and bodies of three different moments.
-  enum Motion : std::uint8_t { kGeneral = 0, kPointSphere = 1, kIsotropic = 2, kSymmetricTop = 3 };
-  std::vector<std::uint8_t> motion;
-  [[nodiscard]] std::size_t size() const { return position.size(); }
-};
-
-/// A wall: a triangle mesh with its own material and a prescribed rigid motion.
-struct Wall {
-  std::string name;
-  TriangleMesh mesh;  ///< in the wall's rest position
-  MaterialId material = 0;
-  WallMotion motion;
-  // state at the current time
-  std::vector<Vec3> worldVertices;
-  /// per triangle, from worldVertices: its corners, their mesh indices and its unit normal (zero
-  /// if degenerate) side by side: the plane test and the closest point of every wall candidate
-  /// read one record instead of the triangle's indices, then three vertices through them
-  struct WorldTriangle {
-    Vec3 a, b, c;  ///< corners, m (a: the plane's anchor)
-    Vec3 normal;
-    // the edges' normals in the plane, pointing in (normal x edge; zero if degenerate): a point
-    // that projects strictly inside has its closest point on the face (the plane's foot)
-    Vec3 inAB, inBC, inCA;
-    std::uint32_t ia, ib, ic;  ///< mesh vertex indices of a, b, c
-  };
-  std::vector<WorldTriangle> worldTriangles;
-  Mat3 rotation = Mat3::Identity();
-  Vec3 translation = Vec3::Zero();
-  Vec3 angularVelocity = Vec3::Zero();  ///< rad/s, world
-  Vec3 velocity = Vec3::Zero();         ///< m/s of the translation
-  std::vector<Vec3> verticesAtRebuild;
-};
-
-/// One wall contact of a sphere (at most kMaxWallContacts per sphere).
-struct WallContact {
-  WallId wall = 0;
-  std::uint32_t triangle = 0;
-  Vec3 normal = Vec3::Zero();    ///< wall -> sphere
-  Vec3 spring = Vec3::Zero();    ///< tangential history, m
-  Vec3 force = Vec3::Zero();     ///< on the sphere, N
-  Vec3 point = Vec3::Zero();     ///< contact point, m
-  double normalForce = 0;        ///< N
-  double tangentialForce = 0;    ///< N
-};
-inline constexpr int kMaxWallContacts = 6;
-
-// plain records of Eigen vectors and numbers: checkpointed as their bytes
-template <>
-struct ArchivedAsBytes<WallContact> : std::true_type {};
-static_assert(sizeof(WallContact) == 2 * sizeof(std::uint32_t) + 4 * sizeof(Vec3) + 2 * sizeof(double),
-              "WallContact has padding: its digest would hash undefined bytes");
-template <>
-struct DigestedAsBytes<WallContact> : std::true_type {};
 static_assert(sizeof(BondType) == 16 * sizeof(double), "BondType has padding: its digest would hash undefined bytes");
 template <>
 struct DigestedAsBytes<BondType> : std::true_type {};
-template <>
-struct ArchivedAsBytes<WallMotion> : std::true_type {};
 template <>
 struct ArchivedAsBytes<GridGeometry> : std::true_type {};
 
@@ -517,6 +433,9 @@ class Simulation {
   // neither); refresh: the kicked angular velocity and sphere velocities too (refreshVelocities)
   static constexpr std::uint8_t kEscapedOutside = 1, kNotFinite = 2;
   std::uint8_t reduceBody(std::size_t b, double halfDt, bool refresh);
+  // phase 2's last part: the range's bodies, each after its spheres' bond terms (gatherSphere),
+  // reduced and kicked (four at a time where the lanes allow); returns their escape bits
+  std::uint8_t reduceBodies(const ThreadRange& r, double halfDt, bool refresh, bool haveBonds);
   // those bits of a body at x moving at v (every component finite: Eigen's allFinite, in scalar tests)
   [[nodiscard]] std::uint8_t stateBits(const Vec3& x, const Vec3& v) const {
     if (!(std::isfinite(x.x()) && std::isfinite(x.y()) && std::isfinite(x.z()) && std::isfinite(v.x()) &&
@@ -541,7 +460,7 @@ class Simulation {
   [[nodiscard]] int symmetricTopAxis(BodyIndex b) const;  // its symmetry axis, -1 if none (or isotropic)
   // bodies [b, b + 4) below hi are four point spheres / four bodies of three spheres each, their
   // spheres consecutive (firstSphere ascends, each body's spheres contiguous): the four-body
-  // paths across SIMD lanes (solver/body_drift_batch.hpp)
+  // paths across SIMD lanes (solver/integrate/body_drift_batch.hpp)
   [[nodiscard]] bool fourPointSpheresAt(std::size_t b, std::size_t hi) const;
   [[nodiscard]] bool fourThreeSphereBodiesAt(std::size_t b, std::size_t hi) const;
   // one isotropic sphere at its centre of mass (its orientation turns no force)
@@ -614,7 +533,7 @@ class Simulation {
     return config_.trialTeams && full > 1 && spheres_.size() < kTeamTrialSpheresPerThread * static_cast<std::size_t>(full);
   }
   static constexpr std::size_t kTeamTrialSpheresPerThread = 2048;
-  TeamTrials teamTrials_;  // (solver/team_trials.hpp: the rounds, the choice, the watch on its rate)
+  TeamTrials teamTrials_;  // (solver/parallel/team_trials.hpp: the rounds, the choice, the watch on its rate)
   // a trial at the next batch: the work of a step changed (a wall set moving or stopped: the
   // drums' and cans' segments start so), so the last choice is stale (between batches only)
   void retrialTeams() { teamTrials_.restart(); }
@@ -681,7 +600,7 @@ class Simulation {
   std::vector<Vec3> scratchSpring_, scratchShift_;
   std::vector<std::uint8_t> scratchActive_;
   std::vector<std::pair<std::uint64_t, std::uint32_t>> cellEntries_, cellEntriesScratch_;  // (cell key, sphere), scratch
-  using PackedSphere = solver::PackedSphere;  // (solver/pair_search_kernel.hpp)
+  using PackedSphere = solver::PackedSphere;  // (solver/neighbour/pair_search_kernel.hpp)
   std::vector<PackedSphere> cellSpheres_;  // the cell bins' members in bin order (rebuildNeighbors)
   // One thread's candidates of a cell in the pair search (searchCandidatePairs): its stencil's
   // members (positions and radii), each with its sphere, the code of its cell's shift and

@@ -22,7 +22,7 @@
 #include <unordered_set>
 
 #include "solver/clump_template.hpp"
-#include "solver/mesh.hpp"
+#include "solver/walls/mesh.hpp"
 #include "solver/pellet_models.hpp"
 #include "solver/scenarios/scenario_run.hpp"
 #include "solver/scenarios/pellet_sample.hpp"

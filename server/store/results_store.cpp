@@ -2,7 +2,7 @@
 #include "server/store/timestamp.hpp"
 
 #include "solver/scenarios/chutes.hpp"
-#include "solver/state_archive.hpp"
+#include "solver/core/state_archive.hpp"
 
 #include <fcntl.h>
 #include <hdf5.h>

@@ -3,7 +3,7 @@
 /// Geometry builders are public so the meshes can be exported as STL and tested.
 #include <atomic>
 
-#include "solver/mesh.hpp"
+#include "solver/walls/mesh.hpp"
 #include "solver/scenarios/scenario.hpp"
 #include "solver/scenarios/scenario_run.hpp"
 

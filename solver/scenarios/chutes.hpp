@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "solver/mesh.hpp"
+#include "solver/walls/mesh.hpp"
 #include "solver/pellet_models.hpp"
 #include "solver/scenarios/chute_layout.hpp"
 #include "solver/scenarios/scenario.hpp"

@@ -6,7 +6,7 @@
 #include <random>
 #include <vector>
 
-#include "solver/bonds.hpp"
+#include "solver/bonds/bonds.hpp"
 #include "solver/pellet_models.hpp"
 #include "solver/simulation.hpp"
 

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "solver/bonds.hpp"
+#include "solver/bonds/bonds.hpp"
 #include "solver/force_statistics.hpp"
 #include "solver/materials.hpp"
 

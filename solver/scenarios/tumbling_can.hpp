@@ -1,7 +1,7 @@
 #pragma once
 /// The EN 15210-1 tumbling can: a steel box with one baffle, rotating about the axis through the
 /// centres of its two large faces (ARCHITECTURE.md, Scenarios).
-#include "solver/mesh.hpp"
+#include "solver/walls/mesh.hpp"
 #include "solver/scenarios/scenario.hpp"
 
 namespace pelletdem::solver::scenarios {

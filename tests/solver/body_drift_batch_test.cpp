@@ -16,9 +16,9 @@
 #include <random>
 #include <vector>
 
-#include "solver/body_drift_batch.hpp"
-#include "solver/pair_contact_batch.hpp"
-#include "solver/rigid_rotation.hpp"
+#include "solver/integrate/body_drift_batch.hpp"
+#include "solver/contact/pair_contact_batch.hpp"
+#include "solver/integrate/rigid_rotation.hpp"
 
 using namespace pelletdem::solver;
 

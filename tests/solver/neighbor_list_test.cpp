@@ -8,7 +8,7 @@
 #include <cstdio>
 #include <random>
 
-#include "solver/cell_grid.hpp"
+#include "solver/neighbour/cell_grid.hpp"
 
 #include "solver/simulation.hpp"
 

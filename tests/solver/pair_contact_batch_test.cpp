@@ -12,7 +12,7 @@
 #include <vector>
 
 #include "solver/hertz_mindlin.hpp"
-#include "solver/pair_contact_batch.hpp"
+#include "solver/contact/pair_contact_batch.hpp"
 
 using namespace pelletdem::solver;
 

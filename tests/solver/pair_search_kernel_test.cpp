@@ -1,4 +1,4 @@
-// The pair search's distance test (solver/pair_search_kernel.hpp): the SIMD forms keep exactly
+// The pair search's distance test (solver/neighbour/pair_search_kernel.hpp): the SIMD forms keep exactly
 // the scalar test's hits, in its order, on random stencils with hits at the cut's edge (to the
 // last bit), NaN candidates and every tail length; the search then finds the same lists.
 #include <gtest/gtest.h>
@@ -8,7 +8,7 @@
 #include <random>
 #include <vector>
 
-#include "solver/pair_search_kernel.hpp"
+#include "solver/neighbour/pair_search_kernel.hpp"
 
 using namespace pelletdem::solver;
 

@@ -1,4 +1,4 @@
-// The batches' barrier (solver/spin_barrier.hpp): no thread passes before all have arrived, with
+// The batches' barrier (solver/parallel/spin_barrier.hpp): no thread passes before all have arrived, with
 // as many threads as cores and with more (the yield and sleep paths), and its spin budget halves
 // after a wait that outlasted it and stays within its bounds.
 #include <gtest/gtest.h>
@@ -8,7 +8,7 @@
 #include <thread>
 #include <vector>
 
-#include "solver/spin_barrier.hpp"
+#include "solver/parallel/spin_barrier.hpp"
 
 using pelletdem::solver::SpinBarrier;
 

@@ -1,4 +1,4 @@
-// The team trials' rule (solver/team_trials.hpp) on given batch times: the rounds and their
+// The team trials' rule (solver/parallel/team_trials.hpp) on given batch times: the rounds and their
 // minimum length, a decisive second round's early end, the choice of the faster team, the next
 // trial 10 s later, a restart (the last choice's round first), and a trial started when the
 // chosen team slows down. (tests/solver/batch_test.cpp runs the trials
@@ -8,7 +8,7 @@
 #include <cmath>
 #include <tuple>
 
-#include "solver/team_trials.hpp"
+#include "solver/parallel/team_trials.hpp"
 
 using namespace pelletdem::solver;
 using Clock = TeamTrials::Clock;

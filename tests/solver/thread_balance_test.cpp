@@ -1,6 +1,6 @@
-// The load balance's rebalance step (solver/thread_balance.hpp): where the shares move for
+// The load balance's rebalance step (solver/parallel/thread_balance.hpp): where the shares move for
 // measured busy times, and that repeated steps reach an even cost for a fixed cost profile.
-#include "solver/thread_balance.hpp"
+#include "solver/parallel/thread_balance.hpp"
 
 #include <gtest/gtest.h>
 

@@ -12,7 +12,7 @@
 #include <limits>
 
 #include "server/api/scenario_api.hpp"
-#include "solver/mesh.hpp"
+#include "solver/walls/mesh.hpp"
 #include "solver/scenarios/chutes.hpp"
 #include "solver/scenarios/fidelity.hpp"
 

@@ -1,7 +1,7 @@
-#include "solver/body_drift_batch.hpp"
+#include "solver/integrate/body_drift_batch.hpp"
 
-#include "solver/pair_contact_batch.hpp"  // pairContactsUseAvx2, batchKernelsUseAvx512
-#include "solver/rigid_rotation.hpp"       // the scalar path's series and product
+#include "solver/contact/pair_contact_batch.hpp"  // pairContactsUseAvx2, batchKernelsUseAvx512
+#include "solver/integrate/rigid_rotation.hpp"       // the scalar path's series and product
 
 #include <cmath>
 #include <limits>

@@ -1,4 +1,4 @@
-#include "solver/bonds.hpp"
+#include "solver/bonds/bonds.hpp"
 
 #include <limits>
 #include <numbers>

@@ -1,4 +1,4 @@
-#include "solver/pair_contact_batch.hpp"
+#include "solver/contact/pair_contact_batch.hpp"
 
 #include <cmath>
 

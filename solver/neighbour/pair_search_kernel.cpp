@@ -1,4 +1,4 @@
-#include "solver/pair_search_kernel.hpp"
+#include "solver/neighbour/pair_search_kernel.hpp"
 
 #if defined(__x86_64__)
 #include <immintrin.h>

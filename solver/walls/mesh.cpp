@@ -1,4 +1,4 @@
-#include "solver/mesh.hpp"
+#include "solver/walls/mesh.hpp"
 
 #include <algorithm>
 #include <cmath>
