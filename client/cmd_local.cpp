@@ -108,7 +108,7 @@ void runImpact(const ImpactArgs& a) {
       .num("tangential_restitution", r.incidentTangentialSpeed > 0
                                          ? r.reboundTangentialSpeed / r.incidentTangentialSpeed
                                          : std::nan(""))
-      .num("effective_youngs", r.record.effectiveYoungs)
+      .num("effective_youngs", r.record.normalStiffness)
       .num("effective_radius", r.record.effectiveRadius)
       .num("effective_mass", r.record.effectiveMass)
       .num("time_step", r.record.timeStep)

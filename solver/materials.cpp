@@ -1,10 +1,12 @@
 #include "solver/materials.hpp"
 
+#include "solver/contact/laws/linear_spring_dashpot/linear_spring_dashpot.hpp"
 #include "solver/normal_impact.hpp"
 #include "solver/number_text.hpp"
 
 #include <cmath>
 #include <numbers>
+#include <utility>
 
 namespace pelletdem::solver {
 namespace {
@@ -34,14 +36,28 @@ double dampingBeta(double restitution) {
   return l / std::sqrt(l * l + std::numbers::pi * std::numbers::pi);
 }
 
+namespace {
+// the laws by name (a new law: its enumerator here, and its lane kernel in
+// contact/contact_laws.hpp)
+constexpr std::pair<NormalLaw, const char*> kNormalLaws[] = {
+    {NormalLaw::HertzTsuji, "hertz_tsuji"},
+    {NormalLaw::HertzTsujiClamped, "hertz_tsuji_clamped"},
+    {NormalLaw::LinearSpringDashpot, "linear_spring_dashpot"},
+};
+}  // namespace
+
 const char* normalLawName(NormalLaw law) {
-  return law == NormalLaw::HertzTsujiClamped ? "hertz_tsuji_clamped" : "hertz_tsuji";
+  for (const auto& [l, name] : kNormalLaws)
+    if (l == law) return name;
+  return "hertz_tsuji";
 }
 
+const char* normalLawNames() { return "hertz_tsuji, hertz_tsuji_clamped, linear_spring_dashpot"; }
+
 NormalLaw normalLawFromName(const std::string& name, const std::string& field) {
-  for (NormalLaw law : {NormalLaw::HertzTsuji, NormalLaw::HertzTsujiClamped})
-    if (name == normalLawName(law)) return law;
-  throw SetupError(field + " must be hertz_tsuji or hertz_tsuji_clamped, got '" + name + "'");
+  for (const auto& [law, n] : kNormalLaws)
+    if (name == n) return law;
+  throw SetupError(field + " must be one of " + normalLawNames() + "; got '" + name + "'");
 }
 
 MaterialId MaterialTable::add(const Material& m) {
@@ -92,16 +108,23 @@ void MaterialTable::finalize() {
       const Material& mb = materials_[b];
       if (!interactionSet_[a * n + b]) continue;  // checked for the pairs in use by hasInteraction
       const Interaction& in = interactions_[a * n + b];
+      if (law_ == NormalLaw::LinearSpringDashpot) {
+        if (!(linearStiffness_ > 0 && std::isfinite(linearStiffness_)))
+          throw SetupError("normal_stiffness must be > 0 N/m under linear_spring_dashpot, got " +
+                           numberText(linearStiffness_));
+        params_[a * n + b] = LinearSpringDashpot::params(linearStiffness_, in);
+        continue;
+      }
       ContactParams p;
-      p.effectiveYoungs = 1.0 / ((1 - ma.poissonRatio * ma.poissonRatio) / ma.youngsModulus +
+      p.normalStiffness = 1.0 / ((1 - ma.poissonRatio * ma.poissonRatio) / ma.youngsModulus +
                                  (1 - mb.poissonRatio * mb.poissonRatio) / mb.youngsModulus);
-      p.effectiveShear =
+      p.tangentialStiffness =
           1.0 / (2 * (2 - ma.poissonRatio) * (1 + ma.poissonRatio) / ma.youngsModulus +
                  2 * (2 - mb.poissonRatio) * (1 + mb.poissonRatio) / mb.youngsModulus);
       p.dampingFactor = dampingFactorFor(in.restitution, law_);
       if (law_ == NormalLaw::HertzTsujiClamped) p.normalFloor = 0.0;
-      p.normalDamping = p.dampingFactor * std::sqrt(2.0 * p.effectiveYoungs);
-      p.tangentialDamping = p.dampingFactor * std::sqrt(8.0 * p.effectiveShear);
+      p.normalDamping = p.dampingFactor * std::sqrt(2.0 * p.normalStiffness);
+      p.tangentialDamping = p.dampingFactor * std::sqrt(8.0 * p.tangentialStiffness);
       p.staticFriction = in.staticFriction;
       p.rollingFriction = in.rollingFriction;
       params_[a * n + b] = p;

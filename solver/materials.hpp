@@ -32,16 +32,23 @@ enum class NormalLaw {
   /// The same with the total normal force clamped at zero (no attraction; LIGGGHTS' limitForce);
   /// its damping is solved at set-up (dampingFactorFor) so that it too measures the input.
   HertzTsujiClamped,
+  /// A linear spring k_n (MaterialTable::setNormalLaw's stiffness) and a dashpot solved from the
+  /// restitution, no clamp (contact/laws/linear_spring_dashpot/).
+  LinearSpringDashpot,
 };
-/// "hertz_tsuji" or "hertz_tsuji_clamped".
+/// "hertz_tsuji", "hertz_tsuji_clamped" or "linear_spring_dashpot".
 const char* normalLawName(NormalLaw law);
+/// The laws' names, comma-separated ("hertz_tsuji, hertz_tsuji_clamped, ...": error messages).
+const char* normalLawNames();
 /// The law by name; throws SetupError naming `field` and the allowed names.
 NormalLaw normalLawFromName(const std::string& name, const std::string& field = "normal_law");
 
 /// Everything the contact kernels need for one material pair, computed once at set-up.
 struct ContactParams {
-  double effectiveYoungs = 0;  ///< E*, Pa
-  double effectiveShear = 0;   ///< G*, Pa
+  /// The law's normal and tangential stiffness: E* and G* (Pa) under the Hertz laws, k_n and
+  /// k_t (N/m) under LinearSpringDashpot
+  double normalStiffness = 0;
+  double tangentialStiffness = 0;
   double dampingFactor = 0;    ///< D of c_n = D sqrt(Sn m*): dampingFactorFor(restitution, law)
   // the damping coefficients without their sqrt(sqrt(R* d) m*) factor, which the kernel takes
   // once for both: c_n = dampingFactor sqrt(S_n m*) with S_n = 2 E* sqrt(R* d), likewise c_t
@@ -70,8 +77,13 @@ class MaterialTable {
   [[nodiscard]] const Material& material(MaterialId id) const { return materials_.at(id); }
   [[nodiscard]] std::size_t size() const { return materials_.size(); }
   [[nodiscard]] const Interaction& interaction(MaterialId a, MaterialId b) const;
-  /// The normal law of every pair (default HertzTsuji); call before finalize.
-  void setNormalLaw(NormalLaw law) { law_ = law; }
+  /// The normal law of every pair (default HertzTsuji) and, for LinearSpringDashpot, its
+  /// stiffness k_n (N/m, > 0; finalize refuses the law without one); call before finalize.
+  void setNormalLaw(NormalLaw law, double linearStiffness = 0) {
+    law_ = law;
+    linearStiffness_ = linearStiffness;
+  }
+  [[nodiscard]] double linearStiffness() const { return linearStiffness_; }
   [[nodiscard]] NormalLaw normalLaw() const { return law_; }
   [[nodiscard]] bool hasInteraction(MaterialId a, MaterialId b) const;
   /// Pre-computes the pair table; call after the last add/setInteraction. Pairs without an
@@ -88,6 +100,7 @@ class MaterialTable {
   std::vector<bool> interactionSet_;
   std::vector<ContactParams> params_;
   NormalLaw law_ = NormalLaw::HertzTsuji;
+  double linearStiffness_ = 0;  // N/m
 };
 
 }  // namespace pelletdem::solver

@@ -53,10 +53,10 @@ TriangleMesh coveringFloor(double xlo, double ylo, double xhi, double yhi) {
 
 }  // namespace
 
-HertzImpact hertzImpact(double effectiveYoungs, double effectiveRadius, double effectiveMass,
+HertzImpact hertzImpact(double normalStiffness, double effectiveRadius, double effectiveMass,
                         double vn) {
   HertzImpact h;
-  const double es = effectiveYoungs, rs = effectiveRadius, ms = effectiveMass;
+  const double es = normalStiffness, rs = effectiveRadius, ms = effectiveMass;
   h.maxOverlap = std::pow(15.0 * ms * vn * vn / (16.0 * es * std::sqrt(rs)), 0.4);
   h.maxNormalForce = 4.0 / 3.0 * es * std::sqrt(rs) * std::pow(h.maxOverlap, 1.5);
   h.contactDuration = 2.868 * std::pow(ms * ms / (rs * es * es * vn), 0.2);
@@ -79,7 +79,7 @@ ImpactRecord simulateImpact(const ImpactSetup& s) {
   r.massA = sphereMass(s.a);
   r.massB = sphereTarget ? sphereMass(*s.b) : 0.0;
   const double ra = s.a.radius, rb = sphereTarget ? s.b->radius : 0.0;
-  r.effectiveYoungs = p.effectiveYoungs;
+  r.normalStiffness = p.normalStiffness;
   r.effectiveRadius = sphereTarget ? ra * rb / (ra + rb) : ra;
   r.effectiveMass = sphereTarget ? r.massA * r.massB / (r.massA + r.massB) : r.massA;
   const Vec3 vb0 = sphereTarget ? s.b->velocity : Vec3::Zero();
@@ -87,7 +87,7 @@ ImpactRecord simulateImpact(const ImpactSetup& s) {
   if (!(vn > 0))
     throw SetupError("impact: sphere a must approach its target along -z (relative normal speed " +
                      numberText(vn) + " m/s)");
-  const HertzImpact h = hertzImpact(r.effectiveYoungs, r.effectiveRadius, r.effectiveMass, vn);
+  const HertzImpact h = hertzImpact(r.normalStiffness, r.effectiveRadius, r.effectiveMass, vn);
   const double dt = s.timeStep > 0 ? s.timeStep : h.contactDuration / 1000.0;
   r.timeStep = dt;
 
@@ -206,7 +206,7 @@ ImpactProbeResult runImpactProbe(const ImpactProbeSpec& s, const FieldNamer& nam
   const ContactParams p = pairParams(sphere, setup.b ? sphere : setup.wall, setup.interaction, s.normalLaw);
   const double m = sphereMass(setup.a);
   const double rs = setup.b ? s.radius / 2 : s.radius, ms = setup.b ? m / 2 : m;
-  const HertzImpact h = hertzImpact(p.effectiveYoungs, rs, ms, out.incidentNormalSpeed);
+  const HertzImpact h = hertzImpact(p.normalStiffness, rs, ms, out.incidentNormalSpeed);
   if (s.timeStep) {
     const double hi = h.contactDuration / 20.0, lo = h.contactDuration / 5e4;
     require(*s.timeStep <= hi && *s.timeStep >= lo, name, "dt",
@@ -216,7 +216,7 @@ ImpactProbeResult runImpactProbe(const ImpactProbeSpec& s, const FieldNamer& nam
     setup.timeStep = *s.timeStep;
   }
   out.record = simulateImpact(setup);
-  out.hertz = hertzImpact(out.record.effectiveYoungs, out.record.effectiveRadius,
+  out.hertz = hertzImpact(out.record.normalStiffness, out.record.effectiveRadius,
                           out.record.effectiveMass, out.incidentNormalSpeed);
   const ImpactRecord& r = out.record;
   const Vec3 rel = r.velocityA - r.velocityB;
@@ -277,7 +277,7 @@ RollProbeResult runRollProbe(const RollProbeSpec& s, const FieldNamer& name) {
                      ", or lower " + fieldName(name, "speed"));
 
   // resting overlap under the weight: no bounce at the start
-  const double d0 = std::pow(3.0 * m * s.gravity / (4.0 * p.effectiveYoungs * std::sqrt(r)), 2.0 / 3.0);
+  const double d0 = std::pow(3.0 * m * s.gravity / (4.0 * p.normalStiffness * std::sqrt(r)), 2.0 / 3.0);
   const double xhi = 1.5 * out.theoryDistance + 20 * r, lo = -20 * r, yz = 20 * r;
   SimulationConfig cfg;
   cfg.timeStep = dt;

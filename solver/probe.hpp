@@ -53,7 +53,7 @@ struct ImpactRecord {
   Vec3 velocityA = Vec3::Zero(), omegaA = Vec3::Zero();  ///< after the collision
   Vec3 velocityB = Vec3::Zero(), omegaB = Vec3::Zero();
   double massA = 0, massB = 0;  ///< kg
-  double effectiveYoungs = 0;   ///< E*, Pa (the solver's pair table)
+  double normalStiffness = 0;   ///< E*, Pa (the solver's pair table)
   double effectiveRadius = 0;   ///< R*, m
   double effectiveMass = 0;     ///< m*, kg
 };
@@ -69,7 +69,7 @@ struct HertzImpact {
   double maxNormalForce = 0;   ///< N
   double contactDuration = 0;  ///< s
 };
-HertzImpact hertzImpact(double effectiveYoungs, double effectiveRadius, double effectiveMass,
+HertzImpact hertzImpact(double normalStiffness, double effectiveRadius, double effectiveMass,
                         double vn);
 
 /// `pelletdem probe impact` input.

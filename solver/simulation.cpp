@@ -4,6 +4,8 @@
 // (core/, neighbour/, contact/, walls/, bonds/, integrate/, parallel/).
 #include "solver/simulation.hpp"
 
+#include "solver/contact/laws/linear_spring_dashpot/linear_spring_dashpot.hpp"
+#include "solver/contact/pair_contact_batch.hpp"
 #include "solver/normal_impact.hpp"
 
 #include <algorithm>
@@ -53,6 +55,8 @@ void Simulation::prepare() {
 
 void Simulation::finalizeTables() {
   materials_.finalize();
+  pairKernel_ = pairContactKernel(materials_.normalLaw());
+  wallKernel_ = wallContactKernel(materials_.normalLaw());
   // every pair of materials that can touch needs an interaction: no silent default
   std::vector<std::uint8_t> used(materials_.size(), 0);
   for (MaterialId m : spheres_.material) used[m] = 1;
@@ -192,7 +196,11 @@ double Simulation::potentialEnergy() const {
 }
 
 double Simulation::elasticEnergy() const {
-  // Hertz normal: U = 8/15 E* sqrt(R*) d^(5/2)
+  // Hertz normal: U = 8/15 E* sqrt(R*) d^(5/2); linear: k_n d^2 / 2
+  const bool linear = materials_.normalLaw() == NormalLaw::LinearSpringDashpot;
+  auto stored = [linear](const ContactParams& p, double rstar, double d) {
+    return linear ? LinearSpringDashpot::elasticEnergy(p, d) : 8.0 / 15.0 * p.normalStiffness * std::sqrt(rstar) * std::pow(d, 2.5);
+  };
   double e = 0;
   for (std::size_t i = 0; i + 1 < pairStart_.size(); ++i)
     for (std::uint32_t k = pairStart_[i]; k < pairStart_[i + 1]; ++k) {
@@ -203,7 +211,7 @@ double Simulation::elasticEnergy() const {
       if (d <= 0) continue;
       const auto& p = materials_.params(spheres_.material[i], spheres_.material[j]);
       const double rstar = spheres_.radius[i] * spheres_.radius[j] / rs;
-      e += 8.0 / 15.0 * p.effectiveYoungs * std::sqrt(rstar) * std::pow(d, 2.5);
+      e += stored(p, rstar, d);
     }
   for (std::size_t i = 0; i < wallCount_.size(); ++i)
     for (int a = 0; a < wallCount_[i]; ++a) {
@@ -212,7 +220,7 @@ double Simulation::elasticEnergy() const {
       const double d = 2 * (spheres_.radius[i] - (spheres_.position[i] - s.point).norm());
       if (d <= 0) continue;
       const auto& p = materials_.params(spheres_.material[i], walls_[s.wall].material);
-      e += 8.0 / 15.0 * p.effectiveYoungs * std::sqrt(spheres_.radius[i]) * std::pow(d, 2.5);
+      e += stored(p, spheres_.radius[i], d);
     }
   return e;
 }
@@ -268,11 +276,17 @@ TimeStepReport Simulation::checkTimeStep(double impactSpeed) const {
   auto consider = [&](MaterialId other, double rstar, double mstar) {
     if (!table.hasInteraction(mat, other)) return;
     const ContactParams& p = table.params(mat, other);
-    if (!(p.effectiveYoungs > 0)) return;
-    const double elastic = 2.868 * std::pow(mstar * mstar / (rstar * p.effectiveYoungs * p.effectiveYoungs * impactSpeed), 0.2);
+    if (!(p.normalStiffness > 0)) return;
+    if (materials_.normalLaw() == NormalLaw::LinearSpringDashpot) {
+      // closed form at any speed; the damping c_n = D sqrt(k_n m*) does not depend on the overlap
+      r.hertzContactTime = std::min(r.hertzContactTime, LinearSpringDashpot::contactTime(p, mstar));
+      r.dampingPerStep = std::max(r.dampingPerStep, p.normalDamping * std::sqrt(mstar) * dt / mstar);
+      return;
+    }
+    const double elastic = 2.868 * std::pow(mstar * mstar / (rstar * p.normalStiffness * p.normalStiffness * impactSpeed), 0.2);
     r.hertzContactTime = std::min(r.hertzContactTime, elastic * scaleFreeImpact(p.dampingFactor, materials_.normalLaw()).durationRatio);
     const double deepest =
-        std::pow(15.0 * mstar * impactSpeed * impactSpeed / (16.0 * p.effectiveYoungs * std::sqrt(rstar)), 0.4);
+        std::pow(15.0 * mstar * impactSpeed * impactSpeed / (16.0 * p.normalStiffness * std::sqrt(rstar)), 0.4);
     const double cn = p.normalDamping * std::sqrt(std::sqrt(rstar * deepest) * mstar);
     r.dampingPerStep = std::max(r.dampingPerStep, cn * dt / mstar);
   };

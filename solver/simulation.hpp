@@ -21,7 +21,7 @@
 #include "solver/core/stores.hpp"
 #include "solver/neighbour/cell_grid.hpp"
 #include "solver/clump_template.hpp"
-#include "solver/hertz_mindlin.hpp"
+#include "solver/contact/laws/hertz_tsuji/hertz_mindlin.hpp"
 #include "solver/materials.hpp"
 #include "solver/walls/mesh.hpp"
 #include "solver/walls/wall.hpp"
@@ -35,6 +35,7 @@
 namespace pelletdem::solver {
 
 struct PairContactBatch;
+struct WallContactBatch;
 struct SymmetricTopBatch;
 
 struct SimulationConfig {
@@ -543,6 +544,10 @@ class Simulation {
 
   SimulationConfig config_;
   MaterialTable materials_;
+  // the contact law's batch kernels on this CPU, chosen with the tables (finalizeTables): the
+  // passes call them a batch at a time, never a law per contact
+  void (*pairKernel_)(PairContactBatch&, int, double) = nullptr;
+  void (*wallKernel_)(WallContactBatch&, int, double, double) = nullptr;
   std::vector<ClumpTemplate> templates_;
   SphereStore spheres_;
   BodyStore bodies_;

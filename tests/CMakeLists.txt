@@ -18,6 +18,7 @@ add_executable(solver_tests
     solver/golden_test.cpp
     solver/neighbor_list_test.cpp
     solver/pair_contact_batch_test.cpp
+    solver/linear_spring_dashpot_test.cpp
     solver/pair_search_kernel_test.cpp
     solver/pellet_models_test.cpp
     solver/periodic_test.cpp

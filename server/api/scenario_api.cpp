@@ -577,6 +577,7 @@ v1::Scenario completeFrom(const sc::ScenarioSpec& s, const v1::Scenario& in) {
   c.set_pellet_model(s.pelletModel);
   c.set_pellet_material(s.pelletMaterial);
   c.set_normal_law(solver::normalLawName(s.normalLaw));
+  if (s.normalStiffness > 0) c.set_normal_stiffness(s.normalStiffness);
   for (const auto& m : s.materials) {
     auto* pm = c.add_materials();
     pm->set_name(m.name);
@@ -782,8 +783,17 @@ PreparedScenario prepareScenario(const v1::Scenario& in, const AdmissionLimits& 
     try {
       s.normalLaw = solver::normalLawFromName(in.normal_law(), P + "normal_law");
     } catch (const solver::SetupError&) {
-      fail(P + "normal_law", "must be hertz_tsuji or hertz_tsuji_clamped, got '" + printable(in.normal_law()) + "'");
+      fail(P + "normal_law",
+           std::string("must be one of ") + solver::normalLawNames() + "; got '" + printable(in.normal_law()) + "'");
     }
+  }
+  if (in.has_normal_stiffness()) {
+    check(P + "normal_stiffness", in.normal_stiffness(), above(0), std::nullopt);
+    if (s.normalLaw != solver::NormalLaw::LinearSpringDashpot)
+      fail(P + "normal_stiffness", "applies to normal_law linear_spring_dashpot only");
+    s.normalStiffness = in.normal_stiffness();
+  } else if (s.normalLaw == solver::NormalLaw::LinearSpringDashpot) {
+    fail(P + "normal_stiffness", "is required with normal_law linear_spring_dashpot (N/m)");
   }
 
   // materials: merged by name into the defaults (lookups by name: linear in the request)

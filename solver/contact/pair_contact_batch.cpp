@@ -1,82 +1,15 @@
 #include "solver/contact/pair_contact_batch.hpp"
 
+#include "solver/contact/contact_laws.hpp"
+#include "solver/contact/lanes.hpp"
+
 #include <cmath>
 
 namespace pelletdem::solver {
 
 namespace {
-// (a . b) as Eigen sums a Vector3d's products: (a0 b0 + a1 b1) + a2 b2
-inline double dot3(double ax, double ay, double az, double bx, double by, double bz) {
-  return (ax * bx + ay * by) + az * bz;
-}
-
-// Hertz-Mindlin for one lane (HertzMindlin::evaluate's operations in its order): the normal
-// force, the tangential spring rotated into the tangent plane and advanced, the tangential force
-// on the Coulomb limit when sliding. Every branch a select, for `omp simd`.
-struct LaneForce {
-  double fn;                 // along the normal after the law's floor (signed), N
-  double fnMag;              // |fn|, N
-  double ftx, fty, ftz;      // tangential force, N
-  double ft2;                // |Ft|^2 as the scalar kernel reports it, N^2
-  double limit;              // mu_s |Fn|, N
-  bool sliding;
-  double sx, sy, sz;         // the spring after the step, m
-};
-__attribute__((always_inline)) inline LaneForce hertzMindlinLane(double nx, double ny, double nz, double overlap,
-                                                                 double rvx, double rvy, double rvz, double sx,
-                                                                 double sy, double sz, double effRadius,
-                                                                 double effMass, double youngs, double normalDamping,
-                                                                 double shear, double tangentialDamping,
-                                                                 double staticFriction, double normalFloor,
-                                                                 double hdt) {
-  LaneForce o;
-  // normal force: Fn = 4/3 E* sqrt(R*) d^3/2 - c_n v_n, at least the law's floor (0 or -inf)
-  const double sqrtRd = std::sqrt(effRadius * overlap);
-  const double fnElastic = (4.0 / 3.0) * youngs * sqrtRd * overlap;
-  const double vn = dot3(rvx, rvy, rvz, nx, ny, nz);  // > 0 separating
-  const double dampRoot = std::sqrt(sqrtRd * effMass);
-  const double fnRaw = fnElastic - normalDamping * dampRoot * vn;
-  o.fn = fnRaw < normalFloor ? normalFloor : fnRaw;
-  o.fnMag = std::abs(o.fn);
-
-  // tangential spring: rotated into the tangent plane keeping its length, then advanced
-  const double len0sq = dot3(sx, sy, sz, sx, sy, sz);
-  const double sn = dot3(sx, sy, sz, nx, ny, nz);
-  const double px = sx - sn * nx, py = sy - sn * ny, pz = sz - sn * nz;
-  const double len1sq = dot3(px, py, pz, px, py, pz);
-  const double rescale = std::sqrt(len0sq / len1sq);
-  const bool rotate = len0sq > 0, scaled = len1sq > 0;
-  const double qx = px * rescale, qy = py * rescale, qz = pz * rescale;
-  sx = rotate ? (scaled ? qx : px) : sx;
-  sy = rotate ? (scaled ? qy : py) : sy;
-  sz = rotate ? (scaled ? qz : pz) : sz;
-  const double vtx = rvx - vn * nx, vty = rvy - vn * ny, vtz = rvz - vn * nz;
-  sx = sx + vtx * hdt;
-  sy = sy + vty * hdt;
-  sz = sz + vtz * hdt;
-  const double st = 8.0 * shear * sqrtRd;
-  const double ct = tangentialDamping * dampRoot;
-  double ftx = -st * sx - ct * vtx, fty = -st * sy - ct * vty, ftz = -st * sz - ct * vtz;
-  const double limit = staticFriction * o.fnMag;
-  const double ft2 = dot3(ftx, fty, ftz, ftx, fty, ftz);
-  // gross sliding: the force on the Coulomb limit, the spring carrying exactly that force
-  const bool sliding = ft2 > limit * limit;
-  const double toLimit = limit / std::sqrt(ft2);
-  const double lx = ftx * toLimit, ly = fty * toLimit, lz = ftz * toLimit;
-  o.ftx = sliding ? lx : ftx;
-  o.fty = sliding ? ly : fty;
-  o.ftz = sliding ? lz : ftz;
-  const double invSt = -1.0 / st;
-  const bool stiff = st > 0;
-  const double kx = o.ftx * invSt, ky = o.fty * invSt, kz = o.ftz * invSt;
-  o.sx = sliding ? (stiff ? kx : 0.0) : sx;
-  o.sy = sliding ? (stiff ? ky : 0.0) : sy;
-  o.sz = sliding ? (stiff ? kz : 0.0) : sz;
-  o.ft2 = sliding ? limit * limit : ft2;
-  o.limit = limit;
-  o.sliding = sliding;
-  return o;
-}
+using lanes::dot3;
+using lanes::LaneForce;
 
 // Rolling friction on i (HertzMindlin::rollingTorqueCapped with lever `lever`, `fn` = |Fn|):
 // none (the scalar kernel's Vec3::Zero(): +0 in every component) without rotation, rolling
@@ -98,7 +31,9 @@ __attribute__((always_inline)) inline LaneVector rollingLane(double rox, double 
           rolls ? (resists ? (pressed ? cz : 0.0) : 0.0) : 0.0};
 }
 
-// The pair kernel, lane by lane (every lane independent: `omp simd` may run them side by side).
+// The pair kernel of law `Law`, lane by lane (every lane independent: `omp simd` may run them
+// side by side).
+template <class Law>
 __attribute__((always_inline)) inline void evaluateLanes(PairContactBatch& b, int n, double hdt) {
 #pragma omp simd
   for (int l = 0; l < n; ++l) {
@@ -121,8 +56,8 @@ __attribute__((always_inline)) inline void evaluateLanes(PairContactBatch& b, in
     const double rvz = (b.viz[l] + (wix * aiy - wiy * aix)) - (b.vjz[l] + (wjx * ajy - wjy * ajx));
     const double rox = wix - wjx, roy = wiy - wjy, roz = wiz - wjz;
 
-    const LaneForce c = hertzMindlinLane(nx, ny, nz, overlap, rvx, rvy, rvz, b.sx[l], b.sy[l], b.sz[l],
-                                         b.effRadius[l], b.effMass[l], b.youngs[l], b.normalDamping[l], b.shear[l],
+    const LaneForce c = Law::lane(nx, ny, nz, overlap, rvx, rvy, rvz, b.sx[l], b.sy[l], b.sz[l],
+                                         b.effRadius[l], b.effMass[l], b.normalStiffness[l], b.normalDamping[l], b.tangentialStiffness[l],
                                          b.tangentialDamping[l], b.staticFriction[l], b.normalFloor[l], hdt);
     b.sx[l] = c.sx;
     b.sy[l] = c.sy;
@@ -151,14 +86,15 @@ __attribute__((always_inline)) inline void evaluateLanes(PairContactBatch& b, in
   }
 }
 
-// The wall kernel, lane by lane.
+// The wall kernel of law `Law`, lane by lane.
+template <class Law>
 __attribute__((always_inline)) inline void evaluateWallLanes(WallContactBatch& b, int n, double hdt, double timeStep) {
 #pragma omp simd
   for (int l = 0; l < n; ++l) {
     const double nx = b.nx[l], ny = b.ny[l], nz = b.nz[l];
-    const LaneForce c = hertzMindlinLane(nx, ny, nz, b.overlap[l], b.rvx[l], b.rvy[l], b.rvz[l], b.sx[l], b.sy[l],
-                                         b.sz[l], b.effRadius[l], b.effMass[l], b.youngs[l], b.normalDamping[l],
-                                         b.shear[l], b.tangentialDamping[l], b.staticFriction[l], b.normalFloor[l],
+    const LaneForce c = Law::lane(nx, ny, nz, b.overlap[l], b.rvx[l], b.rvy[l], b.rvz[l], b.sx[l], b.sy[l],
+                                         b.sz[l], b.effRadius[l], b.effMass[l], b.normalStiffness[l], b.normalDamping[l],
+                                         b.tangentialStiffness[l], b.tangentialDamping[l], b.staticFriction[l], b.normalFloor[l],
                                          hdt);
     b.sx[l] = c.sx;
     b.sy[l] = c.sy;
@@ -185,22 +121,34 @@ __attribute__((always_inline)) inline void evaluateWallLanes(WallContactBatch& b
 #if defined(__x86_64__) && !defined(__AVX2__)
 #define PELLETDEM_AVX2_CLONE 1
 // AVX2 (4 lanes). No FMA: the same roundings as the baseline.
+template <class Law>
 __attribute__((target("avx2"))) void evaluateLanesAvx2(PairContactBatch& b, int n, double hdt) {
-  evaluateLanes(b, n, hdt);
+  evaluateLanes<Law>(b, n, hdt);
 }
+template <class Law>
 __attribute__((target("avx2"))) void evaluateWallLanesAvx2(WallContactBatch& b, int n, double hdt, double timeStep) {
-  evaluateWallLanes(b, n, hdt, timeStep);
+  evaluateWallLanes<Law>(b, n, hdt, timeStep);
 }
 // AVX-512 (8 lanes). No FMA either: the file is built with -ffp-contract=off.
 #define PELLETDEM_AVX512_TARGET __attribute__((target("avx512f,avx512dq,avx512vl")))
-PELLETDEM_AVX512_TARGET void evaluateLanesAvx512(PairContactBatch& b, int n, double hdt) { evaluateLanes(b, n, hdt); }
+template <class Law>
+PELLETDEM_AVX512_TARGET void evaluateLanesAvx512(PairContactBatch& b, int n, double hdt) {
+  evaluateLanes<Law>(b, n, hdt);
+}
+template <class Law>
 PELLETDEM_AVX512_TARGET void evaluateWallLanesAvx512(WallContactBatch& b, int n, double hdt, double timeStep) {
-  evaluateWallLanes(b, n, hdt, timeStep);
+  evaluateWallLanes<Law>(b, n, hdt, timeStep);
 }
 #endif
+template <class Law>
+void evaluateLanesBaseline(PairContactBatch& b, int n, double hdt) {
+  evaluateLanes<Law>(b, n, hdt);
+}
+template <class Law>
+void evaluateWallLanesBaseline(WallContactBatch& b, int n, double hdt, double timeStep) {
+  evaluateWallLanes<Law>(b, n, hdt, timeStep);
+}
 }  // namespace
-
-void evaluatePairContactsBaseline(PairContactBatch& b, int n, double hdt) { evaluateLanes(b, n, hdt); }
 
 bool pairContactsUseAvx2() {
 #ifdef PELLETDEM_AVX2_CLONE
@@ -221,24 +169,39 @@ bool batchKernelsUseAvx512() {
 #endif
 }
 
-void evaluatePairContacts(PairContactBatch& b, int n, double hdt) {
+PairContactKernel pairContactKernel(NormalLaw law, bool baseline) {
+  return withLaneKernel(law, [baseline](auto lanes) -> PairContactKernel {
+    using Law = decltype(lanes);
 #ifdef PELLETDEM_AVX2_CLONE
-  if (batchKernelsUseAvx512()) return evaluateLanesAvx512(b, n, hdt);
-  if (pairContactsUseAvx2()) return evaluateLanesAvx2(b, n, hdt);
+    if (!baseline && batchKernelsUseAvx512()) return &evaluateLanesAvx512<Law>;
+    if (!baseline && pairContactsUseAvx2()) return &evaluateLanesAvx2<Law>;
 #endif
-  evaluateLanes(b, n, hdt);
+    (void)baseline;
+    return &evaluateLanesBaseline<Law>;
+  });
 }
 
-void evaluateWallContactsBaseline(WallContactBatch& b, int n, double hdt, double timeStep) {
-  evaluateWallLanes(b, n, hdt, timeStep);
+WallContactKernel wallContactKernel(NormalLaw law, bool baseline) {
+  return withLaneKernel(law, [baseline](auto lanes) -> WallContactKernel {
+    using Law = decltype(lanes);
+#ifdef PELLETDEM_AVX2_CLONE
+    if (!baseline && batchKernelsUseAvx512()) return &evaluateWallLanesAvx512<Law>;
+    if (!baseline && pairContactsUseAvx2()) return &evaluateWallLanesAvx2<Law>;
+#endif
+    (void)baseline;
+    return &evaluateWallLanesBaseline<Law>;
+  });
 }
 
+void evaluatePairContacts(PairContactBatch& b, int n, double hdt) { pairContactKernel(NormalLaw::HertzTsuji)(b, n, hdt); }
+void evaluatePairContactsBaseline(PairContactBatch& b, int n, double hdt) {
+  evaluateLanesBaseline<HertzTsujiLanes>(b, n, hdt);
+}
 void evaluateWallContacts(WallContactBatch& b, int n, double hdt, double timeStep) {
-#ifdef PELLETDEM_AVX2_CLONE
-  if (batchKernelsUseAvx512()) return evaluateWallLanesAvx512(b, n, hdt, timeStep);
-  if (pairContactsUseAvx2()) return evaluateWallLanesAvx2(b, n, hdt, timeStep);
-#endif
-  evaluateWallLanes(b, n, hdt, timeStep);
+  wallContactKernel(NormalLaw::HertzTsuji)(b, n, hdt, timeStep);
+}
+void evaluateWallContactsBaseline(WallContactBatch& b, int n, double hdt, double timeStep) {
+  evaluateWallLanesBaseline<HertzTsujiLanes>(b, n, hdt, timeStep);
 }
 
 }  // namespace pelletdem::solver

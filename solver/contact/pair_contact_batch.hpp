@@ -29,7 +29,7 @@ struct PairContactBatch {
   alignas(64) double sx[kLanes], sy[kLanes], sz[kLanes];  ///< tangential spring (history), m: in and out
   alignas(64) double effRadius[kLanes], effMass[kLanes], rollCapRate[kLanes];  ///< R* m, m* kg, kg m^2/s
   // the pair's ContactParams
-  alignas(64) double youngs[kLanes], normalDamping[kLanes], shear[kLanes], tangentialDamping[kLanes];
+  alignas(64) double normalStiffness[kLanes], normalDamping[kLanes], tangentialStiffness[kLanes], tangentialDamping[kLanes];
   alignas(64) double staticFriction[kLanes], rollingFriction[kLanes], normalFloor[kLanes];
   // outputs
   alignas(64) double fx[kLanes], fy[kLanes], fz[kLanes];     ///< force on i (j gets -f), N
@@ -42,10 +42,14 @@ struct PairContactBatch {
 
 /// Evaluates lanes [0, n) of `b` (n <= kLanes) with the history advancing over `historyDt` s
 /// (0: the set-up evaluation, history stays). Pre: each lane's spheres overlap.
-/// Where the CPU has AVX2 (chosen once, at the first call) it runs 4 lanes at a time, else the
-/// build's baseline (x86-64: SSE2, 2 lanes).
+using PairContactKernel = void (*)(PairContactBatch& b, int n, double historyDt);
+/// The pair kernel of `law` on this CPU, chosen once per pass (contact/contact_laws.hpp): the
+/// AVX-512 path (8 lanes at a time) or the AVX2 one (4) where the CPU has them, else the build's
+/// baseline (x86-64: SSE2, 2 lanes); `baseline`: the baseline whatever the CPU (tests: every
+/// path gives the same bits).
+PairContactKernel pairContactKernel(NormalLaw law, bool baseline = false);
+/// pairContactKernel(HertzTsuji) and its baseline, called once.
 void evaluatePairContacts(PairContactBatch& b, int n, double historyDt);
-/// The baseline code path whatever the CPU (tests: both paths give the same bits).
 void evaluatePairContactsBaseline(PairContactBatch& b, int n, double historyDt);
 /// Whether evaluatePairContacts takes the AVX2 path on this CPU.
 bool pairContactsUseAvx2();
@@ -56,9 +60,9 @@ bool batchKernelsUseAvx512();
 /// The material pair's parameters into lane `l` of either batch.
 template <class Batch>
 inline void putContactParams(Batch& b, int l, const ContactParams& p) {
-  b.youngs[l] = p.effectiveYoungs;
+  b.normalStiffness[l] = p.normalStiffness;
   b.normalDamping[l] = p.normalDamping;
-  b.shear[l] = p.effectiveShear;
+  b.tangentialStiffness[l] = p.tangentialStiffness;
   b.tangentialDamping[l] = p.tangentialDamping;
   b.staticFriction[l] = p.staticFriction;
   b.rollingFriction[l] = p.rollingFriction;
@@ -80,7 +84,7 @@ struct WallContactBatch {
   alignas(64) double sx[kLanes], sy[kLanes], sz[kLanes];     ///< tangential spring (history), m: in and out
   alignas(64) double effRadius[kLanes], effMass[kLanes];     ///< the sphere's radius (m) and body mass (kg)
   alignas(64) double rollInertia[kLanes];                    ///< inertia resisting rolling, kg m^2
-  alignas(64) double youngs[kLanes], normalDamping[kLanes], shear[kLanes], tangentialDamping[kLanes];
+  alignas(64) double normalStiffness[kLanes], normalDamping[kLanes], tangentialStiffness[kLanes], tangentialDamping[kLanes];
   alignas(64) double staticFriction[kLanes], rollingFriction[kLanes], normalFloor[kLanes];
   // outputs
   alignas(64) double fx[kLanes], fy[kLanes], fz[kLanes];     ///< force on the sphere, N
@@ -94,6 +98,9 @@ struct WallContactBatch {
 /// Evaluates lanes [0, n) of `b` with the history advancing over `historyDt` s (0: the set-up
 /// evaluation) and the rolling torque capped for a time step of `timeStep` s. Pre: each lane
 /// overlaps. AVX2 where the CPU has it, as evaluatePairContacts.
+using WallContactKernel = void (*)(WallContactBatch& b, int n, double historyDt, double timeStep);
+/// The wall kernel of `law`, as pairContactKernel.
+WallContactKernel wallContactKernel(NormalLaw law, bool baseline = false);
 void evaluateWallContacts(WallContactBatch& b, int n, double historyDt, double timeStep);
 void evaluateWallContactsBaseline(WallContactBatch& b, int n, double historyDt, double timeStep);
 

@@ -78,7 +78,7 @@ void Simulation::crossPairForces(int me, int nt) {
   std::uint32_t pairOf[PairContactBatch::kLanes];
   int n = 0;
   auto evaluate = [&] {
-    evaluatePairContacts(batch, n, historyDt_);
+    pairKernel_(batch, n, historyDt_);
     for (int l = 0; l < n; ++l) {
       const std::uint32_t k = pairOf[l];
       keepPairContact(batch, l, k);
@@ -118,7 +118,7 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
   }
   // Two passes over a chunk of candidates: the first finds the touching pairs (and ends the
   // contacts that parted), the second evaluates them together, one batch across SIMD lanes
-  // (evaluatePairContacts), and adds their forces in the pairs' order: the sums are the same.
+  // (pairKernel_: the law's kernel), and adds their forces in the pairs' order: the sums are the same.
   // Most candidates do not touch (a can: 1 in 8, a dense drum: 1 in 3): a "touching?" branch
   // around each contact would keep it out of the batch and be mispredicted.
   // A full chunk is evaluated one chunk later, in order: when it fills, what its gather and sums
@@ -134,7 +134,7 @@ void Simulation::ownPairForces(const ThreadRange& r, const ThreadPairs& tp) {
     int n = 0;
     for (int q = 0; q < nTouching; ++q)
       if (pairJ_[touching[q].k] < shi) gatherPairContact(batch, n++, touching[q], perContact);
-    evaluatePairContacts(batch, n, historyDt_);
+    pairKernel_(batch, n, historyDt_);
     int l = 0;
     for (int q = 0; q < nTouching; ++q) {
       const TouchingPair& c = touching[q];

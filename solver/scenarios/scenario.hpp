@@ -106,6 +106,7 @@ struct ScenarioSpec {
   std::string pelletModel = "simple";
   std::string pelletMaterial = "pellet";
   NormalLaw normalLaw = NormalLaw::HertzTsuji;  ///< every contact's normal law (PHYSICS.md section 2)
+  double normalStiffness = 0;  ///< k_n of every contact under LinearSpringDashpot, N/m (0: unset)
   std::vector<Material> materials;          ///< default: pellet and steel (paper Table 2)
   std::vector<InteractionSpec> interactions;  ///< default: pellet-pellet, pellet-steel
   BondParams bond;

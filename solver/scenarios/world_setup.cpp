@@ -8,7 +8,7 @@ namespace pelletdem::solver::scenarios {
 
 void addMaterials(Simulation& sim, const ScenarioSpec& spec) {
   if (spec.materials.empty()) throw SetupError("scenario.materials must not be empty");
-  sim.materials().setNormalLaw(spec.normalLaw);
+  sim.materials().setNormalLaw(spec.normalLaw, spec.normalStiffness);
   for (std::size_t i = 0; i < spec.materials.size(); ++i) {
     validateMaterial(spec.materials[i], "scenario.materials[" + std::to_string(i) + "]");
     sim.materials().add(spec.materials[i]);

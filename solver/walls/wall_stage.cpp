@@ -122,7 +122,7 @@ void Simulation::wallForces(std::size_t slo, std::size_t shi, WallWork& work) {
   WallContactBatch batch;
   int nb = 0;
   auto flush = [&] {
-    evaluateWallContacts(batch, nb, dt, config_.timeStep);
+    wallKernel_(batch, nb, dt, config_.timeStep);
     for (int l = 0; l < nb; ++l) {
       WallContact& s = wallSlots_[batch.slot[l]];
       s.spring = Vec3(batch.sx[l], batch.sy[l], batch.sz[l]);

@@ -11,7 +11,7 @@
 #include <random>
 #include <vector>
 
-#include "solver/hertz_mindlin.hpp"
+#include "solver/contact/laws/hertz_tsuji/hertz_mindlin.hpp"
 #include "solver/contact/pair_contact_batch.hpp"
 
 using namespace pelletdem::solver;
@@ -101,10 +101,10 @@ std::vector<Lane> lanes(std::size_t count) {
     c.effMass = 1e-3 * (0.5 + u01(rng));
     // capped rolling (a small cap rate) and free rolling
     c.rollCapRate = (q % 5 == 3) ? 1e-9 : 1e-3 * (0.5 + u01(rng));
-    c.p.effectiveYoungs = 2e7 * (0.5 + u01(rng));
-    c.p.effectiveShear = 0.4 * c.p.effectiveYoungs;
-    c.p.normalDamping = 0.5 * std::sqrt(2 * c.p.effectiveYoungs);
-    c.p.tangentialDamping = 0.5 * std::sqrt(8 * c.p.effectiveShear);
+    c.p.normalStiffness = 2e7 * (0.5 + u01(rng));
+    c.p.tangentialStiffness = 0.4 * c.p.normalStiffness;
+    c.p.normalDamping = 0.5 * std::sqrt(2 * c.p.normalStiffness);
+    c.p.tangentialDamping = 0.5 * std::sqrt(8 * c.p.tangentialStiffness);
     c.p.staticFriction = (q % 2 == 0) ? 0.05 : 0.8;  // mostly sliding, mostly sticking
     c.p.rollingFriction = (q % 6 == 4) ? 0.0 : 0.03;
     if (q % 13 == 6) c.vi = c.vj + c.d.normalized() * 50.0;  // separating fast: Fn < 0 or clamped to 0

@@ -4,7 +4,7 @@
 /// the tangential spring is the caller's contact history.
 #include <cmath>
 
-#include "solver/materials.hpp"
+#include "solver/materials.hpp"  // ContactParams, NormalLaw
 #include "solver/vec.hpp"
 
 namespace pelletdem::solver {
@@ -43,7 +43,7 @@ struct HertzMindlin {
     ContactForce out;
     const double sqrtRd = std::sqrt(k.effRadius * k.overlap);
     // eq. (Fn = 4/3 E* sqrt(R*) d^3/2), Sn = 2 E* sqrt(R* d)
-    const double fnElastic = (4.0 / 3.0) * p.effectiveYoungs * sqrtRd * k.overlap;
+    const double fnElastic = (4.0 / 3.0) * p.normalStiffness * sqrtRd * k.overlap;
     const double vn = k.relVelocity.dot(k.normal);  // > 0 separating
     // c_n = beta' sqrt(S_n m*), c_t = beta' sqrt(S_t m*): one root for both (see ContactParams)
     const double dampRoot = std::sqrt(sqrtRd * k.effMass);
@@ -51,9 +51,20 @@ struct HertzMindlin {
     double fn = fnElastic - cn * vn;
     if (fn < p.normalFloor) fn = p.normalFloor;
     out.normalForce = fn;
-    const double fnMag = std::abs(fn);
-    out.normalMagnitude = fnMag;
+    out.normalMagnitude = std::abs(fn);
 
+    // S_t = 8 G* sqrt(R* d), c_t = beta' sqrt(S_t m*)
+    tangential(out, k, vn, 8.0 * p.tangentialStiffness * sqrtRd, p.tangentialDamping * dampRoot, p.staticFriction, dt,
+               spring);
+    return out;
+  }
+
+  /// The tangential part of every law's scalar kernel, into `out` (out.normalMagnitude set):
+  /// the spring rotated into the current tangent plane keeping its length, advanced by vt dt,
+  /// Ft = -st s - ct vt (st N/m, ct N s/m), on the Coulomb limit mu |Fn| when sliding.
+  __attribute__((always_inline)) static void tangential(ContactForce& out, const ContactKinematics& k, double vn,
+                                                        double st, double ct, double staticFriction, double dt,
+                                                        Vec3& spring) {
     // Tangential spring: rotate into the current tangent plane keeping its length (one root:
     // the ratio of the squared lengths).
     const double len0sq = spring.squaredNorm();
@@ -64,10 +75,8 @@ struct HertzMindlin {
     }
     const Vec3 vt = k.relVelocity - vn * k.normal;
     spring += vt * dt;
-    const double st = 8.0 * p.effectiveShear * sqrtRd;
-    const double ct = p.tangentialDamping * dampRoot;
     Vec3 ft = -st * spring - ct * vt;
-    const double limit = p.staticFriction * fnMag;  // (LIGGGHTS: xmu |Fn|)
+    const double limit = staticFriction * out.normalMagnitude;  // (LIGGGHTS: xmu |Fn|)
     // squared lengths decide (no root on the branch's path); the root is for the report
     const double ft2 = ft.squaredNorm();
     if (ft2 > limit * limit) {
@@ -84,7 +93,6 @@ struct HertzMindlin {
       out.tangentialSquared = ft2;
     }
     out.tangentialForce = ft;
-    return out;
   }
 
   /// Constant directional torque rolling friction on body i: tau = -mu_r |Fn| R_i w_hat
