@@ -4,6 +4,8 @@
 // pair constants, owners). Pre (load): a world set up as the saved one.
 #include "solver/simulation.hpp"
 
+#include <string>
+
 namespace pelletdem::solver {
 
 
@@ -18,27 +20,14 @@ constexpr std::uint32_t kStateVersion = 2;  // 2: pair image shifts (periodic wo
 template <class Archive, class Self>
 void Simulation::archiveState(Archive& a, Self& self) {
   a.section("spheres");
-  a.values("spheres.position", self.spheres_.position);
-  a.values("spheres.velocity", self.spheres_.velocity);
-  a.values("spheres.radius", self.spheres_.radius);
-  a.values("spheres.body", self.spheres_.body);
-  a.values("spheres.pellet", self.spheres_.pellet);
-  a.values("spheres.material", self.spheres_.material);
-  a.values("spheres.localOffset", self.spheres_.localOffset);
-  a.values("spheres.force", self.spheres_.force);
-  a.values("spheres.torque", self.spheres_.torque);
+  // (the stores' column lists: every saved column, in their order)
+  SphereStore::forEachColumn(self.spheres_, [&a](const char* name, auto& column) {
+    a.values(std::string("spheres.") + name, column);
+  });
   a.section("bodies");
-  a.values("bodies.position", self.bodies_.position);
-  a.values("bodies.velocity", self.bodies_.velocity);
-  a.values("bodies.orientation", self.bodies_.orientation);
-  a.values("bodies.angularMomentum", self.bodies_.angularMomentum);
-  a.values("bodies.angularVelocity", self.bodies_.angularVelocity);
-  a.values("bodies.mass", self.bodies_.mass);
-  a.values("bodies.principalInertia", self.bodies_.principalInertia);
-  a.values("bodies.firstSphere", self.bodies_.firstSphere);
-  a.values("bodies.sphereCount", self.bodies_.sphereCount);
-  a.values("bodies.force", self.bodies_.force);
-  a.values("bodies.torque", self.bodies_.torque);
+  BodyStore::forEachColumn(self.bodies_, [&a](const char* name, auto& column, BodyStore::Column kind) {
+    if (kind != BodyStore::Column::Derived) a.values(std::string("bodies.") + name, column);
+  });
   a.section("bonds");
   a.values("bonds.a", self.bonds_.a);
   a.values("bonds.b", self.bonds_.b);

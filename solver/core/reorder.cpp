@@ -152,30 +152,12 @@ void Simulation::applyBodyOrder(const std::vector<BodyIndex>& order) {
   for (std::size_t i = 0; i < sphereNewToOld.size(); ++i) sphereOldToNew[sphereNewToOld[i]] = static_cast<std::uint32_t>(i);
   const std::vector<std::uint32_t> bodyNewToOld(order.begin(), order.end());
   const int team = teamSize();
-  gatherInto(bodies_.position, bodyNewToOld, team);
-  gatherInto(bodies_.velocity, bodyNewToOld, team);
-  gatherInto(bodies_.orientation, bodyNewToOld, team);
-  gatherInto(bodies_.rotation, bodyNewToOld, team);
-  gatherInto(bodies_.angularMomentum, bodyNewToOld, team);
-  gatherInto(bodies_.angularVelocity, bodyNewToOld, team);
-  gatherInto(bodies_.mass, bodyNewToOld, team);
-  gatherInto(bodies_.principalInertia, bodyNewToOld, team);
-  gatherInto(bodies_.inverseInertia, bodyNewToOld, team);
-  gatherInto(bodies_.sphereCount, bodyNewToOld, team);
-  gatherInto(bodies_.force, bodyNewToOld, team);
-  gatherInto(bodies_.torque, bodyNewToOld, team);
-  gatherInto(bodies_.motion, bodyNewToOld, team);
+  BodyStore::forEachColumn(bodies_, [&](const char*, auto& column, BodyStore::Column kind) {
+    if (kind != BodyStore::Column::Index) gatherInto(column, bodyNewToOld, team);
+  });
   bodies_.firstSphere = std::move(newFirst);
-  gatherInto(spheres_.position, sphereNewToOld, team);
-  gatherInto(spheres_.velocity, sphereNewToOld, team);
-  gatherInto(spheres_.radius, sphereNewToOld, team);
-  gatherInto(spheres_.body, sphereNewToOld, team);
+  SphereStore::forEachColumn(spheres_, [&](const char*, auto& column) { gatherInto(column, sphereNewToOld, team); });
   for (auto& b : spheres_.body) b = bodyOldToNew[b];
-  gatherInto(spheres_.material, sphereNewToOld, team);
-  gatherInto(spheres_.localOffset, sphereNewToOld, team);
-  gatherInto(spheres_.force, sphereNewToOld, team);
-  gatherInto(spheres_.torque, sphereNewToOld, team);
-  gatherInto(spheres_.pellet, sphereNewToOld, team);
   // bonds whose spheres both survive, grouped in the new pellet order
   std::vector<std::uint32_t> bondOrder;
   for (std::size_t k = 0; k < bonds_.size(); ++k)

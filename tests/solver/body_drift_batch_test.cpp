@@ -1,4 +1,4 @@
-// The batched symmetric-top drift (solver/body_drift_batch.*) against the scalar path of
+// The batched symmetric-top drift (solver/integrate/body_drift_batch.*) against the scalar path of
 // Simulation::kickAndDriftBodies (the half kick, turnedSymmetricTop, the rotation matrix,
 // symmetricTopOmega and the spheres' placement as setSpheresFromRotation writes it; the turn
 // itself is verified against the closed-form top in tests/solver/clumps_test.cpp): the same bits

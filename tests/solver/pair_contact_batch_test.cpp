@@ -1,4 +1,4 @@
-// The batched sphere-sphere contact kernel (solver/pair_contact_batch.*) against the scalar
+// The batched sphere-sphere contact kernel (solver/contact/pair_contact_batch.*) against the scalar
 // Hertz-Mindlin kernel (HertzMindlin::evaluate + rollingTorqueCapped, verified against Hertz
 // theory in the impact and Chung & Ooi tests): the same bits for every lane, on the AVX2 path
 // and on the baseline path, in every branch (sticking, sliding, no history, capped and free
