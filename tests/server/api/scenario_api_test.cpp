@@ -12,7 +12,7 @@
 #include <limits>
 
 #include "server/api/scenario_api.hpp"
-#include "solver/mesh.hpp"
+#include "solver/walls/mesh.hpp"
 #include "solver/scenarios/chutes.hpp"
 #include "solver/scenarios/fidelity.hpp"
 
@@ -135,7 +135,13 @@ const BadCase kBad[] = {
      R"({"fidelity": "quick", "chute": {"type": "hood", "beltWidth": 0.1, "massFlowRate": 87, "feedLength": 1}})",
      "scenario.chute.feed_length", " m for mass_flow_rate 87 t/h over belt_width 0.1 m at belt_speed 4 m/s (got 1)"},
     {"UnknownNormalLaw", R"({"normalLaw": "linear", "tumblingCan": {}})", "scenario.normal_law",
-     "must be hertz_tsuji or hertz_tsuji_clamped, got 'linear'"},
+     "must be one of hertz_tsuji, hertz_tsuji_clamped, linear_spring_dashpot; got 'linear'"},
+    {"LinearLawWithoutStiffness", R"({"normalLaw": "linear_spring_dashpot", "tumblingCan": {}})",
+     "scenario.normal_stiffness", "is required with normal_law linear_spring_dashpot"},
+    {"LinearLawNegativeStiffness", R"({"normalLaw": "linear_spring_dashpot", "normalStiffness": -1, "tumblingCan": {}})",
+     "scenario.normal_stiffness", "must be > 0, got -1"},
+    {"StiffnessWithoutTheLinearLaw", R"({"normalStiffness": 1e5, "tumblingCan": {}})", "scenario.normal_stiffness",
+     "applies to normal_law linear_spring_dashpot only"},
     {"RestitutionAboveOne",
      R"({"interactions": [{"materialA": "pellet", "materialB": "steel", "restitution": 1.5}], "tumblingCan": {}})",
      "scenario.interactions[0].restitution", "must be <= 1"},
