@@ -13,6 +13,7 @@ PKGS=(
   liggghts  # bench/compare-liggghts.sh: the LIGGGHTS-PUBLIC baseline (pulls Open MPI)
   python3 python3-grpcio python3-protobuf python3-h5py python3-numpy python3-matplotlib
   python3-meshio python3-vtk9  # tests: independent XDMF and VTK readers of the snapshots
+  python3-venv python3-setuptools python3-wheel  # pip install ./python (tests/python/test_package.py)
 )
 SUDO=""
 if [ "$(id -u)" != 0 ]; then SUDO=sudo; fi

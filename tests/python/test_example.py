@@ -36,10 +36,9 @@ def main():
                                "submit_watch_plot.py")
         png = os.path.join(tmp, "forces.png")
         r = subprocess.run([sys.executable, example, "--server", address, "--store", store,
-                            "--scenario", os.path.join(tmp, "short.json"), "--out", png,
-                            "--proto-dir", args.proto_dir, "--protoc", args.protoc,
-                            "--grpc-python-plugin", args.grpc_python_plugin],
-                           capture_output=True, text=True, timeout=240)
+                            "--scenario", os.path.join(tmp, "short.json"), "--out", png],
+                           capture_output=True, text=True, timeout=240,
+                           env={**os.environ, "PROTOC": args.protoc, "GRPC_PYTHON_PLUGIN": args.grpc_python_plugin})
         print(r.stdout)
         print(r.stderr, file=sys.stderr)
         assert r.returncode == 0, "example exited with %d" % r.returncode

@@ -103,6 +103,19 @@ if(TARGET pelletdemd)
                        --grpc-python-plugin ${PELLETDEM_GRPC_PYTHON_PLUGIN}
                        --proto-dir ${PROJECT_SOURCE_DIR}/proto)
       set_tests_properties(python_example_test PROPERTIES TIMEOUT 300)
+      # the Python package (python/): pip install ./python into a fresh virtual environment, then
+      # submit, watch and read a quick can from the installed package
+      execute_process(COMMAND ${PELLETDEM_SYSTEM_PYTHON} -c "import venv, setuptools, wheel, h5py, numpy"
+                      RESULT_VARIABLE PELLETDEM_PY_PACKAGING OUTPUT_QUIET ERROR_QUIET)
+      if(PELLETDEM_PY_PACKAGING EQUAL 0)
+        add_test(NAME python_package_test
+                 COMMAND ${PELLETDEM_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/tests/python/test_package.py
+                         --pelletdemd $<TARGET_FILE:pelletdemd> --python ${PELLETDEM_SYSTEM_PYTHON})
+        set_tests_properties(python_package_test PROPERTIES TIMEOUT 400
+                             ENVIRONMENT "PROTOC=${PELLETDEM_PROTOC};GRPC_PYTHON_PLUGIN=${PELLETDEM_GRPC_PYTHON_PLUGIN}")
+      else()
+        message(WARNING "python3-venv, python3-setuptools, python3-wheel, python3-h5py or python3-numpy missing: python_package_test skipped")
+      endif()
       # particle snapshots: the XDMF sidecar read by meshio, the VTK export by VTK itself
       execute_process(COMMAND ${PELLETDEM_SYSTEM_PYTHON} -c "import meshio, vtk, h5py"
                       RESULT_VARIABLE PELLETDEM_PY_VIS OUTPUT_QUIET ERROR_QUIET)
