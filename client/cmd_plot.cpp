@@ -80,23 +80,6 @@ std::string gnuplotString(std::string s) {  // a double-quoted gnuplot string
   return "\"" + out + "\"";
 }
 
-std::vector<v1::ForceSample> timeSeries(Remote& remote, const std::string& id) {
-  std::vector<v1::ForceSample> all;
-  for (;;) {
-    v1::GetTimeSeriesRequest req;
-    req.set_run_id(id);
-    req.set_start_index(static_cast<std::uint32_t>(all.size()));
-    v1::GetTimeSeriesResponse resp;
-    grpc::ClientContext ctx;
-    remote.authorize(ctx);
-    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
-    const grpc::Status st = remote.stub().GetTimeSeries(&ctx, req, &resp);
-    if (!st.ok()) remote.fail(st);
-    all.insert(all.end(), resp.samples().begin(), resp.samples().end());
-    if (resp.samples().empty() || all.size() >= resp.total()) return all;
-  }
-}
-
 void runPlot(const PlotOptions& o) {
   std::unique_ptr<EmbeddedServer> embedded;
   std::string address = globals().server;
@@ -170,7 +153,7 @@ void runPlot(const PlotOptions& o) {
       std::ofstream dat(dir / file);
       dat << "# time_s domain_mean_normal_force_N domain_mean_tangential_force_N domain_particles "
              "region_mean_normal_force_N  run " << r.run_id() << "\n";
-      for (const auto& s : timeSeries(remote, r.run_id()))
+      for (const auto& s : remote.series(r.run_id()))
         dat << fmt::format("{:.6g} {:.9g} {:.9g} {} {:.9g}\n", s.time(), s.domain_mean_normal_force(),
                            s.domain_mean_tangential_force(), s.domain_particles(), s.mean_normal_force());
       std::string title = r.chute_type();

@@ -28,5 +28,7 @@ void addPlotCommand(CLI::App& app);
 void addBenchCommand(CLI::App& app);
 /// export RUN --vtk DIR (cmd_export.cpp): particle snapshots as VTK files.
 void addExportCommand(CLI::App& app);
+/// report --out DIR (cmd_report.cpp): the comparison as one self-contained HTML page.
+void addReportCommand(CLI::App& app);
 
 }  // namespace pelletdem::client

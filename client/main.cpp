@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   pelletdem::client::addCalibrateCommand(app);
   pelletdem::client::addPlotCommand(app);
   pelletdem::client::addExportCommand(app);
+  pelletdem::client::addReportCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -99,6 +99,19 @@ class Remote {
     check(stub_->ResumeRun(context().get(), req, &resp));
     return resp.run();
   }
+  /// Every point of a run's time series (all pages).
+  std::vector<v1::ForceSample> series(const std::string& id) {
+    std::vector<v1::ForceSample> all;
+    for (;;) {
+      v1::GetTimeSeriesRequest req;
+      req.set_run_id(id);
+      req.set_start_index(static_cast<std::uint32_t>(all.size()));
+      v1::GetTimeSeriesResponse resp;
+      check(stub_->GetTimeSeries(context(60).get(), req, &resp));
+      all.insert(all.end(), resp.samples().begin(), resp.samples().end());
+      if (resp.samples().empty() || all.size() >= resp.total()) return all;
+    }
+  }
   v1::GetComparisonTableResponse table(const std::vector<std::string>& ids) {
     v1::GetComparisonTableRequest req;
     for (const auto& id : ids) req.add_run_ids(id);

@@ -8,6 +8,7 @@ PKGS=(
   libeigen3-dev libhdf5-dev hdf5-tools libspdlog-dev libfmt-dev libgtest-dev libgmock-dev
   libcli11-dev libbenchmark-dev nlohmann-json3-dev
   gnuplot-nox  # pelletdem plot (Figures 7 and 8)
+  chromium python3-pil  # tests/python/test_report.py: the report opened in headless Chromium, its screenshot read
   openssl  # the TLS test makes its own certificate
   clang libclang-rt-14-dev  # tests/fuzz: libFuzzer, ASan, UBSan over the scenario JSON (runtimes: -rt-)
   liggghts  # bench/compare-liggghts.sh: the LIGGGHTS-PUBLIC baseline (pulls Open MPI)

@@ -22,6 +22,10 @@ struct ExperimentInterval {
   [[nodiscard]] bool contains(double a) const { return a >= low && a <= high; }
 };
 
+/// The paper's experiments (section 2.2): 95 % intervals and means of the angles, degrees.
+inline constexpr ExperimentInterval kLedgeExperiment{39.9, 42.3, 41.1};
+inline constexpr ExperimentInterval kLiftingCanExperiment{23.1, 25.7, 24.4};
+
 /// Ranks the points in place; returns the index of the best point, if any lies inside both.
 std::optional<std::size_t> rankCalibration(std::vector<CalibrationPoint>& points,
                                            const ExperimentInterval& ledge,

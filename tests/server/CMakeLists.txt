@@ -116,6 +116,16 @@ if(TARGET pelletdemd)
       else()
         message(WARNING "python3-venv, python3-setuptools, python3-wheel, python3-h5py or python3-numpy missing: python_package_test skipped")
       endif()
+      # pelletdem report: the HTML page of three short runs, opened in headless Chromium
+      # (screenshot checked; the test says SKIP for that part where chromium is missing)
+      if(TARGET pelletdem)
+        find_program(PELLETDEM_CHROMIUM chromium)
+        add_test(NAME python_report_test
+                 COMMAND ${PELLETDEM_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/tests/python/test_report.py
+                         --pelletdem $<TARGET_FILE:pelletdem> --pelletdemd $<TARGET_FILE:pelletdemd>
+                         --chromium "$<$<BOOL:${PELLETDEM_CHROMIUM}>:${PELLETDEM_CHROMIUM}>")
+        set_tests_properties(python_report_test PROPERTIES TIMEOUT 400)
+      endif()
       # particle snapshots: the XDMF sidecar read by meshio, the VTK export by VTK itself
       execute_process(COMMAND ${PELLETDEM_SYSTEM_PYTHON} -c "import meshio, vtk, h5py"
                       RESULT_VARIABLE PELLETDEM_PY_VIS OUTPUT_QUIET ERROR_QUIET)
