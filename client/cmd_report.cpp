@@ -137,7 +137,7 @@ void runReport(const ReportOptions& o) {
   }
   fs::rename(tmp, page, ec);
   if (ec) throw CommandError("cannot write " + page.string() + ": " + ec.message());
-  std::printf("%s (%zu runs)\n", page.string().c_str(), d.runs.size());
+  std::printf("%s (%zu run%s)\n", page.string().c_str(), d.runs.size(), d.runs.size() == 1 ? "" : "s");
 }
 
 }  // namespace

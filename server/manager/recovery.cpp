@@ -39,7 +39,11 @@ std::map<std::string, std::shared_ptr<LiveRun>> recoverRuns(RunPersistence& pers
     rec->state = state.value_or(RunState::Failed);
     rec->samplesOnDisk = true;
     rec->diskSampleCount = s.sampleCount;
-    if (!s.timeseries.empty()) rec->diskLatest = s.timeseries.back();
+    if (!s.timeseries.empty()) {
+      rec->diskLatest = s.timeseries.back();
+      // the simulated time its status shows: where its file's series ends
+      rec->simulatedTime = s.timeseries.back().time;
+    }
     s.timeseries.clear();
     rec->run = std::move(s);
     if (auto it = rec->run.attributes.find("started_at"); it != rec->run.attributes.end())

@@ -108,6 +108,7 @@ TEST(Recovery, QueuedRunsAreInterruptedFinishedOnesKeptAndUnreadableOnesDamaged)
   EXPECT_EQ(runs.at(kA)->run.error, "the server stopped while the run was QUEUED");
   EXPECT_FALSE(runs.at(kA)->run.finishedAt.empty());
   EXPECT_EQ(runs.at(kB)->state, RunState::Succeeded);
+  EXPECT_EQ(runs.at(kB)->simulatedTime, 0.02) << "a finished run's status shows where its series ends";
   const LiveRun& c = *runs.at("r-20260101T000000-00000c");
   EXPECT_EQ(c.state, RunState::Damaged);
   EXPECT_EQ(c.run.error, "the run's file cannot be read: truncated");
