@@ -145,6 +145,13 @@ if(TARGET pelletdemd)
   endif()
 endif()
 
+# report_html_tests: the report's page rendered from plain data (client/report_html.hpp)
+if(TARGET pelletdem_report)
+  add_executable(report_html_tests report_html_test.cpp)
+  target_link_libraries(report_html_tests PRIVATE pelletdem_report GTest::gtest_main)
+  gtest_discover_tests(report_html_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 60)
+endif()
+
 # calibrate_tests: `pelletdem calibrate` against the real pelletdemd (a two-point sweep of
 # shrunken ledge-test / lifting-can runs) and its refused option values.
 if(TARGET pelletdemd)
