@@ -59,10 +59,10 @@ JsonValue vec3Json(const sv::Vec3& v) { return jsonList({jsonNumber(v.x()), json
 struct ImpactArgs {
   sv::ImpactProbeSpec spec;
   std::string target = "wall", normalLaw = "hertz_tsuji";
-  double wallYoungs = 0, dt = 0;
+  double wallYoungs = 0, dt = 0, normalStiffness = 0;
   CLI::Option *radius = nullptr, *density = nullptr, *youngs = nullptr, *poisson = nullptr,
               *restitution = nullptr, *friction = nullptr, *speed = nullptr,
-              *wallYoungsOpt = nullptr, *dtOpt = nullptr;
+              *wallYoungsOpt = nullptr, *dtOpt = nullptr, *stiffnessOpt = nullptr;
   bool json = false;
 };
 
@@ -80,6 +80,7 @@ void runImpact(const ImpactArgs& a) {
   else throw CommandError("--target must be wall or sphere, got '" + a.target + "'");
   if (a.wallYoungsOpt->count()) spec.wallYoungs = a.wallYoungs;
   if (a.dtOpt->count()) spec.timeStep = a.dt;
+  if (a.stiffnessOpt->count()) spec.normalStiffness = a.normalStiffness;
   sv::ImpactProbeResult r;
   try {
     spec.normalLaw = sv::normalLawFromName(a.normalLaw, "--normal-law");
@@ -114,7 +115,8 @@ void runImpact(const ImpactArgs& a) {
       .num("time_step", r.record.timeStep)
       .integer("steps", static_cast<long long>(r.record.steps))
       .integer("contact_steps", static_cast<long long>(r.record.contactSteps))
-      .value("hertz_elastic", hertz.json())
+      .value(spec.normalLaw == sv::NormalLaw::LinearSpringDashpot ? "linear_closed_form" : "hertz_elastic",
+             hertz.json())
       .str("units", "SI; normal +z, incident tangent +x, spins about +y (positive: forward rolling)");
   std::cout << o.text() << "\n";
 }
@@ -237,7 +239,10 @@ void addLocalCommands(CLI::App& app) {
                      "initial angular velocity about n x t, rad/s (positive: forward rolling; default 0)");
   impact->add_option("--target", ia->target, "wall (default) or sphere");
   impact->add_option("--normal-law", ia->normalLaw,
-                     "hertz_tsuji (default: EDEM's, no clamp) or hertz_tsuji_clamped (Fn >= 0, damping solved for e)");
+                     "hertz_tsuji (default: EDEM's, no clamp), hertz_tsuji_clamped (Fn >= 0, damping solved for e) or "
+                     "linear_spring_dashpot (with --normal-stiffness)");
+  ia->stiffnessOpt = impact->add_option("--normal-stiffness", ia->normalStiffness,
+                                        "k_n of linear_spring_dashpot, N/m (> 0; that law only)");
   ia->wallYoungsOpt =
       impact->add_option("--wall-youngs", ia->wallYoungs, "wall Young's modulus, Pa (default: rigid)");
   impact->add_option("--wall-poisson", ia->spec.wallPoisson, "wall Poisson's ratio (default 0.3)");

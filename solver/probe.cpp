@@ -1,5 +1,7 @@
 #include "solver/probe.hpp"
 
+#include "solver/contact/laws/linear_spring_dashpot/linear_spring_dashpot.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -26,9 +28,10 @@ void require(bool ok, const FieldNamer& name, std::string_view field, const std:
 bool finite(double v) { return std::isfinite(v); }
 
 /// E*, G* ... of the pair as the solver's own material table computes them.
-ContactParams pairParams(const Material& a, const Material& b, const Interaction& in, NormalLaw law) {
+ContactParams pairParams(const Material& a, const Material& b, const Interaction& in, NormalLaw law,
+                         double linearStiffness = 0) {
   MaterialTable t;
-  t.setNormalLaw(law);
+  t.setNormalLaw(law, linearStiffness);
   const MaterialId ia = t.add(a), ib = t.add(b);
   t.setInteraction(ia, ia, in);
   t.setInteraction(ia, ib, in);
@@ -63,6 +66,14 @@ HertzImpact hertzImpact(double normalStiffness, double effectiveRadius, double e
   return h;
 }
 
+HertzImpact linearImpact(const ContactParams& pair, double effectiveMass, double vn) {
+  HertzImpact h;
+  h.maxOverlap = vn * std::sqrt(effectiveMass / pair.normalStiffness);
+  h.maxNormalForce = pair.normalStiffness * h.maxOverlap;
+  h.contactDuration = LinearSpringDashpot::contactTime(pair, effectiveMass);
+  return h;
+}
+
 ImpactRecord simulateImpact(const ImpactSetup& s) {
   const bool sphereTarget = s.b.has_value();
   validateMaterial(s.a.material, "impact sphere a");
@@ -74,8 +85,11 @@ ImpactRecord simulateImpact(const ImpactSetup& s) {
   if (!(s.timeStep >= 0) || !finite(s.timeStep)) throw SetupError("impact time step must be >= 0 s");
 
   ImpactRecord r;
-  const ContactParams p =
-      pairParams(s.a.material, sphereTarget ? s.b->material : s.wall, s.interaction, s.normalLaw);
+  const bool linear = s.normalLaw == NormalLaw::LinearSpringDashpot;
+  if (linear && !(s.linearStiffness > 0 && finite(s.linearStiffness)))
+    throw SetupError("impact: linear_spring_dashpot needs a stiffness k_n > 0 N/m");
+  const ContactParams p = pairParams(s.a.material, sphereTarget ? s.b->material : s.wall, s.interaction, s.normalLaw,
+                                     s.linearStiffness);
   r.massA = sphereMass(s.a);
   r.massB = sphereTarget ? sphereMass(*s.b) : 0.0;
   const double ra = s.a.radius, rb = sphereTarget ? s.b->radius : 0.0;
@@ -87,7 +101,8 @@ ImpactRecord simulateImpact(const ImpactSetup& s) {
   if (!(vn > 0))
     throw SetupError("impact: sphere a must approach its target along -z (relative normal speed " +
                      numberText(vn) + " m/s)");
-  const HertzImpact h = hertzImpact(r.normalStiffness, r.effectiveRadius, r.effectiveMass, vn);
+  const HertzImpact h = linear ? linearImpact(p, r.effectiveMass, vn)
+                               : hertzImpact(r.normalStiffness, r.effectiveRadius, r.effectiveMass, vn);
   const double dt = s.timeStep > 0 ? s.timeStep : h.contactDuration / 1000.0;
   r.timeStep = dt;
 
@@ -95,7 +110,10 @@ ImpactRecord simulateImpact(const ImpactSetup& s) {
   // a heavily damped one lasts a few elastic ones)
   constexpr int kApproachSteps = 5;
   const double gap = vn * dt * kApproachSteps;
-  const double contactTime = h.contactDuration * std::max(1.0, scaleFreeImpact(p.dampingFactor, s.normalLaw).durationRatio);
+  // (the linear closed form is the damped contact's already)
+  const double contactTime =
+      linear ? h.contactDuration
+             : h.contactDuration * std::max(1.0, scaleFreeImpact(p.dampingFactor, s.normalLaw).durationRatio);
   const double tMax = gap / vn + 20.0 * contactTime;
   const auto maxSteps = static_cast<std::uint64_t>(std::ceil(tMax / dt)) + 10;
   const double vmax = std::max(s.a.velocity.norm(), vb0.norm());
@@ -109,7 +127,7 @@ ImpactRecord simulateImpact(const ImpactSetup& s) {
   cfg.domainMax = Vec3::Constant(half);
   cfg.threads = 1;
   Simulation sim(cfg);
-  sim.materials().setNormalLaw(s.normalLaw);
+  sim.materials().setNormalLaw(s.normalLaw, s.linearStiffness);
   const MaterialId ma = sim.materials().add(s.a.material);
   const MaterialId mo = sim.materials().add(sphereTarget ? s.b->material : s.wall);
   sim.materials().setInteraction(ma, ma, s.interaction);
@@ -183,6 +201,14 @@ void validateImpactProbe(const ImpactProbeSpec& s, const FieldNamer& name) {
   require(s.wallPoisson > -1 && s.wallPoisson < 0.5, name, "wall_poisson", "in (-1, 0.5)",
           s.wallPoisson);
   if (s.timeStep) require(*s.timeStep > 0 && finite(*s.timeStep), name, "dt", "> 0 s", *s.timeStep);
+  if (s.normalLaw == NormalLaw::LinearSpringDashpot) {
+    if (!s.normalStiffness)
+      throw SetupError(fieldName(name, "normal_stiffness") + " is required with normal law linear_spring_dashpot (k_n, N/m, > 0)");
+    require(*s.normalStiffness > 0 && *s.normalStiffness < 1e20, name, "normal_stiffness", "in (0, 1e20) N/m",
+            *s.normalStiffness);
+  } else if (s.normalStiffness) {
+    throw SetupError(fieldName(name, "normal_stiffness") + " applies to normal law linear_spring_dashpot only");
+  }
 }
 
 ImpactProbeResult runImpactProbe(const ImpactProbeSpec& s, const FieldNamer& name) {
@@ -201,23 +227,28 @@ ImpactProbeResult runImpactProbe(const ImpactProbeSpec& s, const FieldNamer& nam
   setup.wall = Material{"probe_wall", 7800.0, s.wallYoungs.value_or(kRigidYoungs), s.wallPoisson};
   setup.interaction = Interaction{s.restitution, s.friction, s.rollingFriction};
   setup.normalLaw = s.normalLaw;
+  setup.linearStiffness = s.normalStiffness.value_or(0.0);
+  const bool linear = s.normalLaw == NormalLaw::LinearSpringDashpot;
 
   // the time step must resolve the contact (>= 20 steps) and keep the run short (<= 1e6 steps)
-  const ContactParams p = pairParams(sphere, setup.b ? sphere : setup.wall, setup.interaction, s.normalLaw);
+  const ContactParams p =
+      pairParams(sphere, setup.b ? sphere : setup.wall, setup.interaction, s.normalLaw, setup.linearStiffness);
   const double m = sphereMass(setup.a);
   const double rs = setup.b ? s.radius / 2 : s.radius, ms = setup.b ? m / 2 : m;
-  const HertzImpact h = hertzImpact(p.normalStiffness, rs, ms, out.incidentNormalSpeed);
+  const HertzImpact h =
+      linear ? linearImpact(p, ms, out.incidentNormalSpeed) : hertzImpact(p.normalStiffness, rs, ms, out.incidentNormalSpeed);
   if (s.timeStep) {
     const double hi = h.contactDuration / 20.0, lo = h.contactDuration / 5e4;
     require(*s.timeStep <= hi && *s.timeStep >= lo, name, "dt",
-            "in [" + numberText(lo) + ", " + numberText(hi) + "] s (1/50000 to 1/20 of the Hertz contact time " +
+            "in [" + numberText(lo) + ", " + numberText(hi) + "] s (1/50000 to 1/20 of the closed-form contact time " +
                 numberText(h.contactDuration) + " s)",
             *s.timeStep);
     setup.timeStep = *s.timeStep;
   }
   out.record = simulateImpact(setup);
-  out.hertz = hertzImpact(out.record.normalStiffness, out.record.effectiveRadius,
-                          out.record.effectiveMass, out.incidentNormalSpeed);
+  out.hertz = linear ? linearImpact(p, out.record.effectiveMass, out.incidentNormalSpeed)
+                     : hertzImpact(out.record.normalStiffness, out.record.effectiveRadius, out.record.effectiveMass,
+                                   out.incidentNormalSpeed);
   const ImpactRecord& r = out.record;
   const Vec3 rel = r.velocityA - r.velocityB;
   out.reboundNormalSpeed = rel.z();

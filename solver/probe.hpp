@@ -38,7 +38,8 @@ struct ImpactSetup {
   Material wall{"rigid_wall", 7800.0, kRigidYoungs, 0.3};  ///< used without `b`
   Interaction interaction{1.0, 0.0, 0.0};                  ///< a-b or a-wall
   NormalLaw normalLaw = NormalLaw::HertzTsuji;
-  double timeStep = 0;  ///< s; 0: the elastic Hertz contact time / 1000
+  double linearStiffness = 0;  ///< N/m, k_n of NormalLaw::LinearSpringDashpot (> 0 with it)
+  double timeStep = 0;  ///< s; 0: the closed-form contact time / 1000
 };
 
 /// What the solver did during the collision.
@@ -71,6 +72,9 @@ struct HertzImpact {
 };
 HertzImpact hertzImpact(double normalStiffness, double effectiveRadius, double effectiveMass,
                         double vn);
+/// The same for a linear spring-dashpot pair (its ContactParams): the undamped spring's overlap
+/// and force at vn, and the damped closed-form contact time (LinearSpringDashpot::contactTime).
+HertzImpact linearImpact(const ContactParams& pair, double effectiveMass, double vn);
 
 /// `pelletdem probe impact` input.
 struct ImpactProbeSpec {
@@ -87,15 +91,16 @@ struct ImpactProbeSpec {
   enum class Target { Wall, Sphere } target = Target::Wall;
   std::optional<double> wallYoungs;  ///< Pa; unset: rigid wall
   double wallPoisson = 0.3;          ///< (-1, 0.5)
-  std::optional<double> timeStep;    ///< s; unset: Hertz contact time / 1000
+  std::optional<double> timeStep;    ///< s; unset: the closed-form contact time / 1000
   NormalLaw normalLaw = NormalLaw::HertzTsuji;
+  std::optional<double> normalStiffness;  ///< N/m: k_n, required with linear_spring_dashpot only
 };
 
 /// `pelletdem probe impact` output. For a sphere target the rebound speeds are relative
 /// (impactor minus target), the spin is the impactor's.
 struct ImpactProbeResult {
   ImpactRecord record;
-  HertzImpact hertz;                     ///< elastic closed forms at the incident normal speed
+  HertzImpact hertz;                     ///< closed forms at the incident normal speed (Hertz, or linear)
   double incidentNormalSpeed = 0;        ///< m/s (> 0, approaching)
   double incidentTangentialSpeed = 0;    ///< m/s, along +x
   double reboundNormalSpeed = 0;         ///< m/s (> 0, separating)

@@ -97,6 +97,33 @@ TEST(Probe, MeasuredRestitutionEqualsTheInputForBothNormalLaws) {
         }
 }
 
+// The linear spring-dashpot through the probe (`probe impact --normal-law linear_spring_dashpot
+// --normal-stiffness K`): the measured restitution and contact time are the closed form's
+// (LinearSpringDashpot: t_c = pi / sqrt(k/m* - (c/2m*)^2), e the input) at any speed, within
+// 1 % (e = 0.02: 3 %, the heavily damped rebound is the integrator's residual at t_c / 1000).
+TEST(Probe, LinearSpringDashpotImpactMatchesItsClosedForm) {
+  for (auto target : {ImpactProbeSpec::Target::Wall, ImpactProbeSpec::Target::Sphere})
+    for (double e : {0.02, 0.5, 0.9})
+      for (double v : {0.5, 15.0}) {
+        ImpactProbeSpec s = paperPelletImpact(e, v, target);
+        s.normalLaw = NormalLaw::LinearSpringDashpot;
+        s.normalStiffness = 1e5;
+        const ImpactProbeResult r = runImpactProbe(s);
+        std::printf("[linear] %s e_in %.2f v %4.1f m/s: e %.5f, t_c %.6g s (closed form %.6g s)\n",
+                    target == ImpactProbeSpec::Target::Wall ? "wall" : "sphere", e, v, r.restitution,
+                    r.record.contactDuration, r.hertz.contactDuration);
+        EXPECT_NEAR(r.restitution / e, 1.0, e < 0.1 ? 0.03 : 0.01) << "e " << e << " v " << v;
+        EXPECT_NEAR(r.record.contactDuration / r.hertz.contactDuration, 1.0, 0.01) << "e " << e << " v " << v;
+      }
+  // the stiffness is the law's own field: required with it, refused without it
+  ImpactProbeSpec s = paperPelletImpact(0.5, 3);
+  s.normalLaw = NormalLaw::LinearSpringDashpot;
+  EXPECT_THROW(runImpactProbe(s), SetupError);
+  s.normalLaw = NormalLaw::HertzTsuji;
+  s.normalStiffness = 1e5;
+  EXPECT_THROW(runImpactProbe(s), SetupError);
+}
+
 // The time-step check's contact duration is the damped one the solver produces: a pellet
 // sphere on steel at e = 0.02 and 3 m/s lasts what the probe measures (within 2 %), 2.2 times
 // the elastic Hertz time; the paper's 1.73e-5 s resolves it in >= 20 steps (36), a step of 1/18
