@@ -13,6 +13,7 @@ PKGS=(
   liggghts  # bench/compare-liggghts.sh: the LIGGGHTS-PUBLIC baseline (pulls Open MPI)
   python3 python3-grpcio python3-protobuf python3-h5py python3-numpy python3-matplotlib
   python3-meshio python3-vtk9  # tests: independent XDMF and VTK readers of the snapshots
+  slurmctld slurmd slurm-client slurm-wlm-basic-plugins munge  # --executor slurm, deploy/slurm/local-cluster.sh
 )
 SUDO=""
 if [ "$(id -u)" != 0 ]; then SUDO=sudo; fi
