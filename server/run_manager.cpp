@@ -44,7 +44,11 @@ RunManager::RunManager(RunStore& store, Options options)
                 persistence_, [](LiveRun& run) { notifyWatchers(run); }),
       execution_{persistence_, pool_, watchdog_, options_.persistInterval, options_.checkpointInterval,
                  options_.residentBytes} {
-  runs_ = recoverRuns(persistence_, options_.stallSeconds);
+  executor_ = options_.executor ? options_.executor(persistence_) : std::make_unique<LocalExecutor>(execution_);
+  runs_ = recoverRuns(persistence_, options_.stallSeconds, executor_->outside() ? executor_->name() : "");
+  for (const auto& [id, rec] : runs_)
+    if (rec->external) executor_->adopt(rec);
+  executor_->start();
   pool_.start([this] { return workOne(); });
   watchdog_.start();
 }
@@ -54,7 +58,7 @@ RunManager::~RunManager() { shutdown(); }
 bool RunManager::workOne() {
   const std::shared_ptr<LiveRun> run = queue_.take();
   if (!run) return false;
-  executeRun(run, execution_);
+  executor_->execute(run);
   return true;
 }
 
@@ -63,6 +67,7 @@ RunSnapshot RunManager::submit(RunRequest request) {
   if (!persistence_.writable())
     throw StoreUnavailableError("the store cannot be written (" + persistence_.problem() + "); try again later");
   queue_.reserve();  // a place, filled once the file is written
+  if (executor_->outside()) request.attributes["executor"] = executor_->name();
   auto rec = std::make_shared<LiveRun>();
   {
     std::lock_guard lock(mutex_);
@@ -238,7 +243,7 @@ std::vector<RunSnapshot> RunManager::list() const { return listPage({}, "", 0, n
 
 RunSnapshot RunManager::cancel(const std::string& runId) {
   auto rec = find(runId);
-  bool wasQueued = false;
+  bool wasQueued = false, external = false;
   RunSnapshot snap;
   {
     std::lock_guard rlock(rec->m);
@@ -246,7 +251,8 @@ RunSnapshot RunManager::cancel(const std::string& runId) {
       throw WrongStateError("run " + runId + " is already " + rec->run.state +
                             "; only QUEUED or RUNNING runs can be cancelled");
     rec->cancelRequested = true;
-    if (rec->state == RunState::Queued) {
+    external = rec->external;
+    if (rec->state == RunState::Queued && !external) {
       queue_.remove(rec);
       rec->run.finishedAt = isoNow();
       // durable before anyone hears of it (the journal takes it even on a full disk)
@@ -259,7 +265,16 @@ RunSnapshot RunManager::cancel(const std::string& runId) {
     ++rec->version;
     snap = snapshotOf(*rec, false);
   }
-  spdlog::info("run {}: cancel requested ({})", runId, wasQueued ? "was queued" : "running");
+  spdlog::info("run {}: cancel requested ({})", runId,
+               wasQueued ? "was queued" : external ? "its job is asked to stop" : "running");
+  if (external) {
+    try {
+      executor_->cancel(rec);
+    } catch (const std::exception& e) {
+      throw StoreUnavailableError(std::string("the cancel did not reach the scheduler (") + e.what() +
+                                  "); try again");
+    }
+  }
   if (wasQueued) persistence_.persist(*rec);
   notifyWatchers(*rec);
   return snap;
@@ -317,7 +332,10 @@ bool RunManager::shutdown(std::chrono::duration<double> grace) {
     persistence_.persist(*rec);
     notifyWatchers(*rec);
   }
-  if (pool_.join(grace)) return true;
+  if (pool_.join(grace)) {
+    executor_->stop();
+    return true;
+  }
   // Runs whose worker is writing the end state get up to a minute more (a large file with
   // snapshots); the caller exits the process when this returns.
   for (int k = 0; k < 1200; ++k) {
@@ -340,7 +358,7 @@ bool RunManager::shutdown(std::chrono::duration<double> grace) {
     for (const auto& [id, rec] : runs_) {
       std::lock_guard rlock(rec->m);
       // a run whose worker is writing its end state is not stuck: its own write wins
-      if (rec->state == RunState::Running && !rec->finishing) stuck.push_back(rec);
+      if (rec->state == RunState::Running && !rec->finishing && !rec->external) stuck.push_back(rec);
     }
   }
   for (const auto& rec : stuck) {
@@ -359,6 +377,7 @@ bool RunManager::shutdown(std::chrono::duration<double> grace) {
     persistence_.writeLast(copy);
   }
   pool_.detach();
+  executor_->stop();
   return false;
 }
 

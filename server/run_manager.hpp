@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "server/manager/executor.hpp"
 #include "server/manager/live_run.hpp"
 #include "server/manager/run_execution.hpp"
 #include "server/manager/run_persistence.hpp"
@@ -63,6 +64,11 @@ class RunManager {
     /// progress event) for this long: once during its set-up, twice in a row otherwise, and the
     /// run ends FAILED instead of being resumed (no crash loop).
     double stallSeconds = 5.0;
+    /// Makes the executor the workers hand their runs to (executor.hpp); empty: the local
+    /// one (the run computes on the worker's thread). An outside executor's runs (Slurm jobs)
+    /// carry its name in their `executor` attribute, outlive a shutdown and are adopted again
+    /// by the next server's executor of that name.
+    std::function<std::unique_ptr<RunExecutor>(RunPersistence&)> executor;
   };
 
   /// Rebuilds the run list from the store: runs that were QUEUED or RUNNING when the last server
@@ -89,7 +95,9 @@ class RunManager {
                                                   const std::string& pageToken, std::size_t limit,
                                                   std::string* nextToken) const;
   /// Cancels a queued run at once, or asks a running one to stop (it stops within the solver's
-  /// cancel check, well under a second). Throws RunNotFoundError, WrongStateError (finished).
+  /// cancel check, well under a second); a run an outside executor holds (a submitted job) is
+  /// cancelled there and ends CANCELLED once its job has ended. Throws RunNotFoundError,
+  /// WrongStateError (finished), StoreUnavailableError (the scheduler refused the cancel).
   RunSnapshot cancel(const std::string& runId);
   /// Queues an INTERRUPTED run again (`request`: its stored scenario, prepared again). It goes
   /// on from its last checkpoint when there is one that fits (same solver version, same
@@ -105,6 +113,8 @@ class RunManager {
 
   /// Whether the store takes writes (false after a failed write until a probe succeeds).
   [[nodiscard]] bool storeWritable() const { return persistence_.writable(); }
+  /// The executor's name ("local", "slurm").
+  [[nodiscard]] std::string executorName() const { return executor_->name(); }
   /// Told (on some thread) whenever storeWritable() changes, and once at once.
   void setStoreHealthListener(std::function<void(bool writable)> listener);
   /// The first line of the store's lock file (who holds it), written with the heartbeat.
@@ -118,7 +128,8 @@ class RunManager {
   bool nextEvent(const std::string& runId, WatchCursor& cursor, WatchEvent& event) const;
 
   /// Stops accepting runs, marks queued ones INTERRUPTED, interrupts the running ones (stored
-  /// INTERRUPTED with their partial series) and joins the workers. Returns false if a run did
+  /// INTERRUPTED with their partial series) and joins the workers; an outside executor's runs
+  /// (submitted jobs) go on and are left as they are. Returns false if a run did
   /// not stop within `grace`: it is stored INTERRUPTED anyway and its thread is detached, so the
   /// caller must end the process. Idempotent.
   bool shutdown(std::chrono::duration<double> grace = std::chrono::seconds(10));
@@ -135,6 +146,7 @@ class RunManager {
   WorkerPool pool_;
   Watchdog watchdog_;
   ExecutionContext execution_;
+  std::unique_ptr<RunExecutor> executor_;
   mutable std::mutex mutex_;  // runs_: taken before any run's lock
   std::map<std::string, std::shared_ptr<LiveRun>> runs_;
 };

@@ -60,7 +60,7 @@ void releaseFinished(LiveRun& r) {
 }
 
 bool interruptForShutdown(LiveRun& r) {
-  if (isTerminal(r.state)) return false;
+  if (isTerminal(r.state) || r.external) return false;  // (a job goes on without the server)
   r.interrupt = true;
   r.cancel = true;
   if (r.state != RunState::Queued) return false;

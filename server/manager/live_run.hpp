@@ -107,6 +107,9 @@ struct LiveRun {
   bool interrupt = false;  // the stop comes from a shutdown, not a cancel
   bool abandoned = false;  // stored INTERRUPTED by a shutdown that could not wait for it
   bool finishing = false;  // its worker is writing its end state (a shutdown must not overwrite it)
+  // held by an executor outside this process (a Slurm job): the job writes its file, it
+  // outlives a shutdown, and a restart takes it back (RunExecutor::adopt)
+  bool external = false;
   bool cancelRequested = false;
   bool resume = false;     // queued again by resume(): go on from the checkpoint if it fits
   Clock::time_point lastCheckpoint{};
@@ -144,7 +147,8 @@ StoredRun storedCopyOf(const LiveRun& r, bool running, LiveRun::Clock::time_poin
 void releaseFinished(LiveRun& r);
 /// Marks a run that had not finished as stopped by a shutdown (interrupt and cancel set); a
 /// QUEUED one becomes INTERRUPTED at once ("interrupted by a server shutdown before it
-/// started"). Returns true for that case (its file is to be written). Caller holds r.m.
+/// started"). Returns true for that case (its file is to be written). A run held outside the
+/// process (external) is left as it is. Caller holds r.m.
 bool interruptForShutdown(LiveRun& r);
 
 /// "%.6g" of a number of seconds (log lines and attributes).

@@ -25,7 +25,8 @@ std::map<std::string, std::pair<std::string, double>> lastHeartbeat(const std::s
 }
 }  // namespace
 
-std::map<std::string, std::shared_ptr<LiveRun>> recoverRuns(RunPersistence& persistence, double stallSeconds) {
+std::map<std::string, std::shared_ptr<LiveRun>> recoverRuns(RunPersistence& persistence, double stallSeconds,
+                                                            const std::string& outsideExecutor) {
   std::map<std::string, std::shared_ptr<LiveRun>> runs;
   RunPersistence::Contents contents = persistence.readAll();
   for (const auto& s : contents.skipped) spdlog::warn("store: unreadable run file: {}", s);
@@ -68,6 +69,14 @@ std::map<std::string, std::shared_ptr<LiveRun>> recoverRuns(RunPersistence& pers
         rec->run.finishedAt = f.count("finished_at") ? f.at("finished_at") : isoNow();
         rewrite.push_back(rec);
       }
+    }
+    const auto executor = rec->run.attributes.find("executor");
+    if (!outsideExecutor.empty() && executor != rec->run.attributes.end() && executor->second == outsideExecutor &&
+        (rec->state == RunState::Queued || rec->state == RunState::Running)) {
+      // its job may still run, or have ended while no server watched: the executor looks
+      rec->external = true;
+      runs[id] = rec;
+      continue;
     }
     if (rec->state == RunState::Running) {
       // it died with the last server: resumed (INTERRUPTED) unless it had stalled that server

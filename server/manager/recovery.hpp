@@ -22,7 +22,11 @@ namespace pelletdem::server {
 
 /// The run list of a restarted server, by run id. `stallSeconds`: how long a run must have
 /// shown no progress, at the previous server's last heartbeat, for its death to count
-/// against it (RunManager::Options::stallSeconds).
-std::map<std::string, std::shared_ptr<LiveRun>> recoverRuns(RunPersistence& persistence, double stallSeconds);
+/// against it (RunManager::Options::stallSeconds). `outsideExecutor` ("" none): the name of
+/// the executor whose runs compute outside the server (slurm): its QUEUED and RUNNING runs
+/// (their `executor` attribute) keep their state and come back `external`, for the executor
+/// to adopt; their files are not written here.
+std::map<std::string, std::shared_ptr<LiveRun>> recoverRuns(RunPersistence& persistence, double stallSeconds,
+                                                            const std::string& outsideExecutor = {});
 
 }  // namespace pelletdem::server

@@ -15,6 +15,8 @@ bool RunPersistence::persist(LiveRun& run) {
     std::lock_guard lock(run.m);
     if (run.abandoned && run.state == RunState::Running) return true;
     if (run.state == RunState::Damaged) return true;  // its file is left as it is
+    // a job elsewhere writes its file (the executor writes it once the job has ended)
+    if (run.external) return true;
     copy = storedCopyOf(run, run.state == RunState::Running, Clock::now());
     onDisk = run.samplesOnDisk;
     run.lastPersist = Clock::now();
@@ -72,6 +74,11 @@ bool RunPersistence::journal(const std::string& runId, const std::map<std::strin
     setWritable(false, why);
     return false;
   }
+}
+
+StoredRun RunPersistence::read(const std::string& runId) const {
+  std::lock_guard lock(storeMutex_);
+  return store_.read(runId);
 }
 
 std::vector<solver::ForceSample> RunPersistence::readSamples(const std::string& runId, std::size_t from,

@@ -35,8 +35,8 @@ class RunPersistence {
 
   /// Writes the run's file: its record with its live attributes (storedCopyOf), with its
   /// in-memory series, or with the series its file holds already when it keeps them on disk.
-  /// A DAMAGED run, and a RUNNING one a shutdown stored as abandoned, are left as they are
-  /// (true). False (logged, the store marked unwritable) if the store refused it.
+  /// A DAMAGED run, a RUNNING one a shutdown stored as abandoned, and one an outside executor
+  /// holds (LiveRun::external: its job writes the file) are left as they are (true). False (logged, the store marked unwritable) if the store refused it.
   bool persist(LiveRun& run);
   /// Writes a stored copy; false (logged, the store marked unwritable) if the store refused it.
   bool write(const StoredRun& copy);
@@ -51,6 +51,9 @@ class RunPersistence {
   std::vector<solver::ForceSample> readSamples(const std::string& runId, std::size_t from, std::size_t count,
                                                std::size_t* total) const;
   [[nodiscard]] bool exists(const std::string& runId) const;
+  /// One run's stored record with its series (what an outside job wrote). Throws RunNotFound,
+  /// StoreError.
+  [[nodiscard]] StoredRun read(const std::string& runId) const;
 
   /// Every run file (without series) and the journal, as a restart reads them.
   struct Contents {

@@ -38,7 +38,7 @@ class MemoryRunStore : public RunStore {
   [[nodiscard]] std::string location() const override { return "(memory)"; }
 
   /// The stored record of a run with its series (sampleCount set); throws RunNotFound.
-  [[nodiscard]] StoredRun read(const std::string& runId) const;
+  [[nodiscard]] StoredRun read(const std::string& runId) const override;
   /// The lock text as the current holder last set it.
   [[nodiscard]] std::string lockText() const;
   /// Makes the store look to the next holder as a restart finds it: the current lock text

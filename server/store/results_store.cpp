@@ -761,7 +761,8 @@ namespace {
 void reserveJournal(int fd);
 }  // namespace
 
-ResultsStore::ResultsStore(std::filesystem::path root, bool exclusive) : root_(std::move(root)) {
+ResultsStore::ResultsStore(std::filesystem::path root, bool exclusive, bool removeTemporaries)
+    : root_(std::move(root)) {
   silenceHdf5();
   if (exclusive) {
     // one server per store: the lock first, before anything in the store is touched (a second
@@ -795,14 +796,14 @@ ResultsStore::ResultsStore(std::filesystem::path root, bool exclusive) : root_(s
     setLockText("pelletdemd pid " + std::to_string(::getpid()));
   }
   try {
-    open(exclusive);
+    open(exclusive, removeTemporaries);
   } catch (...) {
     if (lockFd_ >= 0) ::close(lockFd_);
     throw;
   }
 }
 
-void ResultsStore::open(bool exclusive) {
+void ResultsStore::open(bool exclusive, bool removeTemporaries) {
   const fs::path runs = runsDir(root_);
   std::error_code ec;
   fs::create_directories(runs, ec);
@@ -821,6 +822,7 @@ void ResultsStore::open(bool exclusive) {
   // living writer (their names carry the writer's pid).
   std::lock_guard lock(writeMutex());
   for (const fs::path& dir : {runs, checkpoints}) {
+    if (!removeTemporaries) break;
     for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
       const std::string name = it->path().filename().string();
       if (!isTemporaryName(name)) continue;

@@ -108,6 +108,8 @@ class RunStore {
   virtual ~RunStore() = default;
 
   virtual void write(const StoredRun& run) const = 0;
+  /// One run with its series (an outside executor's job wrote it).
+  [[nodiscard]] virtual StoredRun read(const std::string& runId) const = 0;
   [[nodiscard]] virtual std::vector<StoredRun> readAll(std::vector<std::string>* skipped = nullptr,
                                                        std::vector<DamagedRun>* damaged = nullptr,
                                                        bool withSeries = true) const = 0;
@@ -136,8 +138,10 @@ class ResultsStore : public RunStore {
   /// Opens (creating if needed) the store folder; removes stale temporary files. With
   /// `exclusive` it first takes the store's lock (STORE/pelletdemd.lock, flock, held for this
   /// object's life: one server per store) and throws StoreLockedError naming the holder (the
-  /// lock file's first line) if another process has it.
-  explicit ResultsStore(std::filesystem::path root, bool exclusive = false);
+  /// lock file's first line) if another process has it. Without `removeTemporaries` no
+  /// temporary is touched (a Slurm job, and a server whose jobs write into the store from other
+  /// machines: those are removed per run, once its job has ended).
+  explicit ResultsStore(std::filesystem::path root, bool exclusive = false, bool removeTemporaries = true);
   ~ResultsStore();
   ResultsStore(const ResultsStore&) = delete;
   ResultsStore& operator=(const ResultsStore&) = delete;
@@ -147,7 +151,7 @@ class ResultsStore : public RunStore {
   /// StoreError for reserved attribute names and every I/O failure (the temporary is removed).
   void write(const StoredRun& run) const override;
   /// Reads one run; throws InvalidRunId, RunNotFound if missing, StoreError if unreadable.
-  [[nodiscard]] StoredRun read(const std::string& runId) const;
+  [[nodiscard]] StoredRun read(const std::string& runId) const override;
   /// Reads every run file; unreadable files are skipped and reported in `skipped`, and those
   /// with a valid run id as name also in `damaged`. Without time series (`withSeries` false)
   /// only their sample counts are read (StoredRun::attributes["samples"]).
@@ -208,7 +212,7 @@ class ResultsStore : public RunStore {
 
  private:
   [[nodiscard]] StoredRun readRun(const std::string& runId, bool withSeries) const;
-  void open(bool exclusive);
+  void open(bool exclusive, bool removeTemporaries);
 
   std::filesystem::path root_;
   int lockFd_ = -1;

@@ -42,6 +42,27 @@ TEST(Recovery, TheJournalsEndStateWinsOverAnOpenFileAndIsCompacted) {
   EXPECT_TRUE(store.readJournal().empty()) << "its file holds the end state now";
 }
 
+TEST(Recovery, AnOutsideExecutorsOpenRunsStayOpenAndExternalAndTheirFilesAreNotWritten) {
+  MemoryRunStore store;
+  put(store, kA, "RUNNING", {{"executor", "slurm"}});
+  put(store, kB, "QUEUED", {{"executor", "slurm"}});
+  RunPersistence p(store);
+  auto runs = recoverRuns(p, 5.0, "slurm");
+  EXPECT_EQ(runs.at(kA)->state, RunState::Running);
+  EXPECT_TRUE(runs.at(kA)->external) << "its job may still run: the executor adopts it";
+  EXPECT_EQ(runs.at(kB)->state, RunState::Queued);
+  EXPECT_TRUE(runs.at(kB)->external);
+  EXPECT_EQ(store.read(kA).state, "RUNNING") << "the job writes its file, not the restart";
+  runs.at(kA)->run.error = "in memory only";
+  EXPECT_TRUE(p.persist(*runs.at(kA)));
+  EXPECT_EQ(store.read(kA).error, "") << "nor anyone else while the job has it";
+
+  // a server on the local executor does not follow jobs: they are INTERRUPTED as its own
+  auto local = recoverRuns(p, 5.0);
+  EXPECT_EQ(local.at(kA)->state, RunState::Interrupted);
+  EXPECT_FALSE(local.at(kA)->external);
+}
+
 TEST(Recovery, AnEndStateTheStoreCannotTakeStaysInTheJournal) {
   MemoryRunStore store;
   put(store, kA, "RUNNING");
