@@ -114,6 +114,9 @@ JsonValue runJson(const v1::Run& r, bool withScenario) {
       {"resumes", jsonNumber(r.resumes())},
       {"checkpoint_time", r.checkpoint_time() > 0 ? jsonNumber(r.checkpoint_time()) : jsonNull()},
       {"resumed_from", r.resumed_from().empty() ? jsonNull() : jsonString(r.resumed_from())},
+      {"executor", jsonString(r.executor().empty() ? "local" : r.executor())},
+      {"slurm_job_id", r.slurm_job_id().empty() ? jsonNull() : jsonString(r.slurm_job_id())},
+      {"slurm_node", r.slurm_node().empty() ? jsonNull() : jsonString(r.slurm_node())},
       {"warnings", jsonList(std::move(warnings))},
       {"summary", r.has_summary() ? summaryJson(r.summary()) : jsonNull()},
   };

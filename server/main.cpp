@@ -1,6 +1,9 @@
 // pelletdemd: the pelletdem simulation service (ARCHITECTURE.md, "CLI contract").
 //   pelletdemd [--listen 127.0.0.1:50051] [--store DIR] [--workers N] [--threads-per-run T]
 //              [--max-queue N] [--tls-cert PEM --tls-key PEM] [--token-file FILE] [--insecure]
+//              [--executor local|slurm [--slurm-partition P] [--slurm-account A] [--slurm-time T]
+//               [--slurm-cores-per-run N] [--slurm-sbatch-arg ARG]...]
+//   pelletdemd --run-job RUN_ID --store DIR   (a Slurm job: one run of the store, server/run_job.hpp)
 // With port 0 the chosen port is printed on stdout as `listening on HOST:PORT`. SIGTERM and
 // SIGINT shut down gracefully: running runs are stored INTERRUPTED with their partial series.
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
@@ -20,12 +23,15 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <string>
 
 #include "server/api/endpoint.hpp"
+#include "server/run_job.hpp"
 #include "server/run_manager.hpp"
 #include "server/simulation_service.hpp"
+#include "server/slurm/slurm_executor.hpp"
 
 namespace {
 
@@ -145,8 +151,52 @@ int main(int argc, char** argv) {
                  "(authorization: Bearer TOKEN; health and reflection stay open for probes)");
   app.add_flag("--insecure", insecure, "allow listening beyond loopback without TLS (plaintext on the network)");
   app.add_option("--log-level", logLevel, "trace, debug, info, warn, error")->capture_default_str();
+  // where runs compute
+  std::string executor = "local";
+  app.add_option("--executor", executor,
+                 "where runs compute: local (this process's workers) or slurm (one batch job a run, writing into the "
+                 "store; the store must be on a file system the compute nodes share)")
+      ->check(CLI::IsMember({"local", "slurm"}))
+      ->capture_default_str();
+  pelletdem::server::slurm::SlurmOptions slurmOpts;
+  app.add_option("--slurm-partition", slurmOpts.partition, "sbatch --partition of the runs' jobs");
+  app.add_option("--slurm-account", slurmOpts.account, "sbatch --account of the runs' jobs");
+  app.add_option("--slurm-time", slurmOpts.timeLimit, "sbatch --time of a run's job (e.g. 02:00:00)");
+  app.add_option("--slurm-cores-per-run", slurmOpts.coresPerRun, "sbatch --cpus-per-task: a run's cores and threads")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
+  app.add_option("--slurm-sbatch-arg", slurmOpts.sbatchArgs,
+                 "one more sbatch argument (repeatable; each is one argument, e.g. --slurm-sbatch-arg=--qos=long)");
+  app.add_option("--slurm-poll-interval", slurmOpts.pollInterval, "seconds between looks at the Slurm queue")
+      ->check(CLI::Range(0.1, 600.0))
+      ->capture_default_str();
+  app.add_option("--slurm-signal-seconds", slurmOpts.signalSeconds,
+                 "USR1 this many seconds before a job's time limit: it checkpoints and is requeued "
+                 "(--signal=B:USR1@N --requeue; 0: neither)")
+      ->check(CLI::Range(0, 86400))
+      ->capture_default_str();
+  std::string runJobId;
+  app.add_option("--run-job", runJobId,
+                 "compute the run RUN_ID of --store in this process and write its file, then exit (what a Slurm "
+                 "job of --executor slurm runs; @LIST: the run on line SLURM_ARRAY_TASK_ID of LIST)");
   app.set_version_flag("--version", PELLETDEM_VERSION);
   CLI11_PARSE(app, argc, argv);
+  if (!runJobId.empty()) {
+    spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
+    spdlog::set_level(spdlog::level::from_str(logLevel));
+    pelletdem::server::JobOptions job;
+    job.runId = runJobId;
+    job.store = storeDir;
+    job.threads = opts.threadsPerRun;
+    job.checkpointInterval = opts.checkpointInterval;
+    // the server admitted the run with its own limits: the job checks the scenario again but
+    // not its cost (only the STL folder stays, for a custom chute)
+    job.limits.stlDir = limits.stlDir;
+    job.limits.maxSpheres = job.limits.maxSamples = job.limits.maxSteps = job.limits.maxRunMemory = 1e300;
+    job.limits.maxInteractions = std::numeric_limits<std::size_t>::max();
+    job.limits.maxRunSeconds = 0;
+    return pelletdem::server::runJob(job);
+  }
   opts.lendIdleThreads = !fixedThreads;
   if (maxRunMemory <= 0) {
     const double machine = machineMemory();
@@ -201,16 +251,39 @@ int main(int argc, char** argv) {
     return 1;
   }
 
+  const bool slurm = executor == "slurm";
+  if (slurm) {
+    try {
+      pelletdem::server::slurm::checkController();
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "pelletdemd: error: %s\n", e.what());
+      return 1;
+    }
+  }
   std::unique_ptr<pelletdem::server::ResultsStore> storePtr;
   try {
-    // the store's lock first: one server per store
-    storePtr = std::make_unique<pelletdem::server::ResultsStore>(storeDir, true);
+    // the store's lock first: one server per store. With Slurm, jobs on other machines write
+    // into it: their temporaries are removed per run once its job ended, not here.
+    storePtr = std::make_unique<pelletdem::server::ResultsStore>(storeDir, true, !slurm);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "pelletdemd: error: %s\n", e.what());
     return 1;
   }
   try {
     pelletdem::server::ResultsStore& store = *storePtr;
+    if (slurm) {
+      std::error_code ec;
+      slurmOpts.storeRoot = std::filesystem::absolute(store.root(), ec);
+      slurmOpts.jobProgram = std::filesystem::read_symlink("/proc/self/exe", ec);
+      if (ec) slurmOpts.jobProgram = std::filesystem::absolute(argv[0]);
+      slurmOpts.checkpointInterval = opts.checkpointInterval;
+      slurmOpts.stlDir = limits.stlDir;
+      // the jobs compute: the one worker only submits them
+      opts.workers = 1;
+      opts.executor = [slurmOpts](pelletdem::server::RunPersistence& persistence) {
+        return std::make_unique<pelletdem::server::slurm::SlurmExecutor>(persistence, slurmOpts);
+      };
+    }
     pelletdem::server::RunManager manager(store, opts);
     pelletdem::server::SimulationServiceImpl serviceImpl(manager, service);
 
@@ -249,9 +322,9 @@ int main(int argc, char** argv) {
     }
     std::printf("listening on %s:%d\n", host.c_str(), port);
     std::fflush(stdout);
-    spdlog::info("listening on {}:{} (store {}, {} workers x {} threads, queue {}, {}, {}; a run at most {:.3g} "
-                 "spheres, {:.3g} samples, {:.0f} MB, {:.0f} s)",
-                 host, port, store.root().string(), opts.workers, opts.threadsPerRun, opts.maxQueue,
+    spdlog::info("listening on {}:{} (store {}, executor {}, {} workers x {} threads, queue {}, {}, {}; a run at "
+                 "most {:.3g} spheres, {:.3g} samples, {:.0f} MB, {:.0f} s)",
+                 host, port, store.root().string(), executor, opts.workers, opts.threadsPerRun, opts.maxQueue,
                  tlsCert.empty() ? "plaintext" : "TLS", token.empty() ? "no token" : "bearer token", limits.maxSpheres,
                  limits.maxSamples, limits.maxRunMemory / 1e6, limits.maxRunSeconds);
 

@@ -245,6 +245,10 @@ void toProto(const RunSnapshot& s, v1::Run* out) {
   if (auto it = r.attributes.find("checkpoint_time"); it != r.attributes.end())
     out->set_checkpoint_time(std::strtod(it->second.c_str(), nullptr));
   if (auto it = r.attributes.find("resumed_from"); it != r.attributes.end()) out->set_resumed_from(it->second);
+  const auto executor = r.attributes.find("executor");
+  out->set_executor(executor == r.attributes.end() ? "local" : executor->second);
+  if (auto it = r.attributes.find("slurm_job_id"); it != r.attributes.end()) out->set_slurm_job_id(it->second);
+  if (auto it = r.attributes.find("slurm_node"); it != r.attributes.end()) out->set_slurm_node(it->second);
 }
 
 void SimulationServiceImpl::authorize(const grpc::CallbackServerContext* ctx) const {

@@ -32,6 +32,14 @@ if(TARGET pelletdem_manager)
   gtest_discover_tests(manager_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 endif()
 
+# slurm_tests: server/slurm without a cluster (the sbatch argv, a refused sbatch, the job files,
+# commands without a shell); python_slurm_test below runs the executor on a cluster.
+if(TARGET pelletdem_slurm)
+  add_executable(slurm_tests slurm/slurm_executor_test.cpp)
+  target_link_libraries(slurm_tests PRIVATE pelletdem_slurm GTest::gtest_main)
+  gtest_discover_tests(slurm_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+endif()
+
 # api_tests: validation and conversion (server/api): the table of bad requests, each refused
 # with its field path; defaults; the comparison table.
 if(TARGET pelletdem_api)
@@ -95,6 +103,28 @@ if(TARGET pelletdemd)
                        --grpc-python-plugin ${PELLETDEM_GRPC_PYTHON_PLUGIN}
                        --proto-dir ${PROJECT_SOURCE_DIR}/proto --kills 20)
       set_tests_properties(python_kill_test PROPERTIES TIMEOUT 300)
+      # --executor slurm against a one-machine cluster (deploy/slurm/local-cluster.sh), started
+      # and stopped by a fixture; the test skips (77) without the Slurm packages
+      if(TARGET pelletdem)
+        set(PELLETDEM_SLURM_DIR ${CMAKE_BINARY_DIR}/slurm-cluster)
+        add_test(NAME slurm_cluster_start
+                 COMMAND bash ${PROJECT_SOURCE_DIR}/tests/slurm/cluster_fixture.sh start ${PELLETDEM_SLURM_DIR})
+        add_test(NAME slurm_cluster_stop
+                 COMMAND bash ${PROJECT_SOURCE_DIR}/tests/slurm/cluster_fixture.sh stop ${PELLETDEM_SLURM_DIR})
+        set_tests_properties(slurm_cluster_start PROPERTIES FIXTURES_SETUP slurm_cluster TIMEOUT 60
+                             RESOURCE_LOCK slurm_cluster)
+        set_tests_properties(slurm_cluster_stop PROPERTIES FIXTURES_CLEANUP slurm_cluster TIMEOUT 60
+                             RESOURCE_LOCK slurm_cluster)
+        add_test(NAME python_slurm_test
+                 COMMAND ${PELLETDEM_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/tests/python/test_slurm.py
+                         --pelletdemd $<TARGET_FILE:pelletdemd> --pelletdem $<TARGET_FILE:pelletdem>
+                         --protoc ${PELLETDEM_PROTOC}
+                         --grpc-python-plugin ${PELLETDEM_GRPC_PYTHON_PLUGIN}
+                         --proto-dir ${PROJECT_SOURCE_DIR}/proto)
+        set_tests_properties(python_slurm_test PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
+                             FIXTURES_REQUIRED slurm_cluster RESOURCE_LOCK slurm_cluster
+                             ENVIRONMENT SLURM_CONF=${PELLETDEM_SLURM_DIR}/slurm.conf)
+      endif()
       # the Python example (examples/python) against a real server
       add_test(NAME python_example_test
                COMMAND ${PELLETDEM_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/tests/python/test_example.py
