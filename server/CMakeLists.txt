@@ -7,7 +7,7 @@ add_subdirectory(slurm)
 # pelletdem_server: the run manager (coordinating server/manager), the gRPC service and a
 # Slurm job's run (run_job); pelletdemd: the daemon.
 find_package(gRPC CONFIG REQUIRED)
-add_library(pelletdem_server run_manager.cpp simulation_service.cpp run_job.cpp)
+add_library(pelletdem_server run_manager.cpp simulation_service.cpp sweeps.cpp run_job.cpp)
 target_include_directories(pelletdem_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(pelletdem_server PUBLIC pelletdem_api pelletdem_slurm pelletdem_manager pelletdem_run pelletdem_store pelletdem_solver
                                               pelletdem_proto gRPC::grpc++ spdlog::spdlog)

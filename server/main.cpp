@@ -175,6 +175,11 @@ int main(int argc, char** argv) {
                  "(--signal=B:USR1@N --requeue; 0: neither)")
       ->check(CLI::Range(0, 86400))
       ->capture_default_str();
+  pelletdem::server::api::SweepLimits sweepLimits;
+  sweepLimits.maxRuns = 256;
+  app.add_option("--max-sweep-runs", sweepLimits.maxRuns, "runs one sweep may hold (more: RESOURCE_EXHAUSTED)")
+      ->check(CLI::Range(std::size_t{1}, std::size_t{100000}))
+      ->capture_default_str();
   std::string runJobId;
   app.add_option("--run-job", runJobId,
                  "compute the run RUN_ID of --store in this process and write its file, then exit (what a Slurm "
@@ -285,7 +290,8 @@ int main(int argc, char** argv) {
       };
     }
     pelletdem::server::RunManager manager(store, opts);
-    pelletdem::server::SimulationServiceImpl serviceImpl(manager, service);
+    pelletdem::server::SweepRegistry sweeps(manager, store.root() / "sweeps", sweepLimits);
+    pelletdem::server::SimulationServiceImpl serviceImpl(manager, service, &sweeps);
 
     grpc::EnableDefaultHealthCheckService(true);
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();

@@ -202,7 +202,10 @@ int runJob(const JobOptions& o) {
                                                                                 ? "0"
                                                                                 : env("SLURM_RESTART_COUNT"));
   run.attributes["executor"] = "slurm";
-  if (!jobId.empty()) run.attributes["slurm_job_id"] = jobId;
+  // an array task is JOB_TASK to squeue and the server (its own SLURM_JOB_ID requeues it)
+  const std::string shownId =
+      env("SLURM_ARRAY_JOB_ID").empty() ? jobId : env("SLURM_ARRAY_JOB_ID") + "_" + env("SLURM_ARRAY_TASK_ID");
+  if (!shownId.empty()) run.attributes["slurm_job_id"] = shownId;
   run.attributes["slurm_node"] = hostName();
   run.timeseries.clear();
   JobObserver observer(store, run, o);

@@ -114,6 +114,69 @@ RunSnapshot RunManager::submit(RunRequest request) {
   return queued;
 }
 
+std::vector<RunSnapshot> RunManager::submitGroup(std::vector<RunRequest> requests, const std::string& groupId,
+                                                 unsigned maxConcurrent) {
+  if (queue_.stopped()) throw ShuttingDownError("the server is shutting down");
+  if (!persistence_.writable())
+    throw StoreUnavailableError("the store cannot be written (" + persistence_.problem() + "); try again later");
+  const bool outside = executor_->outside();
+  // a place for each in the local queue (a sweep is admitted by its own limit, not the queue's)
+  std::size_t reserved = 0;
+  if (!outside) {
+    try {
+      for (; reserved < requests.size(); ++reserved) queue_.reserve(false);
+    } catch (...) {
+      for (; reserved > 0; --reserved) queue_.unreserve();
+      throw;
+    }
+  }
+  std::vector<std::shared_ptr<LiveRun>> recs;
+  {
+    std::lock_guard lock(mutex_);
+    for (auto& request : requests) {
+      request.attributes["sweep_id"] = groupId;
+      if (outside) request.attributes["executor"] = executor_->name();
+      auto rec = std::make_shared<LiveRun>();
+      std::string id;
+      do id = newRunId("r");
+      while (runs_.count(id) || persistence_.exists(id));
+      rec->run = newRunRecord(id, RunState::Queued,
+                              {request.scenarioJson, request.scenarioKind, request.pelletModel, request.chuteType,
+                               request.attributes},
+                              isoNow());
+      rec->request = std::move(request);
+      runs_[id] = rec;
+      recs.push_back(rec);
+    }
+  }
+  for (std::size_t k = 0; k < recs.size(); ++k)
+    if (!persistence_.write(recs[k]->run)) {
+      std::lock_guard lock(mutex_);
+      for (const auto& r : recs) runs_.erase(r->run.runId);
+      for (; reserved > 0; --reserved) queue_.unreserve();
+      throw StoreUnavailableError("the store cannot be written (" + persistence_.problem() + "); try again later");
+    }
+  std::vector<RunSnapshot> out;
+  for (const auto& rec : recs) {
+    std::lock_guard rlock(rec->m);
+    out.push_back(snapshotOf(*rec, false));
+  }
+  spdlog::info("sweep {}: {} runs queued", groupId, recs.size());
+  if (outside && executor_->executeGroup(recs, groupId, maxConcurrent)) return out;
+  for (const auto& rec : recs) {
+    const bool queued = outside ? (queue_.push(rec), true) : queue_.fill(rec);
+    if (!queued) {
+      bool marked;
+      {
+        std::lock_guard rlock(rec->m);
+        marked = interruptForShutdown(*rec);
+      }
+      if (marked) persistence_.persist(*rec);
+    }
+  }
+  return out;
+}
+
 RunSnapshot RunManager::resume(const std::string& runId, RunRequest request) {
   auto rec = find(runId);
   RunSnapshot snap;

@@ -83,6 +83,12 @@ class RunManager {
   /// Queues a run (its file is written QUEUED before this returns) and returns it as queued.
   /// Throws QueueFullError, ShuttingDownError, StoreError.
   RunSnapshot submit(RunRequest request);
+  /// Queues a group of runs (a sweep, `groupId`, stored in each run's `sweep_id`): every file
+  /// is written before the executor takes them, all at once when it can (a Slurm job array, at
+  /// most `maxConcurrent` at a time). All or none: throws as submit() before any is queued; the
+  /// queue's --max-queue does not apply (the caller bounds the group's size).
+  std::vector<RunSnapshot> submitGroup(std::vector<RunRequest> requests, const std::string& groupId,
+                                       unsigned maxConcurrent);
   /// Throws RunNotFoundError.
   [[nodiscard]] RunSnapshot get(const std::string& runId, bool withTimeseries = false) const;
   /// Every run, newest first (no time series).

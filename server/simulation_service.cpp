@@ -1,5 +1,8 @@
 #include "server/simulation_service.hpp"
 
+#include <condition_variable>
+#include <thread>
+
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -249,6 +252,7 @@ void toProto(const RunSnapshot& s, v1::Run* out) {
   out->set_executor(executor == r.attributes.end() ? "local" : executor->second);
   if (auto it = r.attributes.find("slurm_job_id"); it != r.attributes.end()) out->set_slurm_job_id(it->second);
   if (auto it = r.attributes.find("slurm_node"); it != r.attributes.end()) out->set_slurm_node(it->second);
+  if (auto it = r.attributes.find("sweep_id"); it != r.attributes.end()) out->set_sweep_id(it->second);
 }
 
 void SimulationServiceImpl::authorize(const grpc::CallbackServerContext* ctx) const {
@@ -448,6 +452,128 @@ grpc::ServerUnaryReactor* SimulationServiceImpl::GetComparisonTable(
       *resp = api::comparisonTable(runs, false);
     }
   }));
+}
+
+SweepRegistry& SimulationServiceImpl::sweeps() const {
+  if (!sweeps_) throw grpc::Status(grpc::StatusCode::UNIMPLEMENTED, "this server keeps no sweeps");
+  return *sweeps_;
+}
+
+grpc::ServerUnaryReactor* SimulationServiceImpl::SubmitSweep(grpc::CallbackServerContext* ctx,
+                                                             const v1::SubmitSweepRequest* req,
+                                                             v1::SubmitSweepResponse* resp) {
+  return finish(ctx, guarded("SubmitSweep", [&] {
+    authorize(ctx);
+    *resp->mutable_sweep() = sweeps().submit(*req, options_.limits);
+  }));
+}
+
+grpc::ServerUnaryReactor* SimulationServiceImpl::GetSweep(grpc::CallbackServerContext* ctx,
+                                                          const v1::GetSweepRequest* req, v1::GetSweepResponse* resp) {
+  return finish(ctx, guarded("GetSweep", [&] {
+    authorize(ctx);
+    checkRunId(req->sweep_id(), "sweep_id");
+    *resp->mutable_sweep() = sweeps().get(req->sweep_id());
+  }));
+}
+
+grpc::ServerUnaryReactor* SimulationServiceImpl::ListSweeps(grpc::CallbackServerContext* ctx,
+                                                            const v1::ListSweepsRequest* /*req*/,
+                                                            v1::ListSweepsResponse* resp) {
+  return finish(ctx, guarded("ListSweeps", [&] {
+    authorize(ctx);
+    for (auto& s : sweeps().list()) *resp->add_sweeps() = std::move(s);
+  }));
+}
+
+grpc::ServerUnaryReactor* SimulationServiceImpl::CancelSweep(grpc::CallbackServerContext* ctx,
+                                                             const v1::CancelSweepRequest* req,
+                                                             v1::CancelSweepResponse* resp) {
+  return finish(ctx, guarded("CancelSweep", [&] {
+    authorize(ctx);
+    checkRunId(req->sweep_id(), "sweep_id");
+    *resp->mutable_sweep() = sweeps().cancel(req->sweep_id());
+  }));
+}
+
+namespace {
+
+/// WatchSweep: a thread of its own looks at the sweep twice a second and writes it when it
+/// changed, until every run has ended (the last write: finished) or the client goes. The
+/// thread touches the reactor only before its Finish (OnDone deletes it).
+class SweepWatchReactor : public grpc::ServerWriteReactor<v1::WatchSweepResponse> {
+ public:
+  SweepWatchReactor(const SweepRegistry* registry, std::string sweepId, grpc::Status refused)
+      : registry_(registry), id_(std::move(sweepId)) {
+    std::thread([this, refused] { loop(refused); }).detach();
+  }
+  void OnWriteDone(bool ok) override {
+    std::lock_guard lock(m_);
+    writing_ = false;
+    broken_ = broken_ || !ok;
+    cv_.notify_all();
+  }
+  void OnCancel() override {
+    std::lock_guard lock(m_);
+    broken_ = true;
+    cv_.notify_all();
+  }
+  void OnDone() override { delete this; }
+
+ private:
+  void loop(grpc::Status refused) {
+    grpc::Status st = refused;
+    std::string last;
+    while (st.ok()) {
+      v1::Sweep s;
+      st = guarded("WatchSweep", [&] { s = registry_->get(id_); });
+      if (!st.ok()) break;
+      const bool finished = s.state() != v1::SWEEP_STATE_RUNNING;
+      std::string text = s.SerializeAsString();
+      if (text != last || finished) {
+        last = std::move(text);
+        std::unique_lock lock(m_);
+        message_.Clear();
+        *message_.mutable_sweep() = std::move(s);
+        message_.set_finished(finished);
+        writing_ = true;
+        StartWrite(&message_);
+        cv_.wait(lock, [&] { return !writing_ || broken_; });
+        if (broken_) {
+          // the client went: Finish once the write is done with
+          cv_.wait(lock, [&] { return !writing_; });
+          st = grpc::Status::CANCELLED;
+          break;
+        }
+      }
+      if (finished) break;
+      std::unique_lock lock(m_);
+      if (cv_.wait_for(lock, std::chrono::milliseconds(500), [&] { return broken_; })) {
+        st = grpc::Status::CANCELLED;
+        break;
+      }
+    }
+    Finish(st);  // (the last touch of this object)
+  }
+
+  const SweepRegistry* registry_;
+  std::string id_;
+  std::mutex m_;
+  std::condition_variable cv_;
+  v1::WatchSweepResponse message_;
+  bool writing_ = false, broken_ = false;
+};
+
+}  // namespace
+
+grpc::ServerWriteReactor<v1::WatchSweepResponse>* SimulationServiceImpl::WatchSweep(grpc::CallbackServerContext* ctx,
+                                                                                   const v1::WatchSweepRequest* req) {
+  const grpc::Status refused = guarded("WatchSweep", [&] {
+    authorize(ctx);
+    checkRunId(req->sweep_id(), "sweep_id");
+    (void)sweeps();
+  });
+  return new SweepWatchReactor(sweeps_, req->sweep_id(), refused);
 }
 
 }  // namespace pelletdem::server

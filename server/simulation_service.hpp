@@ -8,6 +8,7 @@
 #include "pelletdem/v1/service.grpc.pb.h"
 #include "server/api/scenario_api.hpp"
 #include "server/run_manager.hpp"
+#include "server/sweeps.hpp"
 
 namespace pelletdem::server {
 
@@ -32,8 +33,9 @@ inline constexpr std::size_t kTimeSeriesPage = 10000;
 
 class SimulationServiceImpl final : public pelletdem::v1::SimulationService::CallbackService {
  public:
-  SimulationServiceImpl(RunManager& manager, ServiceOptions options)
-      : manager_(manager), options_(std::move(options)) {}
+  /// Without `sweeps` the sweep calls answer UNIMPLEMENTED.
+  SimulationServiceImpl(RunManager& manager, ServiceOptions options, SweepRegistry* sweeps = nullptr)
+      : manager_(manager), options_(std::move(options)), sweeps_(sweeps) {}
 
   grpc::ServerUnaryReactor* SubmitRun(grpc::CallbackServerContext* ctx,
                                       const v1::SubmitRunRequest* req,
@@ -57,13 +59,27 @@ class SimulationServiceImpl final : public pelletdem::v1::SimulationService::Cal
   grpc::ServerUnaryReactor* GetComparisonTable(grpc::CallbackServerContext* ctx,
                                                const v1::GetComparisonTableRequest* req,
                                                v1::GetComparisonTableResponse* resp) override;
+  grpc::ServerUnaryReactor* SubmitSweep(grpc::CallbackServerContext* ctx, const v1::SubmitSweepRequest* req,
+                                        v1::SubmitSweepResponse* resp) override;
+  grpc::ServerUnaryReactor* GetSweep(grpc::CallbackServerContext* ctx, const v1::GetSweepRequest* req,
+                                     v1::GetSweepResponse* resp) override;
+  grpc::ServerUnaryReactor* ListSweeps(grpc::CallbackServerContext* ctx, const v1::ListSweepsRequest* req,
+                                       v1::ListSweepsResponse* resp) override;
+  grpc::ServerWriteReactor<v1::WatchSweepResponse>* WatchSweep(grpc::CallbackServerContext* ctx,
+                                                               const v1::WatchSweepRequest* req) override;
+  grpc::ServerUnaryReactor* CancelSweep(grpc::CallbackServerContext* ctx, const v1::CancelSweepRequest* req,
+                                        v1::CancelSweepResponse* resp) override;
 
  private:
   /// Throws UnauthenticatedError unless the call carries the token (or none is configured).
   void authorize(const grpc::CallbackServerContext* ctx) const;
 
+  /// The registry, or a grpc::Status UNIMPLEMENTED thrown.
+  SweepRegistry& sweeps() const;
+
   RunManager& manager_;
   ServiceOptions options_;
+  SweepRegistry* sweeps_ = nullptr;
   std::mutex streamsMutex_;
   std::map<std::string, int> streams_;  // open WatchRun streams per client address
   int openStreams_ = 0;                 // in all

@@ -9,6 +9,7 @@
 /// states, a shutdown leaves it running and a restart hands it back (adopt).
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "server/manager/live_run.hpp"
 #include "server/manager/run_execution.hpp"
@@ -25,6 +26,14 @@ class RunExecutor {
   /// Takes charge of a run a worker took from the queue (QUEUED; one that is not any more
   /// when the executor looks is left as it is). Called on a worker thread.
   virtual void execute(const std::shared_ptr<LiveRun>& run) = 0;
+  /// Takes charge of a group of QUEUED runs at once (a sweep; `maxConcurrent` of them at a
+  /// time, 0: no limit), in the submitting thread: true if it did (Slurm: one job array),
+  /// false if the runs are to be queued one by one (local). Throws StoreUnavailableError if
+  /// the scheduler refused the group (the runs are then FAILED with the reason).
+  virtual bool executeGroup(const std::vector<std::shared_ptr<LiveRun>>& /*runs*/, const std::string& /*groupId*/,
+                            unsigned /*maxConcurrent*/) {
+    return false;
+  }
   /// Asks an external run to stop; it ends CANCELLED (or as its job ended first). Throws
   /// std::runtime_error if the request did not reach the scheduler.
   virtual void cancel(const std::shared_ptr<LiveRun>& /*run*/) {}

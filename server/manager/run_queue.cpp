@@ -13,9 +13,12 @@ void RunQueue::admitLocked() const {
     throw QueueFullError("the run queue is full (" + std::to_string(maxQueue_) + " runs waiting; --max-queue)");
 }
 
-void RunQueue::reserve() {
+void RunQueue::reserve(bool bounded) {
   std::lock_guard lock(mutex_);
-  admitLocked();
+  if (bounded)
+    admitLocked();
+  else if (stopped_)
+    throw ShuttingDownError("the server is shutting down");
   places_.push_back(nullptr);
 }
 

@@ -28,7 +28,8 @@ class RunQueue {
 
   /// Reserves a place at the back. Throws ShuttingDownError once stopped, QueueFullError
   /// ("the run queue is full (N runs waiting; --max-queue)") when maxQueue places are taken.
-  void reserve();
+  /// Without `bounded` only a stopped queue refuses (a sweep, admitted by its own limit).
+  void reserve(bool bounded = true);
   /// Puts `run` into the first reserved place; false (nothing queued) if the queue was stopped
   /// meanwhile (the place went with it).
   bool fill(Entry run);

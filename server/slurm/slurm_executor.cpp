@@ -104,9 +104,15 @@ SlurmExecutor::SlurmExecutor(RunPersistence& persistence, SlurmOptions options)
 SlurmExecutor::~SlurmExecutor() { stop(); }
 
 std::vector<std::string> SlurmExecutor::sbatchArgv(const std::string& runId) const {
-  std::vector<std::string> a = {"sbatch", "--parsable", "--job-name=pd-" + runId, "--ntasks=1",
+  return sbatchArgv(runId, runId, logPath(options_.storeRoot, runId), "");
+}
+
+std::vector<std::string> SlurmExecutor::sbatchArgv(const std::string& name, const std::string& runArg,
+                                                   const fs::path& log, const std::string& array) const {
+  std::vector<std::string> a = {"sbatch", "--parsable", "--job-name=pd-" + name, "--ntasks=1",
                                 "--cpus-per-task=" + std::to_string(options_.coresPerRun),
-                                "--output=" + logPath(options_.storeRoot, runId).string(), "--open-mode=append"};
+                                "--output=" + log.string(), "--open-mode=append"};
+  if (!array.empty()) a.push_back("--array=" + array);
   if (!options_.partition.empty()) a.push_back("--partition=" + options_.partition);
   if (!options_.account.empty()) a.push_back("--account=" + options_.account);
   if (!options_.timeLimit.empty()) a.push_back("--time=" + options_.timeLimit);
@@ -118,7 +124,7 @@ std::vector<std::string> SlurmExecutor::sbatchArgv(const std::string& runId) con
   a.push_back(jobScriptPath(options_.storeRoot).string());
   a.push_back(options_.jobProgram.string());
   a.push_back("--run-job");
-  a.push_back(runId);
+  a.push_back(runArg);
   a.push_back("--store");
   a.push_back(options_.storeRoot.string());
   a.push_back("--threads-per-run");
@@ -132,6 +138,68 @@ std::vector<std::string> SlurmExecutor::sbatchArgv(const std::string& runId) con
     a.push_back(formatSeconds(options_.checkpointInterval));
   }
   return a;
+}
+
+bool SlurmExecutor::submitted(const std::shared_ptr<LiveRun>& run, const std::string& jobId, const fs::path& log) {
+  const std::string id = run->run.runId;
+  try {
+    writeTextAtomically(jobIdPath(options_.storeRoot, id), jobId + "\n" + log.string() + "\n", true);
+  } catch (const std::exception& e) {
+    // the job runs all the same; a restart finds it by its name
+    spdlog::error("run {}: job id not stored: {}", id, e.what());
+  }
+  bool cancelled;
+  {
+    std::lock_guard lock(run->m);
+    cancelled = run->state != RunState::Queued;  // a cancel came while sbatch ran
+    run->external = !cancelled;
+    run->run.attributes["slurm_job_id"] = jobId;
+    ++run->version;
+  }
+  if (cancelled) {
+    runCommand({"scancel", jobId});
+    return false;
+  }
+  follow(run, jobId, log);
+  notifyWatchers(*run);
+  return true;
+}
+
+bool SlurmExecutor::executeGroup(const std::vector<std::shared_ptr<LiveRun>>& runs, const std::string& groupId,
+                                 unsigned maxConcurrent) {
+  if (runs.empty()) return true;
+  std::string list;
+  for (const auto& r : runs) list += r->run.runId + "\n";
+  const fs::path listFile = arrayListPath(options_.storeRoot, groupId);
+  std::string array = "0-" + std::to_string(runs.size() - 1);
+  if (maxConcurrent > 0) array += "%" + std::to_string(maxConcurrent);
+  CommandResult r;
+  try {
+    writeTextAtomically(listFile, list, true);
+    r = runCommand(sbatchArgv(groupId, "@" + listFile.string(), jobsDir(options_.storeRoot) / (groupId + "_%a.log"),
+                              array),
+                   {}, std::chrono::seconds(60));
+  } catch (const std::exception& e) {
+    r.exitCode = -1;
+    r.err = e.what();
+  }
+  const std::string jobId = r.exitCode == 0 ? parseJobId(r.out) : "";
+  if (jobId.empty()) {
+    const std::string why = r.exitCode == 0 ? "sbatch printed no job id" : r.describe("sbatch");
+    spdlog::error("sweep {}: not submitted: {}", groupId, why);
+    for (const auto& run : runs) endWithoutJob(run, RunState::Failed, "the Slurm job array could not be submitted: " + why);
+    return true;
+  }
+  spdlog::info("sweep {}: submitted as Slurm job array {} ({} tasks{})", groupId, jobId, runs.size(),
+               maxConcurrent > 0 ? ", at most " + std::to_string(maxConcurrent) + " at once" : "");
+  for (std::size_t k = 0; k < runs.size(); ++k) {
+    std::lock_guard lock(runs[k]->m);
+    runs[k]->run.attributes["slurm_array_job_id"] = jobId;
+  }
+  for (std::size_t k = 0; k < runs.size(); ++k)
+    submitted(runs[k], jobId + "_" + std::to_string(k),
+              jobsDir(options_.storeRoot) / (groupId + "_" + std::to_string(k) + ".log"));
+  return true;
 }
 
 void SlurmExecutor::execute(const std::shared_ptr<LiveRun>& run) {
@@ -151,33 +219,14 @@ void SlurmExecutor::execute(const std::shared_ptr<LiveRun>& run) {
     endWithoutJob(run, RunState::Failed, "the Slurm job could not be submitted: " + why);
     return;
   }
-  try {
-    writeTextAtomically(jobIdPath(options_.storeRoot, id), jobId + "\n", true);
-  } catch (const std::exception& e) {
-    // the job runs all the same; a restart finds it by its name
-    spdlog::error("run {}: job id not stored: {}", id, e.what());
-  }
-  bool cancelled;
-  {
-    std::lock_guard lock(run->m);
-    cancelled = run->state != RunState::Queued;  // a cancel came while sbatch ran
-    run->external = !cancelled;
-    run->run.attributes["slurm_job_id"] = jobId;
-    ++run->version;
-  }
   spdlog::info("run {}: submitted as Slurm job {} ({:.0f} ms)", id, jobId,
                std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
-  if (cancelled) {
-    runCommand({"scancel", jobId});
-    return;
-  }
-  follow(run, jobId);
-  notifyWatchers(*run);
+  submitted(run, jobId, logPath(options_.storeRoot, id));
 }
 
-void SlurmExecutor::follow(const std::shared_ptr<LiveRun>& run, const std::string& jobId) {
+void SlurmExecutor::follow(const std::shared_ptr<LiveRun>& run, const std::string& jobId, const fs::path& log) {
   std::lock_guard lock(mutex_);
-  followed_[run->run.runId] = {run, jobId, {}};
+  followed_[run->run.runId] = {run, jobId, log, {}};
   cv_.notify_all();
 }
 
@@ -197,7 +246,15 @@ void SlurmExecutor::cancel(const std::shared_ptr<LiveRun>& run) {
 void SlurmExecutor::adopt(const std::shared_ptr<LiveRun>& run) {
   const std::string id = run->run.runId;
   std::string jobId;
-  if (const auto text = readText(jobIdPath(options_.storeRoot, id))) jobId = parseJobId(*text);
+  fs::path log = logPath(options_.storeRoot, id);
+  if (const auto text = readText(jobIdPath(options_.storeRoot, id))) {
+    std::istringstream in(*text);
+    std::string line;
+    if (std::getline(in, line)) jobId = line;
+    if (std::getline(in, line) && !line.empty()) log = line;
+    if (!std::all_of(jobId.begin(), jobId.end(), [](char c) { return (c >= '0' && c <= '9') || c == '_'; }))
+      jobId.clear();
+  }
   if (jobId.empty()) {
     // the server died between the run's file and sbatch's answer: look for the job by its name
     const CommandResult r = runCommand({"squeue", "--noheader", "--me", "--name=pd-" + id, "--format=%i"});
@@ -213,7 +270,7 @@ void SlurmExecutor::adopt(const std::shared_ptr<LiveRun>& run) {
     run->run.attributes["slurm_job_id"] = jobId;
   }
   spdlog::info("run {}: following Slurm job {} again", id, jobId);
-  follow(run, jobId);
+  follow(run, jobId, log);
 }
 
 void SlurmExecutor::start() {
@@ -371,7 +428,7 @@ void SlurmExecutor::finish(const Followed& f, const std::string& how) {
     }
     std::string error;
     if (!cancelled) {
-      const std::string tail = lastLines(logPath(options_.storeRoot, id), 5);
+      const std::string tail = lastLines(f.log, 5);
       error = "the Slurm job " + f.jobId + " ended (" + how + ") without a result" +
               (tail.empty() ? "" : ": " + tail);
       spdlog::error("run {}: {}", id, error);

@@ -63,6 +63,11 @@ class SlurmExecutor : public RunExecutor {
   [[nodiscard]] std::string name() const override { return "slurm"; }
   [[nodiscard]] bool outside() const override { return true; }
   void execute(const std::shared_ptr<LiveRun>& run) override;
+  /// A sweep: one job array (`--array=0-N%maxConcurrent`), task k running line k of
+  /// STORE/jobs/GROUP.runs, its log STORE/jobs/GROUP_k.log. A refused sbatch ends every run
+  /// FAILED with its message. Always true.
+  bool executeGroup(const std::vector<std::shared_ptr<LiveRun>>& runs, const std::string& groupId,
+                    unsigned maxConcurrent) override;
   void cancel(const std::shared_ptr<LiveRun>& run) override;
   void adopt(const std::shared_ptr<LiveRun>& run) override;
   void start() override;
@@ -70,6 +75,10 @@ class SlurmExecutor : public RunExecutor {
 
   /// The sbatch argv for a run (tests read it).
   [[nodiscard]] std::vector<std::string> sbatchArgv(const std::string& runId) const;
+  /// The sbatch argv of a job named pd-NAME running `--run-job RUN_ARG` with its output in
+  /// `log` (`array`: sbatch's --array value, "" none).
+  [[nodiscard]] std::vector<std::string> sbatchArgv(const std::string& name, const std::string& runArg,
+                                                    const std::filesystem::path& log, const std::string& array) const;
   /// One look at the queue and the progress files (the following thread's step; tests call it).
   void pollOnce();
 
@@ -77,11 +86,15 @@ class SlurmExecutor : public RunExecutor {
   struct Followed {
     std::shared_ptr<LiveRun> run;
     std::string jobId;
+    std::filesystem::path log;  // the job's output
     // when the job was first seen ended while its progress said "requeued" (Slurm shows the
     // requeue's end of the job for a moment before it is PENDING again)
     LiveRun::Clock::time_point endedSince{};
   };
-  void follow(const std::shared_ptr<LiveRun>& run, const std::string& jobId);
+  void follow(const std::shared_ptr<LiveRun>& run, const std::string& jobId, const std::filesystem::path& log);
+  /// After sbatch answered: the run's job id (and log) in its .job file, the run external.
+  /// False if a cancel came meanwhile (the job is then cancelled).
+  bool submitted(const std::shared_ptr<LiveRun>& run, const std::string& jobId, const std::filesystem::path& log);
   /// The run's job has ended (`how`: its last Slurm state, or "gone"): its end state.
   void finish(const Followed& f, const std::string& how);
   /// Ends a run that never got a job (sbatch refused it, or a restart found none) as `state`.

@@ -6,7 +6,9 @@ started by the ctest fixture; SLURM_CONF names it):
   refused at start with one line naming it;
 - four runs on the Slurm executor give HDF5 files whose /timeseries and /summary equal those of
   the local executor bit for bit (and the figures: wall time, submission to start, end to result
-  visible);
+  visible); so does a 4-run sweep through SubmitSweep (one job array, at most 2 tasks at once),
+  watched with WatchSweep, and submitted again it reuses its 4 runs; an empty grid, a zero step
+  and a sweep over --max-sweep-runs are refused with the field named;
 - cancels of a pending and of a running job end CANCELLED with no partial file; a job failing
   at set-up on the node (its custom chute's STL gone) ends FAILED with the reason;
 - pelletdemd killed (SIGKILL) while jobs run and restarted loses no run and shows true states;
@@ -191,6 +193,57 @@ def check_same_results(h, local, slurm, local_store, slurm_store):
     check(st["executor"] == "slurm" and st["slurm_job_id"] == runs[0].slurm_job_id, "status --json: %r" % st)
 
 
+def check_sweeps(h, local, slurm, local_store, slurm_store):
+    from pelletdem.v1 import scenario_pb2
+    from google.protobuf import json_format
+    base = json_format.Parse(can(0.1, 41), scenario_pb2.Scenario())
+
+    def request(mu_s=(0.3, 0.4, 0.1), mu_r=(0.01, 0.02, 0.01), **kw):
+        return h.pb.SubmitSweepRequest(kind=h.pb.SWEEP_KIND_GRID, base=base, name="t",
+                                       mu_s=h.pb.ParameterGrid(start=mu_s[0], stop=mu_s[1], step=mu_s[2]),
+                                       mu_r=h.pb.ParameterGrid(start=mu_r[0], stop=mu_r[1], step=mu_r[2]), **kw)
+
+    # refused whole, the field named
+    for req, code, field in ((request(mu_s=(0.4, 0.3, 0.1)), h.grpc.StatusCode.INVALID_ARGUMENT, "mu_s is an empty grid"),
+                             (request(mu_r=(0.01, 0.02, 0)), h.grpc.StatusCode.INVALID_ARGUMENT, "mu_r.step"),
+                             (request(mu_s=(0.1, 0.5, 0.1)), h.grpc.StatusCode.RESOURCE_EXHAUSTED,
+                              "--max-sweep-runs 8")):
+        try:
+            slurm.SubmitSweep(req, timeout=30)
+            fail("sweep accepted: %s" % field)
+        except h.grpc.RpcError as e:
+            check(e.code() == code and field in e.details(), "sweep refusal: %s %r" % (e.code(), e.details()))
+            print("refused: %s: %s" % (e.code().name, e.details()), flush=True)
+    sweeps = {}
+    for name, stub in (("local", local), ("slurm", slurm)):
+        t0 = time.time()
+        sw = stub.SubmitSweep(request(max_concurrent=2), timeout=30).sweep
+        check(sw.runs == 4 and len(sw.points) == 4, "sweep of 4 runs: %r" % sw)
+        events = list(stub.WatchSweep(h.pb.WatchSweepRequest(sweep_id=sw.sweep_id), timeout=120))
+        last = events[-1]
+        check(last.finished and last.sweep.state == h.pb.SWEEP_STATE_SUCCEEDED,
+              "%s sweep: %s %r" % (name, h.pb.SweepState.Name(last.sweep.state), list(last.sweep.failures)))
+        sweeps[name] = (last.sweep, time.time() - t0, len(events))
+        for i in last.sweep.run_ids:
+            check(h.get(stub, i).sweep_id == sw.sweep_id, "run %s does not name its sweep" % i)
+    s_local, t_local, _ = sweeps["local"]
+    s_slurm, t_slurm, n_events = sweeps["slurm"]
+    check(s_slurm.slurm_array_job_id != "", "the slurm sweep is no job array")
+    jobs = {h.get(slurm, i).slurm_job_id for i in s_slurm.run_ids}
+    check(all(j.startswith(s_slurm.slurm_array_job_id + "_") for j in jobs), "array tasks: %r" % jobs)
+    for a, b in zip(s_local.run_ids, s_slurm.run_ids):
+        same_results(os.path.join(local_store, "runs", a + ".h5"), os.path.join(slurm_store, "runs", b + ".h5"),
+                     "sweep run local %s vs slurm %s" % (a, b))
+    again = slurm.SubmitSweep(request(), timeout=30).sweep
+    check(again.runs_reused == 4 and list(again.run_ids) == list(s_slurm.run_ids)
+          and again.state == h.pb.SWEEP_STATE_SUCCEEDED, "reuse: %r" % again)
+    listed = [x.sweep_id for x in slurm.ListSweeps(h.pb.ListSweepsRequest(), timeout=30).sweeps]
+    check(s_slurm.sweep_id in listed and again.sweep_id in listed, "ListSweeps: %r" % listed)
+    print("sweep: 4 runs through SubmitSweep, Slurm job array %s (at most 2 at once), bit-identical to the local "
+          "executor's; wall local %.2f s, slurm %.2f s; %d WatchSweep events; submitted again: 4 of 4 reused"
+          % (s_slurm.slurm_array_job_id, t_local, t_slurm, n_events), flush=True)
+
+
 def check_cancel_and_setup(h, slurm, store, tmp):
     busy = [h.submit(slurm, can(30, seed)) for seed in (11, 12)]  # both cores
     for i in busy:
@@ -280,13 +333,14 @@ def main():
     h = Harness(args, tmp)
     local_store, slurm_store = os.path.join(tmp, "local"), os.path.join(tmp, "slurm")
     slurm_extra = ["--executor", "slurm", "--slurm-poll-interval", "0.2", "--slurm-cores-per-run", "1",
-                   "--threads-per-run", "1"]
+                   "--threads-per-run", "1", "--max-sweep-runs", "8"]
     ok = False
     try:
         check_bad_input(args, tmp)
         local = h.start("local", local_store, ["--workers", "2", "--threads-per-run", "1", "--fixed-threads"])
         slurm = h.start("slurm", slurm_store, slurm_extra)
         check_same_results(h, local, slurm, local_store, slurm_store)
+        check_sweeps(h, local, slurm, local_store, slurm_store)
         check_cancel_and_setup(h, slurm, slurm_store, tmp)
         slurm = check_kill_and_restart(h, slurm_store, slurm_extra)
         check_requeue(h, local, slurm, local_store, slurm_store)
