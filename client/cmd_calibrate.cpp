@@ -1,9 +1,10 @@
 // `pelletdem calibrate` (ARCHITECTURE.md "CLI contract"): the paper's friction calibration
-// (section 3.1) as a client-side sweep over ordinary stored runs. For every (mu_s, mu_r) of the
-// grid one ledge-test and one lifting-can run are submitted (the server queues them and runs as
-// many at once as it has workers); their angles of repose are ranked by the solver's
-// rankCalibration against the experimental intervals. Without --server an embedded pelletdemd
-// is started, as for `compare`.
+// (section 3.1) as a sweep the server keeps (SubmitSweep): for every (mu_s, mu_r) of the grid a
+// ledge-test and a lifting-can run, ordinary stored runs naming the sweep; the server ranks
+// their angles of repose (rankCalibration) against the experimental intervals. This client
+// submits, shows each run as it ends and prints the server's ranking; --detach returns with the
+// sweep's id, and `pelletdem sweep watch ID` (this file too) follows it from any client.
+// Without --server an embedded pelletdemd is started, as for `compare`.
 #include "client/commands.hpp"
 
 #ifndef PELLETDEM_WITH_SERVER
@@ -12,6 +13,7 @@ void addCalibrateCommand(CLI::App& /*app*/) {}
 }  // namespace pelletdem::client
 #else
 
+#include <google/protobuf/util/json_util.h>
 #include <spdlog/fmt/fmt.h>
 
 #include <algorithm>
@@ -20,6 +22,7 @@ void addCalibrateCommand(CLI::App& /*app*/) {}
 #include <map>
 #include <memory>
 #include <optional>
+#include <set>
 #include <thread>
 
 #include "client/output.hpp"
@@ -39,8 +42,8 @@ using namespace remote;
 struct CalibrateOptions {
   std::string muS = "0.2:0.5:0.05", muR = "0:0.05:0.01", fidelity = "quick", format = "text",
               ledge = "39.9:42.3:41.1", liftingCan = "23.1:25.7:24.4", store = defaultStore(), file;
-  int maxPoints = 200, workers = 0, replicates = 1;
-  bool json = false, noReuse = false;
+  int maxPoints = 200, workers = 0, replicates = 1, maxConcurrent = 0;
+  bool json = false, noReuse = false, detach = false;
 };
 
 /// "a:b:c" as three finite numbers; a CommandError naming `option` otherwise.
@@ -113,7 +116,7 @@ v1::Scenario baseScenario(const std::string& file, const std::string& text, v1::
 }
 
 struct SubRun {
-  std::size_t point = 0;
+  double muS = 0, muR = 0;
   int replicate = 0;  // seed = the base's seed + replicate
   bool ledge = true;
   std::string id;
@@ -136,8 +139,10 @@ JsonValue idList(const std::vector<std::string>& ids) {
   return jsonList(std::move(v));
 }
 
-std::string optInt(const std::optional<int>& v) { return v ? std::to_string(*v) : "-"; }
 std::string angleText(double a) { return std::isfinite(a) ? fmt::format("{:.1f}", a) : "-"; }
+
+void printCalibration(const v1::Sweep& s, const std::string& format);
+void printSweep(const v1::Sweep& s, const std::string& format);
 
 void runCalibrate(const CalibrateOptions& o) {
   const std::string format = o.json ? "json" : o.format;
@@ -156,19 +161,12 @@ void runCalibrate(const CalibrateOptions& o) {
   const v1::Scenario ledgeBase = baseScenario(o.file, fileText, v1::Scenario::kLedgeTest);
   const v1::Scenario liftBase = baseScenario(o.file, fileText, v1::Scenario::kLiftingCan);
 
-  std::vector<sc::CalibrationPoint> points;
-  for (double s : muS)
-    for (double r : muR) {
-      sc::CalibrationPoint p;
-      p.muS = s;
-      p.muR = r;
-      points.push_back(p);
-    }
-
   ProgressLine line;
   std::unique_ptr<EmbeddedServer> embedded;
   std::string address = globals().server;
   if (globals().serverOption->count() == 0) {
+    if (o.detach)
+      throw CommandError("--detach needs --server: an embedded server ends with this command");
     const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     const int workers =
         o.workers > 0 ? o.workers : std::min<int>(hw, static_cast<int>(2 * nPoints * static_cast<std::size_t>(o.replicates)));
@@ -179,95 +177,80 @@ void runCalibrate(const CalibrateOptions& o) {
   }
   Remote remote(address, embedded != nullptr);
 
-  // a ledge test and a lifting can per point; submitted as the server's queue takes them (the
-  // default grid's 84 runs exceed its default 64 queued runs)
+  // the server plans, reuses, runs and ranks the sweep (SubmitSweep); this client shows it
+  v1::SubmitSweepRequest req;
+  req.set_kind(v1::SWEEP_KIND_CALIBRATION);
+  req.set_name("calibrate");
+  *req.mutable_ledge_base() = ledgeBase;
+  *req.mutable_lifting_can_base() = liftBase;
+  auto grid = [](const std::vector<double>& t, v1::ParameterGrid* g) {
+    g->set_start(t[0]);
+    g->set_stop(t[1]);
+    g->set_step(t[2]);
+  };
+  grid(splitTriple("--mu-s", o.muS, "start:stop:step"), req.mutable_mu_s());
+  grid(splitTriple("--mu-r", o.muR, "start:stop:step"), req.mutable_mu_r());
+  req.set_fidelity(o.fidelity);
+  req.mutable_ledge()->set_low(ledgeIv.low);
+  req.mutable_ledge()->set_high(ledgeIv.high);
+  req.mutable_ledge()->set_mean(ledgeIv.mean);
+  req.mutable_lifting_can()->set_low(liftIv.low);
+  req.mutable_lifting_can()->set_high(liftIv.high);
+  req.mutable_lifting_can()->set_mean(liftIv.mean);
+  req.set_replicates(static_cast<std::uint32_t>(o.replicates));
+  req.set_no_reuse(o.noReuse);
+  req.set_max_concurrent(static_cast<std::uint32_t>(std::max(0, o.maxConcurrent)));
+  const v1::Sweep sweep = remote.submitSweep(req);
+  if (o.detach) {
+    if (format == "json")
+      std::printf("%s\n", jsonText(jsonObject({{"sweep_id", jsonString(sweep.sweep_id())},
+                                               {"runs", jsonNumber(sweep.runs())},
+                                               {"runs_reused", jsonNumber(sweep.runs_reused())}}))
+                              .c_str());
+    else
+      std::printf("%s\n", sweep.sweep_id().c_str());
+    std::fflush(stdout);
+    line.message(fmt::format("calibrate: sweep {} of {} runs ({} reused) on {}; follow it with: pelletdem --server "
+                             "{} sweep watch {}",
+                             sweep.sweep_id(), sweep.runs(), sweep.runs_reused(), address, address, sweep.sweep_id()));
+    return;
+  }
+
+  // the sub-runs in the order of old: point, replicate, ledge test then lifting can
+  std::set<std::string> reusedIds(sweep.reused_run_ids().begin(), sweep.reused_run_ids().end());
   std::vector<SubRun> subs;
-  std::vector<v1::Scenario> scenarios;
-  std::string ledgeNote, liftNote;
-  for (std::size_t i = 0; i < points.size(); ++i)
+  for (const auto& p : sweep.points())
     for (int rep = 0; rep < o.replicates; ++rep)
       for (const bool ledge : {true, false}) {
-        v1::Scenario s = ledge ? ledgeBase : liftBase;
-        s.set_name(fmt::format("calibrate-{}-mus{:.4g}-mur{:.4g}-{}{}", ledge ? "ledge" : "lifting-can",
-                               points[i].muS, points[i].muR, o.fidelity,
-                               o.replicates > 1 ? fmt::format("-seed{}", rep) : std::string()));
-        s.set_fidelity(o.fidelity);
-        // replicate k: the base's seed + k (replicate 0 is the single run of --replicates 1)
-        if (rep > 0)
-          s.set_seed((s.has_seed() ? s.seed() : sc::defaultScenario(sc::ScenarioKind::LedgeTest).seed) +
-                     static_cast<std::uint64_t>(rep));
-        (ledge ? ledgeNote : liftNote) = api::fidelityNote(s);
-        api::applyInteractionOverrides(s, points[i].muS, points[i].muR, std::nullopt);
+        const auto& ids = ledge ? p.ledge_run_ids() : p.lifting_can_run_ids();
+        if (rep >= ids.size()) continue;
         SubRun sub;
-        sub.point = i;
+        sub.muS = p.mu_s();
+        sub.muR = p.mu_r();
         sub.replicate = rep;
         sub.ledge = ledge;
+        sub.id = ids.Get(rep);
+        sub.reused = reusedIds.count(sub.id) > 0;
         subs.push_back(std::move(sub));
-        scenarios.push_back(std::move(s));
       }
-  // Reuse: a sub-run whose complete scenario (every default filled in, hence the same fidelity,
-  // seed, frictions and base file) already SUCCEEDED on this server with this solver version is
-  // not run again - the solver is deterministic, so it would give the same angle. An interrupted
-  // sweep thus goes on where it stopped when started again on the same store.
-  std::size_t reused = 0;
-  if (!o.noReuse) {
-    std::map<std::string, std::vector<std::string>> byName;  // scenario name -> SUCCEEDED runs
-    for (const auto& r : remote.list())
-      if (r.state() == v1::RUN_STATE_SUCCEEDED && r.solver_version() == PELLETDEM_VERSION &&
-          r.scenario().name().rfind("calibrate-", 0) == 0)
-        byName[r.scenario().name()].push_back(r.run_id());
-    for (std::size_t k = 0; k < subs.size(); ++k) {
-      const auto it = byName.find(scenarios[k].name());
-      if (it == byName.end()) continue;
-      std::string want;
-      try {
-        want = api::prepareScenario(scenarios[k]).json;
-      } catch (const api::ValidationError&) {
-        continue;  // the submit will say what is wrong
-      }
-      for (const auto& id : it->second) {
-        const v1::Run full = remote.get(id);
-        if (api::scenarioToJson(full.scenario()) != want) continue;
-        subs[k].id = id;
-        subs[k].run = full;
-        subs[k].reused = true;
-        ++reused;
-        break;
-      }
-    }
-  }
-  std::size_t submitted = 0;
-  auto submitMore = [&] {
-    try {
-      for (; submitted < subs.size(); ++submitted) {
-        if (subs[submitted].reused) continue;
-        auto run = remote.trySubmit(scenarios[submitted]);
-        if (!run) break;  // queue full: the rest later
-        subs[submitted].id = run->run_id();
-        subs[submitted].run = *run;
-      }
-    } catch (const CommandError&) {
-      for (std::size_t k = 0; k < submitted; ++k) try {
-          remote.cancel(subs[k].id);
-        } catch (const CommandError&) {
-        }
-      throw;
-    }
-  };
-  submitMore();
-  if (submitted == 0 && reused < subs.size())
-    throw CommandError("the server's queue is full: no calibration run could be submitted");
+  const std::size_t reused = static_cast<std::size_t>(std::count_if(subs.begin(), subs.end(),
+                                                                     [](const SubRun& x) { return x.reused; }));
   if (reused > 0)
     line.message(fmt::format("calibrate: {} of {} sub-runs reused from the store (SUCCEEDED, same complete scenario "
                              "and solver version; --no-reuse runs them again)",
                              reused, subs.size()));
-  if (!ledgeNote.empty()) line.message("calibrate: ledge test " + ledgeNote);
-  if (!liftNote.empty()) line.message("calibrate: lifting can " + liftNote);
-  line.message(fmt::format("calibrate: {} point{} ({} mu_s x {} mu_r){}, {} runs ({} submitted, the rest as the "
-                           "queue frees)",
-                           nPoints, nPoints == 1 ? "" : "s", muS.size(), muR.size(),
+  for (const bool ledge : {true, false}) {
+    v1::Scenario s = ledge ? ledgeBase : liftBase;
+    s.set_fidelity(o.fidelity);
+    const std::string note = api::fidelityNote(s);
+    if (!note.empty()) line.message(std::string("calibrate: ") + (ledge ? "ledge test " : "lifting can ") + note);
+  }
+  line.message(fmt::format("calibrate: sweep {}, {} point{} ({} mu_s x {} mu_r){}, {} runs ({} submitted{})",
+                           sweep.sweep_id(), nPoints, nPoints == 1 ? "" : "s", muS.size(), muR.size(),
                            o.replicates > 1 ? fmt::format(" x {} seeds", o.replicates) : std::string(), subs.size(),
-                           std::count_if(subs.begin(), subs.end(), [](const SubRun& x) { return !x.reused && !x.id.empty(); })));
+                           subs.size() - reused,
+                           sweep.slurm_array_job_id().empty() ? ""
+                                                              : ", Slurm job array " + sweep.slurm_array_job_id()));
 
   // watch until every sub-run has ended
   const auto t0 = std::chrono::steady_clock::now();
@@ -275,27 +258,24 @@ void runCalibrate(const CalibrateOptions& o) {
   std::vector<std::string> failures;
   while (done < subs.size()) {
     double progress = 0;
-    if (submitted < subs.size()) submitMore();
     for (auto& sub : subs) {
-      if (sub.id.empty()) continue;  // not yet submitted
       if (!sub.done) {
         sub.run = remote.get(sub.id);
         if (terminal(sub.run.state())) {
           sub.done = true;
           ++done;
-          const auto& p = points[sub.point];
           const double a = angleOf(sub.run);
           std::string what;
           if (sub.run.state() != v1::RUN_STATE_SUCCEEDED) {
             what = stateName(sub.run.state()) + (sub.run.error().empty() ? "" : ": " + oneLine(sub.run.error()));
             failures.push_back(fmt::format("{} mu_s={:.2f} mu_r={:.2f} {} (run {})",
-                                           sub.ledge ? "ledge" : "lifting-can", p.muS, p.muR, what, sub.id));
+                                           sub.ledge ? "ledge" : "lifting-can", sub.muS, sub.muR, what, sub.id));
           } else {
             what = std::isfinite(a) ? fmt::format("{:.1f} deg", a) : "no angle fit";
             if (sub.reused) what += ", reused";
           }
           line.message(fmt::format("[{}/{}] {} mu_s={:.2f} mu_r={:.2f}{} -> {} (run {})", done, subs.size(),
-                                   sub.ledge ? "ledge" : "lifting-can", p.muS, p.muR,
+                                   sub.ledge ? "ledge" : "lifting-can", sub.muS, sub.muR,
                                    o.replicates > 1 ? fmt::format(" seed+{}", sub.replicate) : std::string(), what,
                                    sub.id));
         }
@@ -312,98 +292,121 @@ void runCalibrate(const CalibrateOptions& o) {
   }
   line.clear();
 
-  // rank
-  // a point's angle per test: the mean over its replicates (all must have an angle), with the
-  // sample standard deviation when there are several
-  // every replicate's run id per point and test, replicate 0 first (subs are in that order)
-  std::vector<std::array<std::vector<std::string>, 2>> allIds(points.size());
-  std::vector<std::array<std::vector<double>, 2>> angles(points.size());
-  for (const auto& sub : subs) {
-    const int t = sub.ledge ? 0 : 1;
-    angles[sub.point][t].push_back(angleOf(sub.run));
-    allIds[sub.point][t].push_back(sub.id);
+  // the ranking is the server's, from the stored runs
+  printCalibration(remote.getSweep(sweep.sweep_id()), format);
+  if (!failures.empty()) {
+    std::fprintf(stderr, "calibrate: %zu of %zu sub-runs did not succeed (their points are invalid):\n",
+                 failures.size(), subs.size());
+    for (const auto& f : failures) std::fprintf(stderr, "  %s\n", f.c_str());
   }
-  std::vector<std::array<double, 2>> spread(points.size(), {std::nan(""), std::nan("")});
-  for (std::size_t i = 0; i < points.size(); ++i)
-    for (int t = 0; t < 2; ++t) {
-      const auto& v = angles[i][t];
-      double m = 0;
-      bool ok = !v.empty();
-      for (double a : v) {
-        ok = ok && std::isfinite(a);
-        m += a;
-      }
-      m /= static_cast<double>(std::max<std::size_t>(1, v.size()));
-      if (ok && v.size() > 1) {
-        double s2 = 0;
-        for (double a : v) s2 += (a - m) * (a - m);
-        spread[i][t] = std::sqrt(s2 / static_cast<double>(v.size() - 1));
-      }
-      (t == 0 ? points[i].ledgeAngleDeg : points[i].liftingCanAngleDeg) = ok ? m : std::nan("");
-      (t == 0 ? points[i].ledgeValid : points[i].liftingCanValid) = ok;
-    }
-  const auto best = sc::rankCalibration(points, ledgeIv, liftIv);
-  std::vector<std::size_t> order(points.size());
-  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
-    const auto& pa = points[a];
-    const auto& pb = points[b];
-    if (pa.withinBoth != pb.withinBoth) return pa.withinBoth;
-    return pa.withinBoth && *pa.rankSum < *pb.rankSum;
-  });
+}
 
-  auto pointJson = [&](std::size_t i) {
-    const auto& p = points[i];
-    return jsonObject({{"mu_s", jsonNumber(p.muS)},
-                       {"mu_r", jsonNumber(p.muR)},
-                       {"ledge_angle_deg", jsonNumber(p.ledgeValid ? p.ledgeAngleDeg : std::nan(""))},
-                       {"lifting_can_angle_deg",
-                        jsonNumber(p.liftingCanValid ? p.liftingCanAngleDeg : std::nan(""))},
-                       {"within_both", jsonBool(p.withinBoth)},
-                       {"rank_sum", p.rankSum ? jsonNumber(*p.rankSum) : jsonNull()},
-                       {"run_ids", jsonObject({{"ledge", jsonString(allIds[i][0].front())},
-                                               {"lifting_can", jsonString(allIds[i][1].front())}})},
-                       {"replicates", jsonNumber(o.replicates)},
-                       {"ledge_angle_sd_deg", o.replicates > 1 ? jsonNumber(spread[i][0]) : jsonNull()},
-                       {"lifting_can_angle_sd_deg", o.replicates > 1 ? jsonNumber(spread[i][1]) : jsonNull()},
-                       {"replicate_run_ids", jsonObject({{"ledge", idList(allIds[i][0])},
-                                                         {"lifting_can", idList(allIds[i][1])}})}});
+/// `pelletdem sweep watch ID`: the sweep's progress from WatchSweep, then its result (a
+/// calibration's ranked table, a grid's runs).
+void watchSweep(const std::string& id, const std::string& format) {
+  Remote remote(globals().server);
+  ProgressLine line;
+  v1::Sweep last;
+  bool finished = false;
+  remote.watchSweep(id, [&](const v1::WatchSweepResponse& ev) {
+    last = ev.sweep();
+    line.update(last.progress(), fmt::format("sweep {} {} {:3.0f}%  {}/{} runs done ({} succeeded)", id,
+                                             progressBar(last.progress()), 100 * last.progress(), last.runs_done(),
+                                             last.runs(), last.runs_succeeded()));
+    finished = finished || ev.finished();
+  });
+  line.clear();
+  if (!finished) throw CommandError("sweep " + id + ": the stream ended before the sweep did");
+  printSweep(last, format);
+}
+
+void printSweep(const v1::Sweep& s, const std::string& format) {
+  if (s.kind() == v1::SWEEP_KIND_CALIBRATION) {
+    printCalibration(s, format);
+  } else if (format == "json") {
+    std::string text;
+    google::protobuf::util::JsonPrintOptions opts;
+    opts.preserve_proto_field_names = true;
+    (void)google::protobuf::util::MessageToJsonString(s, &text, opts);
+    std::printf("%s\n", text.c_str());
+  } else {
+    std::printf("sweep %s  %s  %u runs, %u succeeded, %u reused\n", s.sweep_id().c_str(),
+                v1::SweepState_Name(s.state()).c_str(), s.runs(), s.runs_succeeded(), s.runs_reused());
+    for (const auto& p : s.points())
+      std::printf("  mu_s %-6.4g mu_r %-6.4g  %s\n", p.mu_s(), p.mu_r(),
+                  p.run_ids_size() ? p.run_ids(0).c_str() : "-");
+  }
+  for (const auto& f : s.failures()) std::fprintf(stderr, "sweep %s: %s\n", s.sweep_id().c_str(), f.c_str());
+  std::fflush(stdout);
+}
+
+void printCalibration(const v1::Sweep& s, const std::string& format) {
+  const int replicates = static_cast<int>(std::max(1u, s.replicates()));
+  auto nan = [] { return std::nan(""); };
+  auto ids = [](const google::protobuf::RepeatedPtrField<std::string>& v) {
+    std::vector<std::string> out(v.begin(), v.end());
+    return out;
   };
+  auto pointJson = [&](const v1::SweepPoint& p) {
+    return jsonObject(
+        {{"mu_s", jsonNumber(p.mu_s())},
+         {"mu_r", jsonNumber(p.mu_r())},
+         {"ledge_angle_deg", jsonNumber(p.has_ledge_angle_deg() ? p.ledge_angle_deg() : nan())},
+         {"lifting_can_angle_deg", jsonNumber(p.has_lifting_can_angle_deg() ? p.lifting_can_angle_deg() : nan())},
+         {"within_both", jsonBool(p.within_both())},
+         {"rank_sum", p.has_rank_sum() ? jsonNumber(p.rank_sum()) : jsonNull()},
+         {"run_ids", jsonObject({{"ledge", jsonString(p.ledge_run_ids_size() ? p.ledge_run_ids(0) : "")},
+                                 {"lifting_can",
+                                  jsonString(p.lifting_can_run_ids_size() ? p.lifting_can_run_ids(0) : "")}})},
+         {"replicates", jsonNumber(replicates)},
+         {"ledge_angle_sd_deg", replicates > 1 ? jsonNumber(p.has_ledge_angle_sd_deg() ? p.ledge_angle_sd_deg() : nan())
+                                               : jsonNull()},
+         {"lifting_can_angle_sd_deg",
+          replicates > 1 ? jsonNumber(p.has_lifting_can_angle_sd_deg() ? p.lifting_can_angle_sd_deg() : nan())
+                         : jsonNull()},
+         {"replicate_run_ids", jsonObject({{"ledge", idList(ids(p.ledge_run_ids()))},
+                                           {"lifting_can", idList(ids(p.lifting_can_run_ids()))}})}});
+  };
+  const auto& L = s.ledge();
+  const auto& C = s.lifting_can();
   const std::string intervals =
-      fmt::format("ledge {:.1f}-{:.1f} deg (mean {:.1f}), lifting can {:.1f}-{:.1f} deg (mean {:.1f})",
-                  ledgeIv.low, ledgeIv.high, ledgeIv.mean, liftIv.low, liftIv.high, liftIv.mean);
+      fmt::format("ledge {:.1f}-{:.1f} deg (mean {:.1f}), lifting can {:.1f}-{:.1f} deg (mean {:.1f})", L.low(),
+                  L.high(), L.mean(), C.low(), C.high(), C.mean());
+  const bool best = s.has_best();
   if (format == "json") {
     std::vector<JsonValue> list;
-    for (std::size_t i : order) list.push_back(pointJson(i));
+    for (const auto& p : s.points()) list.push_back(pointJson(p));
     std::printf("%s\n", jsonText(jsonObject({{"points", jsonList(std::move(list))},
-                                             {"best", best ? pointJson(*best) : jsonNull()}}))
+                                             {"best", best ? pointJson(s.best()) : jsonNull()}}))
                             .c_str());
   } else {
+    auto optI = [](bool has, int v) { return has ? std::to_string(v) : std::string("-"); };
     std::vector<std::string> head = {"rank", "mu_s",    "mu_r",     "ledge_deg", "ledge_rank",
                                      "lifting_can_deg", "lifting_can_rank", "rank_sum", "within_both"};
-    if (o.replicates > 1) {  // the replicates' spread beside each mean
+    if (replicates > 1) {  // the replicates' spread beside each mean
       head.insert(head.begin() + 4, "ledge_sd");
       head.insert(head.begin() + 7, "lifting_can_sd");
     }
     std::vector<std::vector<std::string>> rows;
-    for (std::size_t k = 0; k < order.size(); ++k) {
-      const auto& p = points[order[k]];
-      rows.push_back({p.withinBoth ? std::to_string(k + 1) : "-", fmt::format("{:.3g}", p.muS),
-                      fmt::format("{:.3g}", p.muR), angleText(p.ledgeValid ? p.ledgeAngleDeg : std::nan("")),
-                      optInt(p.ledgeRank),
-                      angleText(p.liftingCanValid ? p.liftingCanAngleDeg : std::nan("")),
-                      optInt(p.liftingCanRank), optInt(p.rankSum), p.withinBoth ? "yes" : "no"});
-      if (o.replicates > 1) {
+    for (int k = 0; k < s.points_size(); ++k) {
+      const auto& p = s.points(k);
+      rows.push_back({p.within_both() ? std::to_string(k + 1) : "-", fmt::format("{:.3g}", p.mu_s()),
+                      fmt::format("{:.3g}", p.mu_r()), angleText(p.has_ledge_angle_deg() ? p.ledge_angle_deg() : nan()),
+                      optI(p.has_ledge_rank(), p.ledge_rank()),
+                      angleText(p.has_lifting_can_angle_deg() ? p.lifting_can_angle_deg() : nan()),
+                      optI(p.has_lifting_can_rank(), p.lifting_can_rank()), optI(p.has_rank_sum(), p.rank_sum()),
+                      p.within_both() ? "yes" : "no"});
+      if (replicates > 1) {
         auto& r = rows.back();
-        r.insert(r.begin() + 4, angleText(spread[order[k]][0]));
-        r.insert(r.begin() + 7, angleText(spread[order[k]][1]));
+        r.insert(r.begin() + 4, angleText(p.has_ledge_angle_sd_deg() ? p.ledge_angle_sd_deg() : nan()));
+        r.insert(r.begin() + 7, angleText(p.has_lifting_can_angle_sd_deg() ? p.lifting_can_angle_sd_deg() : nan()));
       }
     }
     if (format == "csv") {
       auto csvRow = [](const std::vector<std::string>& r) {
-        std::string s;
-        for (std::size_t c = 0; c < r.size(); ++c) s += (c ? "," : "") + (r[c] == "-" ? std::string() : r[c]);
-        return s + "\n";
+        std::string out;
+        for (std::size_t c = 0; c < r.size(); ++c) out += (c ? "," : "") + (r[c] == "-" ? std::string() : r[c]);
+        return out + "\n";
       };
       std::printf("%s", csvRow(head).c_str());
       for (const auto& r : rows) std::printf("%s", csvRow(r).c_str());
@@ -415,27 +418,28 @@ void runCalibrate(const CalibrateOptions& o) {
       }
       const bool md = format == "md";
       auto row = [&](const std::vector<std::string>& r) {
-        std::string s = md ? "|" : "";
+        std::string out = md ? "|" : "";
         for (std::size_t c = 0; c < r.size(); ++c)
-          s += md ? fmt::format(" {:<{}} |", r[c], w[c]) : fmt::format("{}{:>{}}", c ? "  " : "", r[c], w[c]);
-        return s + "\n";
+          out += md ? fmt::format(" {:<{}} |", r[c], w[c]) : fmt::format("{}{:>{}}", c ? "  " : "", r[c], w[c]);
+        return out + "\n";
       };
       std::printf("Calibration (paper 3.1): %s%s\n\n", intervals.c_str(),
-                  o.replicates > 1 ? fmt::format("; angles: mean (sd) of {} seeds per point", o.replicates).c_str() : "");
+                  replicates > 1 ? fmt::format("; angles: mean (sd) of {} seeds per point", replicates).c_str() : "");
       std::printf("%s", row(head).c_str());
       if (md) {
-        std::string s = "|";
-        for (std::size_t c = 0; c < head.size(); ++c) s += std::string(w[c] + 2, '-') + "|";
-        std::printf("%s\n", s.c_str());
+        std::string sep = "|";
+        for (std::size_t c = 0; c < head.size(); ++c) sep += std::string(w[c] + 2, '-') + "|";
+        std::printf("%s\n", sep.c_str());
       }
       for (const auto& r : rows) std::printf("%s", row(r).c_str());
       std::printf("\n");
       if (best) {
-        const auto& p = points[*best];
-        std::printf("best: mu_s = %.3g, mu_r = %.3g (rank sum %d; ledge %.1f deg, lifting can %.1f deg)\n",
-                    p.muS, p.muR, *p.rankSum, p.ledgeAngleDeg, p.liftingCanAngleDeg);
+        const auto& p = s.best();
+        const std::string ref = p.ledge_run_ids_size() ? p.ledge_run_ids(0) : "";
+        std::printf("best: mu_s = %.3g, mu_r = %.3g (rank sum %d; ledge %.1f deg, lifting can %.1f deg)\n", p.mu_s(),
+                    p.mu_r(), p.rank_sum(), p.ledge_angle_deg(), p.lifting_can_angle_deg());
         std::printf("use it: pelletdem submit ... --friction-from %s (or \"frictionFrom\": \"%s\" in a scenario)\n",
-                    allIds[*best][0].front().c_str(), allIds[*best][0].front().c_str());
+                    ref.c_str(), ref.c_str());
       } else {
         std::printf("best: none - no point lies inside both intervals (%s)\n", intervals.c_str());
       }
@@ -444,11 +448,6 @@ void runCalibrate(const CalibrateOptions& o) {
   std::fflush(stdout);
   if (!best && format != "text" && format != "md")
     std::fprintf(stderr, "calibrate: no point lies inside both intervals (%s)\n", intervals.c_str());
-  if (!failures.empty()) {
-    std::fprintf(stderr, "calibrate: %zu of %zu sub-runs did not succeed (their points are invalid):\n",
-                 failures.size(), subs.size());
-    for (const auto& f : failures) std::fprintf(stderr, "  %s\n", f.c_str());
-  }
 }
 
 }  // namespace
@@ -484,7 +483,72 @@ void addCalibrateCommand(CLI::App& app) {
   c->add_flag("--no-reuse", o->noReuse,
               "run every sub-run even if a SUCCEEDED run of the same complete scenario is in the store");
   c->add_option("--workers", o->workers, "runs at once on the embedded server (default: cores, at most 2 per point)");
+  c->add_flag("--detach", o->detach,
+              "submit the sweep, print its id and return (follow it with: pelletdem sweep watch ID; needs --server)");
+  c->add_option("--max-concurrent", o->maxConcurrent,
+                "runs of the sweep at once on a Slurm executor (its job array's limit; 0: none)")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
   c->callback([o] { runCalibrate(*o); });
+
+  // sweeps kept by the server (SubmitSweep): watch, show, list, cancel
+  auto* sw = app.add_subcommand("sweep", "a sweep of the server: watch ID, get ID, list, cancel ID");
+  sw->require_subcommand(1);
+  struct SweepOptions {
+    std::string id, format = "text";
+    bool json = false;
+  };
+  auto so = std::make_shared<SweepOptions>();
+  auto fmtOf = [so] { return so->json ? std::string("json") : so->format; };
+  auto* watch = sw->add_subcommand("watch", "progress of a sweep until its runs have ended, then its result");
+  watch->add_option("SWEEP_ID", so->id, "the sweep")->required();
+  watch->add_option("--format", so->format, "text, csv, md or json")
+      ->check(CLI::IsMember({"text", "csv", "md", "json"}));
+  watch->add_flag("--json", so->json, "same as --format json");
+  watch->callback([so, fmtOf] { watchSweep(so->id, fmtOf()); });
+  auto* show = sw->add_subcommand("get", "a sweep now: its state and, once ended, its result");
+  show->add_option("SWEEP_ID", so->id, "the sweep")->required();
+  show->add_option("--format", so->format, "text, csv, md or json")
+      ->check(CLI::IsMember({"text", "csv", "md", "json"}));
+  show->add_flag("--json", so->json, "same as --format json");
+  show->callback([so, fmtOf] {
+    Remote remote(globals().server);
+    const v1::Sweep sweep = remote.getSweep(so->id);
+    if (sweep.state() == v1::SWEEP_STATE_RUNNING && fmtOf() != "json")
+      std::printf("sweep %s  RUNNING  %u/%u runs done (%.0f%%)\n", so->id.c_str(), sweep.runs_done(), sweep.runs(),
+                  100 * sweep.progress());
+    else
+      printSweep(sweep, fmtOf());
+  });
+  auto* ls = sw->add_subcommand("list", "the server's sweeps, newest first");
+  ls->add_flag("--json", so->json, "as JSON");
+  ls->callback([so] {
+    Remote remote(globals().server);
+    const auto sweeps = remote.listSweeps();
+    if (so->json) {
+      std::vector<JsonValue> list;
+      for (const auto& x : sweeps)
+        list.push_back(jsonObject({{"sweep_id", jsonString(x.sweep_id())},
+                                   {"state", jsonString(v1::SweepState_Name(x.state()))},
+                                   {"kind", jsonString(v1::SweepKind_Name(x.kind()))},
+                                   {"runs", jsonNumber(x.runs())},
+                                   {"runs_done", jsonNumber(x.runs_done())},
+                                   {"created_at", jsonString(x.created_at())}}));
+      std::printf("%s\n", jsonText(jsonObject({{"sweeps", jsonList(std::move(list))}})).c_str());
+    } else {
+      for (const auto& x : sweeps)
+        std::printf("%s  %-22s %-22s %u/%u runs done  %s\n", x.sweep_id().c_str(), v1::SweepState_Name(x.state()).c_str(),
+                    v1::SweepKind_Name(x.kind()).c_str(), x.runs_done(), x.runs(), x.created_at().c_str());
+    }
+  });
+  auto* cancel = sw->add_subcommand("cancel", "cancel the sweep's runs that have not ended");
+  cancel->add_option("SWEEP_ID", so->id, "the sweep")->required();
+  cancel->callback([so] {
+    Remote remote(globals().server);
+    const v1::Sweep sweep = remote.cancelSweep(so->id);
+    std::printf("sweep %s: cancel requested (%u/%u runs had ended)\n", so->id.c_str(), sweep.runs_done(),
+                sweep.runs());
+  });
 }
 
 }  // namespace pelletdem::client

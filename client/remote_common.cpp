@@ -141,7 +141,9 @@ EmbeddedServer::EmbeddedServer(const fs::path& daemon, const std::string& store,
   if (logFd < 0) throw CommandError("cannot write " + log_ + ": " + std::strerror(errno));
   const std::string w = std::to_string(workers);
   std::vector<std::string> args = {daemon.string(), "--listen", "127.0.0.1:0", "--store", store,
-                                   "--workers", w, "--threads-per-run", "1"};
+                                   "--workers", w, "--threads-per-run", "1",
+                                   // the client bounds its sweeps itself (calibrate --max-points)
+                                   "--max-sweep-runs", "100000"};
   pid_ = fork();
   if (pid_ < 0) throw CommandError(std::string("fork: ") + std::strerror(errno));
   if (pid_ == 0) {

@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -105,6 +106,42 @@ class Remote {
     v1::GetComparisonTableResponse resp;
     check(stub_->GetComparisonTable(context().get(), req, &resp));
     return resp;
+  }
+  v1::Sweep submitSweep(const v1::SubmitSweepRequest& req) {
+    v1::SubmitSweepResponse resp;
+    check(stub_->SubmitSweep(context(120).get(), req, &resp));  // (a large sweep writes many files)
+    return resp.sweep();
+  }
+  v1::Sweep getSweep(const std::string& id) {
+    v1::GetSweepRequest req;
+    req.set_sweep_id(id);
+    v1::GetSweepResponse resp;
+    check(stub_->GetSweep(context().get(), req, &resp));
+    return resp.sweep();
+  }
+  std::vector<v1::Sweep> listSweeps() {
+    v1::ListSweepsResponse resp;
+    check(stub_->ListSweeps(context().get(), v1::ListSweepsRequest{}, &resp));
+    return {resp.sweeps().begin(), resp.sweeps().end()};
+  }
+  v1::Sweep cancelSweep(const std::string& id) {
+    v1::CancelSweepRequest req;
+    req.set_sweep_id(id);
+    v1::CancelSweepResponse resp;
+    check(stub_->CancelSweep(context().get(), req, &resp));
+    return resp.sweep();
+  }
+  /// Calls `each` with every event of WatchSweep until the stream ends; throws CommandError
+  /// for an error status.
+  void watchSweep(const std::string& id, const std::function<void(const v1::WatchSweepResponse&)>& each) {
+    v1::WatchSweepRequest req;
+    req.set_sweep_id(id);
+    grpc::ClientContext ctx;  // no deadline: a sweep takes as long as its runs
+    authorize(ctx);
+    auto reader = stub_->WatchSweep(&ctx, req);
+    v1::WatchSweepResponse ev;
+    while (reader->Read(&ev)) each(ev);
+    check(reader->Finish());
   }
 
  private:

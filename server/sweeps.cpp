@@ -4,6 +4,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <set>
 
@@ -120,9 +121,14 @@ v1::Sweep SweepRegistry::submit(const v1::SubmitSweepRequest& request, const api
       p->set_mu_s(plan[k].muS);
       p->set_mu_r(plan[k].muR);
     }
-    s.mutable_points(static_cast<int>(plan[k].point))->add_run_ids(ids[k]);
+    auto* p = s.mutable_points(static_cast<int>(plan[k].point));
+    p->add_run_ids(ids[k]);
+    if (request.kind() == v1::SWEEP_KIND_CALIBRATION) (plan[k].ledge ? p->add_ledge_run_ids() : p->add_lifting_can_run_ids())->assign(ids[k]);
   }
   s.set_runs_reused(static_cast<std::uint32_t>(reused.size()));
+  for (const auto& id : reused) s.add_reused_run_ids(id);
+  s.set_replicates(request.replicates() == 0 ? 1 : request.replicates());
+  if (request.kind() == v1::SWEEP_KIND_CALIBRATION) s.set_fidelity(request.fidelity().empty() ? "quick" : request.fidelity());
   if (!slots.empty()) {
     const auto first = manager_.get(ids[slots.front()]);
     const auto it = first.stored.attributes.find("slurm_array_job_id");
@@ -241,12 +247,35 @@ v1::Sweep SweepRegistry::view(const Record& rec, bool withPoints) const {
   if (s.kind() == v1::SWEEP_KIND_CALIBRATION && doneCount == n) {
     // the ranking, from the stored runs' angles
     std::vector<sc::CalibrationPoint> points;
+    // a point's angle per test: the mean over its replicates (all must have one), with their
+    // sample standard deviation when there are several
+    auto meanOf = [&](const google::protobuf::RepeatedPtrField<std::string>& ids, double* sd) {
+      double m = 0;
+      bool ok = ids.size() > 0;
+      std::vector<double> v;
+      for (const auto& id : ids) {
+        v.push_back(angleOf(runs.at(id)));
+        ok = ok && std::isfinite(v.back());
+        m += v.back();
+      }
+      m /= std::max(1, ids.size());
+      *sd = std::nan("");
+      if (ok && v.size() > 1) {
+        double s2 = 0;
+        for (double a : v) s2 += (a - m) * (a - m);
+        *sd = std::sqrt(s2 / static_cast<double>(v.size() - 1));
+      }
+      return ok ? m : std::nan("");
+    };
+    std::vector<std::array<double, 2>> spread;
     for (const auto& p : s.points()) {
       sc::CalibrationPoint c;
       c.muS = p.mu_s();
       c.muR = p.mu_r();
-      const double ledge = p.run_ids_size() > 0 ? angleOf(runs.at(p.run_ids(0))) : std::nan("");
-      const double lift = p.run_ids_size() > 1 ? angleOf(runs.at(p.run_ids(1))) : std::nan("");
+      std::array<double, 2> sd{};
+      const double ledge = meanOf(p.ledge_run_ids(), &sd[0]);
+      const double lift = meanOf(p.lifting_can_run_ids(), &sd[1]);
+      spread.push_back(sd);
       c.ledgeAngleDeg = ledge;
       c.liftingCanAngleDeg = lift;
       c.ledgeValid = std::isfinite(ledge);
@@ -264,6 +293,9 @@ v1::Sweep SweepRegistry::view(const Record& rec, bool withPoints) const {
       if (c.rankSum) p->set_rank_sum(*c.rankSum);
       if (c.ledgeRank) p->set_ledge_rank(*c.ledgeRank);
       if (c.liftingCanRank) p->set_lifting_can_rank(*c.liftingCanRank);
+      const auto& sd = spread[static_cast<std::size_t>(k)];
+      if (std::isfinite(sd[0])) p->set_ledge_angle_sd_deg(sd[0]);
+      if (std::isfinite(sd[1])) p->set_lifting_can_angle_sd_deg(sd[1]);
     }
     if (best) *s.mutable_best() = s.points(static_cast<int>(*best));
     // ranked: inside both intervals first, by rank sum (stable: grid order otherwise)

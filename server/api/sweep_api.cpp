@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "solver/scenarios/calibration.hpp"
+#include "solver/scenarios/scenario.hpp"
 #include "solver/vec.hpp"
 
 namespace pelletdem::server::api {
@@ -77,25 +78,32 @@ std::vector<PlannedSweepRun> planSweep(const v1::SubmitSweepRequest& r, const Ad
       throw ValidationError(name, fmt::format("low {:g} must be <= high {:g}", iv->low(), iv->high()));
   }
   if (r.name().size() > 200) throw ValidationError("name", "must be at most 200 characters");
+  const int replicates = r.replicates() == 0 ? 1 : static_cast<int>(r.replicates());
+  if (replicates > 10 || (!calibration && r.replicates() > 1))
+    throw ValidationError("replicates", calibration ? fmt::format("must be in [1, 10], got {}", r.replicates())
+                                                    : std::string("is for calibrations (a grid's base sets its seed)"));
   const auto muS = gridOf(r, true);
   const auto muR = gridOf(r, false);
   const std::size_t points = muS.size() * muR.size();
-  const std::size_t runs = points * (calibration ? 2 : 1);
+  const std::size_t runs = points * (calibration ? 2 * static_cast<std::size_t>(replicates) : 1);
   if (runs > sweepLimits.maxRuns)
     throw CostLimitError("mu_s", fmt::format("x mu_r is {} x {} points = {} runs, more than the server's "
                                              "--max-sweep-runs {}",
                                              muS.size(), muR.size(), runs, sweepLimits.maxRuns));
+  const std::uint64_t defaultSeed = sc::defaultScenario(sc::ScenarioKind::LedgeTest).seed;
   std::vector<PlannedSweepRun> out;
   out.reserve(runs);
   std::size_t point = 0;
   for (double s : muS)
     for (double m : muR) {
-      for (int test = 0; test < (calibration ? 2 : 1); ++test) {
+      for (int run = 0; run < (calibration ? 2 * replicates : 1); ++run) {
+        const int test = run % 2;
         PlannedSweepRun p;
         p.point = point;
         p.muS = s;
         p.muR = m;
         p.ledge = calibration && test == 0;
+        p.replicate = calibration ? run / 2 : 0;
         std::string field = "base";
         if (calibration) {
           field = p.ledge ? "ledge_base" : "lifting_can_base";
@@ -112,9 +120,14 @@ std::vector<PlannedSweepRun> planSweep(const v1::SubmitSweepRequest& r, const Ad
           }
           const std::string fidelity = r.fidelity().empty() ? "quick" : r.fidelity();
           // the names `pelletdem calibrate` has always given its runs (reuse finds them)
-          p.scenario.set_name(fmt::format("calibrate-{}-mus{:.4g}-mur{:.4g}-{}", p.ledge ? "ledge" : "lifting-can",
-                                          s, m, fidelity));
+          p.scenario.set_name(fmt::format("calibrate-{}-mus{:.4g}-mur{:.4g}-{}{}", p.ledge ? "ledge" : "lifting-can",
+                                          s, m, fidelity,
+                                          replicates > 1 ? fmt::format("-seed{}", p.replicate) : std::string()));
           p.scenario.set_fidelity(fidelity);
+          // replicate k: the base's seed + k (replicate 0 is the single run of one replicate)
+          if (p.replicate > 0)
+            p.scenario.set_seed((p.scenario.has_seed() ? p.scenario.seed() : defaultSeed) +
+                                static_cast<std::uint64_t>(p.replicate));
         } else {
           p.scenario = r.base();
           const std::string base = p.scenario.name().empty() ? (r.name().empty() ? "sweep" : r.name())

@@ -19,12 +19,14 @@ struct PlannedSweepRun {
   std::size_t point = 0;
   double muS = 0, muR = 0;
   bool ledge = false;  ///< CALIBRATION: the ledge test (else the lifting can)
+  int replicate = 0;   ///< CALIBRATION: seed = the base's seed + replicate
   v1::Scenario scenario;
   PreparedScenario prepared;
 };
 
-/// The runs of `request` in order: point by point (mu_s outer, mu_r inner), a calibration's
-/// ledge test before its lifting can. Throws ValidationError ("mu_s.step must be > 0, got 0",
+/// The runs of `request` in order: point by point (mu_s outer, mu_r inner), then replicate by
+/// replicate, a calibration's ledge test before its lifting can (the order and the names
+/// `pelletdem calibrate` has always used). Throws ValidationError ("mu_s.step must be > 0, got 0",
 /// "mu_r is required", "kind ...", "ledge_base.scenario.ledge_test..."), CostLimitError
 /// ("mu_s x mu_r is 10 x 6 points = 120 runs, more than the server's --max-sweep-runs 64").
 std::vector<PlannedSweepRun> planSweep(const v1::SubmitSweepRequest& request, const AdmissionLimits& limits,

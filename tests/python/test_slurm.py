@@ -9,6 +9,8 @@ started by the ctest fixture; SLURM_CONF names it):
   visible); so does a 4-run sweep through SubmitSweep (one job array, at most 2 tasks at once),
   watched with WatchSweep, and submitted again it reuses its 4 runs; an empty grid, a zero step
   and a sweep over --max-sweep-runs are refused with the field named;
+- `pelletdem calibrate --detach`, then `pelletdem sweep watch ID` from a second client, then the
+  ranked table the server computed;
 - cancels of a pending and of a running job end CANCELLED with no partial file; a job failing
   at set-up on the node (its custom chute's STL gone) ends FAILED with the reason;
 - pelletdemd killed (SIGKILL) while jobs run and restarted loses no run and shows true states;
@@ -244,6 +246,39 @@ def check_sweeps(h, local, slurm, local_store, slurm_store):
           % (s_slurm.slurm_array_job_id, t_local, t_slurm, n_events), flush=True)
 
 
+CALIBRATION_BASE = {"pelletModel": "sphere_equivalent",
+                    "ledgeTest": {"width": 0.16, "depth": 0.06, "height": 0.20, "doorHeight": 0.16,
+                                  "fillHeight": 0.11, "flowTime": 1.0},
+                    "liftingCan": {"diameter": 0.20, "height": 0.16, "fillHeight": 0.13, "restTime": 0.3}}
+
+
+def check_calibrate_detach(h, tmp):
+    """calibrate --detach on the Slurm executor, then `sweep watch ID` from a second client."""
+    base = os.path.join(tmp, "calibrate-base.json")
+    with open(base, "w") as f:
+        json.dump(CALIBRATION_BASE, f)
+    server = ["--server", h.address("slurm")]
+    p = subprocess.run([h.args.pelletdem, *server, "calibrate", "--mu-s", "0.3:0.4:0.1", "--mu-r", "0.04:0.04:0.01",
+                        "--file", base, "--detach", "--json", "--max-concurrent", "2"],
+                       capture_output=True, text=True, timeout=60)
+    check(p.returncode == 0, "calibrate --detach: %s" % p.stderr)
+    sweep_id = json.loads(p.stdout)["sweep_id"]
+    t0 = time.time()
+    w = subprocess.run([h.args.pelletdem, *server, "sweep", "watch", sweep_id, "--json"], capture_output=True,
+                       text=True, timeout=240)
+    check(w.returncode == 0, "sweep watch: %s" % w.stderr)
+    table = json.loads(w.stdout)
+    check(len(table["points"]) == 2 and all(isinstance(x["ledge_angle_deg"], float) and
+                                            isinstance(x["lifting_can_angle_deg"], float) for x in table["points"]),
+          "ranked table: %r" % table)
+    text = subprocess.run([h.args.pelletdem, *server, "sweep", "get", sweep_id], capture_output=True, text=True,
+                          timeout=30).stdout
+    check("Calibration (paper 3.1)" in text and "best:" in text, "sweep get: %r" % text)
+    print("calibrate --detach: sweep %s on a Slurm job array; `sweep watch` from a second client got the ranked "
+          "table after %.1f s:" % (sweep_id, time.time() - t0), flush=True)
+    print(text.rstrip(), flush=True)
+
+
 def check_cancel_and_setup(h, slurm, store, tmp):
     busy = [h.submit(slurm, can(30, seed)) for seed in (11, 12)]  # both cores
     for i in busy:
@@ -341,6 +376,7 @@ def main():
         slurm = h.start("slurm", slurm_store, slurm_extra)
         check_same_results(h, local, slurm, local_store, slurm_store)
         check_sweeps(h, local, slurm, local_store, slurm_store)
+        check_calibrate_detach(h, tmp)
         check_cancel_and_setup(h, slurm, slurm_store, tmp)
         slurm = check_kill_and_restart(h, slurm_store, slurm_extra)
         check_requeue(h, local, slurm, local_store, slurm_store)

@@ -73,8 +73,8 @@ void expectPoint(const google::protobuf::Struct& p) {
 TEST(Calibrate, TinySweepOnTheService) {
   const fs::path dir = tempDir("calibrate");
   std::ofstream(dir / "base.json") << kBase;
-  // a queue of one: the 4 sub-runs exceed what the server takes at once (2 running + 1 queued),
-  // so the client must submit the last as the queue frees (as the default 84-run grid must)
+  // a queue of one: the 4 sub-runs exceed what the server queues at once (2 running + 1 queued);
+  // a sweep is admitted by its own limit (--max-sweep-runs), not the queue's
   Daemon d(dir / "store", {"--workers", "2", "--threads-per-run", "1", "--max-queue", "1"});
   const Result r = cli(d.address(), {"calibrate", "--mu-s", "0.3:0.4:0.1", "--mu-r", "0.04:0.04:0.01", "--file",
                                      (dir / "base.json").string(), "--format", "json"},
