@@ -43,7 +43,7 @@ endif()
 # api_tests: validation and conversion (server/api): the table of bad requests, each refused
 # with its field path; defaults; the comparison table.
 if(TARGET pelletdem_api)
-  add_executable(api_tests api/scenario_api_test.cpp)
+  add_executable(api_tests api/scenario_api_test.cpp api/sweep_api_test.cpp)
   target_link_libraries(api_tests PRIVATE pelletdem_api GTest::gtest_main)
   gtest_discover_tests(api_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 endif()
