@@ -142,7 +142,7 @@ JsonValue idList(const std::vector<std::string>& ids) {
 std::string angleText(double a) { return std::isfinite(a) ? fmt::format("{:.1f}", a) : "-"; }
 
 void printCalibration(const v1::Sweep& s, const std::string& format);
-void printSweep(const v1::Sweep& s, const std::string& format);
+void printSweep(Remote& remote, const v1::Sweep& s, const std::string& format);
 
 void runCalibrate(const CalibrateOptions& o) {
   const std::string format = o.json ? "json" : o.format;
@@ -317,12 +317,21 @@ void watchSweep(const std::string& id, const std::string& format) {
   });
   line.clear();
   if (!finished) throw CommandError("sweep " + id + ": the stream ended before the sweep did");
-  printSweep(last, format);
+  printSweep(remote, last, format);
 }
 
-void printSweep(const v1::Sweep& s, const std::string& format) {
+void printSweep(Remote& remote, const v1::Sweep& s, const std::string& format) {
   if (s.kind() == v1::SWEEP_KIND_CALIBRATION) {
     printCalibration(s, format);
+  } else if (s.kind() == v1::SWEEP_KIND_LIST) {
+    // (compare's sweep) the comparison table of its runs that succeeded
+    std::vector<std::string> ok;
+    for (const auto& id : s.run_ids())
+      if (std::find(ok.begin(), ok.end(), id) == ok.end() && remote.get(id).state() == v1::RUN_STATE_SUCCEEDED)
+        ok.push_back(id);
+    v1::GetComparisonTableResponse table;
+    if (!ok.empty()) table = remote.table(ok);
+    std::printf("%s", tableText(table, format).c_str());
   } else if (format == "json") {
     std::string text;
     google::protobuf::util::JsonPrintOptions opts;
@@ -518,7 +527,7 @@ void addCalibrateCommand(CLI::App& app) {
       std::printf("sweep %s  RUNNING  %u/%u runs done (%.0f%%)\n", so->id.c_str(), sweep.runs_done(), sweep.runs(),
                   100 * sweep.progress());
     else
-      printSweep(sweep, fmtOf());
+      printSweep(remote, sweep, fmtOf());
   });
   auto* ls = sw->add_subcommand("list", "the server's sweeps, newest first");
   ls->add_flag("--json", so->json, "as JSON");

@@ -283,6 +283,7 @@ struct CompareOptions {
   int workers = 0;
   bool json = false;
   bool noChutes = false;
+  bool detach = false;
 };
 
 void runCompare(const CompareOptions& o) {
@@ -291,6 +292,7 @@ void runCompare(const CompareOptions& o) {
   std::string address = globals().server;
   ProgressLine line;
   if (globals().serverOption->count() == 0) {
+    if (o.detach) throw CommandError("--detach needs --server: an embedded server ends with this command");
     const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     const int workers = o.workers > 0 ? o.workers : std::min<int>(hw, static_cast<int>(kCompareModels.size() + kCompareChutes.size()));
     embedded = std::make_unique<EmbeddedServer>(findDaemon(), o.store, workers);
@@ -299,7 +301,11 @@ void runCompare(const CompareOptions& o) {
                              workers, o.store));
   }
   Remote remote(address, embedded != nullptr);
-  std::vector<std::string> ids;
+  // the runs go to the server as one sweep (a job array on a Slurm executor), in this order
+  v1::SubmitSweepRequest sweepRequest;
+  sweepRequest.set_kind(v1::SWEEP_KIND_LIST);
+  sweepRequest.set_name("compare-" + o.fidelity);
+  sweepRequest.set_no_reuse(true);  // (compare has always run its study afresh)
   std::string note;
   v1::Scenario base;
   if (!o.file.empty()) {
@@ -322,7 +328,7 @@ void runCompare(const CompareOptions& o) {
     s.set_pellet_model(model);
     s.set_name("compare-" + model + "-" + o.fidelity);
     note = applyFidelity(s, o.fidelity);
-    ids.push_back(remote.submit(s).run_id());
+    *sweepRequest.add_scenarios() = s;
     labels.push_back(model);
   };
   const std::vector<std::string> heavyCans = {"advanced_bonded", "advanced"};
@@ -338,7 +344,7 @@ void runCompare(const CompareOptions& o) {
       s.set_pellet_model("simple");
       s.set_name("compare-chute-" + type + "-" + o.fidelity);
       chuteNote = applyFidelity(s, o.fidelity);
-      ids.push_back(remote.submit(s).run_id());
+      *sweepRequest.add_scenarios() = s;
       labels.push_back("chute " + type);
     }
     line.message("compare: " + chuteNote);
@@ -346,8 +352,22 @@ void runCompare(const CompareOptions& o) {
   for (const auto& model : heavyCans) submitCan(model);
   for (const auto& model : kCompareModels)
     if (std::find(heavyCans.begin(), heavyCans.end(), model) == heavyCans.end()) submitCan(model);
+  const v1::Sweep sweep = remote.submitSweep(sweepRequest);
+  const std::vector<std::string> ids(sweep.run_ids().begin(), sweep.run_ids().end());
+  if (o.detach) {
+    if (format == "json")
+      std::printf("%s\n", jsonText(jsonObject({{"sweep_id", jsonString(sweep.sweep_id())},
+                                               {"runs", jsonNumber(sweep.runs())}}))
+                              .c_str());
+    else
+      std::printf("%s\n", sweep.sweep_id().c_str());
+    std::fflush(stdout);
+    line.message(fmt::format("compare: sweep {} of {} runs on {}; follow it with: pelletdem --server {} sweep watch {}",
+                             sweep.sweep_id(), sweep.runs(), address, address, sweep.sweep_id()));
+    return;
+  }
   line.message("compare: " + note);
-  line.message("compare: submitted " + std::to_string(ids.size()) + " runs (" +
+  line.message("compare: sweep " + sweep.sweep_id() + ", " + std::to_string(ids.size()) + " runs (" +
                std::to_string(kCompareModels.size()) + " tumbling-can" +
                (o.noChutes ? "" : ", " + std::to_string(kCompareChutes.size()) + " chutes") + ")");
 
@@ -629,6 +649,9 @@ void addRemoteCommands(CLI::App& app) {
                   "what it leaves unset");
     c->add_option("--workers", o->workers, "runs at once on the embedded server (default: cores, at most 12)");
     c->add_flag("--no-chutes", o->noChutes, "only the seven tumbling-can runs");
+    c->add_flag("--detach", o->detach,
+                "submit the study as a sweep, print its id and return (follow it with: pelletdem sweep watch ID; "
+                "needs --server)");
     c->callback([o] { runCompare(*o); });
   }
 }

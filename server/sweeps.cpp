@@ -116,6 +116,7 @@ v1::Sweep SweepRegistry::submit(const v1::SubmitSweepRequest& request, const api
   }
   for (std::size_t k = 0; k < plan.size(); ++k) {
     s.add_run_ids(ids[k]);
+    if (request.kind() == v1::SWEEP_KIND_LIST) continue;  // (no grid: no points)
     if (s.points_size() <= static_cast<int>(plan[k].point)) {
       auto* p = s.add_points();
       p->set_mu_s(plan[k].muS);

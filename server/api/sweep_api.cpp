@@ -67,8 +67,27 @@ v1::AngleInterval defaultLiftingCanInterval() {
 std::vector<PlannedSweepRun> planSweep(const v1::SubmitSweepRequest& r, const AdmissionLimits& limits,
                                        const SweepLimits& sweepLimits) {
   const bool calibration = r.kind() == v1::SWEEP_KIND_CALIBRATION;
+  if (r.kind() == v1::SWEEP_KIND_LIST) {
+    if (r.scenarios().empty()) throw ValidationError("scenarios", "is empty: a list sweep needs at least one scenario");
+    if (static_cast<std::size_t>(r.scenarios_size()) > sweepLimits.maxRuns)
+      throw CostLimitError("scenarios", fmt::format("holds {} runs, more than the server's --max-sweep-runs {}",
+                                                    r.scenarios_size(), sweepLimits.maxRuns));
+    if (r.name().size() > 200) throw ValidationError("name", "must be at most 200 characters");
+    std::vector<PlannedSweepRun> out;
+    for (int k = 0; k < r.scenarios_size(); ++k) {
+      PlannedSweepRun p;
+      p.point = static_cast<std::size_t>(k);
+      p.scenario = r.scenarios(k);
+      const std::string field = "scenarios[" + std::to_string(k) + "]";
+      if (p.scenario.has_friction_from())
+        throw ValidationError(field + ".scenario.friction_from", "is resolved by SubmitRun only; give the frictions");
+      p.prepared = prepareIn(field, p.scenario, limits);
+      out.push_back(std::move(p));
+    }
+    return out;
+  }
   if (r.kind() != v1::SWEEP_KIND_GRID && !calibration)
-    throw ValidationError("kind", "must be SWEEP_KIND_GRID or SWEEP_KIND_CALIBRATION");
+    throw ValidationError("kind", "must be SWEEP_KIND_GRID, SWEEP_KIND_CALIBRATION or SWEEP_KIND_LIST");
   if (!calibration && !r.has_base()) throw ValidationError("base", "is required for a grid sweep (the scenario)");
   if (calibration && !r.fidelity().empty() && r.fidelity() != "quick" && r.fidelity() != "paper")
     throw ValidationError("fidelity", "must be quick or paper, got '" + r.fidelity() + "'");

@@ -10,7 +10,7 @@ started by the ctest fixture; SLURM_CONF names it):
   watched with WatchSweep, and submitted again it reuses its 4 runs; an empty grid, a zero step
   and a sweep over --max-sweep-runs are refused with the field named;
 - `pelletdem calibrate --detach`, then `pelletdem sweep watch ID` from a second client, then the
-  ranked table the server computed;
+  ranked table the server computed; `compare --detach` likewise ends with the comparison table;
 - cancels of a pending and of a running job end CANCELLED with no partial file; a job failing
   at set-up on the node (its custom chute's STL gone) ends FAILED with the reason;
 - pelletdemd killed (SIGKILL) while jobs run and restarted loses no run and shows true states;
@@ -279,6 +279,26 @@ def check_calibrate_detach(h, tmp):
     print(text.rstrip(), flush=True)
 
 
+def check_compare_detach(h, tmp):
+    """compare --detach on the Slurm executor (the seven can models as one job array), then the
+    comparison table from `sweep watch ID`."""
+    base = os.path.join(tmp, "compare-base.json")
+    with open(base, "w") as f:
+        f.write(can(0.1))
+    server = ["--server", h.address("slurm")]
+    p = subprocess.run([h.args.pelletdem, *server, "compare", "--no-chutes", "--file", base, "--detach"],
+                       capture_output=True, text=True, timeout=60)
+    check(p.returncode == 0, "compare --detach: %s" % p.stderr)
+    sweep_id = p.stdout.strip()
+    w = subprocess.run([h.args.pelletdem, *server, "sweep", "watch", sweep_id, "--json"], capture_output=True,
+                       text=True, timeout=240)
+    check(w.returncode == 0, "sweep watch: %s" % w.stderr)
+    rows = json.loads(w.stdout)["rows"]
+    check(len(rows) == 7 and all(r["ratio_to_can"] is not None for r in rows), "comparison table: %r" % rows)
+    print("compare --detach: sweep %s (7 runs, one job array); `sweep watch` ended with the 7-row table" % sweep_id,
+          flush=True)
+
+
 def check_cancel_and_setup(h, slurm, store, tmp):
     busy = [h.submit(slurm, can(30, seed)) for seed in (11, 12)]  # both cores
     for i in busy:
@@ -377,6 +397,7 @@ def main():
         check_same_results(h, local, slurm, local_store, slurm_store)
         check_sweeps(h, local, slurm, local_store, slurm_store)
         check_calibrate_detach(h, tmp)
+        check_compare_detach(h, tmp)
         check_cancel_and_setup(h, slurm, slurm_store, tmp)
         slurm = check_kill_and_restart(h, slurm_store, slurm_extra)
         check_requeue(h, local, slurm, local_store, slurm_store)

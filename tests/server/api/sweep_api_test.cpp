@@ -74,4 +74,18 @@ TEST(SweepApi, ACalibrationIsALedgeTestAndALiftingCanPerPointAndReplicate) {
   EXPECT_EQ(refusal(r), "INVALID_ARGUMENT replicates must be in [1, 10], got 11");
 }
 
+TEST(SweepApi, AListSweepValidatesEachScenarioWithItsIndex) {
+  v1::SubmitSweepRequest r;
+  r.set_kind(v1::SWEEP_KIND_LIST);
+  EXPECT_EQ(refusal(r), "INVALID_ARGUMENT scenarios is empty: a list sweep needs at least one scenario");
+  r.add_scenarios()->mutable_tumbling_can();
+  r.add_scenarios()->mutable_tumbling_can()->set_rpm(-5);
+  EXPECT_EQ(refusal(r).rfind("INVALID_ARGUMENT scenarios[1].scenario.tumbling_can.rpm ", 0), 0u) << refusal(r);
+  r.mutable_scenarios(1)->mutable_tumbling_can()->set_rpm(50);
+  EXPECT_EQ(api::planSweep(r, {}, {}).size(), 2u);
+  api::SweepLimits one;
+  one.maxRuns = 1;
+  EXPECT_EQ(refusal(r, one), "RESOURCE_EXHAUSTED scenarios holds 2 runs, more than the server's --max-sweep-runs 1");
+}
+
 }  // namespace
