@@ -258,12 +258,8 @@ int runJob(const JobOptions& o) {
       observer.samples.clear();
       outcome.result = sc::runScenario(spec, &observer, &cancel);
     }
-  } catch (const solver::SetupError& e) {
-    outcome.error = std::string("invalid set-up: ") + e.what();
-  } catch (const solver::SimulationError& e) {
-    outcome.error = std::string("simulation failed: ") + e.what();
-  } catch (const std::exception& e) {
-    outcome.error = e.what();
+  } catch (...) {
+    outcome.error = runFailureText(std::current_exception());
   }
   done = true;
   watcher.join();

@@ -62,24 +62,30 @@ bool RunManager::workOne() {
   return true;
 }
 
+std::shared_ptr<LiveRun> RunManager::registerLocked(RunRequest request) {
+  if (executor_->outside()) request.attributes["executor"] = executor_->name();
+  auto rec = std::make_shared<LiveRun>();
+  std::string id;
+  do id = newRunId("r");
+  while (runs_.count(id) || persistence_.exists(id));
+  rec->run = newRunRecord(id, RunState::Queued,
+                          {request.scenarioJson, request.scenarioKind, request.pelletModel, request.chuteType,
+                           request.attributes},
+                          isoNow());
+  rec->request = std::move(request);
+  runs_[id] = rec;
+  return rec;
+}
+
 RunSnapshot RunManager::submit(RunRequest request) {
   if (queue_.stopped()) throw ShuttingDownError("the server is shutting down");
   if (!persistence_.writable())
     throw StoreUnavailableError("the store cannot be written (" + persistence_.problem() + "); try again later");
   queue_.reserve();  // a place, filled once the file is written
-  if (executor_->outside()) request.attributes["executor"] = executor_->name();
-  auto rec = std::make_shared<LiveRun>();
+  std::shared_ptr<LiveRun> rec;
   {
     std::lock_guard lock(mutex_);
-    std::string id;
-    do id = newRunId("r");
-    while (runs_.count(id) || persistence_.exists(id));
-    rec->run = newRunRecord(id, RunState::Queued,
-                            {request.scenarioJson, request.scenarioKind, request.pelletModel, request.chuteType,
-                             request.attributes},
-                            isoNow());
-    rec->request = std::move(request);
-    runs_[id] = rec;
+    rec = registerLocked(std::move(request));
   }
   const std::string id = rec->run.runId;
   if (!persistence_.write(rec->run)) {
@@ -135,18 +141,7 @@ std::vector<RunSnapshot> RunManager::submitGroup(std::vector<RunRequest> request
     std::lock_guard lock(mutex_);
     for (auto& request : requests) {
       request.attributes["sweep_id"] = groupId;
-      if (outside) request.attributes["executor"] = executor_->name();
-      auto rec = std::make_shared<LiveRun>();
-      std::string id;
-      do id = newRunId("r");
-      while (runs_.count(id) || persistence_.exists(id));
-      rec->run = newRunRecord(id, RunState::Queued,
-                              {request.scenarioJson, request.scenarioKind, request.pelletModel, request.chuteType,
-                               request.attributes},
-                              isoNow());
-      rec->request = std::move(request);
-      runs_[id] = rec;
-      recs.push_back(rec);
+      recs.push_back(registerLocked(std::move(request)));
     }
   }
   for (std::size_t k = 0; k < recs.size(); ++k)

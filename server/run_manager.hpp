@@ -142,6 +142,9 @@ class RunManager {
 
  private:
   std::shared_ptr<LiveRun> find(const std::string& runId) const;
+  /// A new QUEUED run of `request` under a fresh id in the registry (its file not yet written;
+  /// an outside executor's name in its `executor` attribute). mutex_ held.
+  std::shared_ptr<LiveRun> registerLocked(RunRequest request);
   /// Takes the next queued run and executes it; false once the queue is stopped (a worker's
   /// loop).
   bool workOne();

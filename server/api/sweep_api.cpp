@@ -39,30 +39,27 @@ std::vector<double> gridOf(const v1::SubmitSweepRequest& r, bool muS) {
 PreparedScenario prepareIn(const std::string& field, const v1::Scenario& s, const AdmissionLimits& limits) {
   try {
     return prepareScenario(s, limits);
-  } catch (const CostLimitError& e) {
-    throw CostLimitError(field + "." + e.field(), std::string(e.what()).substr(e.field().size() + 1));
   } catch (const ValidationError& e) {
-    throw ValidationError(field + "." + e.field(), std::string(e.what()).substr(e.field().size() + 1));
+    const std::string path = field + "." + e.field(), message = std::string(e.what()).substr(e.field().size() + 1);
+    if (dynamic_cast<const CostLimitError*>(&e)) throw CostLimitError(path, message);
+    throw ValidationError(path, message);
   }
 }
 
 }  // namespace
 
-v1::AngleInterval defaultLedgeInterval() {
+namespace {
+v1::AngleInterval interval(double low, double high, double mean) {
   v1::AngleInterval i;
-  i.set_low(39.9);
-  i.set_high(42.3);
-  i.set_mean(41.1);
+  i.set_low(low);
+  i.set_high(high);
+  i.set_mean(mean);
   return i;
 }
+}  // namespace
 
-v1::AngleInterval defaultLiftingCanInterval() {
-  v1::AngleInterval i;
-  i.set_low(23.1);
-  i.set_high(25.7);
-  i.set_mean(24.4);
-  return i;
-}
+v1::AngleInterval defaultLedgeInterval() { return interval(39.9, 42.3, 41.1); }
+v1::AngleInterval defaultLiftingCanInterval() { return interval(23.1, 25.7, 24.4); }
 
 std::vector<PlannedSweepRun> planSweep(const v1::SubmitSweepRequest& r, const AdmissionLimits& limits,
                                        const SweepLimits& sweepLimits) {

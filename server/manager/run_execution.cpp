@@ -225,12 +225,8 @@ void executeRun(const std::shared_ptr<LiveRun>& rec, ExecutionContext& ctx) {
       }
       outcome.result = sc::runScenario(spec, &observer, &rec->cancel);
     }
-  } catch (const solver::SetupError& e) {
-    outcome.error = std::string("invalid set-up: ") + e.what();
-  } catch (const solver::SimulationError& e) {
-    outcome.error = std::string("simulation failed: ") + e.what();
-  } catch (const std::exception& e) {
-    outcome.error = e.what();
+  } catch (...) {
+    outcome.error = runFailureText(std::current_exception());
   }
   ctx.pool.giveBack(rec->share);
   ctx.watchdog.forget(rec);

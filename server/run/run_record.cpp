@@ -1,5 +1,7 @@
 #include "server/run/run_record.hpp"
 
+#include "solver/vec.hpp"
+
 #include <cstdint>
 #include <cstdio>
 #include <ctime>
@@ -92,6 +94,20 @@ std::vector<std::string> warningsFromAttribute(const std::string& text) {
   for (std::string line; std::getline(in, line);)
     if (!line.empty()) v.push_back(line);
   return v;
+}
+
+std::string runFailureText(const std::exception_ptr& thrown) {
+  try {
+    std::rethrow_exception(thrown);
+  } catch (const solver::SetupError& e) {
+    return std::string("invalid set-up: ") + e.what();
+  } catch (const solver::SimulationError& e) {
+    return std::string("simulation failed: ") + e.what();
+  } catch (const std::exception& e) {
+    return e.what();
+  } catch (...) {
+    return "unknown error";
+  }
 }
 
 }  // namespace pelletdem::server

@@ -1,4 +1,5 @@
 #pragma once
+#include <exception>
 /// A run's record from its id to its end, the same for the server's runs (RunManager) and
 /// `pelletdem run --local`: run ids, timestamps, the new record and the record completed with
 /// what the solver returned.
@@ -47,6 +48,11 @@ struct RunOutcome {
 
 /// The end state of an outcome (see RunOutcome).
 RunState endState(const RunOutcome& outcome);
+
+/// RunOutcome::error of what a run's set-up or solver threw (call in a catch block):
+/// "invalid set-up: ..." (solver::SetupError), "simulation failed: ..." (SimulationError), else
+/// the exception's own message.
+std::string runFailureText(const std::exception_ptr& thrown);
 
 /// Completes a run's record with its outcome: state (endState) and error ("interrupted by a
 /// server shutdown" for INTERRUPTED), progress 1 and the summary when SUCCEEDED, finished_at

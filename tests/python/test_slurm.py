@@ -25,6 +25,7 @@ import argparse
 import glob
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -146,8 +147,8 @@ def check_bad_input(args, tmp):
     conf = os.path.join(tmp, "dead-slurm.conf")
     with open(os.environ["SLURM_CONF"]) as f:
         text = f.read()
-    with open(conf, "w") as f:  # the same cluster on ports where no controller listens
-        f.write(text.replace("SlurmctldPort=", "SlurmctldPort=1").replace("SlurmdPort=", "SlurmdPort=1"))
+    with open(conf, "w") as f:  # the same cluster on a port where no controller listens
+        f.write(re.sub(r"^SlurmctldPort=\d+", "SlurmctldPort=1", text, flags=re.M))
     env = dict(os.environ, SLURM_CONF=conf)
     p = subprocess.run([args.pelletdemd, "--listen", "127.0.0.1:0", "--store", os.path.join(tmp, "bad"),
                         "--executor", "slurm"], capture_output=True, text=True, timeout=60, env=env)

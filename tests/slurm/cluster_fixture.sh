@@ -6,6 +6,8 @@
 set -uo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 script=$here/../../deploy/slurm/local-cluster.sh
+# ports of their own: a cluster started by hand on the script's default ports may be running
+export PELLETDEM_SLURM_PORT=${PELLETDEM_SLURM_PORT:-16827}
 "$script" "$1" --dir "$2"
 rc=$?
 if [ $rc -eq 2 ]; then
