@@ -16,7 +16,7 @@
 #include "server/slurm/command.hpp"
 #include "server/slurm/job_files.hpp"
 #include "solver/scenarios/scenario_run.hpp"
-#include "solver/state_archive.hpp"
+#include "solver/core/state_archive.hpp"
 
 namespace pelletdem::server {
 
