@@ -127,6 +127,54 @@ class Client:
         except ImportError:
             return out
 
+    # ---- sweeps: a calibration grid, a parameter grid or a list of scenarios, run by the server
+
+    def submit_sweep(self, request):
+        """Submits a sweep; `request` is a SubmitSweepRequest as a dict in the proto's JSON mapping
+        (e.g. {"kind": "SWEEP_KIND_GRID", "base": {...}, "muS": {"start": 0.3, "stop": 0.4,
+        "step": 0.1}, "muR": {...}}). Returns the sweep (a dict)."""
+        req = json_format.ParseDict(request, pb.SubmitSweepRequest())
+        return _dict(self._call(self._stub.SubmitSweep, req).sweep)
+
+    def calibrate(self, mu_s, mu_r, *, base=None, fidelity="quick", replicates=1, max_concurrent=0, name=""):
+        """Submits the friction calibration (pelletdem calibrate as a sweep the server runs and
+        ranks): mu_s and mu_r as (start, stop, step); `base` a scenario dict with the common fields
+        and its "ledgeTest" / "liftingCan" settings. Returns the sweep's id (watch_sweep follows it)."""
+        base = dict(base or {})
+        ledge = {k: v for k, v in base.items() if k != "liftingCan"}
+        lift = {k: v for k, v in base.items() if k != "ledgeTest"}
+        ledge.setdefault("ledgeTest", {})
+        lift.setdefault("liftingCan", {})
+        grid = lambda g: {"start": g[0], "stop": g[1], "step": g[2]}  # noqa: E731
+        request = {"kind": "SWEEP_KIND_CALIBRATION", "muS": grid(mu_s), "muR": grid(mu_r), "fidelity": fidelity,
+                   "replicates": replicates, "maxConcurrent": max_concurrent, "name": name,
+                   "ledgeBase": ledge, "liftingCanBase": lift}
+        return self.submit_sweep(request)["sweep_id"]
+
+    def get_sweep(self, sweep_id):
+        """The sweep (state, progress, its runs; a calibration's ranked points and best point)."""
+        return _dict(self._call(self._stub.GetSweep, pb.GetSweepRequest(sweep_id=sweep_id)).sweep)
+
+    def list_sweeps(self):
+        return [_dict(w) for w in self._call(self._stub.ListSweeps, pb.ListSweepsRequest()).sweeps]
+
+    def watch_sweep(self, sweep_id, callback=None, timeout=None):
+        """Follows a sweep until every run has ended; calls callback(sweep) on each update and
+        returns the final sweep (a calibration's points ranked by the server)."""
+        final = None
+        stream = self._stub.WatchSweep(pb.WatchSweepRequest(sweep_id=sweep_id), timeout=timeout,
+                                       metadata=self._metadata)
+        for event in stream:
+            sweep = _dict(event.sweep)
+            if callback is not None:
+                callback(sweep)
+            if event.finished:
+                final = sweep
+        return final if final is not None else self.get_sweep(sweep_id)
+
+    def cancel_sweep(self, sweep_id):
+        return _dict(self._call(self._stub.CancelSweep, pb.CancelSweepRequest(sweep_id=sweep_id)).sweep)
+
     def table(self, run_ids=()):
         """The comparison table: a list of row dicts (the latest SUCCEEDED run per row key, or the
         runs named), each with its ratios to the reference can row."""

@@ -10,7 +10,8 @@ started by the ctest fixture; SLURM_CONF names it):
   watched with WatchSweep, and submitted again it reuses its 4 runs; an empty grid, a zero step
   and a sweep over --max-sweep-runs are refused with the field named;
 - `pelletdem calibrate --detach`, then `pelletdem sweep watch ID` from a second client, then the
-  ranked table the server computed; `compare --detach` likewise ends with the comparison table;
+  ranked table the server computed, and the same from the Python package (`Client.calibrate`, a
+  second client's `watch_sweep`); `compare --detach` likewise ends with the comparison table;
 - cancels of a pending and of a running job end CANCELLED with no partial file; a job failing
   at set-up on the node (its custom chute's STL gone) ends FAILED with the reason;
 - pelletdemd killed (SIGKILL) while jobs run and restarted loses no run and shows true states;
@@ -280,6 +281,37 @@ def check_calibrate_detach(h, tmp):
     print(text.rstrip(), flush=True)
 
 
+PYTHON_CALIBRATION = r'''
+import json, sys
+import pelletdem
+address, base = sys.argv[1], json.loads(sys.argv[2])
+updates = []
+with pelletdem.Client(address) as c:
+    sweep_id = c.calibrate((0.3, 0.4, 0.1), (0.04, 0.04, 0.01), base=base, max_concurrent=2, name="python")
+with pelletdem.Client(address) as second:  # another client follows it
+    final = second.watch_sweep(sweep_id, callback=lambda s: updates.append(s["progress"]))
+print(json.dumps({"sweep_id": sweep_id, "state": final["state"], "updates": len(updates),
+                  "points": [[p["mu_s"], p.get("ledge_angle_deg"), p.get("lifting_can_angle_deg"), p["within_both"]]
+                             for p in final["points"]]}))
+'''
+
+
+def check_calibrate_python(h, tmp):
+    """The same from the Python package (python/, run from the source tree): the calibration
+    submitted as a sweep by one client, followed to its ranked points by a second one."""
+    env = {**os.environ, "PYTHONPATH": os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "python"),
+           "PROTOC": h.args.protoc, "GRPC_PYTHON_PLUGIN": h.args.grpc_python_plugin}
+    p = subprocess.run([sys.executable, "-c", PYTHON_CALIBRATION, h.address("slurm"), json.dumps(CALIBRATION_BASE)],
+                       capture_output=True, text=True, timeout=300, env=env)
+    check(p.returncode == 0, "the Python calibration: %s %s" % (p.stdout[-500:], p.stderr[-1500:]))
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    check(out["state"] == "SWEEP_STATE_SUCCEEDED" and out["updates"] >= 1, "Python sweep: %r" % out)
+    check(len(out["points"]) == 2 and all(isinstance(x[1], float) and isinstance(x[2], float) for x in out["points"]),
+          "Python ranked points: %r" % out)
+    print("Python: pelletdem.Client.calibrate submitted sweep %s, a second client's watch_sweep got the ranked "
+          "points %r" % (out["sweep_id"], out["points"]), flush=True)
+
+
 def check_compare_detach(h, tmp):
     """compare --detach on the Slurm executor (the seven can models as one job array), then the
     comparison table from `sweep watch ID`."""
@@ -398,6 +430,7 @@ def main():
         check_same_results(h, local, slurm, local_store, slurm_store)
         check_sweeps(h, local, slurm, local_store, slurm_store)
         check_calibrate_detach(h, tmp)
+        check_calibrate_python(h, tmp)
         check_compare_detach(h, tmp)
         check_cancel_and_setup(h, slurm, slurm_store, tmp)
         slurm = check_kill_and_restart(h, slurm_store, slurm_extra)
