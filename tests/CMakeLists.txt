@@ -25,6 +25,7 @@ add_executable(solver_tests
     solver/probe_test.cpp
     solver/reorder_test.cpp
     solver/smoke_test.cpp
+    solver/snapshot_test.cpp
     solver/spin_barrier_test.cpp
     solver/team_trials_test.cpp
     solver/thread_balance_test.cpp

@@ -1138,10 +1138,12 @@ CostEstimate estimateCost(const sc::ScenarioSpec& s) {
     }
   }
   c.steps = c.simulatedSeconds / stepSeconds;
+  // a snapshot holds a record per sphere (~140 bytes) and one per contact (~100 bytes; a packed
+  // can has about one contact between pellets for every two spheres: 1 a sphere is ample)
   double snapshotRecords = 0;
   if (s.snapshotInterval > 0)
-    snapshotRecords = std::min(replicates * (std::floor(ph.seconds / s.snapshotInterval) + 1) * c.spheres,
-                               2e7);  // SeriesObserver's cap on sphere records in all
+    snapshotRecords = std::min(replicates * (std::floor(ph.seconds / s.snapshotInterval) + 1) * 2 * c.spheres,
+                               2e7);  // SeriesObserver's cap on sphere and contact records in all
   c.memoryBytes = 24e6 + c.spheres * (mi.bonded ? 1400 : 1000) +
                   c.samples * copies * static_cast<double>(sizeof(solver::ForceSample)) + snapshotRecords * 140 +
                   setupBytes;

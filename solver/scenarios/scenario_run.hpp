@@ -47,6 +47,16 @@ struct ParticleSnapshot {
   std::vector<Vec3> wallVertices;                       ///< m
   std::vector<std::array<std::uint32_t, 3>> wallTriangles;  ///< into wallVertices
   std::vector<std::uint32_t> wallOfTriangle;            ///< wall index of each triangle
+  /// The contacts touching now between two pellets and between a pellet and a wall (the force
+  /// network; contacts inside one pellet are left out, as the force statistics leave them).
+  /// Contact k runs from end 2k to end 2k + 1: sphere a's centre, then sphere b's (the image
+  /// nearest a across a periodic side), or for a wall contact its contact point (at the wall, in
+  /// the middle of the overlap).
+  std::vector<Vec3> contactEnds;                                ///< m, two per contact
+  std::vector<std::array<std::int32_t, 2>> contactSpheres;      ///< sphere indices a, b (-1: a wall)
+  std::vector<std::int32_t> contactWall;                        ///< the wall's index, -1: two spheres
+  std::vector<double> contactNormalForce;                       ///< N, |Fn|
+  std::vector<Vec3> contactTangentialForce;                     ///< N, on sphere a (NaN: not kept this step)
 };
 
 /// Takes a snapshot of `sim` now (time counted from t0).

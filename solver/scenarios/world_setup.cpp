@@ -1,6 +1,8 @@
 #include "solver/scenarios/world_setup.hpp"
 
 #include <algorithm>
+#include <cmath>
+#include <limits>
 
 #include "solver/scenarios/angle_of_repose.hpp"
 
@@ -29,6 +31,49 @@ MaterialId materialByName(const Simulation& sim, const std::string& name, const 
       return static_cast<MaterialId>(i);
   throw SetupError(field + " names an unknown material '" + name + "'");
 }
+
+namespace {
+// The snapshot's force network (ParticleSnapshot::contactEnds ...).
+void addContacts(const Simulation& sim, ParticleSnapshot& snap) {
+  const SphereStore& sp = sim.spheres();
+  const SimulationConfig& cfg = sim.config();
+  // a pair across a periodic side: b's image nearest a, so that the line is the contact's and
+  // does not span the domain
+  const Vec3 period = cfg.domainMax - cfg.domainMin;
+  auto nearestImage = [&](const Vec3& a, Vec3 b) {
+    for (int d = 0; d < 3; ++d)
+      if (cfg.periodic[static_cast<std::size_t>(d)]) b[d] -= period[d] * std::round((b[d] - a[d]) / period[d]);
+    return b;
+  };
+  auto pair = [&](SphereIndex i, SphereIndex j, double fn, const Vec3& ft) {
+    if (sp.pellet[i] == sp.pellet[j]) return;
+    snap.contactEnds.push_back(sp.position[i]);
+    snap.contactEnds.push_back(nearestImage(sp.position[i], sp.position[j]));
+    snap.contactSpheres.push_back({static_cast<std::int32_t>(i), static_cast<std::int32_t>(j)});
+    snap.contactWall.push_back(-1);
+    snap.contactNormalForce.push_back(fn);
+    snap.contactTangentialForce.push_back(ft);
+  };
+  // the tangential vectors are kept in the steps that reach a sample (a snapshot's); elsewhere
+  // only their magnitudes exist, and a vector is marked unknown rather than made up
+  if (sim.contactVectorsCurrent())
+    sim.forEachPairContactVector(pair);
+  else
+    sim.forEachPairContact([&](SphereIndex i, SphereIndex j, double fn, double) {
+      pair(i, j, fn, Vec3::Constant(std::numeric_limits<double>::quiet_NaN()));
+    });
+  for (std::size_t i = 0; i < sp.size(); ++i)
+    for (int k = 0; k < sim.wallContactCount(static_cast<SphereIndex>(i)); ++k) {
+      const WallContact& c = sim.wallContact(static_cast<SphereIndex>(i), k);
+      snap.contactEnds.push_back(sp.position[i]);
+      snap.contactEnds.push_back(c.point);
+      snap.contactSpheres.push_back({static_cast<std::int32_t>(i), -1});
+      snap.contactWall.push_back(static_cast<std::int32_t>(c.wall));
+      snap.contactNormalForce.push_back(c.normalForce);
+      snap.contactTangentialForce.push_back(c.force - c.force.dot(c.normal) * c.normal);
+    }
+}
+}  // namespace
 
 ParticleSnapshot takeSnapshot(const Simulation& sim, double t0) {
   const SphereStore& sp = sim.spheres();
@@ -60,6 +105,7 @@ ParticleSnapshot takeSnapshot(const Simulation& sim, double t0) {
       snap.wallOfTriangle.push_back(static_cast<std::uint32_t>(w));
     }
   }
+  addContacts(sim, snap);
   return snap;
 }
 
@@ -69,15 +115,21 @@ void SeriesObserver::onSample(const Simulation& sim) {
   result_.samples.push_back(s);
   // samples fall on whole steps, so their spacing jitters by up to a step: a little slack
   if (snapshotInterval_ > 0 && s.time >= nextSnapshot_ - std::min(0.25 * snapshotInterval_, 1e-3)) {
-    // at most kMaxSnapshotSpheres sphere records in all (~140 bytes each): a large chute with
-    // a short interval stops there, with a warning, rather than filling the server's memory
-    if (snapshotSpheres_ + sim.spheres().size() <= kMaxSnapshotSpheres) {
-      result_.snapshots.push_back(takeSnapshot(sim, t0_));
-      snapshotSpheres_ += sim.spheres().size();
-    } else if (!snapshotsCapped_) {
-      snapshotsCapped_ = true;
-      result_.warnings.push_back("snapshots stopped at t = " + std::to_string(s.time) + " s: " +
-                                 std::to_string(kMaxSnapshotSpheres) + " sphere records in all (raise snapshot_interval)");
+    // at most kMaxSnapshotRecords sphere and contact records in all (~140 and ~100 bytes): a
+    // large chute with a short interval stops there, with a warning, rather than filling the
+    // server's memory
+    if (!snapshotsCapped_) {
+      ParticleSnapshot snap = takeSnapshot(sim, t0_);
+      const std::size_t records = snap.position.size() + snap.contactNormalForce.size();
+      if (snapshotRecords_ + records <= kMaxSnapshotRecords) {
+        result_.snapshots.push_back(std::move(snap));
+        snapshotRecords_ += records;
+      } else {
+        snapshotsCapped_ = true;
+        result_.warnings.push_back("snapshots stopped at t = " + std::to_string(s.time) + " s: " +
+                                   std::to_string(kMaxSnapshotRecords) +
+                                   " sphere and contact records in all (raise snapshot_interval)");
+      }
     }
     nextSnapshot_ = s.time + snapshotInterval_;
   }
@@ -108,6 +160,11 @@ void archiveSnapshots(Archive& a, Snapshots& snapshots) {
     a.values(p.wallVertices);
     a.values(p.wallTriangles);
     a.values(p.wallOfTriangle);
+    a.values(p.contactEnds);
+    a.values(p.contactSpheres);
+    a.values(p.contactWall);
+    a.values(p.contactNormalForce);
+    a.values(p.contactTangentialForce);
   }
 }
 }  // namespace
@@ -121,7 +178,7 @@ void SeriesObserver::archiveSeries(Archive& a, Self& self) {
   a.values(self.result_.samples);
   a.texts(self.result_.warnings);
   a.value(self.nextSnapshot_);
-  a.value(self.snapshotSpheres_);
+  a.value(self.snapshotRecords_);
   a.value(self.snapshotsCapped_);
   archiveSnapshots(a, self.result_.snapshots);
 }

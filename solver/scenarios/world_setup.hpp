@@ -47,12 +47,12 @@ class SeriesObserver : public StepObserver {
   const ZoneRules* zones_;
   double t0_, tEnd_, p0_, p1_;
   double snapshotInterval_ = 0, nextSnapshot_ = 0;
-  std::size_t snapshotSpheres_ = 0;
+  std::size_t snapshotRecords_ = 0;  // spheres and contacts in result.snapshots
   bool snapshotsCapped_ = false;
   CheckpointWriter checkpoint_;
   template <class Archive, class Self>
   static void archiveSeries(Archive& a, Self& self);  // saveSeries / loadSeries, one list
-  static constexpr std::size_t kMaxSnapshotSpheres = 20'000'000;
+  static constexpr std::size_t kMaxSnapshotRecords = 20'000'000;
 };
 
 /// Particle snapshots in a checkpoint.
