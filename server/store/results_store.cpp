@@ -556,21 +556,42 @@ template <>
 hid_t nativeType<double>() { return H5T_NATIVE_DOUBLE; }
 template <>
 hid_t nativeType<std::uint32_t>() { return H5T_NATIVE_UINT32; }
+template <>
+hid_t nativeType<std::int32_t>() { return H5T_NATIVE_INT32; }
 template <class T>
 hid_t fileType();
 template <>
 hid_t fileType<double>() { return H5T_IEEE_F64LE; }
 template <>
 hid_t fileType<std::uint32_t>() { return H5T_STD_U32LE; }
+template <>
+hid_t fileType<std::int32_t>() { return H5T_STD_I32LE; }
 
-/// A rows x cols dataset (cols 1: 1-D) of `data` (row-major), with a `units` attribute.
+// Snapshot datasets are chunked and compressed (deflate): the snapshots are most of a run's
+// file. Chunks of up to 1 MiB keep a large chute's datasets readable in pieces. No byte shuffle:
+// a rigid pellet's spheres repeat their body's values (orientation, angular velocity, the
+// pellet's force) and a pair contact's ends repeat sphere centres, runs that deflate finds
+// whole and the shuffle cuts up (the quick can: 53.6 kB a snapshot plain, 54.3 kB shuffled).
+// Level 4: levels 1 to 9 stored 54.1 to 53.5 kB in about the same time.
+constexpr std::size_t kSnapshotChunkBytes = std::size_t{1} << 20;
+constexpr unsigned kSnapshotDeflateLevel = 4;
+
+/// A rows x cols dataset (cols 1: 1-D) of `data` (row-major), with a `units` attribute; chunked
+/// and compressed (an empty one is stored plain: a chunk cannot have no rows).
 template <class T>
 void writeMatrix(hid_t group, const std::string& name, const T* data, std::size_t rows, std::size_t cols,
                  const char* units) {
   const std::string what = "cannot write dataset '" + name + "'";
   const hsize_t dims[2] = {rows, cols};
-  Handle space = check(H5Screate_simple(cols == 1 ? 1 : 2, dims, nullptr), H5Sclose, what);
-  Handle ds = check(H5Dcreate2(group, name.c_str(), fileType<T>(), space.get(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+  const int rank = cols == 1 ? 1 : 2;
+  Handle space = check(H5Screate_simple(rank, dims, nullptr), H5Sclose, what);
+  Handle dcpl = check(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, what);
+  if (rows > 0) {
+    const hsize_t chunk[2] = {std::clamp<hsize_t>(kSnapshotChunkBytes / (cols * sizeof(T)), 1, rows), cols};
+    check(H5Pset_chunk(dcpl.get(), rank, chunk), what);
+    check(H5Pset_deflate(dcpl.get(), kSnapshotDeflateLevel), what);
+  }
+  Handle ds = check(H5Dcreate2(group, name.c_str(), fileType<T>(), space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
                     H5Dclose, what);
   if (rows > 0) check(H5Dwrite(ds.get(), nativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data), what);
   writeStringAttr(ds.get(), "units", units);
@@ -612,6 +633,17 @@ void writeSnapshots(hid_t root, const std::vector<solver::scenarios::ParticleSna
     writeMatrix(sg.get(), "wall_vertices", nv ? s.wallVertices[0].data() : nullptr, nv, 3, "m");
     writeMatrix(sg.get(), "wall_triangles", nt ? s.wallTriangles[0].data() : nullptr, nt, 3, "1");
     writeMatrix(sg.get(), "wall_of_triangle", s.wallOfTriangle.data(), nt, 1, "1");
+    const std::size_t nc = s.contactNormalForce.size();
+    writeMatrix(sg.get(), "contact_ends", nc ? s.contactEnds[0].data() : nullptr, 2 * nc, 3,
+                "m (rows 2k, 2k + 1: the ends of contact k)");
+    std::vector<std::uint32_t> line(2 * nc);
+    for (std::size_t i = 0; i < line.size(); ++i) line[i] = static_cast<std::uint32_t>(i);
+    writeMatrix(sg.get(), "contact_lines", line.data(), nc, 2, "1 (XDMF Polyline topology)");
+    writeMatrix(sg.get(), "contact_spheres", nc ? s.contactSpheres[0].data() : nullptr, nc, 2, "1 (-1: a wall)");
+    writeMatrix(sg.get(), "contact_wall", s.contactWall.data(), nc, 1, "1 (-1: two spheres)");
+    writeMatrix(sg.get(), "contact_normal_force", s.contactNormalForce.data(), nc, 1, "N");
+    writeMatrix(sg.get(), "contact_tangential_force", nc ? s.contactTangentialForce[0].data() : nullptr, nc, 3,
+                "N (on the first sphere)");
   }
 }
 
@@ -620,6 +652,7 @@ void writeFile(const fs::path& path, const StoredRun& run) {
   Handle fapl = check(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "H5Pcreate");
   // close for real when we close the file (no object may keep it open behind our back)
   check(H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_SEMI), "H5Pset_fclose_degree");
+  check(H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V110, H5F_LIBVER_V110), "H5Pset_libver_bounds");
   Handle f = check(H5Fcreate(file.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.get()), H5Fclose,
                    "cannot create '" + file + "'");
   const hid_t root = f.get();
@@ -1276,6 +1309,18 @@ std::vector<solver::scenarios::ParticleSnapshot> readSnapshotsFile(const std::fi
     const auto t = readMatrix<std::uint32_t>(sg.get(), "wall_triangles", 3);
     for (std::size_t i = 0; i + 2 < t.size(); i += 3) s.wallTriangles.push_back({t[i], t[i + 1], t[i + 2]});
     s.wallOfTriangle = readMatrix<std::uint32_t>(sg.get(), "wall_of_triangle", 1);
+    if (hasLink(sg.get(), "contact_ends")) {  // (files written before the force network have none)
+      s.contactEnds = vec3("contact_ends");
+      const auto sph = readMatrix<std::int32_t>(sg.get(), "contact_spheres", 2);
+      for (std::size_t i = 0; i + 1 < sph.size(); i += 2) s.contactSpheres.push_back({sph[i], sph[i + 1]});
+      s.contactWall = readMatrix<std::int32_t>(sg.get(), "contact_wall", 1);
+      s.contactNormalForce = readMatrix<double>(sg.get(), "contact_normal_force", 1);
+      s.contactTangentialForce = vec3("contact_tangential_force");
+      const std::size_t nc = s.contactNormalForce.size();
+      if (s.contactEnds.size() != 2 * nc || s.contactSpheres.size() != nc || s.contactWall.size() != nc ||
+          s.contactTangentialForce.size() != nc)
+        fail("snapshot " + snapshotName(k) + " has contact datasets of different lengths");
+    }
     const std::size_t n = s.position.size();
     if (s.velocity.size() != n || s.angularVelocity.size() != n || s.radius.size() != n || s.pellet.size() != n ||
         s.compressiveForce.size() != n || s.orientation.size() != n || s.wallOfTriangle.size() != s.wallTriangles.size())
@@ -1292,16 +1337,17 @@ std::string xdmfText(const std::string& h5Name, const std::vector<solver::scenar
                      const std::string& pelletModel) {
   std::ostringstream x;
   x.precision(17);  // the times exactly as stored
-  auto item = [&](const std::string& k, const char* ds, std::size_t rows, std::size_t cols, bool uint) {
+  enum Number { F64, U32, I32 };
+  auto item = [&](const std::string& k, const char* ds, std::size_t rows, std::size_t cols, Number type) {
     x << "        <DataItem Dimensions=\"" << rows;
     if (cols > 1) x << " " << cols;
-    x << "\" NumberType=\"" << (uint ? "UInt" : "Float") << "\" Precision=\"" << (uint ? 4 : 8)
-      << "\" Format=\"HDF\">" << h5Name << ":/snapshots/" << k << "/" << ds << "</DataItem>\n";
+    x << "\" NumberType=\"" << (type == F64 ? "Float" : type == U32 ? "UInt" : "Int") << "\" Precision=\""
+      << (type == F64 ? 8 : 4) << "\" Format=\"HDF\">" << h5Name << ":/snapshots/" << k << "/" << ds << "</DataItem>\n";
   };
   auto attribute = [&](const std::string& k, const char* name, const char* type, const char* center, std::size_t rows,
-                       std::size_t cols, bool uint) {
+                       std::size_t cols, Number number) {
     x << "      <Attribute Name=\"" << name << "\" AttributeType=\"" << type << "\" Center=\"" << center << "\">\n";
-    item(k, name, rows, cols, uint);
+    item(k, name, rows, cols, number);
     x << "      </Attribute>\n";
   };
   x << "<?xml version=\"1.0\" ?>\n<!-- pelletdem particle snapshots (pellet model " << pelletModel
@@ -1313,11 +1359,32 @@ std::string xdmfText(const std::string& h5Name, const std::vector<solver::scenar
     const std::string name = snapshotName(k);
     x << "    <Grid Name=\"walls_" << name << "\" GridType=\"Uniform\">\n      <Time Value=\"" << s.time << "\"/>\n"
       << "      <Topology TopologyType=\"Triangle\" NumberOfElements=\"" << s.wallTriangles.size() << "\">\n";
-    item(name, "wall_triangles", s.wallTriangles.size(), 3, true);
+    item(name, "wall_triangles", s.wallTriangles.size(), 3, U32);
     x << "      </Topology>\n      <Geometry GeometryType=\"XYZ\">\n";
-    item(name, "wall_vertices", s.wallVertices.size(), 3, false);
+    item(name, "wall_vertices", s.wallVertices.size(), 3, F64);
     x << "      </Geometry>\n";
-    attribute(name, "wall_of_triangle", "Scalar", "Cell", s.wallTriangles.size(), 1, true);
+    attribute(name, "wall_of_triangle", "Scalar", "Cell", s.wallTriangles.size(), 1, U32);
+    x << "    </Grid>\n";
+  }
+  x << "    </Grid>\n";
+  // the force network: a line per contact (a snapshot without contacts has no grid: a
+  // topology of no elements reads as an error)
+  x << "    <Grid Name=\"contacts\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+  for (std::size_t k = 0; k < snaps.size(); ++k) {
+    const auto& s = snaps[k];
+    const std::size_t nc = s.contactNormalForce.size();
+    if (nc == 0) continue;
+    const std::string name = snapshotName(k);
+    x << "    <Grid Name=\"contacts_" << name << "\" GridType=\"Uniform\">\n      <Time Value=\"" << s.time << "\"/>\n"
+      << "      <Topology TopologyType=\"Polyline\" NumberOfElements=\"" << nc << "\" NodesPerElement=\"2\">\n";
+    item(name, "contact_lines", nc, 2, U32);
+    x << "      </Topology>\n      <Geometry GeometryType=\"XYZ\">\n";
+    item(name, "contact_ends", 2 * nc, 3, F64);
+    x << "      </Geometry>\n";
+    attribute(name, "contact_normal_force", "Scalar", "Cell", nc, 1, F64);
+    attribute(name, "contact_tangential_force", "Vector", "Cell", nc, 3, F64);
+    attribute(name, "contact_wall", "Scalar", "Cell", nc, 1, I32);
+    attribute(name, "contact_spheres", "Matrix", "Cell", nc, 2, I32);
     x << "    </Grid>\n";
   }
   x << "    </Grid>\n";
@@ -1329,16 +1396,16 @@ std::string xdmfText(const std::string& h5Name, const std::vector<solver::scenar
     x << "    <Grid Name=\"particles_" << name << "\" GridType=\"Uniform\">\n      <Time Value=\"" << s.time
       << "\"/>\n      <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << n
       << "\" NodesPerElement=\"1\">\n";
-    item(name, "vertex_index", n, 1, true);
+    item(name, "vertex_index", n, 1, U32);
     x << "      </Topology>\n      <Geometry GeometryType=\"XYZ\">\n";
-    item(name, "position", n, 3, false);
+    item(name, "position", n, 3, F64);
     x << "      </Geometry>\n";
-    attribute(name, "radius", "Scalar", "Node", n, 1, false);
-    attribute(name, "compressive_force", "Scalar", "Node", n, 1, false);
-    attribute(name, "pellet_id", "Scalar", "Node", n, 1, true);
-    attribute(name, "velocity", "Vector", "Node", n, 3, false);
-    attribute(name, "angular_velocity", "Vector", "Node", n, 3, false);
-    attribute(name, "orientation", "Matrix", "Node", n, 4, false);
+    attribute(name, "radius", "Scalar", "Node", n, 1, F64);
+    attribute(name, "compressive_force", "Scalar", "Node", n, 1, F64);
+    attribute(name, "pellet_id", "Scalar", "Node", n, 1, U32);
+    attribute(name, "velocity", "Vector", "Node", n, 3, F64);
+    attribute(name, "angular_velocity", "Vector", "Node", n, 3, F64);
+    attribute(name, "orientation", "Matrix", "Node", n, 4, F64);
     x << "    </Grid>\n";
   }
   x << "    </Grid>\n  </Domain>\n</Xdmf>\n";

@@ -220,8 +220,9 @@ std::string snapshotName(std::size_t k);
 /// Snapshots of an HDF5 run file at `path` (any file of the store's layout).
 std::vector<solver::scenarios::ParticleSnapshot> readSnapshotsFile(const std::filesystem::path& path);
 /// The XDMF 3 text describing the snapshots of `h5Name` (the HDF5 file's name, relative to the
-/// XDMF file): a temporal collection of the walls, then one of the particles (Polyvertex with
-/// radius, velocity, angular_velocity, orientation, compressive_force, pellet_id).
+/// XDMF file): a temporal collection of the walls, one of the contacts (Polyline, a line per
+/// contact with its forces), then one of the particles (Polyvertex with radius, velocity,
+/// angular_velocity, orientation, compressive_force, pellet_id).
 std::string xdmfText(const std::string& h5Name, const std::vector<solver::scenarios::ParticleSnapshot>& snapshots,
                      const std::string& pelletModel);
 

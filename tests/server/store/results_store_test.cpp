@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <set>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -342,6 +343,114 @@ TEST_F(StoreTest, LayoutMatchesTheContractReadWithTheRawCApi) {
   EXPECT_EQ(rawDoubleAttr(s, "bulk_density"), 650.25);
   H5Gclose(s);
   EXPECT_GE(H5Fclose(f), 0);
+}
+
+namespace {
+
+// Three spheres touching: a pair contact (0, 1) and a wall contact of sphere 2; a second
+// snapshot without contacts.
+std::vector<pelletdem::solver::scenarios::ParticleSnapshot> snapshotsWithContacts() {
+  using pelletdem::solver::Vec3;
+  pelletdem::solver::scenarios::ParticleSnapshot s;
+  s.time = 0.25;
+  s.position = {Vec3(0, 0, 0.003), Vec3(0.006, 0, 0.003), Vec3(0.02, 0, 0.003)};
+  s.velocity = s.angularVelocity = {Vec3(0.1, 0, 0), Vec3(0, 0.2, 0), Vec3(0, 0, 0.3)};
+  s.orientation.assign(3, Eigen::Vector4d(1, 0, 0, 0));
+  s.radius = {0.003, 0.003, 0.003};
+  s.pellet = {0, 1, 2};
+  s.compressiveForce = {1.5, 1.5, 0.75};
+  s.wallVertices = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0)};
+  s.wallTriangles = {{0, 1, 2}};
+  s.wallOfTriangle = {0};
+  s.contactEnds = {s.position[0], s.position[1], s.position[2], Vec3(0.02, 0, 0)};
+  s.contactSpheres = {{0, 1}, {2, -1}};
+  s.contactWall = {-1, 0};
+  s.contactNormalForce = {1.5, 0.75};
+  s.contactTangentialForce = {Vec3(0, 0, 0.25), Vec3(0.125, 0, 0)};
+  pelletdem::solver::scenarios::ParticleSnapshot later = s;
+  later.time = 0.5;
+  later.contactEnds.clear();
+  later.contactSpheres.clear();
+  later.contactWall.clear();
+  later.contactNormalForce.clear();
+  later.contactTangentialForce.clear();
+  return {s, later};
+}
+
+// A run of snapshotsWithContacts() written to `store`.
+StoredRun writeSnapshotRun(ResultsStore& store, const std::string& id) {
+  StoredRun run = fullRun(id, 2);
+  run.snapshots = snapshotsWithContacts();
+  store.write(run);
+  return run;
+}
+
+}  // namespace
+
+TEST_F(StoreTest, SnapshotsAreCompressedAndCarryTheForceNetwork) {
+  ResultsStore store(dir_ / "store");
+  const StoredRun run = writeSnapshotRun(store, "snaps");
+  const hid_t f = H5Fopen(store.pathOf("snaps").c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  // every non-empty snapshot dataset chunked and deflated, each with its units
+  for (const char* name : {"position", "velocity", "orientation", "compressive_force", "wall_vertices", "contact_ends",
+                           "contact_lines", "contact_spheres", "contact_wall", "contact_normal_force",
+                           "contact_tangential_force"}) {
+    const hid_t d = H5Dopen2(f, (std::string("snapshots/00000/") + name).c_str(), H5P_DEFAULT);
+    ASSERT_GE(d, 0) << name;
+    const hid_t dcpl = H5Dget_create_plist(d);
+    EXPECT_EQ(H5Pget_layout(dcpl), H5D_CHUNKED) << name;
+    EXPECT_GT(H5Pget_filter_by_id2(dcpl, H5Z_FILTER_DEFLATE, nullptr, nullptr, nullptr, 0, nullptr, nullptr), -1)
+        << name << " is not deflated";
+    H5Pclose(dcpl);
+    EXPECT_NE(rawStringAttr(d, "units"), "<missing>") << name;
+    H5Dclose(d);
+  }
+  {
+    const hid_t d = H5Dopen2(f, "snapshots/00000/contact_spheres", H5P_DEFAULT);
+    std::int32_t v[4] = {};
+    ASSERT_GE(H5Dread(d, H5T_NATIVE_INT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, v), 0);
+    EXPECT_EQ((std::vector<std::int32_t>(v, v + 4)), (std::vector<std::int32_t>{0, 1, 2, -1}));
+    H5Dclose(d);
+    EXPECT_EQ(rawColumn(f, "snapshots/00000/contact_normal_force", "N", H5T_FLOAT), (std::vector<double>{1.5, 0.75}));
+    EXPECT_TRUE(rawColumn(f, "snapshots/00001/contact_normal_force", "N", H5T_FLOAT).empty());
+  }
+  EXPECT_GE(H5Fclose(f), 0);
+
+  const auto back = store.readSnapshots("snaps");
+  ASSERT_EQ(back.size(), 2u);
+  EXPECT_EQ(back[0].contactEnds, run.snapshots[0].contactEnds);
+  EXPECT_EQ(back[0].contactSpheres, run.snapshots[0].contactSpheres);
+  EXPECT_EQ(back[0].contactWall, run.snapshots[0].contactWall);
+  EXPECT_EQ(back[0].contactNormalForce, run.snapshots[0].contactNormalForce);
+  EXPECT_EQ(back[0].contactTangentialForce, run.snapshots[0].contactTangentialForce);
+  EXPECT_EQ(back[0].position, run.snapshots[0].position);
+  EXPECT_TRUE(back[1].contactNormalForce.empty());
+
+  // the sidecar: a line per contact; a snapshot without contacts has no contacts grid
+  std::stringstream xdmf;
+  xdmf << std::ifstream(store.xdmfPathOf("snaps")).rdbuf();
+  EXPECT_NE(xdmf.str().find("<Grid Name=\"contacts_00000\""), std::string::npos);
+  EXPECT_NE(xdmf.str().find("TopologyType=\"Polyline\" NumberOfElements=\"2\" NodesPerElement=\"2\""),
+            std::string::npos);
+  EXPECT_EQ(xdmf.str().find("contacts_00001"), std::string::npos);
+}
+
+TEST_F(StoreTest, SnapshotsOfAFileWithoutTheForceNetworkReadWithoutContacts) {
+  ResultsStore store(dir_ / "store");
+  const StoredRun run = writeSnapshotRun(store, "older");
+  // the layout before the force network: no contact_* datasets
+  const hid_t f = H5Fopen(store.pathOf("older").c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  for (const char* snap : {"snapshots/00000/", "snapshots/00001/"})
+    for (const char* name : {"contact_ends", "contact_lines", "contact_spheres", "contact_wall", "contact_normal_force",
+                             "contact_tangential_force"})
+      ASSERT_GE(H5Ldelete(f, (std::string(snap) + name).c_str(), H5P_DEFAULT), 0);
+  ASSERT_GE(H5Fclose(f), 0);
+  const auto back = store.readSnapshots("older");
+  ASSERT_EQ(back.size(), 2u);
+  EXPECT_TRUE(back[0].contactNormalForce.empty());
+  EXPECT_EQ(back[0].compressiveForce, run.snapshots[0].compressiveForce);
 }
 
 TEST_F(StoreTest, RunWithoutSummaryOrSamples) {
