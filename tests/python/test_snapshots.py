@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """Particle snapshots: a run with scenario.snapshot_interval stores its snapshots in
 the HDF5 file with an XDMF sidecar, and `pelletdem export` writes VTK files. Checked with
-independent readers: meshio's XDMF time-series reader (python3-meshio) and VTK's legacy reader
-(python3-vtk9): the snapshot count, the sphere count, and a value: the mean over pellets of
-the snapshots' compressive force equals the time series' mean_normal_force at that time.
+independent readers: meshio's XDMF time-series reader (python3-meshio) and VTK's XML PolyData
+reader (python3-vtk9): the snapshot count, the sphere count, and a value: the mean over pellets of
+the snapshots' compressive force equals the time series' mean_normal_force at that time; the
+exported VTK XML files (.vtp) hold the file's values to the bit.
   test_snapshots.py --pelletdem CLI --pelletdemd BIN
 """
 import argparse
@@ -61,24 +62,29 @@ def check_vtk(folder, steps, spheres, h5):
     import h5py
     import vtk
     names = sorted(os.listdir(folder))
-    check(len([n for n in names if n.startswith("particles_")]) == steps, "VTK files: %s" % names)
-    r = vtk.vtkPolyDataReader()
-    r.SetFileName(os.path.join(folder, "particles_00001.vtk"))
-    r.ReadAllScalarsOn()
-    r.ReadAllVectorsOn()
-    r.ReadAllFieldsOn()
+    for kind in ("particles", "walls", "contacts"):
+        check(len([n for n in names if n.startswith(kind + "_") and n.endswith(".vtp")]) == steps and
+              kind + ".pvd" in names, "VTK files: %s" % names)
+    r = vtk.vtkXMLPolyDataReader()
+    r.SetFileName(os.path.join(folder, "particles_00001.vtp"))
     r.Update()
     out = r.GetOutput()
     check(out.GetNumberOfPoints() == spheres, "VTK points %d" % out.GetNumberOfPoints())
     arr = out.GetPointData().GetArray("compressive_force")
     with h5py.File(h5, "r") as f:
         want = f["snapshots/00001/compressive_force"][:]
-    check(all(abs(arr.GetValue(i) - want[i]) <= 1e-9 * max(1, abs(want[i])) for i in range(spheres)),
-          "VTK compressive_force differs from the HDF5 file")
-    w = vtk.vtkPolyDataReader()
-    w.SetFileName(os.path.join(folder, "walls_00001.vtk"))
+        want_fn = f["snapshots/00001/contact_normal_force"][:]
+    check(all(arr.GetValue(i) == want[i] for i in range(spheres)), "VTK compressive_force differs from the HDF5 file")
+    w = vtk.vtkXMLPolyDataReader()
+    w.SetFileName(os.path.join(folder, "walls_00001.vtp"))
     w.Update()
     check(w.GetOutput().GetNumberOfCells() > 0, "no wall triangles")
+    c = vtk.vtkXMLPolyDataReader()
+    c.SetFileName(os.path.join(folder, "contacts_00001.vtp"))
+    c.Update()
+    fn = c.GetOutput().GetCellData().GetArray("normal_force")
+    check(c.GetOutput().GetNumberOfCells() == len(want_fn) and
+          all(fn.GetValue(i) == want_fn[i] for i in range(len(want_fn))), "VTK contact normal_force")
 
 
 def main():
@@ -128,7 +134,7 @@ def main():
         finally:
             server.send_signal(signal.SIGTERM)
             server.wait(timeout=30)
-        print("[snapshots] ok: %d spheres, XDMF read by meshio, VTK by vtkPolyDataReader" % spheres)
+        print("[snapshots] ok: %d spheres, XDMF read by meshio, VTK XML by vtkXMLPolyDataReader" % spheres)
         return 0
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
