@@ -13,6 +13,8 @@ PKGS=(
   liggghts  # bench/compare-liggghts.sh: the LIGGGHTS-PUBLIC baseline (pulls Open MPI)
   python3 python3-grpcio python3-protobuf python3-h5py python3-numpy python3-matplotlib
   python3-meshio python3-vtk9  # tests: independent XDMF and VTK readers of the snapshots
+  paraview python3-paraview  # tests/python/test_paraview.py: pvpython and pvbatch open the snapshots
+  xvfb xauth  # xvfb-run: Debian's pvbatch renders through X only (the test's and docs' pictures)
   python3-venv python3-setuptools python3-wheel  # pip install ./python (tests/python/test_package.py)
 )
 SUDO=""

@@ -133,6 +133,17 @@ if(TARGET pelletdemd)
   else()
     message(WARNING "protoc, grpc_python_plugin or python3 missing: python_service_test skipped")
   endif()
+
+  # ParaView itself opens the snapshots: pvpython reads the .pvd collections of `pelletdem
+  # export` and the XDMF sidecar, pvbatch renders one (under xvfb-run). Without ParaView the test
+  # reports itself skipped with a line saying so (pvpython is looked up when it runs, so a later
+  # apt-get install needs no new configure).
+  if(PELLETDEM_SYSTEM_PYTHON AND TARGET pelletdem)
+    add_test(NAME python_paraview_test
+             COMMAND ${PELLETDEM_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/tests/python/test_paraview.py
+                     --pelletdem $<TARGET_FILE:pelletdem>)
+    set_tests_properties(python_paraview_test PROPERTIES TIMEOUT 240 SKIP_RETURN_CODE 77)
+  endif()
 endif()
 
 # calibrate_tests: `pelletdem calibrate` against the real pelletdemd (a two-point sweep of
