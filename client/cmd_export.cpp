@@ -74,6 +74,12 @@ const char* vtkType<std::int32_t>() { return "Int32"; }
 template <>
 const char* vtkType<std::int64_t>() { return "Int64"; }
 
+// a string array of a .vtp file's field data
+struct Strings {
+  const char* name = nullptr;
+  const std::vector<std::string>* values = nullptr;
+};
+
 // One .vtp file: a PolyData piece written section by section in the order VTK's reader expects
 // (field, point and cell data, points, then one cell kind).
 class VtpFile {
@@ -82,14 +88,26 @@ class VtpFile {
     o_ << "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" "
           "header_type=\"UInt64\">\n  <PolyData>\n";
   }
-  // the piece's sizes; `cells` of the kind named by cells() later (Verts, Lines or Polys)
-  void piece(std::size_t points, const char* kind, std::size_t cells) {
-    o_ << "    <Piece NumberOfPoints=\"" << points << "\"";
+  // the dataset's field data (its time, `strings`) and its piece's sizes; `cells` of the kind
+  // named by cells() later (Verts, Lines or Polys)
+  void piece(std::size_t points, const char* kind, std::size_t cells, Strings strings = {}) {
+    // the field data belongs to the dataset, before its piece (VTK's reader ignores it inside)
+    o_ << "    <FieldData>\n";
+    array("TimeValue", &time_, 1, 1);  // (ParaView shows it; the .pvd carries the time too)
+    if (strings.values) {
+      // ASCII: VTK spells each string as its character codes, each ended by a 0
+      o_ << "      <DataArray type=\"String\" Name=\"" << strings.name << "\" NumberOfTuples=\""
+         << strings.values->size() << "\" format=\"ascii\">";
+      for (const auto& text : *strings.values) {
+        for (const char c : text) o_ << static_cast<int>(static_cast<unsigned char>(c)) << " ";
+        o_ << "0 ";
+      }
+      o_ << "</DataArray>\n";
+    }
+    o_ << "    </FieldData>\n    <Piece NumberOfPoints=\"" << points << "\"";
     for (const char* k : {"Verts", "Lines", "Strips", "Polys"})
       o_ << " NumberOf" << k << "=\"" << (std::string(k) == kind ? cells : 0) << "\"";
-    o_ << ">\n      <FieldData>\n";
-    array("TimeValue", &time_, 1, 1);  // (ParaView shows it; the .pvd carries the time too)
-    o_ << "      </FieldData>\n";
+    o_ << ">\n";
   }
   void open(const char* section) { o_ << "      <" << section << ">\n"; }
   void close(const char* section) { o_ << "      </" << section << ">\n"; }
@@ -151,7 +169,7 @@ void writeParticles(const fs::path& path, const sc::ParticleSnapshot& s) {
 void writeWalls(const fs::path& path, const sc::ParticleSnapshot& s) {
   const std::size_t nt = s.wallTriangles.size();
   VtpFile f(path, s.time);
-  f.piece(s.wallVertices.size(), "Polys", nt);
+  f.piece(s.wallVertices.size(), "Polys", nt, {"wall_names", &s.wallNames});
   f.open("CellData Scalars=\"wall\"");
   f.array("wall", s.wallOfTriangle.data(), nt, 1);
   f.close("CellData");

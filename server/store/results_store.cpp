@@ -633,6 +633,9 @@ void writeSnapshots(hid_t root, const std::vector<solver::scenarios::ParticleSna
     writeMatrix(sg.get(), "wall_vertices", nv ? s.wallVertices[0].data() : nullptr, nv, 3, "m");
     writeMatrix(sg.get(), "wall_triangles", nt ? s.wallTriangles[0].data() : nullptr, nt, 3, "1");
     writeMatrix(sg.get(), "wall_of_triangle", s.wallOfTriangle.data(), nt, 1, "1");
+    std::string names;  // one a line, by wall index (as the warnings attribute)
+    for (const auto& name : s.wallNames) names += (names.empty() ? "" : "\n") + name;
+    writeStringAttr(sg.get(), "wall_names", names);
     const std::size_t nc = s.contactNormalForce.size();
     writeMatrix(sg.get(), "contact_ends", nc ? s.contactEnds[0].data() : nullptr, 2 * nc, 3,
                 "m (rows 2k, 2k + 1: the ends of contact k)");
@@ -1309,6 +1312,8 @@ std::vector<solver::scenarios::ParticleSnapshot> readSnapshotsFile(const std::fi
     const auto t = readMatrix<std::uint32_t>(sg.get(), "wall_triangles", 3);
     for (std::size_t i = 0; i + 2 < t.size(); i += 3) s.wallTriangles.push_back({t[i], t[i + 1], t[i + 2]});
     s.wallOfTriangle = readMatrix<std::uint32_t>(sg.get(), "wall_of_triangle", 1);
+    std::istringstream names(optionalStringAttr(sg.get(), "wall_names"));  // (none in older files)
+    for (std::string line; std::getline(names, line);) s.wallNames.push_back(line);
     if (hasLink(sg.get(), "contact_ends")) {  // (files written before the force network have none)
       s.contactEnds = vec3("contact_ends");
       const auto sph = readMatrix<std::int32_t>(sg.get(), "contact_spheres", 2);
@@ -1332,6 +1337,20 @@ std::vector<solver::scenarios::ParticleSnapshot> readSnapshotsFile(const std::fi
   }
   return out;
 }
+
+namespace {
+std::string xmlEscaped(const std::string& text) {
+  std::string out;
+  for (const char c : text) {
+    if (c == '&') out += "&amp;";
+    else if (c == '<') out += "&lt;";
+    else if (c == '>') out += "&gt;";
+    else if (c == '"') out += "&quot;";
+    else out += c;
+  }
+  return out;
+}
+}  // namespace
 
 std::string xdmfText(const std::string& h5Name, const std::vector<solver::scenarios::ParticleSnapshot>& snaps,
                      const std::string& pelletModel) {
@@ -1364,6 +1383,8 @@ std::string xdmfText(const std::string& h5Name, const std::vector<solver::scenar
     item(name, "wall_vertices", s.wallVertices.size(), 3, F64);
     x << "      </Geometry>\n";
     attribute(name, "wall_of_triangle", "Scalar", "Cell", s.wallTriangles.size(), 1, U32);
+    for (std::size_t w = 0; w < s.wallNames.size(); ++w)
+      x << "      <Information Name=\"wall_" << w << "\" Value=\"" << xmlEscaped(s.wallNames[w]) << "\"/>\n";
     x << "    </Grid>\n";
   }
   x << "    </Grid>\n";

@@ -47,6 +47,7 @@ struct ParticleSnapshot {
   std::vector<Vec3> wallVertices;                       ///< m
   std::vector<std::array<std::uint32_t, 3>> wallTriangles;  ///< into wallVertices
   std::vector<std::uint32_t> wallOfTriangle;            ///< wall index of each triangle
+  std::vector<std::string> wallNames;                   ///< each wall's name, by wall index
   /// The contacts touching now between two pellets and between a pellet and a wall (the force
   /// network; contacts inside one pellet are left out, as the force statistics leave them).
   /// Contact k runs from end 2k to end 2k + 1: sphere a's centre, then sphere b's (the image

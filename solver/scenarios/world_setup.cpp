@@ -98,6 +98,7 @@ ParticleSnapshot takeSnapshot(const Simulation& sim, double t0) {
   }
   for (std::size_t w = 0; w < sim.walls().size(); ++w) {
     const Wall& wall = sim.walls()[w];
+    snap.wallNames.push_back(wall.name);
     const auto base = static_cast<std::uint32_t>(snap.wallVertices.size());
     snap.wallVertices.insert(snap.wallVertices.end(), wall.worldVertices.begin(), wall.worldVertices.end());
     for (const auto& t : wall.mesh.triangles) {
@@ -160,6 +161,7 @@ void archiveSnapshots(Archive& a, Snapshots& snapshots) {
     a.values(p.wallVertices);
     a.values(p.wallTriangles);
     a.values(p.wallOfTriangle);
+    a.texts(p.wallNames);
     a.values(p.contactEnds);
     a.values(p.contactSpheres);
     a.values(p.contactWall);

@@ -36,6 +36,11 @@ def values(arrays, name):
     return [[a.GetComponent(i, j) for j in range(c)] if c > 1 else a.GetValue(i) for i in range(n)]
 
 
+def strings(arrays, name):
+    a = arrays.GetAbstractArray(name)
+    return None if a is None else [a.GetValue(i) for i in range(a.GetNumberOfValues())]
+
+
 def describe(source, step):
     times = [float(t) for t in source.TimestepValues]
     source.UpdatePipeline(times[step])
@@ -47,6 +52,7 @@ def describe(source, step):
             "cells": d.GetNumberOfCells(),
             "point_arrays": sorted(pd.GetArrayName(i) for i in range(pd.GetNumberOfArrays())),
             "cell_arrays": sorted(cd.GetArrayName(i) for i in range(cd.GetNumberOfArrays())),
+            "wall_names": strings(d.GetFieldData(), "wall_names"),
             # the force arrays under either name (the .vtp files' short ones, the XDMF's)
             "compressive_force": values(pd, "compressive_force"),
             "normal_force": values(cd, "normal_force") or values(cd, "contact_normal_force"),

@@ -83,6 +83,7 @@ def main():
             spheres = s["position"].shape[0]
             force = [float(x) for x in s["compressive_force"][:]]
             triangles = s["wall_triangles"].shape[0]
+            wall_names = s.attrs["wall_names"].split("\n")
             contact_fn = [float(x) for x in s["contact_normal_force"][:]]
             contact_ft = s["contact_tangential_force"][:]
             # the force network's ends: a contact starts at its first sphere's centre and ends at
@@ -117,6 +118,7 @@ def main():
               "particles.pvd arrays %s" % p["point_arrays"])
         w = pv["walls"]["datasets"][0]
         check(w["cells"] == triangles and "wall" in w["cell_arrays"], "walls.pvd: %d triangles" % w["cells"])
+        check(w["wall_names"] == wall_names == ["can", "baffle"], "walls.pvd wall_names %s" % w["wall_names"])
         c = pv["contacts"]["datasets"][0]
         check(c["cells"] == len(contact_fn) and c["points"] == 2 * len(contact_fn), "contacts.pvd: %d lines" % c["cells"])
         close(c["normal_force"], contact_fn, "contacts.pvd normal_force")

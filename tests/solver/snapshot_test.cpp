@@ -51,6 +51,7 @@ TEST(SnapshotContacts, PairAndWallContactsCarryTheSolversForces) {
   w.sim.setRecordContactVectors(true);
   for (int s = 0; s < 5; ++s) w.sim.step();
   const ParticleSnapshot snap = takeSnapshot(w.sim, 0.0);
+  EXPECT_EQ(snap.wallNames, (std::vector<std::string>{"floor"}));
   ASSERT_EQ(snap.contactNormalForce.size(), 2u);
   ASSERT_EQ(snap.contactEnds.size(), 4u);
   const auto& x = w.sim.spheres().position;

@@ -362,6 +362,7 @@ std::vector<pelletdem::solver::scenarios::ParticleSnapshot> snapshotsWithContact
   s.wallVertices = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0)};
   s.wallTriangles = {{0, 1, 2}};
   s.wallOfTriangle = {0};
+  s.wallNames = {"floor"};
   s.contactEnds = {s.position[0], s.position[1], s.position[2], Vec3(0.02, 0, 0)};
   s.contactSpheres = {{0, 1}, {2, -1}};
   s.contactWall = {-1, 0};
@@ -425,6 +426,7 @@ TEST_F(StoreTest, SnapshotsAreCompressedAndCarryTheForceNetwork) {
   EXPECT_EQ(back[0].contactNormalForce, run.snapshots[0].contactNormalForce);
   EXPECT_EQ(back[0].contactTangentialForce, run.snapshots[0].contactTangentialForce);
   EXPECT_EQ(back[0].position, run.snapshots[0].position);
+  EXPECT_EQ(back[0].wallNames, (std::vector<std::string>{"floor"}));
   EXPECT_TRUE(back[1].contactNormalForce.empty());
 
   // the sidecar: a line per contact; a snapshot without contacts has no contacts grid
