@@ -40,17 +40,24 @@ def close(a, b, what):
 def render(pvbatch, script_args):
     """pvbatch under a virtual X server of its own: Debian's ParaView renders only through X (its
     build has neither EGL nor OSMesa). Xvfb -displayfd names its display once it takes
-    connections (xvfb-run's wait for the server now and then lost that race here)."""
-    x = subprocess.Popen(["Xvfb", "-displayfd", "1", "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
-                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    try:
-        display = x.stdout.readline().strip()
-        check(display.isdigit(), "Xvfb did not start")
-        env = dict(os.environ, DISPLAY=":" + display)
-        return subprocess.run([pvbatch] + script_args, capture_output=True, text=True, timeout=120, env=env)
-    finally:
-        x.terminate()
-        x.wait(timeout=30)
+    connections. A connection to it fails now and then on some hosts (a sandbox's Unix sockets:
+    2-14 % of xcb_connect calls to a healthy Xvfb failed on this project's machine, and
+    xvfb-run's pvbatch with them), so a run that could not reach the server is tried again."""
+    for attempt in range(4):
+        x = subprocess.Popen(["Xvfb", "-displayfd", "1", "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
+                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        try:
+            display = x.stdout.readline().strip()
+            check(display.isdigit(), "Xvfb did not start")
+            env = dict(os.environ, DISPLAY=":" + display)
+            r = subprocess.run([pvbatch] + script_args, capture_output=True, text=True, timeout=120, env=env)
+        finally:
+            x.terminate()
+            x.wait(timeout=30)
+        if r.returncode == 0 or "bad X server connection" not in r.stderr:
+            break
+        print("[paraview] pvbatch could not reach Xvfb (attempt %d), again" % (attempt + 1))
+    return r
 
 
 def main():
