@@ -13,8 +13,8 @@ PKGS=(
   clang libclang-rt-14-dev  # tests/fuzz: libFuzzer, ASan, UBSan over the scenario JSON (runtimes: -rt-)
   liggghts  # bench/compare-liggghts.sh: the LIGGGHTS-PUBLIC baseline (pulls Open MPI)
   python3 python3-grpcio python3-protobuf python3-h5py python3-numpy python3-matplotlib
-  python3-meshio python3-vtk9  # tests: independent XDMF and VTK readers of the snapshots
-  paraview python3-paraview  # tests/python/test_paraview.py: pvpython and pvbatch open the snapshots
+  python3-meshio  # tests: an independent XDMF reader of the snapshots (VTK's own readers: python3-paraview below, which conflicts with python3-vtk9)
+  paraview python3-paraview  # tests/python/test_paraview.py: pvpython and pvbatch open the snapshots; its vtkmodules read them in test_snapshots.py
   xvfb xauth  # xvfb-run: Debian's pvbatch renders through X only (the test's and docs' pictures)
   python3-venv python3-setuptools python3-wheel  # pip install ./python (tests/python/test_package.py)
   slurmctld slurmd slurm-client slurm-wlm-basic-plugins munge  # --executor slurm, deploy/slurm/local-cluster.sh

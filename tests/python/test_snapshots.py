@@ -2,7 +2,7 @@
 """Particle snapshots: a run with scenario.snapshot_interval stores its snapshots in
 the HDF5 file with an XDMF sidecar, and `pelletdem export` writes VTK files. Checked with
 independent readers: meshio's XDMF time-series reader (python3-meshio) and VTK's XML PolyData
-reader (python3-vtk9): the snapshot count, the sphere count, and a value: the mean over pellets of
+reader (the vtkmodules of python3-paraview): the snapshot count, the sphere count, and a value: the mean over pellets of
 the snapshots' compressive force equals the time series' mean_normal_force at that time; the
 exported VTK XML files (.vtp) hold the file's values to the bit.
   test_snapshots.py --pelletdem CLI --pelletdemd BIN
