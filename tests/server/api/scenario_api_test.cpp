@@ -243,6 +243,19 @@ TEST(PrepareScenario, FillsTheSolverDefaults) {
   EXPECT_EQ(again.json, p.json);
 }
 
+// A valid linear spring-dashpot scenario passes the boundary with its stiffness, and its complete
+// scenario carries both and round-trips.
+TEST(PrepareScenario, AcceptsTheLinearLawWithItsStiffness) {
+  const auto p = api::prepareScenario(
+      api::parseScenarioJson(R"({"normalLaw": "linear_spring_dashpot", "normalStiffness": 2e5, "tumblingCan": {}})"));
+  EXPECT_EQ(p.spec.normalLaw, pelletdem::solver::NormalLaw::LinearSpringDashpot);
+  EXPECT_EQ(p.spec.normalStiffness, 2e5);
+  EXPECT_EQ(p.complete.normal_law(), "linear_spring_dashpot");
+  EXPECT_EQ(p.complete.normal_stiffness(), 2e5);
+  const auto again = api::prepareScenario(api::parseScenarioJson(p.json));
+  EXPECT_EQ(again.json, p.json);
+}
+
 TEST(PrepareScenario, TakesTheFieldsGiven) {
   const auto p = api::prepareScenario(api::parseScenarioJson(R"({
       "pellet_model": "advanced_bonded", "duration": 3, "seed": "42", "threads": 2,
