@@ -1,5 +1,7 @@
 #include "solver/bench_cases.hpp"
 
+#include "solver/pellet_models.hpp"
+
 #include <chrono>
 #include <cmath>
 #include <numbers>
@@ -81,7 +83,9 @@ std::vector<Vec3> placeWithoutOverlap(std::size_t count, double r, const Box& bo
   return placed;
 }
 
-std::unique_ptr<Simulation> makeDrum(const BenchCaseSpec& spec, int threads) {
+/// The drums' world before its fill: the LIGGGHTS domain, the materials and the box (fixed until
+/// the segment). `pointSpheres`: spheres without an orientation, as LIGGGHTS' (none is reported).
+std::unique_ptr<Simulation> makeDrumBox(const BenchCaseSpec& spec, int threads, bool pointSpheres, MaterialId& sphere) {
   SimulationConfig cfg;
   cfg.timeStep = kBenchTimeStep;
   cfg.gravity = Vec3(0, 0, -9.81);
@@ -90,12 +94,19 @@ std::unique_ptr<Simulation> makeDrum(const BenchCaseSpec& spec, int threads) {
   cfg.domainMax = Vec3(0.22, 0.07, 0.22);
   cfg.skin = spec.skin;
   cfg.threads = threads;
-  cfg.pointSphereOrientations = false;  // as LIGGGHTS' spheres: no orientation (none is reported)
+  if (pointSpheres) cfg.pointSphereOrientations = false;
   cfg.escape = SimulationConfig::EscapePolicy::Fail;
   cfg.reorderEveryRebuilds = kReorderEveryRebuilds;  // as scenario worlds (LIGGGHTS sorts too)
   auto sim = std::make_unique<Simulation>(cfg);
-  const auto [sphere, steel] = addBenchMaterials(*sim);
-  sim->addWall("drum_box", closedBox(0.15, 0.0625, 0.15), steel);  // fixed until the segment
+  const auto materials = addBenchMaterials(*sim);
+  sphere = materials.first;
+  sim->addWall("drum_box", closedBox(0.15, 0.0625, 0.15), materials.second);
+  return sim;
+}
+
+std::unique_ptr<Simulation> makeDrum(const BenchCaseSpec& spec, int threads) {
+  MaterialId sphere = 0;
+  auto sim = makeDrumBox(spec, threads, true, sphere);
   std::mt19937_64 rng(kDrumSeed);
   const double r = spec.diameter / 2;
   const auto centres =
@@ -109,22 +120,11 @@ std::unique_ptr<Simulation> makeDrum(const BenchCaseSpec& spec, int threads) {
 
 /// drum-pellets: the drum's box and materials, its fill 500 simple pellets on a lattice.
 std::unique_ptr<Simulation> makePelletDrum(const BenchCaseSpec& spec, int threads) {
-  SimulationConfig cfg;
-  cfg.timeStep = kBenchTimeStep;
-  cfg.gravity = Vec3(0, 0, -9.81);
-  cfg.domainMin = Vec3(-0.22, -0.07, -0.22);
-  cfg.domainMax = Vec3(0.22, 0.07, 0.22);
-  cfg.skin = spec.skin;
-  cfg.threads = threads;
-  cfg.escape = SimulationConfig::EscapePolicy::Fail;
-  cfg.reorderEveryRebuilds = kReorderEveryRebuilds;
-  auto sim = std::make_unique<Simulation>(cfg);
-  const auto [sphere, steel] = addBenchMaterials(*sim);
-  sim->addWall("drum_box", closedBox(0.15, 0.0625, 0.15), steel);
-  const double r = spec.diameter / 2, length = 0.022;
-  const TemplateId t = sim->addClumpTemplate(
-      ClumpTemplate::fromSpheres("simple", {{Vec3(0, 0, -(length / 2 - r)), r}, {Vec3::Zero(), r}, {Vec3(0, 0, length / 2 - r), r}},
-                                 kSphereDensity));
+  MaterialId sphere = 0;
+  auto sim = makeDrumBox(spec, threads, false, sphere);
+  const double length = 0.022;
+  const TemplateId t =
+      sim->addClumpTemplate(ClumpTemplate::fromSpheres("simple", threeSpherePellet(length, spec.diameter), kSphereDensity));
   // cells of the pellet's length and a millimetre: any orientation fits its cell
   const double cell = length + 0.001;
   const int nx = static_cast<int>(0.29 / cell), ny = static_cast<int>(0.115 / cell), nz = static_cast<int>(0.29 / cell);
