@@ -241,10 +241,8 @@ std::string seriesFigure(const ReportRun& r) {
   return s + "</svg>";
 }
 
-std::string ratio(const v1::ComparisonRow& r, bool has, double v) {
-  (void)r;
-  return has ? num(v, 3) : "&ndash;";
-}
+// an optional ratio to the can: a dash where the row has none
+std::string ratio(bool has, double v) { return has ? num(v, 3) : "&ndash;"; }
 
 std::string comparisonTable(const ReportData& d) {
   std::string s =
@@ -261,12 +259,12 @@ std::string comparisonTable(const ReportData& d) {
     s += "<td class=\"params\">" + escapeHtml(r.parameters()) + "</td>";
     s += fmt::format("<td>{} ({}&ndash;{})</td>", num(r.domain_mean_normal_force(), 4), num(r.domain_normal_ci95_low(), 4),
                      num(r.domain_normal_ci95_high(), 4));
-    s += "<td>" + ratio(r, r.has_domain_ratio_to_can(), r.domain_ratio_to_can()) + "</td>";
+    s += "<td>" + ratio(r.has_domain_ratio_to_can(), r.domain_ratio_to_can()) + "</td>";
     s += fmt::format("<td>{} ({}&ndash;{})</td>", num(r.mean_normal_force(), 4), num(r.normal_ci95_low(), 4),
                      num(r.normal_ci95_high(), 4));
-    s += "<td>" + ratio(r, r.has_ratio_to_can(), r.ratio_to_can()) + "</td>";
+    s += "<td>" + ratio(r.has_ratio_to_can(), r.ratio_to_can()) + "</td>";
     s += "<td>" + num(r.touching_mean_normal_force(), 4) + "</td>";
-    s += "<td>" + ratio(r, r.has_touching_ratio_to_can(), r.touching_ratio_to_can()) + "</td>";
+    s += "<td>" + ratio(r.has_touching_ratio_to_can(), r.touching_ratio_to_can()) + "</td>";
     s += "<td>" + num(r.touching_fraction(), 3) + "</td>";
     s += "<td>" + num(ft, 4) + "</td>";
     s += "<td>" + (ft > 0 ? num(r.domain_mean_normal_force() / ft, 3) : std::string("&ndash;")) + "</td>";

@@ -74,6 +74,15 @@ HertzImpact linearImpact(const ContactParams& pair, double effectiveMass, double
   return h;
 }
 
+namespace {
+// The impact's closed form under the pair's law: Hertz's, or the linear spring-dashpot's.
+HertzImpact closedFormImpact(const ContactParams& p, NormalLaw law, double effectiveRadius, double effectiveMass,
+                             double vn) {
+  return law == NormalLaw::LinearSpringDashpot ? linearImpact(p, effectiveMass, vn)
+                                               : hertzImpact(p.normalStiffness, effectiveRadius, effectiveMass, vn);
+}
+}  // namespace
+
 ImpactRecord simulateImpact(const ImpactSetup& s) {
   const bool sphereTarget = s.b.has_value();
   validateMaterial(s.a.material, "impact sphere a");
@@ -101,8 +110,7 @@ ImpactRecord simulateImpact(const ImpactSetup& s) {
   if (!(vn > 0))
     throw SetupError("impact: sphere a must approach its target along -z (relative normal speed " +
                      numberText(vn) + " m/s)");
-  const HertzImpact h = linear ? linearImpact(p, r.effectiveMass, vn)
-                               : hertzImpact(r.normalStiffness, r.effectiveRadius, r.effectiveMass, vn);
+  const HertzImpact h = closedFormImpact(p, s.normalLaw, r.effectiveRadius, r.effectiveMass, vn);
   const double dt = s.timeStep > 0 ? s.timeStep : h.contactDuration / 1000.0;
   r.timeStep = dt;
 
@@ -228,15 +236,13 @@ ImpactProbeResult runImpactProbe(const ImpactProbeSpec& s, const FieldNamer& nam
   setup.interaction = Interaction{s.restitution, s.friction, s.rollingFriction};
   setup.normalLaw = s.normalLaw;
   setup.linearStiffness = s.normalStiffness.value_or(0.0);
-  const bool linear = s.normalLaw == NormalLaw::LinearSpringDashpot;
 
   // the time step must resolve the contact (>= 20 steps) and keep the run short (<= 1e6 steps)
   const ContactParams p =
       pairParams(sphere, setup.b ? sphere : setup.wall, setup.interaction, s.normalLaw, setup.linearStiffness);
   const double m = sphereMass(setup.a);
   const double rs = setup.b ? s.radius / 2 : s.radius, ms = setup.b ? m / 2 : m;
-  const HertzImpact h =
-      linear ? linearImpact(p, ms, out.incidentNormalSpeed) : hertzImpact(p.normalStiffness, rs, ms, out.incidentNormalSpeed);
+  const HertzImpact h = closedFormImpact(p, s.normalLaw, rs, ms, out.incidentNormalSpeed);
   if (s.timeStep) {
     const double hi = h.contactDuration / 20.0, lo = h.contactDuration / 5e4;
     require(*s.timeStep <= hi && *s.timeStep >= lo, name, "dt",
@@ -246,9 +252,8 @@ ImpactProbeResult runImpactProbe(const ImpactProbeSpec& s, const FieldNamer& nam
     setup.timeStep = *s.timeStep;
   }
   out.record = simulateImpact(setup);
-  out.hertz = linear ? linearImpact(p, out.record.effectiveMass, out.incidentNormalSpeed)
-                     : hertzImpact(out.record.normalStiffness, out.record.effectiveRadius, out.record.effectiveMass,
-                                   out.incidentNormalSpeed);
+  out.hertz = closedFormImpact(p, s.normalLaw, out.record.effectiveRadius, out.record.effectiveMass,
+                               out.incidentNormalSpeed);
   const ImpactRecord& r = out.record;
   const Vec3 rel = r.velocityA - r.velocityB;
   out.reboundNormalSpeed = rel.z();
