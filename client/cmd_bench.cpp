@@ -89,13 +89,12 @@ struct ContactTally {
   std::uint64_t contacts = 0, atLimit = 0;
   void add(double fn, double ft) {
     if (!(fn > 0)) return;
-    const double m = ft / (kBenchFriction * fn);
+    const double m = ft / (solver::bench::kBenchInteraction.staticFriction * fn);
     mobilisation += m;
     ++contacts;
     // (the tolerance of LIGGGHTS' six printed digits, which its side of the comparison reads)
     if (m >= 1.0 - 1e-4) ++atLimit;
   }
-  static constexpr double kBenchFriction = 0.4;  // every pair of the bench cases
 };
 
 void runContactsCommand(const BenchArgs& a) {

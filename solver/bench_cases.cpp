@@ -17,7 +17,6 @@ constexpr double kSpherePoisson = 0.1;
 constexpr double kSteelYoungs = 7e10;
 constexpr double kSteelPoisson = 0.3;
 constexpr double kSteelDensity = 7800.0;  // walls do not move under forces: unused
-constexpr Interaction kInteraction{0.1, 0.4, 0.04};
 
 // Seeds of the random placements (any fixed values: the runs are reproducible).
 constexpr std::uint64_t kDrumSeed = 32452843;
@@ -31,9 +30,9 @@ struct Box {
 std::pair<MaterialId, MaterialId> addBenchMaterials(Simulation& sim) {
   const MaterialId p = sim.materials().add({"sphere", kSphereDensity, kSphereYoungs, kSpherePoisson});
   const MaterialId s = sim.materials().add({"steel", kSteelDensity, kSteelYoungs, kSteelPoisson});
-  sim.materials().setInteraction(p, p, kInteraction);
-  sim.materials().setInteraction(p, s, kInteraction);
-  sim.materials().setInteraction(s, s, kInteraction);
+  sim.materials().setInteraction(p, p, kBenchInteraction);
+  sim.materials().setInteraction(p, s, kBenchInteraction);
+  sim.materials().setInteraction(s, s, kBenchInteraction);
   return {p, s};
 }
 

@@ -55,6 +55,8 @@ struct BenchCaseSpec {
 BenchCaseSpec benchCaseSpec(BenchCase c);
 
 inline constexpr double kBenchTimeStep = 1.73e-5;            ///< s
+/// Every pair's interaction (restitution, static and rolling friction): the LIGGGHTS inputs'.
+inline constexpr Interaction kBenchInteraction{0.1, 0.4, 0.04};
 inline constexpr double kBenchDrumPeriod = 1.2;              ///< s, 50 rpm
 inline constexpr std::uint32_t kStreamBatch = 666;           ///< spheres per insertion
 inline constexpr std::uint64_t kStreamInsertEvery = 1926;    ///< steps between insertions
