@@ -117,10 +117,10 @@ class Client:
             if r.next_index >= r.total or r.next_index == start:
                 break
             start = r.next_index
-        fields = [f.name for f in pb.ForceSample.DESCRIPTOR.fields]
-        out = {name: [getattr(s, name) for s in samples] for name in fields}
-        out = {k: [list(v) for v in vals] if vals and not isinstance(vals[0], (int, float)) else vals
-               for k, vals in out.items()}
+        # a repeated field (the zones') as one list per sample
+        out = {f.name: [list(getattr(x, f.name)) if f.label == f.LABEL_REPEATED else getattr(x, f.name)
+                        for x in samples]
+               for f in pb.ForceSample.DESCRIPTOR.fields}
         try:
             import numpy as np
             return {k: np.asarray(v) for k, v in out.items()}
